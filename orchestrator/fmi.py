@@ -1,0 +1,240 @@
+"""A lean FMI 2.0 co-simulation importer on top of fmpy, for the master's hot loop.
+
+What it adds to :class:`fmpy.fmi2.FMU2Slave`:
+
+* every instance logs (``loggingOn``) into a list that errors quote, so an FMU's own
+  message ("contact[2].x = 812.0 m is outside the track window …") reaches the user;
+* each FMU file is unzipped once per process and its library never unloaded: fmpy's
+  ``freeInstance()`` also unloads the library, and loading a pythonfmu library again
+  corrupts the interpreter, so :meth:`FmuInstance.free` calls only ``fmi2FreeInstance``;
+* vectorised getters and setters bound to fixed value references with preallocated
+  ctypes buffers (:meth:`FmuInstance.real_getter`), a few microseconds per call.
+"""
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2Discard,
+    fmi2Warning,
+)
+from fmpy import calloc, free
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+_EXTRACTED: dict[Path, tuple[object, str]] = {}
+
+
+class FmuError(RuntimeError):
+    """An FMU call failed; the message carries the FMU's own log lines."""
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    instance: str
+    status: int
+    category: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"[{_STATUS[self.status] if 0 <= self.status < 6 else self.status}] {self.instance}: {self.message}"
+
+
+def _open(path: Path):
+    """Model description and unzip folder of an FMU, once per process."""
+    path = Path(path).resolve()
+    if not path.exists():
+        raise FmuError(f"FMU file {path} does not exist")
+    if path not in _EXTRACTED:
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as exc:  # fmpy raises bare Exceptions for broken files
+            raise FmuError(f"{path} is not a readable FMU: {exc}") from exc
+        if md.coSimulation is None:
+            raise FmuError(f"{path} is not a co-simulation FMU (FMI 2.0 CS is required)")
+        if md.fmiVersion != "2.0":
+            raise FmuError(f"{path} is FMI {md.fmiVersion}; vtim needs FMI 2.0")
+        _EXTRACTED[path] = (md, extract(str(path)))
+    return _EXTRACTED[path]
+
+
+class FmuInstance:
+    """One instantiated co-simulation slave with name-based, vectorised access."""
+
+    def __init__(self, path: str | Path, instance_name: str):
+        self.path = Path(path)
+        self.name = instance_name
+        md, unzip_dir = _open(self.path)
+        self.model_description = md
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.log: list[LogRecord] = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        except Exception:  # pragma: no cover - proxy missing on exotic platforms
+            pass
+        self._fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzip_dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._call("instantiate", callbacks=self._callbacks, loggingOn=True)
+        self._component = self._fmu.component
+        self._do_step = self._fmu._functions["fmi2DoStep"]
+        self._get_real = self._fmu._functions["fmi2GetReal"]
+        self._set_real = self._fmu._functions["fmi2SetReal"]
+        self.can_handle_state = bool(md.coSimulation.canGetAndSetFMUstate)
+
+    # -- logging and errors ------------------------------------------------------------
+    def _on_log(self, env, instance, status, category, message):
+        self.log.append(
+            LogRecord(
+                (instance or b"").decode(errors="replace"),
+                int(status),
+                (category or b"").decode(errors="replace"),
+                (message or b"").decode(errors="replace"),
+            )
+        )
+
+    def errors(self) -> list[LogRecord]:
+        """Log records of status warning or worse."""
+        return [r for r in self.log if r.status >= fmi2Warning]
+
+    def _fail(self, what: str, status: int | None = None) -> FmuError:
+        lines = [str(r) for r in self.errors()[-5:]]
+        label = f" with status {_STATUS[status]}" if status is not None and 0 <= status < 6 else ""
+        detail = ("; FMU log: " + " | ".join(lines)) if lines else ""
+        return FmuError(f"{self.name} ({self.path.name}): {what} failed{label}{detail}")
+
+    def _call(self, method: str, *args, **kwargs):
+        try:
+            return getattr(self._fmu, method)(*args, **kwargs)
+        except Exception as exc:
+            status = getattr(exc, "status", None)
+            raise self._fail(method, status) from exc
+
+    # -- variables -----------------------------------------------------------------------
+    def has(self, name: str) -> bool:
+        return name in self.variables
+
+    def vr(self, name: str) -> int:
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise FmuError(f"{self.name} ({self.path.name}) has no variable {name!r}") from None
+
+    def set(self, **values) -> None:
+        """Set parameters by name (floats, ints or bools): ``inst.set(speed=97.2)``."""
+        for name, value in values.items():
+            self.set_value(name, value)
+
+    def set_value(self, name: str, value) -> None:
+        var = self.variables.get(name)
+        if var is None:
+            raise FmuError(f"{self.name} ({self.path.name}) has no variable {name!r}")
+        setter = {"Real": self._fmu.setReal, "Integer": self._fmu.setInteger, "Boolean": self._fmu.setBoolean}[var.type]
+        cast = {"Real": float, "Integer": int, "Boolean": bool}[var.type]
+        try:
+            setter([var.valueReference], [cast(value)])
+        except Exception as exc:
+            raise self._fail(f"setting {name} = {value!r}", getattr(exc, "status", None)) from exc
+
+    def get_value(self, name: str):
+        var = self.variables.get(name)
+        if var is None:
+            raise FmuError(f"{self.name} ({self.path.name}) has no variable {name!r}")
+        getter = {"Real": self._fmu.getReal, "Integer": self._fmu.getInteger, "Boolean": self._fmu.getBoolean}[var.type]
+        try:
+            return getter([var.valueReference])[0]
+        except Exception as exc:
+            raise self._fail(f"reading {name}", getattr(exc, "status", None)) from exc
+
+    def real_getter(self, names: list[str]):
+        """A function returning the current values of ``names`` as a new numpy array."""
+        n = len(names)
+        refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
+        out = np.zeros(n)
+        buf = out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        component, get_real = self._component, self._get_real
+
+        def get() -> np.ndarray:
+            status = get_real(component, refs, n, buf)
+            if status > fmi2Warning:
+                raise self._fail(f"fmi2GetReal of {names[0]}…", status)
+            return out.copy()
+
+        return get
+
+    def real_setter(self, names: list[str]):
+        """A function that sets ``names`` from a sequence of floats."""
+        n = len(names)
+        refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
+        buf = (ctypes.c_double * n)()
+        component, set_real = self._component, self._set_real
+
+        def set_(values) -> None:
+            buf[:] = [float(v) for v in values]
+            status = set_real(component, refs, n, buf)
+            if status > fmi2Warning:
+                raise self._fail(f"fmi2SetReal of {names[0]}…", status)
+
+        return set_
+
+    # -- life cycle ------------------------------------------------------------------------
+    def initialize(self, start_time: float = 0.0, **parameters) -> None:
+        """setupExperiment, parameters, and the initialization mode around ``before_exit``."""
+        self._call("setupExperiment", startTime=start_time)
+        self._call("enterInitializationMode")
+        self.set(**parameters)
+
+    def exit_initialization(self) -> None:
+        self._call("exitInitializationMode")
+
+    def do_step(self, t: float, h: float) -> bool:
+        """One communication step; False if the FMU rejected it (fmi2Discard)."""
+        status = self._do_step(self._component, ctypes.c_double(t), ctypes.c_double(h), 1)
+        if status == fmi2Discard:
+            return False
+        if status > fmi2Warning:
+            raise self._fail(f"doStep at t = {t:.6g} s", status)
+        return True
+
+    def get_state(self):
+        return self._call("getFMUstate")
+
+    def set_state(self, state) -> None:
+        self._call("setFMUstate", state)
+
+    def free_state(self, state) -> None:
+        self._call("freeFMUstate", state)
+
+    def free(self) -> None:
+        """Terminate and free the instance; the library stays loaded (see module doc)."""
+        if self._component is None:
+            return
+        try:
+            self._fmu.terminate()
+        except Exception:
+            pass  # an instance in error state cannot terminate; freeing is still required
+        self._fmu.fmi2FreeInstance(self._component)
+        self._component = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()

@@ -1,0 +1,144 @@
+"""Build the shipped FMUs from their packages with pythonfmu, and keep a build cache.
+
+Each shipped FMU is a slave script inside its own package (``fmu_track`` or ``fmu_vehicle``);
+the FMU bundles that package only, never the other one (both FMUs run in the master's
+interpreter and share ``sys.modules``, so every slave script has a unique module name).
+
+pythonfmu leaves two gaps that ``fmpy validate`` rejects, which :func:`build_fmu` closes by
+post-processing ``modelDescription.xml``: calculated parameters (``n_contacts``,
+``n_wheelsets``) must be listed in ``ModelStructure/InitialUnknowns``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class ShippedFmu:
+    """A shipped FMU: its package, its slave script, and the build options it accepts."""
+
+    package: str
+    script: str
+    options: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def package_dir(self) -> Path:
+        module = __import__(self.package)
+        return Path(module.__file__).resolve().parent
+
+
+SHIPPED: dict[str, ShippedFmu] = {
+    "track": ShippedFmu("fmu_track", "vtim_track_slave.py", {"n_contacts": 4}),
+    "car": ShippedFmu("fmu_vehicle", "vtim_car_slave.py"),
+    "train": ShippedFmu("fmu_vehicle", "vtim_train_slave.py", {"n_cars": 3}),
+    "moving-loads": ShippedFmu("fmu_vehicle", "vtim_moving_loads_slave.py", {"n_loads": 4}),
+}
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built."""
+
+
+def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
+    if name not in SHIPPED:
+        raise BuildError(f"unknown FMU {name!r}; the shipped FMUs are {', '.join(SHIPPED)}")
+    allowed = SHIPPED[name].options
+    merged = dict(allowed)
+    for key, value in options.items():
+        if key not in allowed:
+            raise BuildError(f"FMU {name!r} has no build option {key!r}; allowed: {', '.join(allowed) or 'none'}")
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise BuildError(f"build option {key}={value!r} of FMU {name!r} must be a whole number >= 1")
+        merged[key] = value
+    return merged
+
+
+def _patch_model_description(xml_text: bytes) -> bytes:
+    """List calculated parameters under ModelStructure/InitialUnknowns (FMI 2.0 §2.2.8)."""
+    root = ET.fromstring(xml_text)
+    variables = root.find("ModelVariables")
+    calculated = [
+        str(index + 1)
+        for index, var in enumerate(variables)
+        if var.get("causality") == "calculatedParameter"
+    ]
+    structure = root.find("ModelStructure")
+    if calculated and structure.find("InitialUnknowns") is None:
+        initial = ET.SubElement(structure, "InitialUnknowns")
+        for index in calculated:
+            ET.SubElement(initial, "Unknown", index=index)
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def build_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
+    """Build shipped FMU ``name`` into ``dest_dir`` and return the FMU's path.
+
+    ``options`` are the FMU's build options (e.g. ``n_contacts=32`` for the track), baked
+    into the slave's constructor defaults because pythonfmu fixes the variables at build.
+    The FMU is written to a temporary file first and moved into place, so a failed build
+    leaves nothing half-written behind.
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    options = _check_options(name, options)
+    shipped = SHIPPED[name]
+    dest_dir = Path(dest_dir)
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    target = dest_dir / f"{name}.fmu"
+    with tempfile.TemporaryDirectory(prefix="vtim_build_") as tmp:
+        raw = FmuBuilder.build_FMU(
+            shipped.package_dir / shipped.script,
+            dest=Path(tmp) / "raw.fmu",
+            project_files={shipped.package_dir},
+            newargs=options or None,
+            canGetAndSetFMUstate=True,
+            canSerializeFMUstate=True,
+        )
+        patched = Path(tmp) / "patched.fmu"
+        with zipfile.ZipFile(raw) as src, zipfile.ZipFile(patched, "w", zipfile.ZIP_DEFLATED) as out:
+            for item in src.infolist():
+                if "__pycache__" in item.filename:
+                    continue
+                data = src.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = _patch_model_description(data)
+                out.writestr(item, data)
+        shutil.move(str(patched), target)
+    return target
+
+
+def source_digest(name: str, options: dict[str, int]) -> str:
+    """Hash of everything an FMU is built from: its package's sources and build options."""
+    shipped = SHIPPED[name]
+    digest = hashlib.sha256(json.dumps([name, sorted(options.items())]).encode())
+    for path in sorted(shipped.package_dir.rglob("*.py")):
+        digest.update(path.relative_to(shipped.package_dir).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """Where built FMUs are kept: ``$VTIM_CACHE`` or ``~/.cache/vtim/fmus``."""
+    base = os.environ.get("VTIM_CACHE")
+    return Path(base) if base else Path.home() / ".cache" / "vtim" / "fmus"
+
+
+def ensure_built(name: str, **options: int) -> Path:
+    """Return a built FMU for ``name``, rebuilding only when its package source changed."""
+    options = _check_options(name, options)
+    folder = cache_dir() / f"{name}-{source_digest(name, options)}"
+    fmu = folder / f"{name}.fmu"
+    if not fmu.exists():
+        build_fmu(name, folder, **options)
+    return fmu
