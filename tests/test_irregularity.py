@@ -1,0 +1,389 @@
+"""Irregularity spectra, samples, files and checks against the formulas of MODEL.md §6.
+
+Reference spectra are transcribed here from MODEL.md, independently of the module, and
+integrated with scipy.integrate.quad; samples are analysed with a Welch estimate.
+"""
+from __future__ import annotations
+
+import math
+import re
+import warnings
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.signal import welch
+
+from orchestrator import irregularity as irr
+from orchestrator.irregularity import (
+    BandCutWarning, IrregularityError, OutOfRangeError, ProfileFormatError, ShortProfileWarning,
+    UnresolvableBandError)
+
+# ---------------------------------------------------------------- reference spectra (MODEL.md §6)
+
+CHINA = [(0.005, 0.0187, 1.0544e-5, 3.3891), (0.0187, 0.0474, 3.5588e-3, 1.9271),
+         (0.0474, 0.1533, 1.9784e-2, 1.3643), (0.1533, 0.5, 3.9488e-4, 3.4516)]
+
+
+def china_ref(n):
+    """G(n) = A/n^k mm²/(1/m) → m²/(1/m)."""
+    n = np.atleast_1d(np.asarray(n, float))
+    out = np.empty_like(n)
+    for i, v in enumerate(n):
+        for lo, hi, a, k in CHINA:
+            if v < hi or hi == 0.5:
+                out[i] = a / v**k * 1e-6
+                break
+    return out
+
+
+def german_ref(a_v):
+    def g(n):
+        om = 2 * np.pi * np.asarray(n, float)
+        return 2 * np.pi * a_v * 0.8246**2 / ((om**2 + 0.0206**2) * (om**2 + 0.8246**2))
+    return g
+
+
+def fra_ref(a_v):
+    def g(n):
+        om = 2 * np.pi * np.asarray(n, float)
+        return 2 * np.pi * 1e-4 * 0.25 * a_v * 0.8245**2 / (om**2 * (om**2 + 0.8245**2))
+    return g
+
+
+REFERENCE = {
+    "china-ballastless": (china_ref, (2.0, 200.0)),
+    "german-low": (german_ref(4.032e-7), (1.0, 200.0)),
+    "german-high": (german_ref(1.080e-6), (1.0, 200.0)),
+    **{f"fra-{c}": (fra_ref(a), (1.524, 304.8))
+       for c, a in enumerate((1.2107, 1.0181, 0.6816, 0.5376, 0.2095, 0.0339), start=1)},
+}
+
+
+def integral(g, n_lo, n_hi):
+    """∫G dn by quad in ln n (the spectra are power laws), split at the Chinese breakpoints."""
+    pts = [n_lo] + [p for p in (0.0187, 0.0474, 0.1533) if n_lo < p < n_hi] + [n_hi]
+    return sum(quad(lambda u: float(np.squeeze(g(np.exp(u)))) * np.exp(u),
+                    np.log(a), np.log(b), epsrel=1e-10, limit=200)[0]
+               for a, b in zip(pts[:-1], pts[1:]))
+
+
+# ---------------------------------------------------------------- spectra
+
+
+def test_registry_holds_all_families_with_their_bands():
+    assert set(irr.PSDS) == set(REFERENCE)
+    for name, (_, band) in REFERENCE.items():
+        spec = irr.psd(name)
+        assert spec.name == name
+        assert spec.band == pytest.approx(band, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCE))
+def test_psd_function_matches_the_standard_formula(name):
+    ref, (lam_min, lam_max) = REFERENCE[name]
+    n = np.geomspace(1 / lam_max, 1 / lam_min, 57)
+    np.testing.assert_allclose(irr.psd(name)(n), ref(n), rtol=1e-12)
+
+
+def test_china_rms_over_2_200_m_is_1_22_mm():
+    # closed form of ∫ A n^-k dn over each piece
+    var_mm2 = sum(a * (hi ** (1 - k) - lo ** (1 - k)) / (1 - k) for lo, hi, a, k in CHINA)
+    assert math.sqrt(var_mm2) == pytest.approx(1.22, rel=0.02)
+    assert irr.band_rms("china-ballastless") == pytest.approx(math.sqrt(var_mm2) * 1e-3, rel=1e-8)
+    assert irr.band_variance("china-ballastless", (2.0, 200.0)) == pytest.approx(var_mm2 * 1e-6, rel=1e-8)
+
+
+def test_unknown_psd_name_lists_the_known_ones():
+    with pytest.raises(IrregularityError, match=r"unknown PSD 'chinese'.*china-ballastless.*fra-1"):
+        irr.psd("chinese")
+
+
+# ---------------------------------------------------------------- random samples
+
+# Ensemble: 20 seeds × 20 km at dx = 0.25 m (Nyquist 2 cycles/m, above every band's top).
+# Welch segments of 10 km give a resolution 1e-4 cycles/m, i.e. ≥ 30 lines in the lowest
+# octave (n from 1/304.8 or 1/200 m), so Hann-window smearing at the band edges costs ~1 %
+# of an octave's power. The generator draws random phases with fixed amplitudes (MODEL.md
+# §6), so the spread across seeds is small; 60 averaged segments make the estimate stable.
+ENSEMBLE_SEEDS = range(20)
+ENSEMBLE_LENGTH = 20_000.0
+ENSEMBLE_DX = 0.25
+WELCH_SEGMENT = 10_000.0
+
+
+def octaves(lam_min, lam_max):
+    edges = [1.0 / lam_max]
+    while edges[-1] * 2 < (1.0 / lam_min) * 0.999:
+        edges.append(edges[-1] * 2)
+    return list(zip(edges, edges[1:] + [1.0 / lam_min]))
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCE))
+def test_ensemble_reproduces_the_psd_in_every_octave_and_the_rms(name):
+    ref, (lam_min, lam_max) = REFERENCE[name]
+    nperseg = int(WELCH_SEGMENT / ENSEMBLE_DX)
+    acc = 0.0
+    mean_square = []
+    for seed in ENSEMBLE_SEEDS:
+        p = irr.generate_profile(name, ENSEMBLE_LENGTH, ENSEMBLE_DX, seed=seed)
+        n, g = welch(p.r, fs=1 / ENSEMBLE_DX, nperseg=nperseg)
+        acc = acc + g
+        mean_square.append(np.mean(p.r**2))
+    g = acc / len(ENSEMBLE_SEEDS)
+    dn = n[1] - n[0]
+    for lo, hi in octaves(lam_min, lam_max):
+        sel = (n >= lo) & (n < hi)
+        estimate = g[sel].sum() * dn
+        target = integral(ref, lo, hi)
+        assert estimate == pytest.approx(target, rel=0.15), f"{name}: octave {lo:.4g}-{hi:.4g} 1/m"
+    # RMS: each 20 km sample spans ~100 of the longest (200-300 m) waves, and the amplitudes
+    # are fixed, so the mean square over a sample equals Σ a_k²/2 = ∫G dn up to cross terms of
+    # order λ_max/L; the ensemble mean over 20 samples removes what is left.
+    target_rms = math.sqrt(integral(ref, 1 / lam_max, 1 / lam_min))
+    assert math.sqrt(np.mean(mean_square)) == pytest.approx(target_rms, rel=0.02)
+
+
+def test_same_seed_same_sample_and_different_seeds_differ():
+    a = irr.generate_profile("china-ballastless", 1000.0, 0.25, seed=7)
+    b = irr.generate_profile("china-ballastless", 1000.0, 0.25, seed=7)
+    c = irr.generate_profile("china-ballastless", 1000.0, 0.25, seed=8)
+    np.testing.assert_array_equal(a.r, b.r)
+    assert np.max(np.abs(a.r - c.r)) > 0.1 * np.std(a.r)
+    assert (a.psd, a.seed, a.band) == ("china-ballastless", 7, (2.0, 200.0))
+    np.testing.assert_array_equal(a.x, np.arange(4001) * 0.25)
+
+
+def test_ifft_and_direct_cosine_sum_agree():
+    a = irr.generate_profile("german-high", 600.0, 0.2, seed=3, band=(1.0, 100.0))
+    b = irr.generate_profile("german-high", 600.0, 0.2, seed=3, band=(1.0, 100.0), method="cosine")
+    np.testing.assert_allclose(a.r, b.r, rtol=0, atol=1e-12 * np.max(np.abs(a.r)))
+
+
+def test_sub_band_has_the_sub_band_variance():
+    p = irr.generate_profile("fra-5", 10_000.0, 0.25, seed=1, band=(5.0, 50.0))
+    target = integral(REFERENCE["fra-5"][0], 1 / 50.0, 1 / 5.0)
+    assert np.mean(p.r**2) == pytest.approx(target, rel=0.02)
+    assert p.band == (5.0, 50.0)
+
+
+def test_band_outside_the_valid_range_is_refused():
+    with pytest.raises(IrregularityError, match=r"band 0\.5-200 m is outside the valid band.*2-200 m"):
+        irr.generate_profile("china-ballastless", 1000.0, 0.1, seed=0, band=(0.5, 200.0))
+    with pytest.raises(IrregularityError, match=r"band 2-400 m .*1\.524-304\.8 m"):
+        irr.generate_profile("fra-4", 1000.0, 0.1, seed=0, band=(2.0, 400.0))
+    with pytest.raises(IrregularityError, match=r"lambda_min < lambda_max"):
+        irr.generate_profile("fra-4", 1000.0, 0.1, seed=0, band=(20.0, 10.0))
+
+
+def test_bad_generator_parameters_are_named():
+    with pytest.raises(IrregularityError, match=r"dx=1.5 m cannot represent .* 2 m"):
+        irr.generate_profile("china-ballastless", 1000.0, 1.5, seed=0)
+    with pytest.raises(IrregularityError, match=r"`length` must be a finite number > 0, got -1"):
+        irr.generate_profile("china-ballastless", -1.0, 0.25, seed=0)
+    with pytest.raises(IrregularityError, match=r"`seed` must be an integer >= 0, got 1.5"):
+        irr.generate_profile("china-ballastless", 100.0, 0.25, seed=1.5)
+    with pytest.raises(IrregularityError, match=r"`method` must be 'ifft' or 'cosine'"):
+        irr.generate_profile("china-ballastless", 100.0, 0.25, seed=1, method="fft")
+
+
+def test_short_profile_warns_that_long_waves_are_missing():
+    with pytest.warns(ShortProfileWarning, match=r"shorter than the longest wavelength.*200 m"):
+        irr.generate_profile("china-ballastless", 100.0, 0.25, seed=0)
+
+
+# ---------------------------------------------------------------- synthetic record
+
+
+def test_synthetic_record_keeps_the_spectrum_and_scatters_segment_power():
+    spec = REFERENCE["china-ballastless"][0]
+    sigma, seeds, segment = 0.3, range(5), 1000.0
+    nperseg = int(WELCH_SEGMENT / 0.25)
+    acc, excess = 0.0, []
+    for seed in seeds:
+        rec = irr.synthetic_record(50.0, 0.25, seed, quality_sigma=sigma)
+        flat = irr.synthetic_record(50.0, 0.25, seed, quality_sigma=0.0)
+        assert rec.x[-1] == pytest.approx(50_000.0)
+        n, g = welch(rec.r, fs=4.0, nperseg=nperseg)
+        acc = acc + g
+        k = int(segment / 0.25)
+        log_var = [np.log(np.var(rec.r[i:i + k])) for i in range(0, rec.r.size - k + 1, k)]
+        log_var0 = [np.log(np.var(flat.r[i:i + k])) for i in range(0, flat.r.size - k + 1, k)]
+        excess.append(np.var(log_var) - np.var(log_var0))
+    g = acc / len(seeds)
+    dn = n[1] - n[0]
+    # modulation over ~2 km barely moves power between frequencies of 1/200-1/2 cycles/m
+    for lo, hi in octaves(2.0, 200.0):
+        sel = (n >= lo) & (n < hi)
+        assert g[sel].sum() * dn == pytest.approx(integral(spec, lo, hi), rel=0.15)
+    # log of a segment's variance gains 2σ·g (g ~ N(0,1), nearly constant over 1 km with
+    # ℓ = 2 km, so a little less than (2σ)² is expected): the segment PSDs have a distribution
+    assert 0.6 * (2 * sigma) ** 2 < np.mean(excess) < 1.25 * (2 * sigma) ** 2
+
+
+# ---------------------------------------------------------------- files
+
+
+def test_write_then_read_round_trip(tmp_path):
+    p = irr.generate_profile("china-ballastless", 500.0, 0.25, seed=11, band=(2.0, 100.0))
+    path = irr.write_profile(p, tmp_path / "profile.txt")
+    header = [line for line in path.read_text().splitlines() if line.startswith("#")]
+    assert any("r [mm]" in line for line in header)
+    q = irr.read_profile(path)
+    np.testing.assert_array_equal(q.x, p.x)
+    np.testing.assert_allclose(q.r, p.r, rtol=1e-15, atol=0)
+    assert (q.psd, q.seed, q.band) == (p.psd, p.seed, p.band)
+    # in metres too, and the header's unit wins over a contradicting argument
+    irr.write_profile(p, tmp_path / "m.txt", r_unit="m")
+    np.testing.assert_array_equal(irr.read_profile(tmp_path / "m.txt").r, p.r)
+    with pytest.raises(ProfileFormatError, match=r"r_unit.*'mm'.*contradicts.*'m'"):
+        irr.read_profile(tmp_path / "m.txt", r_unit="mm")
+
+
+def test_read_measured_record_comma_whitespace_comments_units(tmp_path):
+    path = tmp_path / "measured.csv"
+    path.write_text("# inspection car, km 12\n\n0.0, 1.5\n0.25 ,-2.0  # spike\n"
+                    "   0.5\t0.25\n0.75,0\n")
+    p = irr.read_profile(path)
+    np.testing.assert_array_equal(p.x, [0.0, 0.25, 0.5, 0.75])
+    np.testing.assert_allclose(p.r, [1.5e-3, -2.0e-3, 0.25e-3, 0.0])
+    assert p.psd is None and p.band is None
+    q = irr.read_profile(path, x_unit="km", r_unit="m")
+    np.testing.assert_allclose(q.x, [0.0, 250.0, 500.0, 750.0])
+    np.testing.assert_allclose(q.r, [1.5, -2.0, 0.25, 0.0])
+
+
+@pytest.mark.parametrize("text, line, what", [
+    ("0 1\n1 2\n0.5 3\n", 3, r"x=0\.5 is not greater than x=1\.0 on line 2"),
+    ("0 1\n1 2\n1 3\n", 3, r"not greater than"),
+    ("# c\n0 1\n1 nan\n", 3, r"NaN or inf"),
+    ("0 1\n1 inf\n", 2, r"NaN or inf"),
+    ("0 1\n1 2\nx r\n", 3, r"non-numeric"),
+    ("0 1\n1 2 3\n", 2, r"expected 2 columns .*found 3"),
+    ("0 1\n2\n", 2, r"expected 2 columns .*found 1"),
+    ("0 1\n1,,2\n", 2, r"expected 2 columns"),
+])
+def test_bad_records_name_file_and_line(tmp_path, text, line, what):
+    path = tmp_path / "bad.txt"
+    path.write_text(text)
+    with pytest.raises(ProfileFormatError) as info:
+        irr.read_profile(path)
+    message = str(info.value)
+    assert str(path) in message
+    assert f"line {line}:" in message
+    assert re.search(what, message), message
+
+
+def test_too_few_points_and_missing_file(tmp_path):
+    path = tmp_path / "one.txt"
+    path.write_text("# only one\n0 1\n")
+    with pytest.raises(ProfileFormatError, match=r"at least 2 data lines, found 1"):
+        irr.read_profile(path)
+    with pytest.raises(ProfileFormatError, match=r"missing\.txt: cannot read"):
+        irr.read_profile(tmp_path / "missing.txt")
+
+
+def test_profile_from_arrays_is_validated():
+    with pytest.raises(IrregularityError, match=r"strictly increasing; x\[2\]"):
+        irr.IrregularityProfile(np.array([0.0, 1.0, 0.5]), np.zeros(3))
+    with pytest.raises(IrregularityError, match=r"non-finite value at index 1"):
+        irr.IrregularityProfile(np.array([0.0, 1.0, 2.0]), np.array([0.0, np.nan, 0.0]))
+
+
+# ---------------------------------------------------------------- interpolation
+
+
+def test_interpolation_is_linear_and_vectorised():
+    x = np.array([0.0, 1.0, 3.0])
+    p = irr.IrregularityProfile(x, np.array([0.0, 2.0, -2.0]))
+    np.testing.assert_allclose(p.at([0.0, 0.5, 1.0, 2.0, 3.0]), [0.0, 1.0, 2.0, 0.0, -2.0])
+    assert isinstance(p.at(0.25), float) and p.at(0.25) == pytest.approx(0.5)
+    assert irr.interpolate(p, np.array([[0.5], [2.0]])).shape == (2, 1)
+
+
+def test_interpolation_outside_the_profile_is_an_error():
+    p = irr.generate_profile("china-ballastless", 300.0, 0.25, seed=0)
+    with pytest.raises(OutOfRangeError, match=r"x=300\.5 m is outside the profile range \[0, 300\] m"):
+        p.at([10.0, 300.5])
+    with pytest.raises(OutOfRangeError, match=r"x=-1 m is outside"):
+        p.at(-1.0)
+
+
+# ---------------------------------------------------------------- resolvability and low-pass
+
+V, DT = 97.2, 1e-4   # 350 km/h, the paper's step: limit 10·v·Δt = 0.0972 m
+
+
+def test_resolvable_band_passes_unchanged():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert irr.check_resolvable((2.0, 200.0), V, DT) == (2.0, 200.0)
+        assert irr.check_resolvable(irr.psd("fra-6"), V, DT) == irr.psd("fra-6").band
+        assert irr.check_resolvable(irr.none(), V, DT) is None
+
+
+def test_unresolvable_band_is_refused():
+    limit = 10 * V * DT
+    with pytest.raises(UnresolvableBandError,
+                       match=r"band 0\.05-200 m cannot be run.*below 0\.0972 m.*dt to <= 5\.14e-05 s"):
+        irr.check_resolvable((0.05, 200.0), V, DT, mode="refuse")
+    assert irr.resolvable_wavelength(V, DT) == pytest.approx(limit)
+
+
+def test_unresolvable_band_is_cut_with_a_warning():
+    limit = 10 * V * DT
+    with pytest.warns(BandCutWarning, match=r"cut wavelengths 0\.05-0\.0972 m .*v=97\.2 m/s and dt=0\.0001 s"):
+        band = irr.check_resolvable((0.05, 200.0), V, DT, mode="cut")
+    assert band == pytest.approx((limit, 200.0))
+    with pytest.raises(UnresolvableBandError, match="nothing of the band would remain"):
+        irr.check_resolvable(irr.harmonic(1e-3, 0.05), V, DT, mode="cut")
+
+
+def test_measured_record_band_comes_from_its_spacing():
+    x = np.arange(0, 100.001, 0.04)   # shortest representable wave 0.08 m < 0.0972 m
+    p = irr.IrregularityProfile(x, np.zeros_like(x))
+    with pytest.raises(UnresolvableBandError):
+        irr.check_resolvable(p, V, DT)
+
+
+def test_lowpass_removes_short_waves_and_keeps_long_ones():
+    x = np.arange(0.0, 400.0 + 1e-9, 0.05)
+    long = 1e-3 * np.sin(2 * np.pi * x / 20.0 + 0.3)
+    short = 0.5e-3 * np.sin(2 * np.pi * x / 0.5 + 1.0)
+    p = irr.IrregularityProfile(x, long + short)
+    q = irr.lowpass(p, 1.0)
+    interior = (x > 5.0) & (x < 395.0)   # a sharp cut rings within a few λ_min of the ends
+    assert np.max(np.abs(q.r - long)[interior]) < 1e-2 * 1e-3
+    assert q.band == (1.0, 400.0)
+    with pytest.raises(IrregularityError, match="uniformly sampled"):
+        irr.lowpass(irr.IrregularityProfile([0.0, 1.0, 3.0], [0.0, 0.0, 0.0]), 1.0)
+
+
+# ---------------------------------------------------------------- deterministic shapes
+
+
+def test_cosine_dip_shape():
+    dip = irr.cosine_dip(depth=2e-3, length=4.0, position=10.0)
+    x = np.array([0.0, 10.0, 11.0, 12.0, 13.0, 14.0, 20.0])
+    expected = [0.0, 0.0, 1e-3 * (1 - np.cos(np.pi / 2)), 2e-3, 1e-3, 0.0, 0.0]
+    np.testing.assert_allclose(dip.at(x), expected, atol=1e-15)
+    assert dip.band == (4.0, 4.0)
+
+
+def test_harmonic_and_none():
+    h = irr.harmonic(1e-3, 8.0)
+    x = np.linspace(0, 16, 33)
+    np.testing.assert_allclose(h.at(x), 1e-3 * np.sin(2 * np.pi * x / 8.0))
+    assert irr.none().at(5.0) == 0.0
+    np.testing.assert_array_equal(irr.none().at(x), np.zeros_like(x))
+
+
+def test_deterministic_shapes_are_validated():
+    with pytest.raises(IrregularityError, match=r"`length` must be a finite number > 0, got -1"):
+        irr.cosine_dip(1e-3, -1.0, 0.0)
+    with pytest.raises(IrregularityError, match=r"`depth` must be a finite number, got nan"):
+        irr.cosine_dip(float("nan"), 1.0, 0.0)
+    with pytest.raises(IrregularityError, match=r"`wavelength` must be a finite number > 0"):
+        irr.harmonic(1e-3, 0.0)
+    with pytest.raises(IrregularityError, match=r"`amplitude` must be a finite number >= 0"):
+        irr.harmonic(-1e-3, 1.0)
