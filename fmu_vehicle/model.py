@@ -1,0 +1,406 @@
+"""Vehicle models for the direct-feedthrough coupling: a car, a train of cars, moving loads.
+
+Conventions (MODEL.md §1, §3): SI units; vertical displacements positive **downward**,
+measured from the static equilibrium; rotations positive clockwise in a side view with the
+vehicle running to the right (+x), i.e. a positive pitch lowers the front end. Wheelsets are
+numbered from the front; the front bogie sits at +l_c ahead of the car centre, so wheelset
+positions relative to the car centre are +l_c+l_t, +l_c−l_t, −l_c+l_t, −l_c−l_t.
+
+Contact forces F (one per wheelset, compression positive: the rail pushes the wheel up) enter
+as the generalised force f = Sᵀ(P₀ − F): at F = P₀ (the static loads) the vehicle stays at rest.
+
+All models implement :class:`VehicleModel`, the step protocol that the FMU slaves and the
+master's monolithic reference both call (MODEL.md §5, "Implicit by direct feedthrough"):
+
+    model.predict(dt)              # free response over [t, t+dt] with zero contact force at t+dt
+    z = model.wheelset_z(F)        # z(t+dt) for end-of-step forces F: z_free + compliance @ F
+    model.commit(F)                # accept the step with F; t += dt
+
+Newmark's state after a step is affine in the end-of-step load, so the gains G = K_eff⁻¹ Sᵀ
+(computed once per step size) give every output at t+dt for any F without another solve.
+"""
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from .newmark import Newmark
+from .parameters import CarParams, Motion, MovingLoadParams, TrainParams
+
+
+@runtime_checkable
+class VehicleModel(Protocol):
+    """The step protocol shared by every vehicle model (see the module docstring).
+
+    ``compliance`` is ∂z_i/∂F_k of the last :meth:`predict` (m/N; negative for a vehicle:
+    pushing a wheel up lifts it); zeros when no step is pending (z(t) is then already fixed).
+    ``wheelset_z``, ``wheelset_vz``, ``outputs`` and ``output_vector`` do not mutate; without a
+    pending step they return the values at the current time ``t``, independent of F.
+    ``output_vector(F)`` is ``outputs(F)`` as an array in the order of ``output_names``.
+    ``get_state`` returns copies, including the step size of a pending prediction
+    (``pending_dt``, or None), which ``set_state`` re-predicts bit-identically.
+    """
+
+    n_wheelsets: int
+    static_loads: np.ndarray
+    compliance: np.ndarray
+    output_names: list[str]
+    t: float
+
+    def wheelset_x(self, t: float) -> np.ndarray: ...
+    def predict(self, dt: float) -> None: ...
+    def wheelset_z(self, F) -> np.ndarray: ...
+    def wheelset_vz(self, F) -> np.ndarray: ...
+    def outputs(self, F) -> dict[str, float]: ...
+    def output_vector(self, F) -> np.ndarray: ...
+    def commit(self, F) -> None: ...
+    def get_state(self) -> dict: ...
+    def set_state(self, state: dict) -> None: ...
+
+
+def force_problem(F, n: int) -> str | None:
+    """A message naming the first bad contact force in ``F`` (shape (n,), finite), else None."""
+    F = np.asarray(F, dtype=float)
+    if F.shape != (n,):
+        return f"contact forces have shape {F.shape}; ({n},) are required (one per wheelset)"
+    bad = np.flatnonzero(~np.isfinite(F))
+    if bad.size:
+        i = int(bad[0])
+        return f"wheelset[{i + 1}].force = {float(F[i])!r} N is not allowed; a finite force is required"
+    return None
+
+
+def _checked_forces(F, n: int) -> np.ndarray:
+    F = np.asarray(F, dtype=float)
+    if F.shape != (n,) or not np.isfinite(F).all():
+        raise ValueError(force_problem(F, n))
+    return F
+
+
+# ---------------------------------------------------------------------------------------------
+# Car matrices
+# ---------------------------------------------------------------------------------------------
+CAR_DOFS = ("Z_c", "beta_c", "Z_t1", "beta_t1", "Z_t2", "beta_t2", "Z_w1", "Z_w2", "Z_w3", "Z_w4")
+CAR_WHEELSET_DOFS = (6, 7, 8, 9)
+
+
+def car_incidence(p: CarParams) -> np.ndarray:
+    """Suspension elongations e = B q (6 × 10): secondary 1, 2, then primary 1..4.
+
+    Each row is (lower end) − (upper end) at the suspension's position: a bogie's connection
+    to the car body at ±l_c moves by Z_c ± l_c β_c, a wheelset's connection to its bogie at
+    ±l_t by Z_t ± l_t β_t.
+    """
+    lc, lt = p.l_c, p.l_t
+    return np.array([
+        #  Z_c  β_c  Z_t1 β_t1 Z_t2 β_t2 Z_w1 Z_w2 Z_w3 Z_w4
+        [-1.0, -lc, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # secondary, front bogie
+        [-1.0, +lc, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # secondary, rear bogie
+        [0.0, 0.0, -1.0, -lt, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],  # primary, wheelset 1
+        [0.0, 0.0, -1.0, +lt, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],  # primary, wheelset 2
+        [0.0, 0.0, 0.0, 0.0, -1.0, -lt, 0.0, 0.0, 1.0, 0.0],  # primary, wheelset 3
+        [0.0, 0.0, 0.0, 0.0, -1.0, +lt, 0.0, 0.0, 0.0, 1.0],  # primary, wheelset 4
+    ])
+
+
+def car_matrices(p: CarParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M, C, K (10 × 10) of one car: M diagonal, C = Bᵀ diag(c) B, K = Bᵀ diag(k) B."""
+    B = car_incidence(p)
+    k = np.array([p.k_s, p.k_s, p.k_p, p.k_p, p.k_p, p.k_p])
+    c = np.array([p.c_s, p.c_s, p.c_p, p.c_p, p.c_p, p.c_p])
+    M = np.diag([p.M_c, p.J_c, p.M_t, p.J_t, p.M_t, p.J_t, p.M_w, p.M_w, p.M_w, p.M_w])
+    return M, B.T @ (c[:, None] * B), B.T @ (k[:, None] * B)
+
+
+# ---------------------------------------------------------------------------------------------
+# Linear vehicles (car, train)
+# ---------------------------------------------------------------------------------------------
+class LinearVehicle:
+    """A linear multibody vehicle stepped by Newmark; the base of :class:`Car` and :class:`Train`.
+
+    ``S`` (n_wheelsets × n_dof) selects the wheelset DOFs; ``named_dofs`` lists the
+    model-specific outputs as (name, kind, dof) with kind "u" (displacement), "v" or "a".
+    The state is Y = [u; v; a]. Per step size the Newmark step is precomputed as the affine map
+    Y₁ = A Y + B f₁ (:meth:`Newmark.propagator`, from the one factorisation of K_eff), with
+    f₁ = Sᵀ(P₀ − F): the free response is Y_free = A Y + B Sᵀ P₀ and Y₁ = Y_free + D F with
+    D = −B Sᵀ (whose displacement rows are −G = −K_eff⁻¹ Sᵀ). Every output is an entry of
+    Y or known beforehand, so outputs(F) = base + (Q D) F with a selection matrix Q.
+    """
+
+    def __init__(self, M, C, K, S, static_loads, offsets, motion: Motion, named_dofs):
+        self._newmark = Newmark(M, C, K)
+        self.S = np.asarray(S, dtype=float)
+        self.n_wheelsets, self.n_dof = self.S.shape
+        self.static_loads = np.asarray(static_loads, dtype=float)
+        self.offsets = np.asarray(offsets, dtype=float)
+        self.speed, self.x_start = motion.speed, motion.x_start
+        self._f_static = self.S.T @ self.static_loads
+        self._build_output_map(named_dofs)
+        self.t = 0.0
+        self.Y = np.zeros(3 * self.n_dof)
+        self._pending = None  # (dt, Y_free, output base vector) of a predicted step
+        self._ops: dict[float, dict] = {}
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.Y[: self.n_dof]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.Y[self.n_dof: 2 * self.n_dof]
+
+    @property
+    def a(self) -> np.ndarray:
+        return self.Y[2 * self.n_dof:]
+
+    # -- output map ---------------------------------------------------------------------------
+    def _build_output_map(self, named_dofs):
+        n, nd = self.n_wheelsets, self.n_dof
+        names, rows = [], []  # rows: index into Y = [u; v; a], or None for non-state outputs
+        kinds = {"u": 0, "v": nd, "a": 2 * nd}
+        ws_dofs = np.argmax(self.S, axis=1)
+        x_pos, load_pos, comp_pos = [], [], []
+        for i in range(n):
+            w = f"wheelset[{i + 1}]"
+            x_pos.append(len(names)); names.append(f"{w}.x"); rows.append(None)
+            for suffix, kind in ((".z", "u"), (".vz", "v"), (".az", "a")):
+                names.append(w + suffix); rows.append(kinds[kind] + ws_dofs[i])
+            load_pos.append(len(names)); names.append(f"{w}.static_load"); rows.append(None)
+            for k in range(n):
+                comp_pos.append(len(names)); names.append(f"{w}.compliance[{k + 1}]"); rows.append(None)
+        for name, kind, dof in named_dofs:
+            names.append(name); rows.append(kinds[kind] + dof)
+        self.output_names = names
+        self._comp_pos = np.array(comp_pos)
+        self._Q = np.zeros((len(names), 3 * nd))  # outputs that are state entries
+        for j, r in enumerate(rows):
+            if r is not None:
+                self._Q[j, r] = 1.0
+        self._x_rate = np.zeros(len(names))  # x outputs = x_start − offset + speed·t
+        self._x_rate[x_pos] = self.speed
+        self._const = np.zeros(len(names))
+        self._const[x_pos] = self.x_start - self.offsets
+        self._const[load_pos] = self.static_loads
+
+    def _operators(self, dt: float) -> dict:
+        ops = self._ops.get(dt)
+        if ops is None:
+            if len(self._ops) >= 4:
+                self._ops.pop(next(iter(self._ops)))
+            A, B = self._newmark.propagator(dt)
+            D = -B @ self.S.T
+            compliance = self.S @ D[: self.n_dof]
+            const = self._const.copy()
+            const[self._comp_pos] = compliance.ravel()
+            ops = self._ops[dt] = {"A": A, "b": B @ self._f_static, "D": D, "compliance": compliance,
+                                   "const": const, "gain": self._Q @ D}
+        return ops
+
+    # -- protocol -----------------------------------------------------------------------------
+    def wheelset_x(self, t: float) -> np.ndarray:
+        return self.x_start - self.offsets + self.speed * t
+
+    def predict(self, dt: float) -> None:
+        ops = self._operators(dt)
+        Y = ops["A"] @ self.Y + ops["b"]
+        self._pending = (dt, Y, ops["const"] + (self.t + dt) * self._x_rate + self._Q @ Y)
+
+    @property
+    def compliance(self) -> np.ndarray:
+        if self._pending is None:
+            return np.zeros((self.n_wheelsets, self.n_wheelsets))
+        return self._ops[self._pending[0]]["compliance"].copy()
+
+    def _state_at_end(self, F) -> np.ndarray:
+        if self._pending is None:
+            return self.Y.copy()
+        dt, Y, _ = self._pending
+        return Y + self._ops[dt]["D"] @ np.asarray(F, dtype=float)
+
+    def wheelset_z(self, F) -> np.ndarray:
+        return self.S @ self._state_at_end(F)[: self.n_dof]
+
+    def wheelset_vz(self, F) -> np.ndarray:
+        return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]
+
+    def output_vector(self, F) -> np.ndarray:
+        if self._pending is None:
+            return self._const + self.t * self._x_rate + self._Q @ self.Y
+        dt, _, base = self._pending
+        return base + self._ops[dt]["gain"] @ np.asarray(F, dtype=float)
+
+    def outputs(self, F) -> dict[str, float]:
+        return dict(zip(self.output_names, self.output_vector(F).tolist()))
+
+    def commit(self, F) -> None:
+        if self._pending is None:
+            raise RuntimeError("commit() without a pending step; call predict(dt) first")
+        F = _checked_forces(F, self.n_wheelsets)
+        self.Y = self._state_at_end(F)
+        self.t += self._pending[0]
+        self._pending = None
+
+    def get_state(self) -> dict:
+        return {
+            "t": self.t, "u": self.u.copy(), "v": self.v.copy(), "a": self.a.copy(),
+            "pending_dt": None if self._pending is None else self._pending[0],
+        }
+
+    def set_state(self, state: dict) -> None:
+        parts = []
+        for key in ("u", "v", "a"):
+            value = np.array(state[key], dtype=float)
+            if value.shape != (self.n_dof,):
+                raise ValueError(f"state[{key!r}] has shape {value.shape}; ({self.n_dof},) is required")
+            parts.append(value)
+        self.t = float(state["t"])
+        self.Y = np.concatenate(parts)
+        self._pending = None
+        if state.get("pending_dt") is not None:
+            self.predict(float(state["pending_dt"]))
+
+
+class Car(LinearVehicle):
+    """One car with 10 DOFs (MODEL.md §3): Z_c, β_c, Z_t1, β_t1, Z_t2, β_t2, Z_w1..Z_w4.
+
+    Outputs beyond the wheelsets: ``carbody.z``, ``carbody.az``, ``carbody.pitch``,
+    ``bogie[j].z``, ``bogie[j].az`` (j = 1 front, 2 rear).
+    """
+
+    def __init__(self, params: CarParams = CarParams(), motion: Motion = Motion()):
+        self.params = params
+        M, C, K = car_matrices(params)
+        S = np.eye(10)[list(CAR_WHEELSET_DOFS)]
+        named = [("carbody.z", "u", 0), ("carbody.az", "a", 0), ("carbody.pitch", "u", 1),
+                 ("bogie[1].z", "u", 2), ("bogie[1].az", "a", 2),
+                 ("bogie[2].z", "u", 4), ("bogie[2].az", "a", 4)]
+        super().__init__(M, C, K, S, np.full(4, params.static_wheelset_load),
+                         params.wheelset_offsets, motion, named)
+
+
+class Train(LinearVehicle):
+    """``n_cars`` identical cars one behind the other, **without inter-car coupling**.
+
+    The cars do not interact (no couplers, no shared bogies): M, C, K are block-diagonal with
+    one 10-DOF car block per car, DOFs car by car. Wheelsets are numbered from the front over
+    the whole train (4 per car), bogies likewise (2 per car); car c's centre is at
+    x_centre_1 − (c − 1)·car_length. Outputs: ``carbody[c].z/.az/.pitch``, ``bogie[j].z/.az``,
+    and ``carbody.z/.az/.pitch`` of the leading car.
+    """
+
+    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion()):
+        self.params = params
+        n = params.n_cars
+        M1, C1, K1 = car_matrices(params.car)
+        M, C, K = (block_diag(*[m] * n) for m in (M1, C1, K1))
+        S = np.eye(10 * n)[[10 * c + d for c in range(n) for d in CAR_WHEELSET_DOFS]]
+        named = [("carbody.z", "u", 0), ("carbody.az", "a", 0), ("carbody.pitch", "u", 1)]
+        for c in range(n):
+            named += [(f"carbody[{c + 1}].z", "u", 10 * c), (f"carbody[{c + 1}].az", "a", 10 * c),
+                      (f"carbody[{c + 1}].pitch", "u", 10 * c + 1)]
+        for c in range(n):
+            for j, dof in ((1, 2), (2, 4)):
+                b = 2 * c + j
+                named += [(f"bogie[{b}].z", "u", 10 * c + dof), (f"bogie[{b}].az", "a", 10 * c + dof)]
+        super().__init__(M, C, K, S, np.full(4 * n, params.car.static_wheelset_load),
+                         params.wheelset_offsets, motion, named)
+
+
+# ---------------------------------------------------------------------------------------------
+# Moving loads
+# ---------------------------------------------------------------------------------------------
+class MovingLoads:
+    """Constant point loads at fixed spacing, without vehicle dynamics.
+
+    Each load rides on a massless point that follows the rail. Its vertical position after a
+    step is z_i(F) = z_i,prev − c_soft·(F_i − P_i) with a large artificial compliance c_soft
+    (default 1e-3 m/N, ``MovingLoadParams.c_soft``). In the master's implicit Newton the
+    contact then settles where F_i ≈ P_i while z follows the rail: a rail offset Δ changes the
+    force by only Δ·k_H/(1 + k_H c_soft) ≈ Δ/c_soft (≈ 1 N per mm for the default), and that
+    residual is removed at the next step. Static start: z = 0. ``vz`` is the finite difference
+    (z(F) − z_prev)/dt. Outputs: ``wheelset[i].x/.z/.vz/.static_load/.compliance[k]``.
+    """
+
+    def __init__(self, params: MovingLoadParams = MovingLoadParams(), motion: Motion = Motion()):
+        self.params = params
+        self.static_loads = np.array(params.loads, dtype=float)
+        self.n_wheelsets = n = len(self.static_loads)
+        self.offsets = np.array(params.offsets)
+        self.speed, self.x_start = motion.speed, motion.x_start
+        self._c = params.c_soft
+        names = []
+        for i in range(n):
+            w = f"wheelset[{i + 1}]"
+            names += [f"{w}.x", f"{w}.z", f"{w}.vz", f"{w}.static_load"]
+            names += [f"{w}.compliance[{k + 1}]" for k in range(n)]
+        self.output_names = names
+        stride = 4 + n
+        self._pos = {key: np.arange(n) * stride + j for j, key in enumerate(("x", "z", "vz", "load"))}
+        self._comp_pos = (np.arange(n)[:, None] * stride + 4 + np.arange(n)[None, :]).ravel()
+        self.t = 0.0
+        self.z = np.zeros(n)
+        self.vz = np.zeros(n)
+        self._dt = None  # step size of the pending prediction
+        self._gain = np.zeros((len(names), n))
+
+    def wheelset_x(self, t: float) -> np.ndarray:
+        return self.x_start - self.offsets + self.speed * t
+
+    def predict(self, dt: float) -> None:
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise ValueError(f"step size dt = {dt!r} s is not allowed; it must be finite and > 0")
+        self._dt = dt
+        self._gain[:] = 0.0
+        self._gain[self._pos["z"], np.arange(self.n_wheelsets)] = -self._c
+        self._gain[self._pos["vz"], np.arange(self.n_wheelsets)] = -self._c / dt
+
+    @property
+    def compliance(self) -> np.ndarray:
+        n = self.n_wheelsets
+        return np.zeros((n, n)) if self._dt is None else -self._c * np.eye(n)
+
+    def wheelset_z(self, F) -> np.ndarray:
+        if self._dt is None:
+            return self.z.copy()
+        return self.z - self._c * (np.asarray(F, dtype=float) - self.static_loads)
+
+    def wheelset_vz(self, F) -> np.ndarray:
+        if self._dt is None:
+            return self.vz.copy()
+        return (self.wheelset_z(F) - self.z) / self._dt
+
+    def output_vector(self, F) -> np.ndarray:
+        out = np.empty(len(self.output_names))
+        t = self.t if self._dt is None else self.t + self._dt
+        out[self._pos["x"]] = self.wheelset_x(t)
+        out[self._pos["load"]] = self.static_loads
+        out[self._comp_pos] = self.compliance.ravel()
+        out[self._pos["z"]] = self.wheelset_z(F)
+        out[self._pos["vz"]] = self.wheelset_vz(F)
+        return out
+
+    def outputs(self, F) -> dict[str, float]:
+        return dict(zip(self.output_names, self.output_vector(F).tolist()))
+
+    def commit(self, F) -> None:
+        if self._dt is None:
+            raise RuntimeError("commit() without a pending step; call predict(dt) first")
+        F = _checked_forces(F, self.n_wheelsets)
+        z = self.wheelset_z(F)
+        self.vz = (z - self.z) / self._dt
+        self.z = z
+        self.t += self._dt
+        self._dt = None
+
+    def get_state(self) -> dict:
+        return {"t": self.t, "z": self.z.copy(), "vz": self.vz.copy(), "pending_dt": self._dt}
+
+    def set_state(self, state: dict) -> None:
+        self.t = float(state["t"])
+        self.z = np.array(state["z"], dtype=float)
+        self.vz = np.array(state["vz"], dtype=float)
+        self._dt = None
+        if state.get("pending_dt") is not None:
+            self.predict(float(state["pending_dt"]))

@@ -1,0 +1,79 @@
+"""Newmark's average-acceleration method (β = 1/4, γ = 1/2) for M ü + C u̇ + K u = f(t).
+
+N. M. Newmark, "A method of computation for structural dynamics", Journal of the Engineering
+Mechanics Division (ASCE) 85(EM3), 67–94, 1959. With β = 1/4, γ = 1/2 the scheme is the
+trapezoidal rule: unconditionally stable, second-order accurate, no numerical damping.
+
+Over a step Δt from (u, v, a) to (u₁, v₁, a₁), with the load f₁ at the *end* of the step:
+
+    K_eff u₁ = f₁ + M (4/Δt² u + 4/Δt v + a) + C (2/Δt u + v),  K_eff = K + 4/Δt² M + 2/Δt C
+    a₁ = 4/Δt² (u₁ − u) − 4/Δt v − a,   v₁ = v + Δt/2 (a + a₁)
+
+K_eff is factorised (Cholesky: it is symmetric positive definite whenever M is, even for a
+free-floating structure with singular K) once per step size and cached. For small systems
+stepped many times, :meth:`Newmark.propagator` turns that factor into the step as one affine
+map of the state Y = [u; v; a]: Y₁ = A Y + B f₁ (the same step, a matrix product instead of a
+triangular solve per step).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+
+class Newmark:
+    """A stepper for fixed M, C, K; the step size may change, factorisations are cached."""
+
+    _CACHE_SIZE = 4
+
+    def __init__(self, M: np.ndarray, C: np.ndarray, K: np.ndarray):
+        self.M, self.C, self.K = (np.array(m, dtype=float) for m in (M, C, K))
+        n = self.M.shape[0]
+        for name, m in (("M", self.M), ("C", self.C), ("K", self.K)):
+            if m.shape != (n, n):
+                raise ValueError(f"{name} has shape {m.shape}; ({n}, {n}) is required")
+        self._factors: dict[float, tuple] = {}
+
+    def factor(self, dt: float):
+        """The Cholesky factor of K_eff for step size ``dt`` (cached)."""
+        fac = self._factors.get(dt)
+        if fac is None:
+            if not (dt > 0.0 and np.isfinite(dt)):
+                raise ValueError(f"step size dt = {dt!r} s is not allowed; it must be finite and > 0")
+            if len(self._factors) >= self._CACHE_SIZE:
+                self._factors.pop(next(iter(self._factors)))
+            k_eff = self.K + (4.0 / dt**2) * self.M + (2.0 / dt) * self.C
+            fac = self._factors[dt] = cho_factor(k_eff)
+        return fac
+
+    def solve(self, dt: float, rhs: np.ndarray) -> np.ndarray:
+        """K_eff⁻¹ rhs (rhs a vector or a matrix of columns)."""
+        return cho_solve(self.factor(dt), rhs)
+
+    def step(self, u, v, a, f1, dt: float):
+        """One step with end-of-step load ``f1``; returns the new (u, v, a)."""
+        rhs = f1 + self.M @ ((4.0 / dt**2) * u + (4.0 / dt) * v + a) + self.C @ ((2.0 / dt) * u + v)
+        u1 = self.solve(dt, rhs)
+        a1, v1 = self.rates(u, v, a, u1, dt)
+        return u1, v1, a1
+
+    def propagator(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) with [u₁; v₁; a₁] = A [u; v; a] + B f₁ for step size ``dt`` (not cached)."""
+        n = self.M.shape[0]
+        I = np.eye(n)
+        history = np.hstack([(4.0 / dt**2) * self.M + (2.0 / dt) * self.C, (4.0 / dt) * self.M + self.C, self.M])
+        Bu = self.solve(dt, I)  # u₁ = K_eff⁻¹ (f₁ + history @ Y)
+        Au = Bu @ history
+        Z = np.zeros((n, n))
+        Aa = (4.0 / dt**2) * (Au - np.hstack([I, Z, Z])) - np.hstack([Z, (4.0 / dt) * I, I])
+        Ba = (4.0 / dt**2) * Bu
+        Av = np.hstack([Z, I, 0.5 * dt * I]) + 0.5 * dt * Aa
+        Bv = 0.5 * dt * Ba
+        return np.vstack([Au, Av, Aa]), np.vstack([Bu, Bv, Ba])
+
+    @staticmethod
+    def rates(u, v, a, u1, dt: float):
+        """Acceleration and velocity at the end of a step that ends at displacement ``u1``."""
+        a1 = (4.0 / dt**2) * (u1 - u) - (4.0 / dt) * v - a
+        v1 = v + 0.5 * dt * (a + a1)
+        return a1, v1

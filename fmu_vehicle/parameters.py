@@ -1,0 +1,187 @@
+"""Vehicle parameters in SI units, as frozen dataclasses validated on construction.
+
+Defaults are Table 2 of Xu, Chen & Zhai (2017) (see MODEL.md §3): masses and inertias of the
+whole car (both sides lumped), primary suspension per wheelset, secondary per bogie. The wheel
+radius is not in the paper (0.43 m is assumed); it is carried for the master's Hertz constant.
+
+Every check raises :class:`ValueError` naming the parameter, the value given and what is
+allowed, so that the FMU can pass the message on verbatim.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+PAPER_SPEED = 350.0 / 3.6
+"""Running speed in the paper, 350 km/h, in m/s."""
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r} is not a number; a finite real number is required") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{name} = {value!r} is not allowed; a finite real number is required")
+    return value
+
+
+def _positive(name: str, value: float, unit: str) -> float:
+    value = _finite(name, value)
+    if value <= 0.0:
+        raise ValueError(f"{name} = {value!r} {unit} is not allowed; it must be > 0")
+    return value
+
+
+def _non_negative(name: str, value: float, unit: str) -> float:
+    value = _finite(name, value)
+    if value < 0.0:
+        raise ValueError(f"{name} = {value!r} {unit} is not allowed; it must be >= 0")
+    return value
+
+
+def _whole(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+        raise ValueError(f"{name} = {value!r} is not allowed; a whole number >= {minimum} is required")
+    if int(value) < minimum:
+        raise ValueError(f"{name} = {value!r} is not allowed; it must be a whole number >= {minimum}")
+    return int(value)
+
+
+_UNITS = {
+    "M_c": "kg", "M_t": "kg", "M_w": "kg", "J_c": "kg*m^2", "J_t": "kg*m^2",
+    "k_p": "N/m", "c_p": "N*s/m", "k_s": "N/m", "c_s": "N*s/m",
+    "l_c": "m", "l_t": "m", "wheel_radius": "m", "g": "m/s^2",
+}
+_DAMPINGS = {"c_p", "c_s"}  # zero is allowed (an undamped suspension); all else must be > 0
+
+
+@dataclass(frozen=True)
+class CarParams:
+    """One car: car body, two bogies, four wheelsets (MODEL.md §3, paper Table 2).
+
+    ``l_c`` is half the distance between bogie centres, ``l_t`` half the bogie wheelbase.
+    ``k_p``/``c_p`` are per wheelset, ``k_s``/``c_s`` per bogie, both sides lumped.
+    """
+
+    M_c: float = 31994.0
+    M_t: float = 3333.0
+    M_w: float = 1650.0
+    J_c: float = 2.1e6
+    J_t: float = 3.2e3
+    k_p: float = 2.36e6
+    c_p: float = 8.0e4
+    k_s: float = 0.8e6
+    c_s: float = 1.0e5
+    l_c: float = 8.75
+    l_t: float = 1.25
+    wheel_radius: float = 0.43
+    g: float = 9.81
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            check = _non_negative if f.name in _DAMPINGS else _positive
+            object.__setattr__(self, f.name, check(f.name, value, _UNITS[f.name]))
+        if self.l_t >= self.l_c:
+            raise ValueError(
+                f"l_t = {self.l_t!r} m is not allowed with l_c = {self.l_c!r} m; the half wheelbase "
+                "l_t must be smaller than the half bogie spacing l_c (bogies would overlap)"
+            )
+
+    @property
+    def static_wheelset_load(self) -> float:
+        """P0 = (M_c/4 + M_t/2 + M_w)·g, the load each wheelset carries at rest, in N."""
+        return (self.M_c / 4.0 + self.M_t / 2.0 + self.M_w) * self.g
+
+    @property
+    def wheelset_offsets(self) -> tuple[float, float, float, float]:
+        """Distances of wheelsets 1..4 behind wheelset 1, in m."""
+        return (0.0, 2.0 * self.l_t, 2.0 * self.l_c, 2.0 * (self.l_c + self.l_t))
+
+
+@dataclass(frozen=True)
+class TrainParams:
+    """``n_cars`` identical cars one behind the other, car centres ``car_length`` apart."""
+
+    car: CarParams = field(default_factory=CarParams)
+    n_cars: int = 3
+    car_length: float = 25.0
+
+    def __post_init__(self):
+        if not isinstance(self.car, CarParams):
+            raise ValueError(f"car = {self.car!r} is not allowed; a CarParams is required")
+        object.__setattr__(self, "n_cars", _whole("n_cars", self.n_cars, 1))
+        length = _positive("car_length", self.car_length, "m")
+        span = 2.0 * (self.car.l_c + self.car.l_t)
+        if length <= span:
+            raise ValueError(
+                f"car_length = {length!r} m is not allowed; it must exceed the outer wheelset span "
+                f"2(l_c + l_t) = {span!r} m, or neighbouring cars would overlap"
+            )
+        object.__setattr__(self, "car_length", length)
+
+    @property
+    def wheelset_offsets(self) -> tuple[float, ...]:
+        """Distances of all 4·n_cars wheelsets behind the train's first wheelset, in m."""
+        return tuple(c * self.car_length + o for c in range(self.n_cars) for o in self.car.wheelset_offsets)
+
+
+def default_load_spacings(n_loads: int, car: CarParams | None = None, car_length: float = 25.0) -> tuple[float, ...]:
+    """The paper car's wheelbase pattern, repeated over cars: 2l_t, 2(l_c − l_t), 2l_t, gap, …
+
+    ``gap`` = car_length − 2(l_c + l_t) is the distance between the last wheelset of one car and
+    the first of the next. Returns the ``n_loads − 1`` distances between consecutive loads.
+    """
+    car = car or CarParams()
+    pattern = (2 * car.l_t, 2 * (car.l_c - car.l_t), 2 * car.l_t, car_length - 2 * (car.l_c + car.l_t))
+    return tuple(pattern[i % 4] for i in range(n_loads - 1))
+
+
+@dataclass(frozen=True)
+class MovingLoadParams:
+    """Constant point loads at fixed spacing (no vehicle dynamics).
+
+    ``loads[i]`` in N (downward, > 0); ``spacings[i]`` in m is the distance from load i+1 to
+    load i+2 (so there are ``len(loads) − 1`` of them, each > 0). ``c_soft`` in m/N is the
+    large artificial compliance c_soft of the massless points that carry the loads (see
+    :class:`fmu_vehicle.model.MovingLoads`).
+    """
+
+    loads: tuple[float, ...] = (CarParams().static_wheelset_load,) * 4
+    spacings: tuple[float, ...] = default_load_spacings(4)
+    c_soft: float = 1.0e-3
+
+    def __post_init__(self):
+        loads = tuple(_positive(f"load[{i + 1}]", p, "N") for i, p in enumerate(self.loads))
+        if not loads:
+            raise ValueError("loads = () is not allowed; at least one load is required")
+        spacings = tuple(_positive(f"spacing[{i + 1}]", s, "m") for i, s in enumerate(self.spacings))
+        if len(spacings) != len(loads) - 1:
+            raise ValueError(
+                f"spacings has {len(spacings)} entries; {len(loads) - 1} are required for {len(loads)} loads"
+            )
+        object.__setattr__(self, "loads", loads)
+        object.__setattr__(self, "spacings", spacings)
+        object.__setattr__(self, "c_soft", _positive("c_soft", self.c_soft, "m/N"))
+
+    @property
+    def offsets(self) -> tuple[float, ...]:
+        """Distances of the loads behind load 1, in m."""
+        out, acc = [0.0], 0.0
+        for s in self.spacings:
+            acc += s
+            out.append(acc)
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Where the vehicle starts and how fast it runs (constant speed)."""
+
+    speed: float = PAPER_SPEED
+    x_start: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "speed", _non_negative("speed", self.speed, "m/s"))
+        object.__setattr__(self, "x_start", _finite("x_start", self.x_start))

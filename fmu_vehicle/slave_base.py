@@ -1,0 +1,141 @@
+"""The FMI adapter shared by the vehicle slaves: variables, step semantics, state.
+
+No physics here: a subclass names its parameters (with defaults) and builds its model from
+them; this class maps FMI 2.0 co-simulation calls onto the :class:`~fmu_vehicle.model.VehicleModel`
+protocol with direct feedthrough (MODEL.md §5):
+
+* ``doStep(t, h)``: if a step is pending, commit it with the force inputs as they are now (set
+  after the previous doStep, so they are the forces at its end); then predict over [t, t+h].
+* outputs read after a doStep are the model's ``outputs(F)`` at t+h for the *current* force
+  inputs (recomputed lazily after a force changes); before the first doStep, the static state.
+* a non-finite force or step size is logged with status error and the step is refused
+  (``do_step`` returns False, i.e. fmi2Discard), leaving the state untouched.
+* bad parameters are logged with status error in ``exit_initialization_mode``, then raised;
+  pythonfmu 0.7 maps every Python exception to fmi2Fatal (it cannot return fmi2Error).
+
+pythonfmu also runs ``__init__`` at build time, so it only registers variables; the model is
+first built from the default parameters (for start values) and rebuilt from the importer's
+values when initialisation ends. FMU state (get/set/serialise) is the model state plus the
+force inputs, serialised as JSON (no pickle).
+"""
+import json
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+from .model import force_problem
+
+
+class VehicleSlave(Fmi2Slave):
+    """Base of the vehicle slaves; subclasses define ``_defaults`` and ``_make_model``."""
+
+    description = "vtim vehicle model"
+
+    def _defaults(self) -> dict[str, float]:
+        """Parameter names (FMI variable names) and default values."""
+        raise NotImplementedError
+
+    def _make_model(self, values: dict[str, float]):
+        """The model for parameter ``values``; raises ValueError naming a bad parameter."""
+        raise NotImplementedError
+
+    def _integers(self) -> dict[str, int]:
+        """Structural sizes exposed as calculated Integer parameters (beyond n_wheelsets)."""
+        return {}
+
+    # -- registration ---------------------------------------------------------------------------
+    def _register_all(self) -> None:
+        self._par = dict(self._defaults())
+        self._model = self._make_model(self._par)
+        n = self._model.n_wheelsets
+        self._forces = np.array(self._model.static_loads, dtype=float)
+        self._values = None  # cached output vector, None when stale
+        self._pending = False  # a predicted step waits for its end-of-step forces
+
+        for name in self._par:
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                start=self._par[name], getter=lambda name=name: self._par[name],
+                setter=lambda value, name=name: self._par.__setitem__(name, float(value)),
+            ), nested=False)
+        sizes = {"n_wheelsets": n, **self._integers()}
+        for name, value in sizes.items():
+            self.register_variable(Integer(
+                name, causality=Fmi2Causality.calculatedParameter, variability=Fmi2Variability.fixed,
+                initial=Fmi2Initial.calculated, getter=lambda value=value: value,
+            ), nested=False)
+        for i in range(n):
+            self.register_variable(Real(
+                f"wheelset[{i + 1}].force", causality=Fmi2Causality.input,
+                variability=Fmi2Variability.continuous, start=float(self._forces[i]),
+                getter=lambda i=i: self._forces[i], setter=lambda value, i=i: self._set_force(i, value),
+            ), nested=False)
+        start = self._model.output_vector(self._forces)
+        for j, name in enumerate(self._model.output_names):
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.exact, start=float(start[j]), getter=lambda j=j: self._output(j),
+            ), nested=False)
+
+    def _set_force(self, i: int, value: float) -> None:
+        self._forces[i] = value
+        self._values = None
+
+    def _output(self, j: int) -> float:
+        if self._values is None:
+            self._values = self._model.output_vector(self._forces)
+        return self._values[j]
+
+    # -- life cycle -----------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            model = self._make_model(self._par)
+        except ValueError as exc:
+            self.log(f"invalid parameter: {exc}", Fmi2Status.error)
+            raise
+        if model.n_wheelsets != self._model.n_wheelsets:  # cannot happen: sizes are build options
+            raise RuntimeError("the number of wheelsets changed after build")
+        self._model = model
+        self._values = None
+
+    def do_step(self, current_time, step_size):
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.log(f"doStep at t = {current_time!r} s: step size {step_size!r} s is not allowed; "
+                     "it must be finite and > 0", Fmi2Status.error)
+            return False
+        model = self._model
+        if self._pending:
+            problem = force_problem(self._forces, model.n_wheelsets)
+            if problem:
+                self.log(f"doStep at t = {current_time!r} s refused: {problem}", Fmi2Status.error)
+                return False
+            model.commit(self._forces)
+        model.predict(step_size)
+        self._pending = True
+        self._values = None
+        return True
+
+    # -- FMU state ------------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        return {"model": self._model.get_state(), "forces": self._forces.copy(), "pending": self._pending}
+
+    def _set_fmu_state(self, state):
+        self._model.set_state(state["model"])
+        self._forces = np.array(state["forces"], dtype=float)
+        self._pending = bool(state["pending"])
+        self._values = None
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        def plain(obj):
+            if isinstance(obj, np.ndarray):
+                return obj.tolist()
+            raise TypeError(f"cannot serialise {type(obj).__name__} in an FMU state")
+
+        return json.dumps(state, default=plain).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return json.loads(bytes(data).decode("utf-8"))
