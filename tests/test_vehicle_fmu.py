@@ -1,0 +1,143 @@
+"""Vehicle FMUs: build, validate, agree with the in-process model, rollback, errors.
+
+pythonfmu 0.7 maps every Python exception to fmi2Fatal (it cannot return fmi2Error), so a bad
+parameter ends initialisation with status fatal; the slave logs the reason (status error)
+first, and that message is what the tests look for in ``FmuInstance.log``.
+"""
+import itertools
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from fmu_vehicle import Car, CarParams, Motion, MovingLoadParams, MovingLoads, Train, TrainParams
+from orchestrator.fmi import FmuError, FmuInstance
+
+P0 = (31994.0 / 4 + 3333.0 / 2 + 1650.0) * 9.81
+_names = (f"inst{i}" for i in itertools.count())
+
+# name, build options, parameters set through FMI, the same model in process
+CASES = {
+    "car": ({}, {"speed": 80.0, "x_start": 12.0, "k_s": 0.9e6},
+            lambda: Car(CarParams(k_s=0.9e6), Motion(80.0, 12.0))),
+    "train": ({"n_cars": 2}, {"speed": 80.0, "x_start": 12.0, "car_length": 26.0, "c_p": 7e4},
+              lambda: Train(TrainParams(CarParams(c_p=7e4), n_cars=2, car_length=26.0), Motion(80.0, 12.0))),
+    "moving-loads": ({}, {"speed": 80.0, "x_start": 12.0, "load[2]": 9e4, "spacing[3]": 3.0},
+                     lambda: MovingLoads(MovingLoadParams(loads=(P0, 9e4, P0, P0), spacings=(2.5, 15.0, 3.0)),
+                                         Motion(80.0, 12.0))),
+}
+
+
+def _instance(build, name, **parameters):
+    options = CASES[name][0]
+    inst = FmuInstance(build(name, **options), next(_names))
+    inst.initialize(**parameters)
+    inst.exit_initialization()
+    return inst
+
+
+def _forces(n, k):
+    """Prescribed, varying end-of-step forces for step k."""
+    return P0 * (1.0 + 0.05 * np.sin(0.3 * k + np.arange(n)))
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_fmu_builds_and_validates(build, name):
+    assert validate_fmu(str(build(name, **CASES[name][0]))) == []
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_fmu_agrees_with_the_model_in_process(build, name):
+    _, parameters, make = CASES[name]
+    model = make()
+    inst = _instance(build, name, **parameters)
+    n = model.n_wheelsets
+    assert inst.get_value("n_wheelsets") == n
+    names = model.output_names
+    assert all(inst.has(v) for v in names)
+    get = inst.real_getter(names)
+    set_forces = inst.real_setter([f"wheelset[{i + 1}].force" for i in range(n)])
+    # before the first doStep: the static state at t = 0
+    y0 = get()
+    np.testing.assert_array_equal(y0, model.output_vector(model.static_loads))
+    np.testing.assert_array_equal(y0[[names.index(f"wheelset[{i + 1}].z") for i in range(n)]], np.zeros(n))
+    h = 2e-4
+    for k in range(100):
+        F = _forces(n, k)
+        assert inst.do_step(k * h, h)
+        if k:
+            model.commit(_forces(n, k - 1))
+        model.predict(h)
+        set_forces(F)
+        np.testing.assert_array_equal(get(), model.output_vector(F))  # direct feedthrough
+    assert np.abs(model.wheelset_z(F)).max() > 0  # something happened
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_fmu_rollback_and_serialisation_reproduce_the_step(build, name):
+    inst = _instance(build, name)
+    n = inst.get_value("n_wheelsets")
+    names = [f"wheelset[{i + 1}].z" for i in range(n)] + [f"wheelset[{i + 1}].vz" for i in range(n)]
+    get = inst.real_getter(names)
+    set_forces = inst.real_setter([f"wheelset[{i + 1}].force" for i in range(n)])
+    h = 1e-4
+    for k in range(20):
+        inst.do_step(k * h, h)
+        set_forces(_forces(n, k))
+    state = inst.get_state()
+    blob = inst._fmu.serializeFMUstate(state)  # FmuInstance has no wrapper for serialisation
+    assert blob.startswith(b"{")  # JSON, not pickle
+
+    def step_and_read():
+        inst.do_step(20 * h, h)
+        set_forces(_forces(n, 99))
+        return get()
+
+    first = step_and_read()
+    inst.set_state(state)
+    np.testing.assert_array_equal(step_and_read(), first)
+    restored = inst._fmu.deSerializeFMUstate(blob)
+    step_and_read()  # move on, then go back through the serialised copy
+    inst.set_state(restored)
+    np.testing.assert_array_equal(step_and_read(), first)
+    inst.free_state(state)
+    inst.free_state(restored)
+
+
+@pytest.mark.parametrize("name, parameters, fragment", [
+    ("car", {"M_c": -1.0}, "M_c = -1.0"),
+    ("car", {"speed": -3.0}, "speed = -3.0"),
+    ("train", {"car_length": 10.0}, "car_length = 10.0"),
+    ("moving-loads", {"spacing[2]": -1.0}, "spacing[2] = -1.0"),
+])
+def test_bad_parameter_is_fatal_and_named_in_the_log(build, name, parameters, fragment):
+    inst = FmuInstance(build(name, **CASES[name][0]), next(_names))
+    inst.initialize(**parameters)
+    with pytest.raises(FmuError, match="fatal") as err:
+        inst.exit_initialization()
+    assert fragment in str(err.value)
+    assert any(r.status == 3 and fragment in r.message for r in inst.log)  # 3 = fmi2Error
+
+
+def test_nan_force_is_discarded_and_named_in_the_log(build):
+    inst = _instance(build, "car")
+    z = inst.real_getter(["wheelset[1].z", "carbody.z"])
+    assert inst.do_step(0.0, 1e-4)
+    inst.set_value("wheelset[3].force", float("nan"))
+    state = inst.get_state()
+    assert inst.do_step(1e-4, 1e-4) is False  # fmi2Discard
+    assert any(r.status == 3 and "wheelset[3].force = nan" in r.message for r in inst.log)
+    inst.set_value("wheelset[3].force", P0)
+    assert inst.do_step(1e-4, 1e-4)  # the refused step changed nothing: it can be retried
+    retried = z()
+    inst.set_state(state)
+    inst.set_value("wheelset[3].force", P0)
+    inst.do_step(1e-4, 1e-4)
+    np.testing.assert_array_equal(z(), retried)
+
+
+def test_build_refuses_zero_cars(build):
+    from orchestrator.fmu_build import BuildError
+
+    with pytest.raises(BuildError, match="n_cars"):
+        build("train", n_cars=0)
