@@ -3,6 +3,10 @@
 ``n_cars`` is a build option (pythonfmu bakes it into the ``__init__`` default); parameters
 are the CarParams fields, ``car_length`` (m), ``speed`` and ``x_start``. Variables and step
 semantics: fmu_vehicle.slave_base.
+
+No ``from __future__ import annotations`` in the slave scripts: to bake a build option,
+pythonfmu rewrites ``__init__``'s signature and prepends an import line to the script, after
+which a ``__future__`` import would be a SyntaxError.
 """
 from dataclasses import asdict
 

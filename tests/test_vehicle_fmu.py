@@ -141,3 +141,26 @@ def test_build_refuses_zero_cars(build):
 
     with pytest.raises(BuildError, match="n_cars"):
         build("train", n_cars=0)
+
+
+def test_slave_without_building_logs_before_it_raises():
+    """The slave class in process (no FMU): error logged with status error, then raised."""
+    from pythonfmu.enums import Fmi2Status
+
+    from fmu_vehicle.vtim_car_slave import VtimCar
+
+    slave = VtimCar(instance_name="direct")
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    slave.set_real([vr["J_c"]], [0.0])
+    with pytest.raises(ValueError, match="J_c = 0.0"):
+        slave.exit_initialization_mode()
+    (message,) = slave.log_queue
+    assert message.status == Fmi2Status.error and "J_c = 0.0" in message.msg
+    slave.set_real([vr["J_c"]], [2.1e6])
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 1e-3)
+    F = np.array([P0, P0, 1.2 * P0, P0])
+    slave.set_real([vr[f"wheelset[{i + 1}].force"] for i in range(4)], list(F))
+    car = Car()
+    car.predict(1e-3)
+    assert slave.get_real([vr["wheelset[3].z"]]) == [car.wheelset_z(F)[2]]
