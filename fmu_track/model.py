@@ -1,0 +1,293 @@
+"""The slab track on a moving window: cyclic calculation method (paper §3, Fig. 3).
+
+:class:`SlabTrack` holds a window of track that starts at a slab joint at ``x0`` (track
+coordinates) and is N + 2L + (contact span) + one slab pitch long. Whenever the rearmost
+contact is more than L + N past ``x0`` the window moves ahead by N: DOFs that leave at the
+rear are dropped, DOFs entering at the front start at rest, all others keep their state
+(:meth:`SlabTrack._shift`). Since N is a whole number of slab pitches, M, C, K and the Newmark
+factorisation are the same before and after every shift, so they are built once and memory
+does not grow with the distance run.
+
+A step is split for implicit coupling (MODEL.md §5, "direct feedthrough"): :meth:`predict`
+computes the free response u_free for zero contact force at the end of the step; the
+displacement for end-of-step forces F is u_free + Σ F_j g_j with g_j = K_eff⁻¹ S_jᵀ (S_j the
+shape-function row of contact j); :meth:`commit` accepts the step for given F. The g_j come
+from the rows of K_eff⁻¹ for all rail DOFs, precomputed once (``n_rail × n_dof`` doubles).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assembly import NO_DOF, TrackMesh, assemble
+from .elements import hermite_shape, hermite_slope
+from .newmark import BandedSolver, NewmarkStepper
+from .parameters import MeshParams, ParameterError, TrackParams, WindowParams
+
+
+class ContactOutsideWindow(ValueError):
+    """A contact point lies outside the current track window."""
+
+
+@dataclass(frozen=True)
+class ContactGeometry:
+    """Where the contacts act: element, rail DOFs and shape-function values per contact."""
+
+    x: np.ndarray  # (n,) track coordinates
+    element: np.ndarray  # (n,) element index in the window
+    rows: np.ndarray  # (n, 4) indices into the rail-DOF list
+    dofs: np.ndarray  # (n, 4) global rail DOFs
+    N: np.ndarray  # (n, 4) Hermite shape functions at the contacts
+    slab_dofs: np.ndarray  # (n, 4)
+    csl_dofs: np.ndarray  # (n, 4)
+
+
+def window_elements(track: TrackParams, mesh: MeshParams, window: WindowParams, span: float) -> int:
+    """Elements in the window: N + 2L + span + one pitch of alignment slack, or the fixed length."""
+    if window.cyclic:
+        length = window.cycle_length + 2 * window.buffer_length + span + track.slab_pitch
+    else:
+        length = window.fixed_track_length
+    return max(1, math.ceil(length / mesh.element_length - 1e-9))
+
+
+class SlabTrack:
+    """The slab-track model: static solve, Newmark stepping, CCM window, contact outputs."""
+
+    def __init__(
+        self,
+        contact_x,
+        track: TrackParams = TrackParams(),
+        mesh: MeshParams = MeshParams(),
+        window: WindowParams = WindowParams(),
+    ):
+        contact_x = _finite_array("contact x", contact_x)
+        mesh.check_against(track)
+        window.check_against(track)
+        self.track, self.mesh, self.window = track, mesh, window
+        span = float(np.max(contact_x) - np.min(contact_x))
+        self.fem: TrackMesh = assemble(track, mesh, window_elements(track, mesh, window, span))
+        pitch = track.slab_pitch
+        self.x0 = math.floor((np.min(contact_x) - window.buffer_length) / pitch + 1e-9) * pitch
+        if not window.cyclic and np.max(contact_x) > self.x0 + self.fem.length:
+            raise ParameterError(
+                f"fixed_track_length = {window.fixed_track_length!r} is not allowed: the window "
+                f"[{self.x0}, {self.x0 + self.fem.length}] m must hold every contact (up to x = {np.max(contact_x)} m)"
+            )
+        self.rail_dofs = self.fem.rail.ravel()
+        rail_row = np.full(self.fem.n_dof, NO_DOF)
+        rail_row[self.rail_dofs] = np.arange(self.rail_dofs.size)
+        elements = np.arange(self.fem.n_elements)
+        self._layered = not track.rigid_slab
+        layers = ("rail", "slab", "csl") if self._layered else ("rail", "rail", "rail")
+        rail = self.fem.element_dofs("rail", elements)
+        # One row per element: rail-DOF rows of K_eff⁻¹, then rail, slab and CSL DOFs.
+        self._elem_table = np.hstack([rail_row[rail]] + [self.fem.element_dofs(l, elements) for l in layers])
+        self._shift_source = self._shift_map() if window.cyclic else None
+        n = self.fem.n_dof
+        self.u, self.v, self.a = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.t = 0.0
+        self.shifts = 0
+        self._stepper: NewmarkStepper | None = None
+        self._gain_rows: np.ndarray | None = None
+        self._static_solver: BandedSolver | None = None
+        self.geometry = self.locate(contact_x)
+        self._pending = None
+        self._layer_gain: dict[str, np.ndarray] = {}
+
+    # -- geometry ----------------------------------------------------------------------------
+    @property
+    def n_dof(self) -> int:
+        return self.fem.n_dof
+
+    @property
+    def window_range(self) -> tuple[float, float]:
+        return self.x0, self.x0 + self.fem.length
+
+    def locate(self, x) -> ContactGeometry:
+        """Elements and shape functions at track positions ``x`` (must lie in the window)."""
+        x = _finite_array("contact x", x)
+        lo, hi = self.window_range
+        if x.min() < lo or x.max() > hi:
+            j = int(np.flatnonzero((x < lo) | (x > hi))[0])
+            raise ContactOutsideWindow(
+                f"contact[{j + 1}].x = {float(x[j])} m is outside the track window [{lo}, {hi}] m "
+                "(contacts may only move forward, and by less than the buffer per step)"
+            )
+        le = self.mesh.element_length
+        local = x - self.x0
+        e = np.minimum((local / le).astype(int), self.fem.n_elements - 1)
+        N = hermite_shape(local - e * le, le)
+        t = self._elem_table[e]
+        return ContactGeometry(x, e, t[:, 0:4], t[:, 4:8], N, t[:, 8:12], t[:, 12:16])
+
+    def _shift_map(self) -> np.ndarray:
+        """Source DOF of every DOF after a shift by N (``n_dof`` where it enters at rest)."""
+        shift_nodes = round(self.window.cycle_length / self.mesh.element_length)
+        kinds = self.fem.node_kinds()
+        where = {kind: dof for dof, kind in enumerate(kinds)}
+        return np.array(
+            [where.get((node + shift_nodes, name), self.fem.n_dof) for node, name in kinds]
+        )
+
+    def _shift(self) -> None:
+        src = self._shift_source
+        for name in ("u", "v", "a"):
+            values = np.append(getattr(self, name), 0.0)
+            setattr(self, name, values[src])
+        self.x0 += self.window.cycle_length
+        self.shifts += 1
+
+    def _advance_window(self, x: np.ndarray) -> None:
+        """Shift the window by N when the rearmost contact is L + N past its start (one shift
+        per step at most: a contact that jumps further is refused by :meth:`locate`)."""
+        if self.window.cyclic and np.min(x) - self.x0 >= self.window.buffer_length + self.window.cycle_length - 1e-9:
+            self._shift()
+
+    # -- solves ------------------------------------------------------------------------------
+    def static(self, forces) -> None:
+        """Static equilibrium K u = Σ F_j S_jᵀ under contact ``forces`` at the current contacts."""
+        forces = _finite_array("contact force", forces, len(self.geometry.x))
+        if self._static_solver is None:
+            self._static_solver = BandedSolver(self.fem.K)
+        f = np.zeros(self.n_dof)
+        np.add.at(f, self.geometry.dofs, forces[:, None] * self.geometry.N)
+        self.u = self._static_solver.solve(f)
+        self.v = np.zeros(self.n_dof)
+        self.a = np.zeros(self.n_dof)
+        self._pending = None
+
+    def stepper(self, dt: float) -> NewmarkStepper:
+        """The Newmark stepper for ``dt``, with K_eff⁻¹ rows of the rail DOFs (built once per dt)."""
+        if self._stepper is None or self._stepper.dt != dt:
+            self._stepper = NewmarkStepper(self.fem.M, self.fem.C, self.fem.K, dt)
+            unit = np.zeros((self.n_dof, self.rail_dofs.size))
+            unit[self.rail_dofs, np.arange(self.rail_dofs.size)] = 1.0
+            self._gain_rows = np.ascontiguousarray(self._stepper.solver.solve(unit).T)
+        return self._stepper
+
+    def predict(self, x, dt: float) -> None:
+        """Free response over one step of ``dt`` with the contacts at ``x`` at the end of it.
+
+        Afterwards ``compliance[j, k]`` = ∂z_j/∂F_k (m/N) for the rail under the contacts.
+        """
+        stepper = self.stepper(dt)
+        x = _finite_array("contact x", x, len(self.geometry.x))
+        self._advance_window(x)
+        geo = self.locate(x)
+        u_free = stepper.free_displacement(self.u, self.v, self.a)
+        rows = self._gain_rows[geo.rows.ravel()]  # (n·4, n_dof): K_eff⁻¹ rows of the contact DOFs
+        self._pending = (geo, u_free, rows)
+        self.geometry = geo
+        self.compliance = self._gain_at(rows, geo.dofs)
+        d = geo.dofs
+        a_free = stepper.a0 * (u_free[d] - self.u[d]) - stepper.a2 * self.v[d] - self.a[d]
+        self._free_at_contacts = {
+            "z": _dot(geo.N, u_free[d]),
+            "vz": _dot(geo.N, self.v[d] + 0.5 * dt * (self.a[d] + a_free)),
+            "az": _dot(geo.N, a_free),
+        }
+        if self._layered:
+            for layer, dofs in (("slab_z", geo.slab_dofs), ("csl_z", geo.csl_dofs)):
+                self._free_at_contacts[layer] = _dot(geo.N, u_free[dofs])
+                self._layer_gain[layer] = self._gain_at(rows, dofs)
+
+    def _gain_at(self, rows: np.ndarray, dofs: np.ndarray) -> np.ndarray:
+        """∂(N_j·u[dofs_j])/∂F_k from the K_eff⁻¹ rows of the contact rail DOFs."""
+        n = dofs.shape[0]
+        N = self.geometry.N
+        block = rows[:, dofs.ravel()].reshape(n, 4, n, 4)  # [k, q, j, p]
+        return np.einsum("jp,kq,kqjp->jk", N, N, block)
+
+    def end_state(self, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v, a) at the end of the predicted step for end-of-step contact ``forces``."""
+        geo, u_free, rows = self._require_pending()
+        u = u_free + (np.asarray(forces, dtype=float)[:, None] * geo.N).ravel() @ rows
+        v, a = self._stepper.rates(self.u, self.v, self.a, u)
+        return u, v, a
+
+    def commit(self, forces) -> None:
+        """Accept the predicted step with end-of-step contact ``forces`` (N, downward)."""
+        forces = _finite_array("contact force", forces, len(self.geometry.x))
+        self.u, self.v, self.a = self.end_state(forces)
+        self.t += self._stepper.dt
+        self._pending = None
+
+    def step(self, x, forces, dt: float) -> None:
+        """One monolithic Newmark step with prescribed end-of-step ``forces`` at ``x``."""
+        self.predict(x, dt)
+        self.commit(forces)
+
+    def _require_pending(self):
+        if self._pending is None:
+            raise RuntimeError("no step is pending: call predict() first")
+        return self._pending
+
+    # -- outputs -----------------------------------------------------------------------------
+    def contact_response(self, forces=None) -> dict[str, np.ndarray]:
+        """Rail z, vz, az and slab/CSL z at the contacts: after a pending step for end-of-step
+        ``forces`` (affine in them, through the compliance), or for the committed state when
+        no step is pending."""
+        geo = self.geometry
+        if self._pending is None:
+            out = {name: _dot(geo.N, vec[geo.dofs]) for name, vec in (("z", self.u), ("vz", self.v), ("az", self.a))}
+            if self._layered:
+                out["slab_z"] = _dot(geo.N, self.u[geo.slab_dofs])
+                out["csl_z"] = _dot(geo.N, self.u[geo.csl_dofs])
+            return out
+        dz = self.compliance @ np.asarray(forces, dtype=float)
+        dt = self._stepper.dt
+        free = self._free_at_contacts
+        out = {"z": free["z"] + dz, "vz": free["vz"] + (2.0 / dt) * dz, "az": free["az"] + (4.0 / dt**2) * dz}
+        for layer, gain in self._layer_gain.items():
+            out[layer] = free[layer] + gain @ forces
+        return out
+
+    def rail_profile(self, x) -> dict[str, np.ndarray]:
+        """Committed rail displacement, velocity, acceleration and slope at any ``x`` in the window."""
+        geo = self.locate(x)
+        le = self.mesh.element_length
+        local = geo.x - self.x0
+        e = np.minimum((local / le).astype(int), self.fem.n_elements - 1)
+        slope_N = hermite_slope(local - e * le, le)
+        return {
+            "z": _dot(geo.N, self.u[geo.dofs]),
+            "vz": _dot(geo.N, self.v[geo.dofs]),
+            "az": _dot(geo.N, self.a[geo.dofs]),
+            "slope": _dot(slope_N, self.u[geo.dofs]),
+        }
+
+    # -- state -------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A copy of the committed state (u, v, a, window origin, time, shift count)."""
+        return {"u": self.u.copy(), "v": self.v.copy(), "a": self.a.copy(),
+                "x0": self.x0, "t": self.t, "shifts": self.shifts,
+                "contact_x": self.geometry.x.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s copy; any pending step is dropped."""
+        for name in ("u", "v", "a"):
+            values = np.array(state[name], dtype=float)
+            if values.shape != (self.n_dof,):
+                raise ValueError(f"state {name} has shape {values.shape}, expected ({self.n_dof},)")
+            setattr(self, name, values)
+        self.x0, self.t, self.shifts = float(state["x0"]), float(state["t"]), int(state["shifts"])
+        self.geometry = self.locate(state["contact_x"])
+        self._pending = None
+
+
+def _dot(N: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Row-wise Σ_q N_jq values_jq."""
+    return np.einsum("jq,jq->j", N, values)
+
+
+def _finite_array(name: str, values, length: int | None = None) -> np.ndarray:
+    array = np.atleast_1d(np.asarray(values, dtype=float))
+    if array.ndim != 1 or (length is not None and array.size != length):
+        raise ValueError(f"{name} must be a 1-D sequence of {length or 'n'} numbers, got shape {array.shape}")
+    if not np.isfinite(array.sum()):
+        bad = np.flatnonzero(~np.isfinite(array))
+        raise ValueError(f"{name}[{bad[0] + 1}] = {float(array[bad[0]])} is not allowed: must be finite")
+    return array

@@ -1,0 +1,171 @@
+"""FMI 2.0 co-simulation slave of the slab track (thin adapter around fmu_track.model).
+
+Variables (../shared/INTERFACE.md): ``n_contacts``; inputs ``contact[j].x`` and
+``contact[j].force``; outputs ``contact[j].z``, ``.vz``, ``.az``, ``.slab_z``, ``.csl_z`` and
+``contact[j].compliance[k]``; every parameter of TrackParams, MeshParams and WindowParams
+under its field name; ``direct_feedthrough``.
+
+Stepping (MODEL.md §5): with ``direct_feedthrough`` (default) doStep first commits the
+pending step with the forces set since, then predicts the next one; outputs read afterwards
+are those at the end of the step for the forces currently set. Without it, doStep takes the
+forces set before it as the end-of-step forces and commits at once (for explicit coupling
+and for rollback iteration). Initialisation solves the track statically under the forces
+set in initialization mode. Bad parameters are logged and raised (pythonfmu reports any
+Python exception as fmi2Fatal); bad inputs during stepping are logged and the step is
+discarded (fmi2Discard).
+"""
+
+import dataclasses
+import json
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+from fmu_track.model import SlabTrack
+from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+
+PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
+
+
+class VtimTrack(Fmi2Slave):
+    author = "vtim developers"
+    description = "Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017)"
+
+    def __init__(self, n_contacts: int = 4, **kwargs):
+        super().__init__(**kwargs)
+        self.n_contacts = int(n_contacts)
+        n = self.n_contacts
+        self.params = {f.name: f.default for cls in PARAMETER_CLASSES for f in dataclasses.fields(cls)}
+        self.direct_feedthrough = True
+        self.x = np.zeros(n)
+        self.forces = np.zeros(n)
+        self.model = None  # SlabTrack, built in exit_initialization_mode
+        self.pending = False
+        self.dt = 0.0
+        self._response = None
+        self._compliance = np.zeros((n, n))
+
+        self.register_variable(Integer("n_contacts", causality=Fmi2Causality.calculatedParameter,
+                                       variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
+                                       getter=lambda: self.n_contacts), nested=False)
+        for name, default in self.params.items():
+            kind = Boolean if isinstance(default, bool) else Real
+            self.register_variable(kind(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                        getter=lambda name=name: self.params[name],
+                                        setter=lambda value, name=name: self.params.__setitem__(name, value)),
+                                   nested=False)
+        self.register_variable(Boolean("direct_feedthrough", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed,
+                                       description="outputs after doStep depend on forces set after it"),
+                               nested=False)
+        for j in range(n):
+            c = f"contact[{j + 1}]"
+            self.register_variable(Real(f"{c}.x", causality=Fmi2Causality.input, start=0.0,
+                                        getter=lambda j=j: self.x[j], setter=lambda v, j=j: self._set_x(j, v)),
+                                   nested=False)
+            self.register_variable(Real(f"{c}.force", causality=Fmi2Causality.input, start=0.0,
+                                        getter=lambda j=j: self.forces[j],
+                                        setter=lambda v, j=j: self._set_force(j, v)), nested=False)
+            for out in ("z", "vz", "az", "slab_z", "csl_z"):
+                self.register_variable(Real(f"{c}.{out}", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
+                                            start=0.0, getter=lambda j=j, out=out: self._output(out, j)),
+                                       nested=False)
+            for k in range(n):
+                self.register_variable(Real(f"{c}.compliance[{k + 1}]", causality=Fmi2Causality.output,
+                                            initial=Fmi2Initial.exact, start=0.0,
+                                            getter=lambda j=j, k=k: self._compliance[j, k]), nested=False)
+        self.register_variable(Real("window_start", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
+                                    start=0.0, getter=lambda: self.model.x0 if self.model else 0.0), nested=False)
+
+    # -- inputs and outputs ------------------------------------------------------------------
+    def _set_x(self, j: int, value: float) -> None:
+        self.x[j] = value
+
+    def _set_force(self, j: int, value: float) -> None:
+        self.forces[j] = value
+        self._response = None
+
+    def _output(self, name: str, j: int) -> float:
+        if self.model is None:
+            return 0.0
+        if self._response is None:
+            self._response = self.model.contact_response(self.forces)
+        return float(self._response[name][j])
+
+    def _error(self, message: str) -> None:
+        self.log(message, Fmi2Status.error)
+
+    # -- life cycle --------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            parts = [cls(**{f.name: self._typed(f, self.params[f.name]) for f in dataclasses.fields(cls)})
+                     for cls in PARAMETER_CLASSES]
+            self.model = SlabTrack(self.x.copy(), *parts)
+            self.model.static(self.forces)
+        except ValueError as exc:
+            self._error(f"track FMU initialisation failed: {exc}")
+            raise
+        self._response = None
+
+    @staticmethod
+    def _typed(field, value):
+        return bool(value) if isinstance(field.default, bool) else float(value)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        model = self.model
+        if not (np.isfinite(self.forces).all() and np.isfinite(self.x).all()):
+            bad = [f"contact[{j + 1}].{name} = {vals[j]}" for name, vals in (("force", self.forces), ("x", self.x))
+                   for j in np.flatnonzero(~np.isfinite(vals))]
+            self._error(f"step at t = {current_time} s rejected: {', '.join(bad)} is not finite")
+            return False
+        try:
+            if self.pending:
+                model.commit(self.forces)
+                self.pending = False
+            model.predict(self.x, step_size)
+            if self.direct_feedthrough:
+                self.pending = True
+            else:
+                model.commit(self.forces)
+        except ValueError as exc:
+            self._error(f"step at t = {current_time} s rejected: {exc}")
+            return False
+        self.dt = step_size
+        self._compliance = model.compliance if self.pending else np.zeros_like(self._compliance)
+        self._response = None
+        return True
+
+    # -- rollback: the numpy state too (the base class saves only registered variables) --------
+    def _get_fmu_state(self):
+        return {
+            "model": self.model.get_state() if self.model else None,
+            "pending": self.pending,
+            "dt": self.dt,
+            "x": self.x.copy(),
+            "forces": self.forces.copy(),
+            "params": dict(self.params),
+            "direct_feedthrough": self.direct_feedthrough,
+        }
+
+    def _set_fmu_state(self, state):
+        self.params = dict(state["params"])
+        self.direct_feedthrough = bool(state["direct_feedthrough"])
+        self.x = np.array(state["x"], dtype=float)
+        self.forces = np.array(state["forces"], dtype=float)
+        self.dt = float(state["dt"])
+        self.pending = bool(state["pending"])
+        if state["model"] is not None:
+            self.model.set_state(state["model"])
+            if self.pending:
+                self.model.predict(np.array(state["model"]["contact_x"]), self.dt)
+        self._compliance = self.model.compliance if self.pending else np.zeros_like(self._compliance)
+        self._response = None
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return json.dumps(state, default=lambda a: a.tolist()).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return json.loads(data.decode("utf-8"))

@@ -1,0 +1,225 @@
+"""The slab-track core against closed forms, a second method, and its own invariants."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.integrate import quad
+
+from fmu_track import elements
+from fmu_track.model import ContactOutsideWindow, SlabTrack
+from fmu_track.parameters import MeshParams, ParameterError, TrackParams, WindowParams
+
+P0 = (31994 / 4 + 3333 / 2 + 1650) * 9.81  # paper car's static wheelset load
+SPEED = 350 / 3.6
+CAR_OFFSETS = np.array([0.0, -2.5, -17.5, -20.0])  # wheelsets of the paper car behind wheelset 1
+
+
+def run_moving_loads(track, x_start, loads, speed, dt, steps, record="z"):
+    """Constant loads moving at ``speed`` from the static start; rail response under each load."""
+    track.static(loads)
+    history = np.empty((steps, len(loads)))
+    for n in range(steps):
+        track.step(x_start + speed * dt * (n + 1), loads, dt)
+        history[n] = track.contact_response()[record]
+    return history
+
+
+def dense_rail(spacing):
+    """Rail on pads over a rigid slab, pads every ``spacing`` with Table 1 stiffness per metre."""
+    scale = spacing / 0.65
+    return TrackParams(rigid_slab=True, fastener_spacing=spacing, fastener_offset=spacing / 2,
+                       slab_pitch=10 * spacing, pad_stiffness=60e6 * scale, pad_damping=75e3 * scale)
+
+
+# -- elements -------------------------------------------------------------------------------------
+def test_hermite_shape_functions_interpolate_cubics_exactly():
+    l = 0.4
+    s = np.linspace(0, l, 7)
+    w = lambda x: 1 + 2 * x - 3 * x**2 + 5 * x**3
+    dw = lambda x: 2 - 6 * x + 15 * x**2
+    nodal = np.array([w(0), dw(0), w(l), dw(l)])
+    assert np.allclose(elements.hermite_shape(s, l) @ nodal, w(s), rtol=1e-13)
+    assert np.allclose(elements.hermite_slope(s, l) @ nodal, dw(s), rtol=1e-12)
+
+
+def test_full_foundation_equals_consistent_mass_and_partial_ones_add_up():
+    l = 0.325
+    assert np.allclose(elements.foundation(3.0, l), elements.beam_mass(3.0, l), rtol=1e-13)
+    parts = elements.foundation(3.0, l, 0, 0.1) + elements.foundation(3.0, l, 0.1, l)
+    assert np.allclose(parts, elements.beam_mass(3.0, l), rtol=1e-13)
+
+
+def test_beam_stiffness_has_rigid_body_null_space():
+    l = 0.65
+    K = elements.beam_stiffness(2.0, l)
+    translation, rotation = np.array([1.0, 0, 1, 0]), np.array([0.0, 1, l, 1])
+    assert np.allclose(K @ translation, 0) and np.allclose(K @ rotation, 0, atol=1e-12)
+
+
+# -- statics --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("offset_fraction", [0.0, 0.25, 0.5])
+def test_rail_on_pads_over_rigid_slab_is_a_beam_on_elastic_foundation(offset_fraction):
+    """Static deflection under a point load, default Table 1 pads, against Pβ/(2k)."""
+    track = TrackParams(rigid_slab=True)
+    k = 2 * track.pad_stiffness / track.fastener_spacing
+    beta = (k / (4 * 2 * track.rail_E * track.rail_I)) ** 0.25
+    x = 39.0 + track.fastener_offset + offset_fraction * track.fastener_spacing
+    model = SlabTrack([x], track)
+    model.static([1e5])
+    deflection = model.contact_response()["z"][0]
+    assert deflection == pytest.approx(1e5 * beta / (2 * k), rel=0.02)
+
+
+def test_default_track_static_deflection_is_about_one_millimetre(capsys):
+    model = SlabTrack(100.0 + CAR_OFFSETS)
+    model.static(np.full(4, P0))
+    z = model.contact_response()["z"]
+    with capsys.disabled():
+        print(f"\n  static rail deflection under the paper car: {np.round(z * 1e3, 3)} mm")
+    assert np.all((0.5e-3 < z) & (z < 1.5e-3))  # paper Fig. 7(c)
+
+
+def test_static_start_is_at_rest_under_standing_loads():
+    model = SlabTrack(100.0 + CAR_OFFSETS)
+    z = run_moving_loads(model, 100.0 + CAR_OFFSETS, np.full(4, P0), 0.0, 1e-4, 50)
+    assert np.max(np.abs(z - z[0])) < 1e-12 * np.max(z)
+    assert np.max(np.abs(model.v)) < 1e-12
+
+
+# -- dynamics -------------------------------------------------------------------------------------
+def test_moving_load_matches_fryba_steady_state_at_half_critical_speed():
+    """Beam on a viscoelastic Winkler foundation (Fryba 1972): w(0) from the exact
+    steady-state Fourier integral, v = 0.5 v_cr; pads every 0.1 m approximate the foundation."""
+    track = dense_rail(0.1)
+    k = 2 * track.pad_stiffness / track.fastener_spacing
+    c = 2 * track.pad_damping / track.fastener_spacing
+    EI, m = 2 * track.rail_E * track.rail_I, 2 * track.rail_mass
+    v = 0.5 * (4 * k * EI / m**2) ** 0.25
+    P = 1e5
+
+    def integrand(q):
+        re = EI * q**4 - m * v * v * q * q + k
+        return re / (re**2 + (c * v * q) ** 2)
+
+    exact = P / np.pi * quad(integrand, 0, np.inf, limit=400, epsabs=0, epsrel=1e-10)[0]
+    model = SlabTrack([20.0], track, MeshParams(0.05), WindowParams(cycle_length=1.0, buffer_length=12.0))
+    dt = 2e-5
+    steps = int(25.0 / (v * dt))
+    z = run_moving_loads(model, np.array([20.0]), np.array([P]), v, dt, steps)[:, 0]
+    steady = z[-int(5.0 / (v * dt)):]  # last 5 m, long after the start transient
+    assert steady.mean() == pytest.approx(exact, rel=0.02)
+    assert np.ptp(steady) < 0.01 * exact
+
+
+def test_newmark_step_matches_an_independent_sparse_solve_and_feedthrough_is_affine():
+    """predict + contact_response(F) equals a plain Newmark step with F at the end of the step;
+    the compliance equals a finite difference."""
+    x = 100.0 + CAR_OFFSETS
+    model = SlabTrack(x)
+    model.static(np.full(4, P0))
+    dt = 1e-4
+    for n in range(5):
+        model.step(x + SPEED * dt * (n + 1), np.full(4, P0) * (1 + 0.01 * n), dt)
+    u0, v0, a0 = model.u.copy(), model.v.copy(), model.a.copy()
+    x_new = x + SPEED * dt * 6
+    forces = P0 * np.array([1.05, 0.97, 1.02, 0.99])
+    model.predict(x_new, dt)
+    z = model.contact_response(forces)["z"]
+
+    fem = model.fem
+    geo = model.locate(x_new)
+    f = np.zeros(fem.n_dof)
+    np.add.at(f, geo.dofs, forces[:, None] * geo.N)
+    A0, A1, A2 = 4 / dt**2, 2 / dt, 4 / dt
+    K_eff = (fem.K + A0 * fem.M + A1 * fem.C).tocsc()
+    u1 = spla.spsolve(K_eff, f + fem.M @ (A0 * u0 + A2 * v0 + a0) + fem.C @ (A1 * u0 + v0))
+    z_ref = np.einsum("jq,jq->j", geo.N, u1[geo.dofs])
+    assert np.allclose(z, z_ref, rtol=1e-10, atol=1e-16)
+
+    dF = 1e4  # z is affine in F, so a large step only improves the difference's resolution
+    fd = np.column_stack([(model.contact_response(forces + dF * e)["z"] - z) / dF for e in np.eye(4)])
+    assert np.allclose(model.compliance, fd, rtol=1e-6, atol=1e-9 * np.max(fd))
+    model.commit(forces)
+    assert np.max(np.abs(model.u - u1)) < 1e-12 * np.max(np.abs(u1))  # round-off
+
+
+def test_cyclic_window_changes_nothing_against_a_long_fixed_track():
+    """Four constant loads at 350 km/h over 300 m: CCM against one fixed track covering the
+    run, within 0.5 % of the peak over every step; and doubling L changes the CCM answer by
+    less than 0.1 % once the start-up stage (the paper's M, here 50 m) is over."""
+    x = 40.0 + CAR_OFFSETS
+    loads = np.full(4, P0)
+    dt = 5e-4
+    steps = int(300.0 / (SPEED * dt))
+    cyclic = SlabTrack(x)
+    z_cyclic = run_moving_loads(cyclic, x, loads, SPEED, dt, steps)
+    assert cyclic.shifts > 40
+    long_window = WindowParams(cyclic=False, fixed_track_length=400.0)
+    z_fixed = run_moving_loads(SlabTrack(x, window=long_window), x, loads, SPEED, dt, steps)
+    peak = np.max(np.abs(z_fixed))
+    assert np.max(np.abs(z_cyclic - z_fixed)) < 0.005 * peak
+    default = WindowParams()
+    doubled = WindowParams(buffer_length=2 * default.buffer_length)
+    z_doubled = run_moving_loads(SlabTrack(x, window=doubled), x, loads, SPEED, dt, steps)
+    after_start = int(50.0 / (SPEED * dt))
+    assert np.max(np.abs(z_cyclic - z_doubled)[after_start:]) < 0.001 * peak
+
+
+def pitch_variation(track, per_spacing=13, start_pitches=8, pitches=3):
+    """Peak-to-peak of the slab-pitch-periodic part of the rail displacement under a load at
+    350 km/h: the history after a start-up stage folded on x mod pitch and averaged, less its
+    fastener-periodic part; and how far single pitches stray from that average."""
+    per_pitch = per_spacing * round(track.slab_pitch / track.fastener_spacing)
+    dt = track.slab_pitch / per_pitch / SPEED
+    model = SlabTrack([40.0], track)
+    z = run_moving_loads(model, np.array([40.0]), np.array([P0]), SPEED, dt, (start_pitches + pitches) * per_pitch)
+    folded = z[start_pitches * per_pitch:, 0].reshape(pitches, per_pitch)
+    mean = folded.mean(axis=0)
+    fastener_part = np.tile(mean.reshape(-1, per_spacing).mean(axis=0), per_pitch // per_spacing)
+    return np.ptp(mean - fastener_part), np.max(np.abs(folded - mean))
+
+
+def test_state_does_not_grow_with_distance():
+    x = 40.0 + CAR_OFFSETS
+    model = SlabTrack(x)
+    model.static(np.full(4, P0))
+
+    def sizes():
+        return {name: value.nbytes for name, value in vars(model).items() if isinstance(value, np.ndarray)}
+
+    dt = 2e-3
+    for n in range(int(10 / (SPEED * dt))):
+        model.step(x + SPEED * dt * (n + 1), np.full(4, P0), dt)
+    after_10m = sizes()
+    for n in range(int(10 / (SPEED * dt)), int(1000 / (SPEED * dt))):
+        model.step(x + SPEED * dt * (n + 1), np.full(4, P0), dt)
+    assert model.shifts > 140
+    assert sizes() == after_10m
+
+
+# -- bad input ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "make, words",
+    [
+        (lambda: TrackParams(pad_stiffness=-6e7), ["pad_stiffness", "-60000000.0", "> 0"]),
+        (lambda: TrackParams(slab_E=float("nan")), ["slab_E", "nan"]),
+        (lambda: MeshParams(0.3).check_against(TrackParams()), ["element_length", "0.3", "fastener spacing"]),
+        (lambda: WindowParams(cycle_length=5.0).check_against(TrackParams()), ["cycle_length", "5.0", "slab pitches"]),
+    ],
+)
+def test_bad_parameters_name_parameter_value_and_rule(make, words):
+    with pytest.raises(ParameterError) as info:
+        make()
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_contact_outside_window_and_nan_force_are_refused():
+    x = 40.0 + CAR_OFFSETS
+    model = SlabTrack(x)
+    model.static(np.full(4, P0))
+    with pytest.raises(ContactOutsideWindow, match=r"contact\[1\]\.x = 1040.0 m is outside the track window"):
+        model.predict(x + 1000.0, 1e-4)
+    model.predict(x + 0.01, 1e-4)
+    with pytest.raises(ValueError, match=r"contact force\[2\] = nan is not allowed"):
+        model.commit(np.array([P0, np.nan, P0, P0]))
