@@ -201,6 +201,10 @@ class SlabTrack:
         block = rows[:, dofs.ravel()].reshape(n, 4, n, 4)  # [k, q, j, p]
         return np.einsum("jp,kq,kqjp->jk", N, N, block)
 
+    def rail_z(self, forces) -> np.ndarray:
+        """Rail displacement under the contacts at the end of the pending step for ``forces``."""
+        return self._free_at_contacts["z"] + self.compliance @ forces
+
     def end_state(self, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u, v, a) at the end of the predicted step for end-of-step contact ``forces``."""
         geo, u_free, rows = self._require_pending()

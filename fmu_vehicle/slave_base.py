@@ -22,7 +22,7 @@ import json
 import math
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
 from .model import force_problem
@@ -60,6 +60,14 @@ class VehicleSlave(Fmi2Slave):
                 start=self._par[name], getter=lambda name=name: self._par[name],
                 setter=lambda value, name=name: self._par.__setitem__(name, float(value)),
             ), nested=False)
+        self._feedthrough = True
+        self.register_variable(Boolean(
+            "direct_feedthrough", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+            start=True, getter=lambda: self._feedthrough,
+            setter=lambda value: setattr(self, "_feedthrough", bool(value)),
+            description="outputs after doStep depend on forces set after it; false: doStep "
+                        "takes the forces set before it as end-of-step forces",
+        ), nested=False)
         sizes = {"n_wheelsets": n, **self._integers()}
         for name, value in sizes.items():
             self.register_variable(Integer(
@@ -106,25 +114,30 @@ class VehicleSlave(Fmi2Slave):
                      "it must be finite and > 0", Fmi2Status.error)
             return False
         model = self._model
-        if self._pending:
+        if self._pending or not self._feedthrough:
             problem = force_problem(self._forces, model.n_wheelsets)
             if problem:
                 self.log(f"doStep at t = {current_time!r} s refused: {problem}", Fmi2Status.error)
                 return False
+        if self._pending:
             model.commit(self._forces)
         model.predict(step_size)
-        self._pending = True
+        self._pending = self._feedthrough
+        if not self._feedthrough:
+            model.commit(self._forces)
         self._values = None
         return True
 
     # -- FMU state ------------------------------------------------------------------------------
     def _get_fmu_state(self):
-        return {"model": self._model.get_state(), "forces": self._forces.copy(), "pending": self._pending}
+        return {"model": self._model.get_state(), "forces": self._forces.copy(), "pending": self._pending,
+                "direct_feedthrough": self._feedthrough}
 
     def _set_fmu_state(self, state):
         self._model.set_state(state["model"])
         self._forces = np.array(state["forces"], dtype=float)
         self._pending = bool(state["pending"])
+        self._feedthrough = bool(state.get("direct_feedthrough", True))
         self._values = None
 
     @staticmethod

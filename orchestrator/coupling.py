@@ -1,0 +1,369 @@
+"""The co-simulation master: vehicle and track coupled through Hertz contact (MODEL.md §4–5).
+
+Schemes (registry :data:`SCHEMES`, chosen by name):
+
+``feedthrough`` (default)
+    One doStep per FMU per step. After the steps, the rail and wheel displacements are affine
+    in the end-of-step forces through the compliances the FMUs expose; the Hertz system is
+    solved by Newton at the communication point and the forces are set after the step.
+``rollback``
+    For FMUs that can save and restore their state but expose no compliance: each step is
+    repeated (restore, set forces, step) until the forces agree, by quasi-Newton with an
+    interface compliance estimated once by finite differences.
+``jacobi``, ``gauss-seidel``
+    Explicit: the force found at t is held over the step (or linearly extrapolated).
+``monolithic``
+    The same track and vehicle cores in one process, Newton on the contact every step: the
+    yardstick for every scheme's coupling error.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact import Hertz, solve_contact
+from .fmi import FmuError, FmuInstance
+
+SCHEMES = ("feedthrough", "rollback", "jacobi", "gauss-seidel", "monolithic")
+
+
+class CouplingError(RuntimeError):
+    """A coupled run could not go on; the message says where and why."""
+
+
+class InterfaceError(ValueError):
+    """An FMU lacks what the coupling needs."""
+
+
+@dataclass
+class StepData:
+    """What one communication point gives the results writer (arrays per wheelset)."""
+
+    t: float
+    x: np.ndarray
+    force: np.ndarray
+    wheel_z: np.ndarray
+    rail_z: np.ndarray
+    rail_vz: np.ndarray
+    rail_az: np.ndarray
+    slab_z: np.ndarray
+    csl_z: np.ndarray
+    irregularity: np.ndarray
+    carbody_az: float
+    carbody_z: float
+    iterations: int
+
+
+RECORD_FIELDS = {
+    "x": "m", "force": "N", "wheel_z": "m", "rail_z": "m", "rail_vz": "m/s", "rail_az": "m/s²",
+    "slab_z": "m", "csl_z": "m", "irregularity": "m",
+}
+
+
+def wheelset_names(prefix: str, n: int, field_: str) -> list[str]:
+    return [f"{prefix}[{i + 1}].{field_}" for i in range(n)]
+
+
+def matrix_names(prefix: str, n: int) -> list[str]:
+    return [f"{prefix}[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n)]
+
+
+# -- the FMU pair -------------------------------------------------------------------------------
+@dataclass
+class FmuPair:
+    """A vehicle and a track FMU instantiated, checked and started from static equilibrium."""
+
+    vehicle: FmuInstance
+    track: FmuInstance
+    n: int
+    n_track: int
+    static_loads: np.ndarray
+    feedthrough: bool
+    carbody: str | None = None
+    accessors: dict = field(default_factory=dict)
+
+    def free(self) -> None:
+        self.vehicle.free()
+        self.track.free()
+
+
+def check_interface(vehicle: FmuInstance, track: FmuInstance, need_compliance: bool) -> tuple[int, int]:
+    """Refuse FMUs that lack interface variables, naming exactly what is missing."""
+    if not vehicle.has("n_wheelsets"):
+        raise InterfaceError(f"vehicle FMU {vehicle.path} has no variable 'n_wheelsets' (INTERFACE.md)")
+    if not track.has("n_contacts"):
+        raise InterfaceError(f"track FMU {track.path} has no variable 'n_contacts' (INTERFACE.md)")
+    n, n_track = int(vehicle.get_value("n_wheelsets")), int(track.get_value("n_contacts"))
+    if n_track < n:
+        raise InterfaceError(
+            f"track FMU {track.path.name} accepts {n_track} contacts but the vehicle has {n} wheelsets; "
+            f"build a track with more contacts: vtim build track --n-contacts {n}"
+        )
+    need = {vehicle: ["speed", "x_start"] + [name for f in ("force", "x", "z", "static_load")
+                                             for name in wheelset_names("wheelset", n, f)],
+            track: [name for f in ("x", "force", "z") for name in wheelset_names("contact", n, f)]}
+    if need_compliance:
+        need[vehicle] += matrix_names("wheelset", n)
+        need[track] += matrix_names("contact", n)
+    for inst, names in need.items():
+        missing = [name for name in names if not inst.has(name)]
+        if missing:
+            more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+            raise InterfaceError(f"{inst.name} FMU {inst.path.name} lacks {', '.join(missing[:3])}{more} (INTERFACE.md)")
+    return n, n_track
+
+
+def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, feedthrough: bool,
+              vehicle_parameters: dict, track_parameters: dict) -> FmuPair:
+    """Instantiate both FMUs, check the interface, and make the static start (MODEL.md §5)."""
+    vehicle = FmuInstance(vehicle_fmu, "vehicle")
+    try:
+        track = FmuInstance(track_fmu, "track")
+    except Exception:
+        vehicle.free()
+        raise
+    try:
+        n, n_track = check_interface(vehicle, track, need_compliance=feedthrough)
+        if not feedthrough or vehicle.has("direct_feedthrough"):
+            vehicle_parameters = {**vehicle_parameters, "direct_feedthrough": feedthrough} \
+                if vehicle.has("direct_feedthrough") else vehicle_parameters
+        if track.has("direct_feedthrough"):
+            track_parameters = {**track_parameters, "direct_feedthrough": feedthrough}
+        vehicle.initialize(speed=speed, x_start=x_start, **vehicle_parameters)
+        vehicle.exit_initialization()
+        x = vehicle.real_getter(wheelset_names("wheelset", n, "x"))()
+        loads = vehicle.real_getter(wheelset_names("wheelset", n, "static_load"))()
+        vehicle.real_setter(wheelset_names("wheelset", n, "force"))(loads)
+        track.initialize(**track_parameters)
+        pad = n_track - n  # spare contacts ride with wheelset 1 and carry nothing
+        track.real_setter(wheelset_names("contact", n_track, "x"))(np.concatenate([x, np.full(pad, x[0])]))
+        track.real_setter(wheelset_names("contact", n_track, "force"))(np.concatenate([loads, np.zeros(pad)]))
+        track.exit_initialization()
+        carbody = "carbody.az" if vehicle.has("carbody.az") else None
+        pair = FmuPair(vehicle, track, n, n_track, loads, feedthrough, carbody)
+        pair.accessors = _accessors(pair)
+        return pair
+    except Exception:
+        vehicle.free()
+        track.free()
+        raise
+
+
+def _accessors(pair: FmuPair) -> dict:
+    v, t, n = pair.vehicle, pair.track, pair.n
+    acc = {
+        "veh_x": v.real_getter(wheelset_names("wheelset", n, "x")),
+        "veh_z": v.real_getter(wheelset_names("wheelset", n, "z")),
+        "veh_f": v.real_setter(wheelset_names("wheelset", n, "force")),
+        "trk_x": t.real_setter(wheelset_names("contact", n, "x")),
+        "trk_z": t.real_getter(wheelset_names("contact", n, "z")),
+        "trk_f": t.real_setter(wheelset_names("contact", n, "force")),
+        "trk_rec": t.real_getter(
+            [f"contact[{i + 1}].{f}" for f in ("vz", "az", "slab_z", "csl_z") for i in range(n)
+             if t.has(f"contact[{i + 1}].{f}")]),
+        "veh_rec": v.real_getter([name for name in ("carbody.az", "carbody.z") if v.has(name)]),
+    }
+    if pair.feedthrough:
+        acc["veh_c"] = v.real_getter(matrix_names("wheelset", n))
+        acc["trk_c"] = t.real_getter(matrix_names("contact", n))
+    return acc
+
+
+# -- stepping -------------------------------------------------------------------------------------
+class Coupler:
+    """Drives one coupled run step by step; each scheme is one ``_step_*`` method."""
+
+    def __init__(self, scheme: str, hertz: Hertz, irregularity, dt: float, *, pair: FmuPair | None = None,
+                 cores=None, extrapolate: bool = False, tol: float = 1e-9, max_iter: int = 30):
+        if scheme not in SCHEMES:
+            raise ValueError(f"coupling = {scheme!r} is not allowed: choose one of {', '.join(SCHEMES)}")
+        self.scheme, self.hertz, self.irregularity, self.dt = scheme, hertz, irregularity, dt
+        self.pair, self.cores = pair, cores
+        self.extrapolate, self.tol, self.max_iter = extrapolate, tol, max_iter
+        self._step = getattr(self, "_step_" + scheme.replace("-", "_"))
+        if scheme == "monolithic":
+            vehicle, track = cores
+            self.n = vehicle.n_wheelsets
+            loads = np.asarray(vehicle.static_loads, dtype=float)
+            x0 = vehicle.wheelset_x(0.0)
+            track.static(loads)
+            rail0 = track.contact_response()["z"]
+            wheel0 = vehicle.wheelset_z(loads)
+        else:
+            self.n = pair.n
+            loads = pair.static_loads
+            a = pair.accessors
+            x0 = a["veh_x"]()
+            rail0, wheel0 = a["trk_z"](), a["veh_z"]()
+        self.static_loads = loads
+        self.force = loads.copy()
+        self.force_before = loads.copy()
+        # Wheel heights are measured from static equilibrium: this offset puts the wheels on
+        # the rail with the static compression δ₀ at t = 0 (MODEL.md §5).
+        self.offset = hertz.compression(loads) + rail0 + irregularity.at(x0) - wheel0
+        self.interface_compliance = None
+        self.total_iterations = 0
+
+    def gap(self, wheel_z, rail_z, x):
+        return wheel_z + self.offset - rail_z - self.irregularity.at(x)
+
+    def step(self, k: int) -> StepData:
+        """Advance from t_k = k·Δt to t_{k+1}; return what the results need."""
+        t = k * self.dt
+        try:
+            data = self._step(t)
+        except FmuError as exc:
+            raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
+        except Exception as exc:
+            raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
+        self.total_iterations += data.iterations
+        return data
+
+    # feedthrough ----------------------------------------------------------------------------------
+    def _step_feedthrough(self, t: float) -> StepData:
+        a, pair, dt = self.pair.accessors, self.pair, self.dt
+        if not pair.vehicle.do_step(t, dt):
+            raise CouplingError(f"vehicle rejected the step: {pair.vehicle.errors()[-1:]}")
+        x = a["veh_x"]()
+        a["trk_x"](x)
+        if not pair.track.do_step(t, dt):
+            raise CouplingError(f"track rejected the step: {[str(r) for r in pair.track.errors()[-1:]]}")
+        n = self.n
+        coupling = a["veh_c"]().reshape(n, n) - a["trk_c"]().reshape(n, n)
+        gap = self.gap(a["veh_z"](), a["trk_z"](), x)
+        guess = self.force
+        force, iterations = solve_contact(self.hertz, gap, coupling, guess, self.tol, self.max_iter)
+        a["veh_f"](force)
+        a["trk_f"](force)
+        self.force = force
+        return self._record_fmus(t + dt, x, iterations)
+
+    # rollback ---------------------------------------------------------------------------------------
+    def _advance_fmus(self, t: float, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Set end-of-step forces, step both FMUs (Gauss–Seidel order for x), return (x, gap)."""
+        a, pair = self.pair.accessors, self.pair
+        a["veh_f"](force)
+        a["trk_f"](force)
+        if not pair.vehicle.do_step(t, self.dt):
+            raise CouplingError(f"vehicle rejected the step: {[str(r) for r in pair.vehicle.errors()[-1:]]}")
+        x = a["veh_x"]()
+        a["trk_x"](x)
+        if not pair.track.do_step(t, self.dt):
+            raise CouplingError(f"track rejected the step: {[str(r) for r in pair.track.errors()[-1:]]}")
+        return x, self.gap(a["veh_z"](), a["trk_z"](), x)
+
+    def _step_rollback(self, t: float) -> StepData:
+        pair = self.pair
+        saved = (pair.vehicle.get_state(), pair.track.get_state())
+
+        def restore():
+            pair.vehicle.set_state(saved[0])
+            pair.track.set_state(saved[1])
+
+        force = self.force + (self.force - self.force_before) if self.extrapolate else self.force.copy()
+        try:
+            if self.interface_compliance is None:  # ∂gap/∂F by finite differences, once
+                _, base = self._advance_fmus(t, force)
+                columns = []
+                for k in range(self.n):
+                    restore()
+                    dF = 1e-3 * max(float(np.max(self.static_loads)), 1.0)
+                    _, shifted = self._advance_fmus(t, force + dF * np.eye(self.n)[k])
+                    columns.append((shifted - base) / dF)
+                self.interface_compliance = np.column_stack(columns)
+                restore()
+            for iteration in range(1, self.max_iter + 1):
+                x, gap = self._advance_fmus(t, force)
+                residual = force - self.hertz.force(gap)
+                if np.max(np.abs(residual)) <= self.tol * max(float(np.max(np.abs(force))), 1.0) * 10:
+                    break
+                jacobian = np.eye(self.n) - self.hertz.stiffness(gap)[:, None] * self.interface_compliance
+                force = force - np.linalg.solve(jacobian, residual)
+                restore()
+            else:
+                raise CouplingError(f"rollback iteration did not converge in {self.max_iter} iterations")
+        finally:
+            for inst, state in zip((pair.vehicle, pair.track), saved):
+                inst.free_state(state)
+        self.force_before, self.force = self.force, force
+        return self._record_fmus(t + self.dt, x, iteration)
+
+    # explicit -----------------------------------------------------------------------------------------
+    def _held_force(self) -> np.ndarray:
+        if self.extrapolate:
+            return np.maximum(2 * self.force - self.force_before, 0.0)
+        return self.force
+
+    def _step_jacobi(self, t: float) -> StepData:
+        x, gap = self._advance_fmus(t, self._held_force())
+        self.force_before, self.force = self.force, self.hertz.force(gap)
+        return self._record_fmus(t + self.dt, x, 1)
+
+    def _step_gauss_seidel(self, t: float) -> StepData:
+        a, pair, dt = self.pair.accessors, self.pair, self.dt
+        a["veh_f"](self._held_force())
+        if not pair.vehicle.do_step(t, dt):
+            raise CouplingError(f"vehicle rejected the step: {[str(r) for r in pair.vehicle.errors()[-1:]]}")
+        x = a["veh_x"]()
+        wheel = a["veh_z"]()
+        a["trk_x"](x)
+        a["trk_f"](self.hertz.force(self.gap(wheel, a["trk_z"](), x)))  # with the new wheels
+        if not pair.track.do_step(t, dt):
+            raise CouplingError(f"track rejected the step: {[str(r) for r in pair.track.errors()[-1:]]}")
+        self.force_before, self.force = self.force, self.hertz.force(self.gap(wheel, a["trk_z"](), x))
+        return self._record_fmus(t + dt, x, 1)
+
+    def _record_fmus(self, t: float, x: np.ndarray, iterations: int) -> StepData:
+        a, n = self.pair.accessors, self.n
+        track = a["trk_rec"]()
+        veh = a["veh_rec"]()
+        rail_z = a["trk_z"]()
+        nan = np.full(n, np.nan)
+        parts = [track[i * n:(i + 1) * n] if track.size >= (i + 1) * n else nan for i in range(4)]
+        return StepData(t, x, self.force, a["veh_z"](), rail_z, parts[0], parts[1], parts[2], parts[3],
+                        self.irregularity.at(x), float(veh[0]) if veh.size else np.nan,
+                        float(veh[1]) if veh.size > 1 else np.nan, iterations)
+
+    # monolithic -----------------------------------------------------------------------------------------
+    def _step_monolithic(self, t: float) -> StepData:
+        vehicle, track = self.cores
+        dt = self.dt
+        vehicle.predict(dt)
+        x = vehicle.wheelset_x(t + dt)
+        track.predict(x, dt)
+        guess = self.force
+        gap = self.gap(vehicle.wheelset_z(guess), track.rail_z(guess), x)
+        force, iterations = solve_contact(self.hertz, gap, vehicle.compliance - track.compliance, guess,
+                                          self.tol, self.max_iter)
+        response = track.contact_response(force)
+        outputs = vehicle.outputs(force)
+        wheel_z = vehicle.wheelset_z(force)
+        vehicle.commit(force)
+        track.commit(force)
+        self.force = force
+        nan = np.full(self.n, np.nan)
+        return StepData(t + dt, x, force, wheel_z, response["z"], response["vz"], response["az"],
+                        response.get("slab_z", nan), response.get("csl_z", nan), self.irregularity.at(x),
+                        outputs.get("carbody.az", np.nan), outputs.get("carbody.z", np.nan), iterations)
+
+
+def in_process_cores(vehicle_slave, track_slave):
+    """The cores of two slave objects run in process (no FMI): ``(vehicle_model, track_model)``."""
+    return vehicle_slave._model, track_slave.model
+
+
+def make_in_process_slave(cls, parameters: dict, build_options: dict | None = None):
+    """Instantiate a slave class in process and set ``parameters`` through its FMI setters."""
+    slave = cls(instance_name="monolithic", **(build_options or {}))
+    by_name = {var.name: var for var in slave.vars.values()}
+    for name, value in parameters.items():
+        if name not in by_name:
+            raise InterfaceError(f"{cls.__name__} has no parameter {name!r}")
+        by_name[name].setter(value)
+    return slave, by_name
+
+
+def wall_clock():
+    return time.perf_counter()

@@ -1,0 +1,127 @@
+"""One coupled run from a scenario to a result folder (``vtim run``)."""
+from __future__ import annotations
+
+import json
+import resource
+import shutil
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from .contact import Hertz
+from .coupling import Coupler, make_in_process_slave, open_pair
+from .fmu_build import SHIPPED, ensure_built
+from .results import ResultWriter, plot, summary
+from .scenario import Scenario, ScenarioError, describe, make_irregularity
+
+
+def resolve_fmu(name: str, options: dict) -> Path:
+    """A built-in FMU name (built or taken from the cache) or a path to an FMU file."""
+    if name in SHIPPED:
+        return ensure_built(name, **options)
+    path = Path(name)
+    if not path.exists():
+        raise ScenarioError(f"FMU {name!r} is neither a built-in FMU ({', '.join(SHIPPED)}) nor an existing file")
+    return path
+
+
+def track_options(scenario: Scenario, vehicle_fmu: Path) -> dict:
+    """Build options of the built-in track: enough contacts for the vehicle's wheelsets."""
+    if scenario.vehicle == "train":
+        return {"n_contacts": 4 * scenario.vehicle_build.get("n_cars", SHIPPED["train"].options["n_cars"])}
+    if scenario.vehicle == "moving-loads":
+        return {"n_contacts": scenario.vehicle_build.get("n_loads", SHIPPED["moving-loads"].options["n_loads"])}
+    return {}
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _monolithic_cores(scenario: Scenario):
+    """The vehicle and track cores of the built-in slaves, initialised in process."""
+    from fmu_track.vtim_track_slave import VtimTrack
+    from fmu_vehicle.vtim_car_slave import VtimCar
+    from fmu_vehicle.vtim_moving_loads_slave import VtimMovingLoads
+    from fmu_vehicle.vtim_train_slave import VtimTrain
+
+    classes = {"car": VtimCar, "train": VtimTrain, "moving-loads": VtimMovingLoads}
+    if scenario.vehicle not in classes or scenario.track != "track":
+        raise ScenarioError("coupling = 'monolithic' needs the built-in vehicle and track models")
+    vehicle, _ = make_in_process_slave(classes[scenario.vehicle],
+                                       {**scenario.vehicle_parameters, "speed": scenario.speed_m_s,
+                                        "x_start": scenario.x_start_m}, scenario.vehicle_build)
+    vehicle.exit_initialization_mode()
+    model = vehicle._model
+    n = model.n_wheelsets
+    track, names = make_in_process_slave(VtimTrack, scenario.track_parameters, {"n_contacts": n})
+    x = model.wheelset_x(0.0)
+    for i in range(n):
+        names[f"contact[{i + 1}].x"].setter(x[i])
+        names[f"contact[{i + 1}].force"].setter(model.static_loads[i])
+    track.exit_initialization_mode()
+    return model, track.model
+
+
+def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity=None) -> dict:
+    """Run ``scenario`` and write results.h5, summary.json and plots into ``folder``.
+
+    ``folder`` must not exist; it is created only once the FMUs have started, and removed
+    again if the run fails before its first step, so bad input leaves nothing behind.
+    """
+    folder = Path(folder)
+    if folder.exists():
+        raise ScenarioError(f"result folder {folder} exists already; choose another --out")
+    irregularity = irregularity or make_irregularity(scenario)
+    hertz = Hertz(scenario.wheel_radius_m)
+    pair = None
+    if scenario.coupling == "monolithic":
+        coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=_monolithic_cores(scenario))
+    else:
+        vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
+        track_fmu = resolve_fmu(scenario.track, track_options(scenario, vehicle_fmu))
+        pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.speed_m_s, x_start=scenario.x_start_m,
+                         feedthrough=scenario.coupling == "feedthrough",
+                         vehicle_parameters=scenario.vehicle_parameters,
+                         track_parameters=scenario.track_parameters)
+        coupler = Coupler(scenario.coupling, hertz, irregularity, scenario.dt_s, pair=pair,
+                          extrapolate=scenario.extrapolate)
+    folder.mkdir(parents=True)
+    writer = ResultWriter(folder / "results.h5", coupler.n, {"scenario": describe(scenario)})
+    steps = scenario.steps
+    bar = tqdm(total=steps, disable=not progress, unit="step", mininterval=0.5,
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}] {postfix}")
+    started = time.perf_counter()
+    k = 0
+    try:
+        for k in range(steps):
+            data = coupler.step(k)
+            if (k + 1) % scenario.output_every == 0 or k + 1 == steps:
+                writer.add(data)
+            if (k + 1) % 2000 == 0:
+                bar.update(2000)
+                bar.set_postfix_str(f"{data.x[0] - scenario.x_start_m:.0f} m at {scenario.speed_m_s * 3.6:.0f} km/h")
+        wall = time.perf_counter() - started
+        bar.update(steps - bar.n)
+    except BaseException as exc:
+        bar.close()
+        writer.close(False, note=f"stopped at step {k + 1} of {steps}: {exc}")
+        if pair:
+            pair.free()
+        raise
+    bar.close()
+    writer.close(True)
+    if pair:
+        pair.free()
+    result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())
+    result["contact_iterations_per_step"] = coupler.total_iterations / steps
+    (folder / "summary.json").write_text(json.dumps(result, indent=2))
+    if scenario.plots:
+        plot(folder)
+    return result
+
+
+def discard(folder: Path) -> None:
+    """Remove a result folder left by a run that failed on bad input."""
+    shutil.rmtree(folder, ignore_errors=True)

@@ -1,0 +1,163 @@
+"""Scenarios: what a run simulates, from TOML or the built-in default (README "Scenario reference").
+
+Unknown keys are errors, so a typo never silently falls back to a default.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from . import irregularity as irr
+from .coupling import SCHEMES
+
+
+class ScenarioError(ValueError):
+    """The scenario is not valid; the message names the key, the value and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    vehicle: str = "car"  # built-in FMU name (car, train, moving-loads) or a path to an FMU
+    vehicle_parameters: dict = field(default_factory=dict)
+    vehicle_build: dict = field(default_factory=dict)  # build options, e.g. {"n_cars": 3}
+    track: str = "track"
+    track_parameters: dict = field(default_factory=dict)
+    speed_m_s: float = 350 / 3.6
+    distance_m: float = 1000.0
+    dt_s: float = 1e-4
+    x_start_m: float = 0.0
+    coupling: str = "feedthrough"
+    extrapolate: bool = False
+    irregularity: dict = field(default_factory=lambda: {"type": "psd", "psd": "china-ballastless", "seed": 1})
+    output_every: int = 1
+    plots: bool = True
+    wheel_radius_m: float = 0.43
+
+    def __post_init__(self):
+        for name in ("distance_m", "dt_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ScenarioError(f"{name} = {value!r} is not allowed: must be a number > 0")
+        if not (isinstance(self.speed_m_s, (int, float)) and math.isfinite(self.speed_m_s) and self.speed_m_s >= 0):
+            raise ScenarioError(f"speed = {self.speed_m_s!r} m/s is not allowed: must be a number >= 0")
+        if self.coupling not in SCHEMES:
+            raise ScenarioError(f"coupling = {self.coupling!r} is not allowed: choose one of {', '.join(SCHEMES)}")
+        if not (isinstance(self.output_every, int) and self.output_every >= 1):
+            raise ScenarioError(f"output_every = {self.output_every!r} is not allowed: must be a whole number >= 1")
+
+    @property
+    def steps(self) -> int:
+        if self.speed_m_s == 0:
+            return max(1, round(self.distance_m / self.dt_s))  # fixed point: distance means time here
+        return max(1, math.ceil(self.distance_m / (self.speed_m_s * self.dt_s) - 1e-9))
+
+
+_SECTIONS = {
+    "vehicle": {"model": "vehicle", "parameters": "vehicle_parameters", "build": "vehicle_build"},
+    "track": {"fmu": "track", "parameters": "track_parameters"},
+    "run": {"speed_kmh": None, "speed_m_s": "speed_m_s", "distance_m": "distance_m", "dt_s": "dt_s",
+            "x_start_m": "x_start_m", "coupling": "coupling", "extrapolate": "extrapolate"},
+    "irregularity": None,
+    "output": {"every": "output_every", "plots": "plots"},
+    "contact": {"wheel_radius_m": "wheel_radius_m"},
+}
+
+
+def from_toml(path: str | Path) -> Scenario:
+    """Read a scenario file; errors name the file and the offending key."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario file {path} is not valid TOML: {exc}") from None
+    return from_dict(data, source=str(path))
+
+
+def from_dict(data: dict, source: str = "scenario") -> Scenario:
+    values = {}
+    for section, content in data.items():
+        if section not in _SECTIONS:
+            raise ScenarioError(f"{source}: unknown section [{section}]; allowed: {', '.join(_SECTIONS)}")
+        if not isinstance(content, dict):
+            raise ScenarioError(f"{source}: [{section}] must be a table")
+        if section == "irregularity":
+            values["irregularity"] = dict(content)
+            continue
+        keys = _SECTIONS[section]
+        for key, value in content.items():
+            if key not in keys:
+                raise ScenarioError(f"{source}: unknown key {section}.{key}; allowed: {', '.join(keys)}")
+            if key == "speed_kmh":
+                values["speed_m_s"] = value / 3.6 if isinstance(value, (int, float)) else value
+            else:
+                values[keys[key]] = value
+    scenario = Scenario(**values)
+    make_irregularity(scenario)  # validate now, before anything is run or written
+    return scenario
+
+
+def make_irregularity(scenario: Scenario):
+    """The irregularity object (with ``.at(x)``) the scenario asks for, checked against the
+    wavelengths the time step can resolve at the running speed (never silently aliased)."""
+    spec = dict(scenario.irregularity)
+    kind = spec.pop("type", "none")
+    try:
+        if kind == "none":
+            _no_keys(spec, kind)
+            return irr.none()
+        if kind == "harmonic":
+            return irr.harmonic(spec.pop("amplitude_m"), spec.pop("wavelength_m"), spec.pop("phase", 0.0)) \
+                if _known(spec, {"amplitude_m", "wavelength_m", "phase"}, kind) else None
+        if kind == "dip":
+            return irr.cosine_dip(spec.pop("depth_m"), spec.pop("length_m"), spec.pop("position_m")) \
+                if _known(spec, {"depth_m", "length_m", "position_m"}, kind) else None
+        if kind == "file":
+            _known(spec, {"path", "x_unit", "r_unit"}, kind)
+            profile = irr.read_profile(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
+            return profile
+        if kind == "psd":
+            _known(spec, {"psd", "seed", "band_m", "dx_m"}, kind)
+            psd = irr.psd(spec.get("psd", "china-ballastless"))
+            band = tuple(spec["band_m"]) if "band_m" in spec else psd.band
+            if scenario.speed_m_s > 0:
+                band = irr.check_resolvable(band, scenario.speed_m_s, scenario.dt_s, mode="cut")
+            length = scenario.distance_m + 100.0 + scenario.x_start_m + 50.0
+            dx = spec.get("dx_m", min(0.05, band[0] / 10))
+            profile = irr.generate_profile(psd, length, dx, seed=spec.get("seed", 1), band=band)
+            return _Shifted(profile, -50.0)
+    except KeyError as exc:
+        raise ScenarioError(f"irregularity of type {kind!r} needs the key {exc.args[0]!r}") from None
+    except irr.IrregularityError as exc:
+        raise ScenarioError(f"irregularity: {exc}") from None
+    raise ScenarioError(f"irregularity type = {kind!r} is not allowed: choose none, harmonic, dip, file or psd")
+
+
+def _no_keys(spec: dict, kind: str) -> None:
+    if spec:
+        raise ScenarioError(f"irregularity of type {kind!r} takes no keys; got {', '.join(spec)}")
+
+
+def _known(spec: dict, allowed: set, kind: str) -> bool:
+    unknown = set(spec) - allowed
+    if unknown:
+        raise ScenarioError(f"unknown key irregularity.{sorted(unknown)[0]} for type {kind!r}; allowed: {', '.join(sorted(allowed))}")
+    return True
+
+
+@dataclass(frozen=True)
+class _Shifted:
+    """A generated profile whose x starts at ``origin`` (the rear wheelsets start behind 0)."""
+
+    profile: object
+    origin: float
+
+    def at(self, x):
+        return self.profile.at(x - self.origin)
+
+
+def describe(scenario: Scenario) -> dict:
+    return {f.name: getattr(scenario, f.name) for f in fields(scenario)}
