@@ -1,0 +1,111 @@
+"""Cost of one slab-track step, in process and through the FMU.
+
+Four loads of P0 (the paper car's wheelsets) move at 350 km/h, dt = 1e-4 s. In process: the
+direct-feedthrough split ``predict(x, dt)`` + ``contact_response(F)`` + ``commit(F)``. Through
+the FMU: setReal of the contact positions, ``doStep``, setReal of the forces, getReal of the
+four rail displacements (the master's minimum per step with direct feedthrough). The runs
+cross several window shifts. For the default P-STE slab track and the continuous-slab model.
+Run from the repository root:
+
+    python benchmarks/track_step.py
+"""
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fmu_track.model import SlabTrack  # noqa: E402
+from fmu_track.newmark import bandwidth  # noqa: E402
+from fmu_track.parameters import TrackParams  # noqa: E402
+from orchestrator.fmi import FmuInstance  # noqa: E402
+from orchestrator.fmu_build import build_fmu  # noqa: E402
+
+DT = 1e-4
+SPEED = 350 / 3.6
+P0 = (31994 / 4 + 3333 / 2 + 1650) * 9.81  # paper car's static wheelset load
+X_START = 100.0 + np.array([0.0, -2.5, -17.5, -20.0])
+WARM_UP = 200
+BUDGET_US = 25.0
+
+
+def per_step_us(step, n: int) -> float:
+    for k in range(WARM_UP):  # caches, the stepper's factorisation and K_eff⁻¹ rows
+        step(k)
+    start = time.perf_counter()
+    for k in range(WARM_UP, WARM_UP + n):
+        step(k)
+    return (time.perf_counter() - start) / n * 1e6
+
+
+def in_process(track: TrackParams, n: int) -> tuple[float, int, int]:
+    model = SlabTrack(X_START, track)
+    F = np.full(4, P0)
+    model.static(F)
+    kd = model.stepper(DT).solver.kd  # half-bandwidth of K_eff, as factorised
+    assert kd == bandwidth(model.fem.K + model.fem.M + model.fem.C)
+
+    def step(k):
+        model.predict(X_START + SPEED * DT * (k + 1), DT)
+        model.contact_response(F)
+        model.commit(F)
+
+    us = per_step_us(step, n)
+    assert model.shifts > 0
+    return us, model.n_dof, kd
+
+
+def through_fmu(path: Path, track: TrackParams, n: int) -> float:
+    inst = FmuInstance(path, f"bench-{'continuous' if track.continuous_slab else 'pste'}")
+    try:
+        inst.initialize(continuous_slab=track.continuous_slab)
+        set_x = inst.real_setter([f"contact[{j + 1}].x" for j in range(4)])
+        set_F = inst.real_setter([f"contact[{j + 1}].force" for j in range(4)])
+        get_z = inst.real_getter([f"contact[{j + 1}].z" for j in range(4)])
+        F = np.full(4, P0)
+        set_x(X_START)
+        set_F(F)  # static start
+        inst.exit_initialization()
+
+        def step(k):
+            set_x(X_START + SPEED * DT * (k + 1))
+            if not inst.do_step(k * DT, DT):
+                raise RuntimeError(f"doStep {k} discarded: {inst.errors()[-1:]}")
+            set_F(F)
+            get_z()
+
+        us = per_step_us(step, n)
+        assert inst.get_value("window_start") > 52.0  # the window shifted
+        return us
+    finally:
+        inst.free()
+
+
+def main(n: int = 3000) -> None:
+    cases = [("slab track, P-STE (default)", TrackParams()),
+             ("continuous slab", TrackParams(continuous_slab=True))]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="vtim_bench_") as tmp:
+        fmu = build_fmu("track", Path(tmp) / "track")  # n_contacts = 4
+        for name, track in cases:
+            inproc, n_dof, kd = in_process(track, n)
+            rows.append((name, n_dof, kd, inproc, through_fmu(fmu, track, n)))
+    print(f"track step cost: 4 moving loads at 350 km/h, dt = {DT} s, {n} steps after {WARM_UP} warm-up steps")
+    for name, n_dof, kd, inproc, fmu_us in rows:
+        print(f"\n{name}")
+        print(f"  window: {n_dof} DOF, half-bandwidth {kd}")
+        print(f"  in process (predict + contact_response + commit): {inproc:8.1f} us/step")
+        print(f"  through the FMU (set x, doStep, set F, get z):    {fmu_us:8.1f} us/step")
+        print(f"  ratio FMU / in process: {fmu_us / inproc:.2f}")
+        print(f"  budget ≈ {BUDGET_US:.0f} µs/step: {fmu_us / BUDGET_US:.1f}× over "
+              f"(through the FMU; in process {inproc / BUDGET_US:.1f}×)")
+
+
+if __name__ == "__main__":
+    main()
+    sys.stdout.flush()
+    os._exit(0)  # pythonfmu FMUs with numpy can abort at interpreter exit (see tests/conftest.py)
