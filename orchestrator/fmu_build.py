@@ -97,8 +97,13 @@ def build_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
     dest_dir.mkdir(parents=True, exist_ok=True)
     target = dest_dir / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix="vtim_build_") as tmp:
+        # One module name per set of build options: builds with other options may run in the
+        # same process, and Python would otherwise hand them the first one's class.
+        suffix = "".join(f"_{k}{v}" for k, v in sorted(options.items()))
+        script = Path(tmp) / f"{Path(shipped.script).stem}{suffix}.py"
+        shutil.copyfile(shipped.package_dir / shipped.script, script)
         raw = FmuBuilder.build_FMU(
-            shipped.package_dir / shipped.script,
+            script,
             dest=Path(tmp) / "raw.fmu",
             project_files={shipped.package_dir},
             newargs=options or None,
@@ -114,7 +119,9 @@ def build_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
                 if item.filename == "modelDescription.xml":
                     data = _patch_model_description(data)
                 out.writestr(item, data)
-        shutil.move(str(patched), target)
+        staging = dest_dir / f".{name}.fmu.partial-{os.getpid()}"
+        shutil.copyfile(patched, staging)
+        os.replace(staging, target)  # atomic: readers never see a half-written FMU
     return target
 
 
@@ -134,11 +141,21 @@ def cache_dir() -> Path:
     return Path(base) if base else Path.home() / ".cache" / "vtim" / "fmus"
 
 
+def _complete(fmu: Path) -> bool:
+    """An FMU file with its model description and a binary (not a leftover of a killed build)."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+    return "modelDescription.xml" in names and any(n.startswith("binaries/") for n in names)
+
+
 def ensure_built(name: str, **options: int) -> Path:
     """Return a built FMU for ``name``, rebuilding only when its package source changed."""
     options = _check_options(name, options)
     folder = cache_dir() / f"{name}-{source_digest(name, options)}"
     fmu = folder / f"{name}.fmu"
-    if not fmu.exists():
+    if not _complete(fmu):
         build_fmu(name, folder, **options)
     return fmu

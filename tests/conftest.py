@@ -28,22 +28,25 @@ def pytest_unconfigure(config):
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
-    """A folder for FMUs built once per test session."""
-    return tmp_path_factory.mktemp("fmus")
+    """The FMU cache of this test session (shared with ``vtim run`` inside the tests)."""
+    return _CACHE
 
 
 @pytest.fixture(scope="session")
-def build(fmu_dir):
-    """``build(name, **options)``: build a shipped FMU once per session and return its path."""
-    from orchestrator.fmu_build import build_fmu
+def build():
+    """``build(name, **options)``: a shipped FMU, built once per session into the session's
+    cache, so that every test and every run in this process loads each FMU from one path
+    (loading a pythonfmu library from two places in one process breaks it)."""
+    from orchestrator.fmu_build import ensure_built
 
-    built = {}
+    return ensure_built
 
-    def _build(name, **options):
-        key = (name, tuple(sorted(options.items())))
-        if key not in built:
-            folder = fmu_dir / f"{name}-{len(built)}"
-            built[key] = build_fmu(name, folder, **options)
-        return built[key]
 
-    return _build
+def pytest_configure(config):
+    global _CACHE
+    import tempfile
+    from pathlib import Path
+
+    if not os.environ.get("VTIM_CACHE"):
+        os.environ["VTIM_CACHE"] = tempfile.mkdtemp(prefix="vtim-test-fmus-")
+    _CACHE = Path(os.environ["VTIM_CACHE"])

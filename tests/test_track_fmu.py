@@ -111,7 +111,7 @@ def test_track_fmu_builds_and_validates(build):
 
 # pythonfmu imports a slave by its script's module name (``vtim_track_slave``) into the one
 # interpreter of the process, so a second track FMU built with other options runs the first
-# one's class (see the xfail below). Other contact counts are therefore tried in a subprocess.
+# one's class; fmu_build gives each set of build options its own module name (tested below).
 _CHILD = """
 import json, os, sys
 import numpy as np
@@ -161,8 +161,6 @@ def test_track_fmu_with_32_contacts(build):
     assert row["static"] < 1e-12 and row["step"] < 1e-12 and row["compliance"] < 1e-12
 
 
-@pytest.mark.xfail(strict=True, reason="both builds import the same module 'vtim_track_slave': "
-                   "the second FMU instantiated runs the first one's class (report to fmu_build owner)")
 def test_two_builds_with_different_contact_counts_coexist_in_one_process(build):
     rows = _in_child(build("track"), build("track", n_contacts=32))
     assert [row["n"] for row in rows] == [4, 32]

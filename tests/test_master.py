@@ -1,0 +1,113 @@
+"""The co-simulation master against the monolithic reference, the static start, and bad input."""
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import h5py
+import numpy as np
+import pytest
+
+from orchestrator.run import run
+from orchestrator.scenario import Scenario
+
+PERFECT = {"type": "none"}
+
+
+def forces(folder):
+    with h5py.File(folder / "results.h5", "r") as f:
+        assert f.attrs["complete"]
+        return f["force"][:], f["t"][:]
+
+
+def _perfect_rail(tmp_path, coupling, speed):
+    scenario = Scenario(distance_m=speed * 1.0 if speed else 1.0, speed_m_s=speed, irregularity=PERFECT,
+                        coupling=coupling, plots=False, dt_s=1e-4 if speed else 1e-3)
+    summary = run(scenario, tmp_path / "run", progress=False)
+    force, t = forces(tmp_path / "run")
+    return force / np.array(summary["static_wheelset_load_N"]) - 1, t
+
+
+@pytest.mark.parametrize("coupling", ["feedthrough", "monolithic"])
+def test_perfect_rail_standing_vehicle_stays_at_rest(tmp_path, coupling):
+    """The static start is an equilibrium: a standing car on a perfect rail keeps its loads."""
+    deviation, t = _perfect_rail(tmp_path, coupling, 0.0)
+    assert t[-1] == pytest.approx(1.0, rel=1e-3)
+    assert np.max(np.abs(deviation)) < 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason="discrete fasteners every 0.65 m excite the wheels at 150 Hz at "
+                   "350 km/h (sleeper-passing), and the start at speed from the static basin adds a "
+                   "transient: forces vary by several per cent, not 0.1 % (issue note)")
+def test_perfect_rail_at_350_kmh_keeps_static_loads_within_0_1_percent(tmp_path):
+    deviation, _ = _perfect_rail(tmp_path, "feedthrough", 350 / 3.6)
+    assert np.max(np.abs(deviation)) < 1e-3
+
+
+def _compare_schemes(tmp_path, distance, dt):
+    base = Scenario(distance_m=distance, dt_s=dt, plots=False)
+    results = {}
+    for coupling in ("monolithic", "feedthrough", "rollback"):
+        run(replace(base, coupling=coupling), tmp_path / coupling, progress=False)
+        results[coupling] = forces(tmp_path / coupling)[0]
+    peak = np.max(np.abs(results["monolithic"]))
+    for coupling in ("feedthrough", "rollback"):
+        assert np.max(np.abs(results[coupling] - results["monolithic"])) < 0.005 * peak
+    assert np.max(np.abs(results["feedthrough"] - results["rollback"])) < 0.005 * peak
+    return results
+
+
+def test_implicit_schemes_agree_with_monolithic_reference(tmp_path):
+    """Default scenario (Chinese spectrum) over 30 m; the 300 m case is marked slow."""
+    _compare_schemes(tmp_path, 30.0, 1e-4)
+
+
+@pytest.mark.slow
+def test_implicit_schemes_agree_with_monolithic_reference_over_300_m(tmp_path):
+    _compare_schemes(tmp_path, 300.0, 1e-4)
+
+
+@pytest.mark.parametrize("vehicle, n", [("train", 12), ("moving-loads", 4)])
+def test_same_scenario_runs_with_another_vehicle(tmp_path, vehicle, n):
+    scenario = Scenario(vehicle=vehicle, distance_m=3.0, plots=False, x_start_m=60.0)
+    summary = run(scenario, tmp_path / vehicle, progress=False)
+    force, _ = forces(tmp_path / vehicle)
+    assert force.shape[1] == n
+    assert summary["steps"] == scenario.steps
+    if vehicle == "moving-loads":  # the loads are constant whatever the rail does
+        assert np.max(np.abs(force / np.array(summary["static_wheelset_load_N"]) - 1)) < 1e-3
+
+
+BAD = {
+    "distance": "[run]\ndistance_m = -5\n",
+    "dt": "[run]\ndt_s = 0\n",
+    "speed": "[run]\nspeed_kmh = -10\n",
+    "toml": "[run\ndistance_m = 5\n",
+    "unknown": "[run]\ndistanse_m = 5\n",
+    "missing_fmu": "[vehicle]\nmodel = 'nowhere.fmu'\n",
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_exits_2_with_one_line_and_no_folder(tmp_path, case):
+    scenario = tmp_path / f"{case}.toml"
+    scenario.write_text(BAD[case])
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out),
+                           "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vtim: error:")
+    assert not out.exists()
+
+
+def test_fmu_without_the_interface_is_refused(tmp_path, build):
+    """A track FMU given as the vehicle lacks n_wheelsets: exit 2 naming what is missing."""
+    track = build("track")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f"[vehicle]\nmodel = '{track}'\n[run]\ndistance_m = 1\n")
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
+                           str(tmp_path / "o"), "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "n_wheelsets" in proc.stderr
+    assert not (tmp_path / "o").exists()
