@@ -18,13 +18,12 @@ Schemes (registry :data:`SCHEMES`, chosen by name):
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .contact import Hertz, solve_contact
-from .fmi import FmuError, FmuInstance
+from .fmi import FmuInstance
 
 SCHEMES = ("feedthrough", "rollback", "jacobi", "gauss-seidel", "monolithic")
 
@@ -126,9 +125,8 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, feedthrou
         raise
     try:
         n, n_track = check_interface(vehicle, track, need_compliance=feedthrough)
-        if not feedthrough or vehicle.has("direct_feedthrough"):
-            vehicle_parameters = {**vehicle_parameters, "direct_feedthrough": feedthrough} \
-                if vehicle.has("direct_feedthrough") else vehicle_parameters
+        if vehicle.has("direct_feedthrough"):
+            vehicle_parameters = {**vehicle_parameters, "direct_feedthrough": feedthrough}
         if track.has("direct_feedthrough"):
             track_parameters = {**track_parameters, "direct_feedthrough": feedthrough}
         vehicle.initialize(speed=speed, x_start=x_start, **vehicle_parameters)
@@ -214,22 +212,28 @@ class Coupler:
         t = k * self.dt
         try:
             data = self._step(t)
-        except FmuError as exc:
-            raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
-        except Exception as exc:
+        except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
             raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
         self.total_iterations += data.iterations
         return data
 
     # feedthrough ----------------------------------------------------------------------------------
-    def _step_feedthrough(self, t: float) -> StepData:
-        a, pair, dt = self.pair.accessors, self.pair, self.dt
-        if not pair.vehicle.do_step(t, dt):
-            raise CouplingError(f"vehicle rejected the step: {pair.vehicle.errors()[-1:]}")
+    def _do_step(self, inst: FmuInstance, t: float) -> None:
+        if not inst.do_step(t, self.dt):
+            raise CouplingError(f"{inst.name} rejected the step: {' | '.join(str(r) for r in inst.errors()[-1:])}")
+
+    def _step_both(self, t: float) -> np.ndarray:
+        """Step the vehicle, move the contacts to its wheelsets, step the track; return x."""
+        a = self.pair.accessors
+        self._do_step(self.pair.vehicle, t)
         x = a["veh_x"]()
         a["trk_x"](x)
-        if not pair.track.do_step(t, dt):
-            raise CouplingError(f"track rejected the step: {[str(r) for r in pair.track.errors()[-1:]]}")
+        self._do_step(self.pair.track, t)
+        return x
+
+    def _step_feedthrough(self, t: float) -> StepData:
+        a, dt = self.pair.accessors, self.dt
+        x = self._step_both(t)
         n = self.n
         coupling = a["veh_c"]().reshape(n, n) - a["trk_c"]().reshape(n, n)
         gap = self.gap(a["veh_z"](), a["trk_z"](), x)
@@ -243,15 +247,10 @@ class Coupler:
     # rollback ---------------------------------------------------------------------------------------
     def _advance_fmus(self, t: float, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Set end-of-step forces, step both FMUs (Gauss–Seidel order for x), return (x, gap)."""
-        a, pair = self.pair.accessors, self.pair
+        a = self.pair.accessors
         a["veh_f"](force)
         a["trk_f"](force)
-        if not pair.vehicle.do_step(t, self.dt):
-            raise CouplingError(f"vehicle rejected the step: {[str(r) for r in pair.vehicle.errors()[-1:]]}")
-        x = a["veh_x"]()
-        a["trk_x"](x)
-        if not pair.track.do_step(t, self.dt):
-            raise CouplingError(f"track rejected the step: {[str(r) for r in pair.track.errors()[-1:]]}")
+        x = self._step_both(t)
         return x, self.gap(a["veh_z"](), a["trk_z"](), x)
 
     def _step_rollback(self, t: float) -> StepData:
@@ -302,16 +301,14 @@ class Coupler:
         return self._record_fmus(t + self.dt, x, 1)
 
     def _step_gauss_seidel(self, t: float) -> StepData:
-        a, pair, dt = self.pair.accessors, self.pair, self.dt
+        a, dt = self.pair.accessors, self.dt
         a["veh_f"](self._held_force())
-        if not pair.vehicle.do_step(t, dt):
-            raise CouplingError(f"vehicle rejected the step: {[str(r) for r in pair.vehicle.errors()[-1:]]}")
+        self._do_step(self.pair.vehicle, t)
         x = a["veh_x"]()
         wheel = a["veh_z"]()
         a["trk_x"](x)
         a["trk_f"](self.hertz.force(self.gap(wheel, a["trk_z"](), x)))  # with the new wheels
-        if not pair.track.do_step(t, dt):
-            raise CouplingError(f"track rejected the step: {[str(r) for r in pair.track.errors()[-1:]]}")
+        self._do_step(self.pair.track, t)
         self.force_before, self.force = self.force, self.hertz.force(self.gap(wheel, a["trk_z"](), x))
         return self._record_fmus(t + dt, x, 1)
 
@@ -349,11 +346,6 @@ class Coupler:
                         outputs.get("carbody.az", np.nan), outputs.get("carbody.z", np.nan), iterations)
 
 
-def in_process_cores(vehicle_slave, track_slave):
-    """The cores of two slave objects run in process (no FMI): ``(vehicle_model, track_model)``."""
-    return vehicle_slave._model, track_slave.model
-
-
 def make_in_process_slave(cls, parameters: dict, build_options: dict | None = None):
     """Instantiate a slave class in process and set ``parameters`` through its FMI setters."""
     slave = cls(instance_name="monolithic", **(build_options or {}))
@@ -363,7 +355,3 @@ def make_in_process_slave(cls, parameters: dict, build_options: dict | None = No
             raise InterfaceError(f"{cls.__name__} has no parameter {name!r}")
         by_name[name].setter(value)
     return slave, by_name
-
-
-def wall_clock():
-    return time.perf_counter()

@@ -196,7 +196,8 @@ class FmuInstance:
 
     # -- life cycle ------------------------------------------------------------------------
     def initialize(self, start_time: float = 0.0, **parameters) -> None:
-        """setupExperiment, parameters, and the initialization mode around ``before_exit``."""
+        """setupExperiment, enter initialization mode and set ``parameters`` (then set inputs and
+        call :meth:`exit_initialization`)."""
         self._call("setupExperiment", startTime=start_time)
         self._call("enterInitializationMode")
         self.set(**parameters)

@@ -36,7 +36,7 @@ class ResultWriter:
             self.sets[name] = ds
         self.buffer: list[StepData] = []
         self.rows = 0
-        self.stats = RunningStats(n)
+        self.stats = RunningStats()
 
     def add(self, data: StepData) -> None:
         self.buffer.append(data)
@@ -69,11 +69,10 @@ class ResultWriter:
 class RunningStats:
     """Extremes and sums over the run, updated per written block."""
 
-    def __init__(self, n: int):
+    def __init__(self):
         self.f_max, self.f_min = -np.inf, np.inf
         self.az_sq, self.az_max, self.az_count = 0.0, 0.0, 0
         self.rail_max = 0.0
-        self.force_rows = []
 
     def update(self, block: dict) -> None:
         force = block["force"]

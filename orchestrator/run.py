@@ -26,7 +26,7 @@ def resolve_fmu(name: str, options: dict) -> Path:
     return path
 
 
-def track_options(scenario: Scenario, vehicle_fmu: Path) -> dict:
+def track_options(scenario: Scenario) -> dict:
     """Build options of the built-in track: enough contacts for the vehicle's wheelsets."""
     if scenario.vehicle == "train":
         return {"n_contacts": 4 * scenario.vehicle_build.get("n_cars", SHIPPED["train"].options["n_cars"])}
@@ -80,7 +80,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=_monolithic_cores(scenario))
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
-        track_fmu = resolve_fmu(scenario.track, track_options(scenario, vehicle_fmu))
+        track_fmu = resolve_fmu(scenario.track, track_options(scenario))
         pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.speed_m_s, x_start=scenario.x_start_m,
                          feedthrough=scenario.coupling == "feedthrough",
                          vehicle_parameters=scenario.vehicle_parameters,

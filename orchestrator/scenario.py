@@ -107,18 +107,17 @@ def make_irregularity(scenario: Scenario):
     kind = spec.pop("type", "none")
     try:
         if kind == "none":
-            _no_keys(spec, kind)
+            _known(spec, set(), kind)
             return irr.none()
         if kind == "harmonic":
-            return irr.harmonic(spec.pop("amplitude_m"), spec.pop("wavelength_m"), spec.pop("phase", 0.0)) \
-                if _known(spec, {"amplitude_m", "wavelength_m", "phase"}, kind) else None
+            _known(spec, {"amplitude_m", "wavelength_m", "phase"}, kind)
+            return irr.harmonic(spec["amplitude_m"], spec["wavelength_m"], spec.get("phase", 0.0))
         if kind == "dip":
-            return irr.cosine_dip(spec.pop("depth_m"), spec.pop("length_m"), spec.pop("position_m")) \
-                if _known(spec, {"depth_m", "length_m", "position_m"}, kind) else None
+            _known(spec, {"depth_m", "length_m", "position_m"}, kind)
+            return irr.cosine_dip(spec["depth_m"], spec["length_m"], spec["position_m"])
         if kind == "file":
             _known(spec, {"path", "x_unit", "r_unit"}, kind)
-            profile = irr.read_profile(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
-            return profile
+            return irr.read_profile(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
         if kind == "psd":
             _known(spec, {"psd", "seed", "band_m", "dx_m"}, kind)
             psd = irr.psd(spec.get("psd", "china-ballastless"))
@@ -136,16 +135,11 @@ def make_irregularity(scenario: Scenario):
     raise ScenarioError(f"irregularity type = {kind!r} is not allowed: choose none, harmonic, dip, file or psd")
 
 
-def _no_keys(spec: dict, kind: str) -> None:
-    if spec:
-        raise ScenarioError(f"irregularity of type {kind!r} takes no keys; got {', '.join(spec)}")
-
-
-def _known(spec: dict, allowed: set, kind: str) -> bool:
+def _known(spec: dict, allowed: set, kind: str) -> None:
     unknown = set(spec) - allowed
     if unknown:
-        raise ScenarioError(f"unknown key irregularity.{sorted(unknown)[0]} for type {kind!r}; allowed: {', '.join(sorted(allowed))}")
-    return True
+        raise ScenarioError(f"unknown key irregularity.{sorted(unknown)[0]} for type {kind!r}; "
+                            f"allowed: {', '.join(sorted(allowed)) or 'none'}")
 
 
 @dataclass(frozen=True)
