@@ -140,10 +140,28 @@ class SlabTrack:
         self.x0 += self.window.cycle_length
         self.shifts += 1
 
+    def _shift_due(self, x: np.ndarray) -> bool:
+        return self.window.cyclic and np.min(x) - self.x0 >= self.window.buffer_length + self.window.cycle_length - 1e-9
+
+    def check_positions(self, x) -> None:
+        """Refuse, without changing anything, contact positions that the next step cannot take:
+        outside the window as it will be after this step's shift, or so far ahead that more than
+        one shift would be due (contacts may move forward by less than N per step)."""
+        x = _finite_array("contact x", x)
+        shift = self.window.cycle_length if self._shift_due(x) else 0.0
+        lo = self.x0 + shift
+        hi = lo + self.fem.length
+        too_far = self.window.cyclic and np.min(x) - lo >= self.window.buffer_length + self.window.cycle_length - 1e-9
+        if x.min() < lo or x.max() > hi or too_far:
+            j = int(np.argmax(x)) if (too_far or x.max() > hi) else int(np.argmin(x))
+            raise ContactOutsideWindow(
+                f"contact[{j + 1}].x = {float(x[j])} m is outside the track window [{lo}, {hi}] m "
+                "(contacts may only move forward, and by less than one cycle length per step)"
+            )
+
     def _advance_window(self, x: np.ndarray) -> None:
-        """Shift the window by N when the rearmost contact is L + N past its start (one shift
-        per step at most: a contact that jumps further is refused by :meth:`locate`)."""
-        if self.window.cyclic and np.min(x) - self.x0 >= self.window.buffer_length + self.window.cycle_length - 1e-9:
+        """Shift the window by N when the rearmost contact is L + N past its start."""
+        if self._shift_due(x):
             self._shift()
 
     # -- solves ------------------------------------------------------------------------------
@@ -175,6 +193,7 @@ class SlabTrack:
         """
         stepper = self.stepper(dt)
         x = _finite_array("contact x", x, len(self.geometry.x))
+        self.check_positions(x)
         self._advance_window(x)
         geo = self.locate(x)
         u_free = stepper.free_displacement(self.u, self.v, self.a)

@@ -120,8 +120,7 @@ class VtimTrack(Fmi2Slave):
             self._error(f"step at t = {current_time} s rejected: {', '.join(bad)} is not finite")
             return False
         try:
-            if self.x.min() < model.x0 or self.x.max() > model.window_range[1]:  # refuse before committing
-                model.locate(self.x)  # or shifting anything, so a discarded step changes nothing (raises)
+            model.check_positions(self.x)  # before committing: a discarded step changes nothing
             if self.pending:
                 model.commit(self.forces)
                 self.pending = False

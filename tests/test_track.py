@@ -220,6 +220,11 @@ def test_contact_outside_window_and_nan_force_are_refused():
     model.static(np.full(4, P0))
     with pytest.raises(ContactOutsideWindow, match=r"contact\[1\]\.x = 1040.0 m is outside the track window"):
         model.predict(x + 1000.0, 1e-4)
+    x0 = model.x0
+    jump = model.window.buffer_length + 2 * model.window.cycle_length  # would need two shifts
+    with pytest.raises(ContactOutsideWindow):
+        model.predict(x + jump, 1e-4)
+    assert model.x0 == x0 and model.shifts == 0  # a refused step changes nothing
     model.predict(x + 0.01, 1e-4)
     with pytest.raises(ValueError, match=r"contact force\[2\] = nan is not allowed"):
         model.commit(np.array([P0, np.nan, P0, P0]))
