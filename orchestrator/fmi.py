@@ -25,6 +25,7 @@ from fmpy.fmi2 import (
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2Discard,
+    fmi2Fatal,
     fmi2Warning,
 )
 from fmpy import calloc, free
@@ -98,6 +99,7 @@ class FmuInstance:
         self._get_real = self._fmu._functions["fmi2GetReal"]
         self._set_real = self._fmu._functions["fmi2SetReal"]
         self.can_handle_state = bool(md.coSimulation.canGetAndSetFMUstate)
+        self.fatal = False  # after fmi2Fatal, FMI allows no further call on the instance
 
     # -- logging and errors ------------------------------------------------------------
     def _on_log(self, env, instance, status, category, message):
@@ -115,6 +117,8 @@ class FmuInstance:
         return [r for r in self.log if r.status >= fmi2Warning]
 
     def _fail(self, what: str, status: int | None = None) -> FmuError:
+        if status == fmi2Fatal:
+            self.fatal = True
         lines = [str(r) for r in self.errors()[-5:]]
         label = f" with status {_STATUS[status]}" if status is not None and 0 <= status < 6 else ""
         detail = ("; FMU log: " + " | ".join(lines)) if lines else ""
@@ -224,8 +228,14 @@ class FmuInstance:
         self._call("freeFMUstate", state)
 
     def free(self) -> None:
-        """Terminate and free the instance; the library stays loaded (see module doc)."""
+        """Terminate and free the instance; the library stays loaded (see module doc).
+
+        After fmi2Fatal nothing may be called (FMI 2.0 §2.1.3), and pythonfmu corrupts memory
+        if the instance is freed then: such an instance is only forgotten."""
         if self._component is None:
+            return
+        if self.fatal:
+            self._component = None
             return
         try:
             self._fmu.terminate()

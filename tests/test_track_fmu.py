@@ -306,20 +306,14 @@ def test_without_direct_feedthrough_the_step_uses_the_forces_set_before_it(build
 ])
 def test_bad_parameter_is_fatal_and_named_in_the_log(build, parameters, fragment):
     track = Track(build("track"), **parameters)
-    fatal = False
     try:
         # pythonfmu turns the slave's exception into fmi2Fatal; the slave logged fmi2Error first
         with pytest.raises(FmuError, match="fatal") as err:
             track.start()
-        fatal = True
         assert fragment in str(err.value)
         assert any(r.status == 3 and fragment in r.message for r in track.inst.log)  # 3 = fmi2Error
     finally:
-        # After fmi2Fatal FMI 2.0 allows no further call, not even fmi2FreeInstance; with
-        # pythonfmu, freeing such an instance corrupts the heap (segfault at a later garbage
-        # collection), so a fatal instance is left as it is.
-        if not fatal:
-            track.inst.free()
+        track.inst.free()  # after fmi2Fatal, free() makes no FMI call (pythonfmu would corrupt the heap)
 
 
 @pytest.mark.parametrize("direct_feedthrough", [True, False])

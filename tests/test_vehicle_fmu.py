@@ -117,6 +117,8 @@ def test_bad_parameter_is_fatal_and_named_in_the_log(build, name, parameters, fr
         inst.exit_initialization()
     assert fragment in str(err.value)
     assert any(r.status == 3 and fragment in r.message for r in inst.log)  # 3 = fmi2Error
+    assert inst.fatal
+    inst.free()  # makes no FMI call after fmi2Fatal
 
 
 def test_nan_force_is_discarded_and_named_in_the_log(build):
