@@ -174,12 +174,16 @@ class Coupler:
     """Drives one coupled run step by step; each scheme is one ``_step_*`` method."""
 
     def __init__(self, scheme: str, hertz: Hertz, irregularity, dt: float, *, pair: FmuPair | None = None,
-                 cores=None, extrapolate: bool = False, tol: float = 1e-9, max_iter: int = 30):
+                 cores=None, extrapolate: bool = False, tol: float = 1e-9, max_iter: int = 30,
+                 irregularity_speed: float = 0.0):
         if scheme not in SCHEMES:
             raise ValueError(f"coupling = {scheme!r} is not allowed: choose one of {', '.join(SCHEMES)}")
         self.scheme, self.hertz, self.irregularity, self.dt = scheme, hertz, irregularity, dt
         self.pair, self.cores = pair, cores
         self.extrapolate, self.tol, self.max_iter = extrapolate, tol, max_iter
+        # Fixed-point excitation (FPE): the vehicle stands, the irregularity moves under it.
+        self.irregularity_speed = irregularity_speed
+        self.t_end = 0.0
         self._step = getattr(self, "_step_" + scheme.replace("-", "_"))
         if scheme == "monolithic":
             vehicle, track = cores
@@ -200,16 +204,21 @@ class Coupler:
         self.force_before = loads.copy()
         # Wheel heights are measured from static equilibrium: this offset puts the wheels on
         # the rail with the static compression δ₀ at t = 0 (MODEL.md §5).
-        self.offset = hertz.compression(loads) + rail0 + irregularity.at(x0) - wheel0
+        self.offset = hertz.compression(loads) + rail0 + self.r(x0) - wheel0
         self.interface_compliance = None
         self.total_iterations = 0
 
+    def r(self, x):
+        """Rail irregularity under wheel positions ``x`` at the end of the current step."""
+        return self.irregularity.at(x + self.irregularity_speed * self.t_end)
+
     def gap(self, wheel_z, rail_z, x):
-        return wheel_z + self.offset - rail_z - self.irregularity.at(x)
+        return wheel_z + self.offset - rail_z - self.r(x)
 
     def step(self, k: int) -> StepData:
         """Advance from t_k = k·Δt to t_{k+1}; return what the results need."""
         t = k * self.dt
+        self.t_end = (k + 1) * self.dt
         try:
             data = self._step(t)
         except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
@@ -320,7 +329,7 @@ class Coupler:
         nan = np.full(n, np.nan)
         parts = [track[i * n:(i + 1) * n] if track.size >= (i + 1) * n else nan for i in range(4)]
         return StepData(t, x, self.force, a["veh_z"](), rail_z, parts[0], parts[1], parts[2], parts[3],
-                        self.irregularity.at(x), float(veh[0]) if veh.size else np.nan,
+                        self.r(x), float(veh[0]) if veh.size else np.nan,
                         float(veh[1]) if veh.size > 1 else np.nan, iterations)
 
     # monolithic -----------------------------------------------------------------------------------------
@@ -342,7 +351,7 @@ class Coupler:
         self.force = force
         nan = np.full(self.n, np.nan)
         return StepData(t + dt, x, force, wheel_z, response["z"], response["vz"], response["az"],
-                        response.get("slab_z", nan), response.get("csl_z", nan), self.irregularity.at(x),
+                        response.get("slab_z", nan), response.get("csl_z", nan), self.r(x),
                         outputs.get("carbody.az", np.nan), outputs.get("carbody.z", np.nan), iterations)
 
 

@@ -92,7 +92,7 @@ def summary(scenario, steps: int, wall_time: float, stats: RunningStats, static_
     p0 = float(np.min(static_loads))
     has_car = stats.az_count > 0
     return {
-        "distance_m": scenario.distance_m,
+        "distance_m": scenario.run_distance,
         "speed_m_s": scenario.speed_m_s,
         "dt_s": scenario.dt_s,
         "steps": steps,

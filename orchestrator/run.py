@@ -50,7 +50,7 @@ def _monolithic_cores(scenario: Scenario):
     if scenario.vehicle not in classes or scenario.track != "track":
         raise ScenarioError("coupling = 'monolithic' needs the built-in vehicle and track models")
     vehicle, _ = make_in_process_slave(classes[scenario.vehicle],
-                                       {**scenario.vehicle_parameters, "speed": scenario.speed_m_s,
+                                       {**scenario.vehicle_parameters, "speed": scenario.vehicle_speed,
                                         "x_start": scenario.x_start_m}, scenario.vehicle_build)
     vehicle.exit_initialization_mode()
     model = vehicle._model
@@ -77,16 +77,17 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     hertz = Hertz(scenario.wheel_radius_m)
     pair = None
     if scenario.coupling == "monolithic":
-        coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=_monolithic_cores(scenario))
+        coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=_monolithic_cores(scenario),
+                          irregularity_speed=scenario.irregularity_speed)
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
         track_fmu = resolve_fmu(scenario.track, track_options(scenario))
-        pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.speed_m_s, x_start=scenario.x_start_m,
+        pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
                          feedthrough=scenario.coupling == "feedthrough",
                          vehicle_parameters=scenario.vehicle_parameters,
                          track_parameters=scenario.track_parameters)
         coupler = Coupler(scenario.coupling, hertz, irregularity, scenario.dt_s, pair=pair,
-                          extrapolate=scenario.extrapolate)
+                          extrapolate=scenario.extrapolate, irregularity_speed=scenario.irregularity_speed)
     folder.mkdir(parents=True)
     writer = ResultWriter(folder / "results.h5", coupler.n, {"scenario": describe(scenario)})
     steps = scenario.steps
@@ -101,7 +102,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                 writer.add(data)
             if (k + 1) % 2000 == 0:
                 bar.update(2000)
-                bar.set_postfix_str(f"{data.x[0] - scenario.x_start_m:.0f} m at {scenario.speed_m_s * 3.6:.0f} km/h")
+                bar.set_postfix_str(f"{(k + 1) * scenario.dt_s * scenario.speed_m_s:.0f} m at {scenario.speed_m_s * 3.6:.0f} km/h")
         wall = time.perf_counter() - started
         bar.update(steps - bar.n)
     except BaseException as exc:

@@ -26,9 +26,11 @@ class Scenario:
     track_parameters: dict = field(default_factory=dict)
     speed_m_s: float = 350 / 3.6
     distance_m: float = 1000.0
+    duration_s: float | None = None  # run time instead of distance (needed when speed is 0)
     dt_s: float = 1e-4
     x_start_m: float = 0.0
     coupling: str = "feedthrough"
+    mode: str = "moving"  # or "fixed-point": the vehicle stands, the irregularity moves (FPE)
     extrapolate: bool = False
     irregularity: dict = field(default_factory=lambda: {"type": "psd", "psd": "china-ballastless", "seed": 1})
     output_every: int = 1
@@ -42,23 +44,45 @@ class Scenario:
                 raise ScenarioError(f"{name} = {value!r} is not allowed: must be a number > 0")
         if not (isinstance(self.speed_m_s, (int, float)) and math.isfinite(self.speed_m_s) and self.speed_m_s >= 0):
             raise ScenarioError(f"speed = {self.speed_m_s!r} m/s is not allowed: must be a number >= 0")
+        if self.duration_s is not None and not (isinstance(self.duration_s, (int, float))
+                                                and math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ScenarioError(f"duration_s = {self.duration_s!r} is not allowed: must be a number > 0")
+        if self.speed_m_s == 0 and self.duration_s is None:
+            raise ScenarioError("speed = 0 needs run.duration_s: with a standing vehicle a distance means nothing")
         if self.coupling not in SCHEMES:
             raise ScenarioError(f"coupling = {self.coupling!r} is not allowed: choose one of {', '.join(SCHEMES)}")
+        if self.mode not in ("moving", "fixed-point"):
+            raise ScenarioError(f"mode = {self.mode!r} is not allowed: choose moving or fixed-point")
         if not (isinstance(self.output_every, int) and self.output_every >= 1):
             raise ScenarioError(f"output_every = {self.output_every!r} is not allowed: must be a whole number >= 1")
 
     @property
+    def run_distance(self) -> float:
+        """Distance the irregularity passes under the wheels over the run (m)."""
+        return self.steps * self.dt_s * self.speed_m_s
+
+    @property
+    def vehicle_speed(self) -> float:
+        """Speed the vehicle model runs at: 0 in fixed-point mode."""
+        return 0.0 if self.mode == "fixed-point" else self.speed_m_s
+
+    @property
+    def irregularity_speed(self) -> float:
+        """Speed the irregularity moves under the wheels: the running speed in fixed-point mode."""
+        return self.speed_m_s if self.mode == "fixed-point" else 0.0
+
+    @property
     def steps(self) -> int:
-        if self.speed_m_s == 0:
-            return max(1, round(self.distance_m / self.dt_s))  # fixed point: distance means time here
+        if self.duration_s is not None:
+            return max(1, math.ceil(self.duration_s / self.dt_s - 1e-9))
         return max(1, math.ceil(self.distance_m / (self.speed_m_s * self.dt_s) - 1e-9))
 
 
 _SECTIONS = {
     "vehicle": {"model": "vehicle", "parameters": "vehicle_parameters", "build": "vehicle_build"},
     "track": {"fmu": "track", "parameters": "track_parameters"},
-    "run": {"speed_kmh": None, "speed_m_s": "speed_m_s", "distance_m": "distance_m", "dt_s": "dt_s",
-            "x_start_m": "x_start_m", "coupling": "coupling", "extrapolate": "extrapolate"},
+    "run": {"speed_kmh": None, "speed_m_s": "speed_m_s", "distance_m": "distance_m", "duration_s": "duration_s", "dt_s": "dt_s",
+            "x_start_m": "x_start_m", "coupling": "coupling", "extrapolate": "extrapolate", "mode": "mode"},
     "irregularity": None,
     "output": {"every": "output_every", "plots": "plots"},
     "contact": {"wheel_radius_m": "wheel_radius_m"},
@@ -124,7 +148,7 @@ def make_irregularity(scenario: Scenario):
             band = tuple(spec["band_m"]) if "band_m" in spec else psd.band
             if scenario.speed_m_s > 0:
                 band = irr.check_resolvable(band, scenario.speed_m_s, scenario.dt_s, mode="cut")
-            length = scenario.distance_m + 100.0 + scenario.x_start_m + 50.0
+            length = scenario.run_distance + 100.0 + scenario.x_start_m + 50.0
             dx = spec.get("dx_m", min(0.05, band[0] / 10))
             profile = irr.generate_profile(psd, length, dx, seed=spec.get("seed", 1), band=band)
             return _Shifted(profile, -50.0)

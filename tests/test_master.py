@@ -21,7 +21,7 @@ def forces(folder):
 
 
 def _perfect_rail(tmp_path, coupling, speed):
-    scenario = Scenario(distance_m=speed * 1.0 if speed else 1.0, speed_m_s=speed, irregularity=PERFECT,
+    scenario = Scenario(duration_s=1.0, speed_m_s=speed, irregularity=PERFECT,
                         coupling=coupling, plots=False, dt_s=1e-4 if speed else 1e-3)
     summary = run(scenario, tmp_path / "run", progress=False)
     force, t = forces(tmp_path / "run")
