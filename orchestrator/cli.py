@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import importlib
+import importlib.util
 import json
 import os
 import sys
@@ -36,7 +38,17 @@ def _parser() -> argparse.ArgumentParser:
     build.add_argument("--n-contacts", type=int, help="track: number of contacts (default 4)")
     build.add_argument("--n-cars", type=int, help="train: number of cars (default 3)")
     build.add_argument("--n-loads", type=int, help="moving-loads: number of loads (default 4)")
+    run.set_defaults(handler=_run)
+    build.set_defaults(handler=_build)
+    for module in EXTRA_COMMANDS:
+        importlib.import_module(f"orchestrator.{module}").register(sub)
     return parser
+
+
+# Modules that add a subcommand: each has ``register(subparsers)``, which adds its parser and
+# sets ``handler`` (a function of the parsed arguments returning the exit status).
+EXTRA_COMMANDS = [name for name in ("tipm", "validate")
+                  if importlib.util.find_spec(f"orchestrator.{name}") is not None]
 
 
 def _run(args) -> int:
@@ -87,7 +99,7 @@ def main(argv=None) -> None:
     from .irregularity import IrregularityError
 
     try:
-        status = {"run": _run, "build": _build}[args.command](args)
+        status = args.handler(args)
     except (ScenarioError, InterfaceError, BuildError, IrregularityError, FmuError, ValueError) as exc:
         print(f"vtim: error: {' '.join(str(exc).split())}", file=sys.stderr)
         status = 2
