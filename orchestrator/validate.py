@@ -1,0 +1,647 @@
+"""``vtim validate``: the verification cases, a table of their results and a Markdown report.
+
+Every case compares what vtim computes with an independent reference — a closed form, a
+second method, a long fixed track, the monolithic scheme, the fixed-point excitation method —
+and passes when the error is within the case's stated tolerance. ``--quick`` runs smaller
+sizes (for CI, a few minutes); the full sizes reproduce the paper's validation (Xu, Chen & Zhai
+2017, Fig. 5: CCM against FPE over 10 km at 350 km/h).
+
+The computations live in :mod:`orchestrator.verification_cases`; this module holds the case
+registry (sizes and tolerances), the figures, the table and the report, and the command.
+Cases that use the FMUs run them in this process; the ``vtim`` command leaves with os._exit,
+which pythonfmu needs.
+"""
+from __future__ import annotations
+
+import datetime
+import math
+import platform
+import subprocess
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import verification_cases as vc
+
+
+# -- results --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Check:
+    """One comparison: ``error`` (a relative error, dimensionless) against ``tolerance``."""
+
+    label: str  # what is compared
+    reference: str  # what it is compared with (and its value)
+    obtained: str  # the value vtim obtained
+    error: float
+    tolerance: float
+
+    @property
+    def passed(self) -> bool:
+        return bool(math.isfinite(self.error) and self.error <= self.tolerance)
+
+
+@dataclass
+class Outcome:
+    """What a case function returns: its checks, figures (paths) and notes (Markdown)."""
+
+    checks: list[Check] = field(default_factory=list)
+    figures: list[Path] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Context:
+    """Where a case writes: ``figures`` (PNG) and ``runs`` (run folders); ``quick`` or full."""
+
+    figures: Path
+    runs: Path
+    quick: bool
+
+
+@dataclass(frozen=True)
+class Case:
+    """A verification case: ``run(sizes, tolerances, context) -> Outcome``."""
+
+    key: str
+    title: str
+    description: str  # Markdown: what is compared with what, and why the tolerance
+    run: Callable[[dict, dict, Context], Outcome]
+    tolerances: dict
+    quick: dict
+    full: dict
+
+
+@dataclass
+class CaseResult:
+    case: Case
+    sizes: dict
+    outcome: Outcome | None
+    seconds: float
+    error: str = ""  # the exception, when the case could not be computed
+
+    @property
+    def passed(self) -> bool:
+        return self.outcome is not None and not self.error and bool(self.outcome.checks) \
+            and all(c.passed for c in self.outcome.checks)
+
+
+# -- formatting -----------------------------------------------------------------------------------
+def fmt_error(value: float) -> str:
+    """A relative error for the table: percent, or scientific when tiny."""
+    if not math.isfinite(value):
+        return str(value)
+    if value == 0:
+        return "0"
+    if abs(value) < 1e-5:
+        return f"{value:.1e}"
+    return f"{100 * value:.3g} %"
+
+
+def _mm(z: float) -> str:
+    return f"{z * 1e3:.4g} mm"
+
+
+COLUMNS = ("case", "check", "reference", "obtained", "error", "tolerance", "result")
+
+
+def table_rows(results: list[CaseResult]) -> list[tuple[str, ...]]:
+    """One row per check (a case that failed to run gives one row saying why)."""
+    rows = []
+    for res in results:
+        if res.outcome is None or res.error:
+            rows.append((res.case.key, "(case did not run)", "-", res.error.splitlines()[-1] if res.error else "-",
+                         "-", "-", "FAIL"))
+            continue
+        if not res.outcome.checks:
+            rows.append((res.case.key, "(no checks)", "-", "-", "-", "-", "FAIL"))
+        for c in res.outcome.checks:
+            rows.append((res.case.key, c.label, c.reference, c.obtained, fmt_error(c.error),
+                         "≤ " + fmt_error(c.tolerance), "pass" if c.passed else "FAIL"))
+    return rows
+
+
+def text_table(results: list[CaseResult]) -> str:
+    rows = [COLUMNS] + table_rows(results)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def markdown_table(results: list[CaseResult]) -> str:
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for row in table_rows(results):
+        cells = list(row)
+        cells[-1] = "**FAIL**" if cells[-1] == "FAIL" else cells[-1]
+        lines.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def _git_commit() -> str:
+    try:
+        root = Path(__file__).resolve().parents[1]
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return head + (" (with uncommitted changes)" if dirty else "") if head else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def markdown_report(results: list[CaseResult], *, quick: bool, report_path: Path, total_seconds: float,
+                    command: str) -> str:
+    """The verification report: summary, table, then one section per case with its figures
+    (linked relative to ``report_path``)."""
+    passed = sum(r.passed for r in results)
+    out = [
+        "# Verification report",
+        "",
+        f"Generated by `{command}` on {datetime.date.today().isoformat()}, commit {_git_commit()}, "
+        f"{platform.python_implementation()} {platform.python_version()} on {platform.machine()}; "
+        f"{'**quick** sizes (CI)' if quick else '**full** sizes'}; total {total_seconds:.0f} s.",
+        "",
+        f"**{passed} of {len(results)} cases pass.** Every error is relative (to the reference value, or "
+        "to the peak of the reference history where so stated); a case passes when each of its checks is "
+        "within its tolerance. Regenerate with `vtim validate --report docs/verification.md` "
+        "(add `--quick` for the CI sizes).",
+        "",
+        markdown_table(results),
+        "",
+        "| case | time | sizes |",
+        "|---|---|---|",
+    ]
+    for r in results:
+        sizes = ", ".join(f"{k} = {v}" for k, v in r.sizes.items())
+        out.append(f"| {r.case.key} | {r.seconds:.1f} s | {_md_cell(sizes)} |")
+    out.append("")
+    for r in results:
+        out += [f"## {r.case.title} (`{r.case.key}`)", "", r.case.description.strip(), ""]
+        if r.error:
+            out += ["The case did not run:", "", "```", r.error.strip(), "```", ""]
+        if r.outcome is not None:
+            for note in r.outcome.notes:
+                out += [note, ""]
+            for fig in r.outcome.figures:
+                rel = Path(_relative(fig, report_path.parent))
+                out += [f"![{r.case.key}]({rel.as_posix()})", ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _relative(path: Path, start: Path) -> str:
+    import os
+
+    return os.path.relpath(Path(path).resolve(), Path(start).resolve())
+
+
+# -- plotting ---------------------------------------------------------------------------------------
+def _figure(*args, **kwargs):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(*args, **kwargs)
+
+
+def _save(fig, ctx: Context, name: str) -> Path:
+    import matplotlib.pyplot as plt
+
+    ctx.figures.mkdir(parents=True, exist_ok=True)
+    path = ctx.figures / f"{name}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+# -- the cases ----------------------------------------------------------------------------------------
+def case_boef(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    out = Outcome()
+    last = None
+    for frac in sizes["offset_fractions"]:
+        res = vc.boef_static(frac, load=sizes["load_N"])
+        err = abs(res["computed"] / res["exact"] - 1)
+        out.checks.append(Check(f"w(0), load {frac:g} spacing past a fastener", f"Pβ/(2k) = {_mm(res['exact'])}",
+                                _mm(res["computed"]), err, tol["deflection"]))
+        last = (frac, res)
+    frac, res = last
+    fig, ax = _figure(figsize=(8, 3.6))
+    ax.plot(res["x"], res["exact_line"] * 1e3, "k-", lw=1.5, label="BOEF closed form (continuous foundation)")
+    ax.plot(res["x"], res["line"] * 1e3, "C1--", lw=1.2, label=f"vtim, discrete pads (load {frac:g} spacing past a fastener)")
+    ax.invert_yaxis()
+    ax.set_xlabel("distance from the load [m]")
+    ax.set_ylabel("rail deflection [mm] (down)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    out.figures.append(_save(fig, ctx, "track_boef"))
+    return out
+
+
+def case_fryba(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    res = vc.fryba_steady_state(sizes["speed_ratio"], spacing=sizes["pad_spacing_m"], element=sizes["element_m"],
+                                dt=sizes["dt_s"], run_m=sizes["run_m"], steady_m=sizes["steady_m"])
+    exact = res["exact"]
+    out = Outcome()
+    out.checks.append(Check(f"steady w under the load, v = {sizes['speed_ratio']:g} v_cr = {res['v']:.0f} m/s",
+                            f"Fryba integral = {_mm(exact)}", _mm(res["mean"]), abs(res["mean"] / exact - 1),
+                            tol["deflection"]))
+    out.checks.append(Check(f"ripple over the last {sizes['steady_m']:g} m (pads every {sizes['pad_spacing_m']:g} m)",
+                            "steady state: constant", f"{_mm(res['ripple'])} peak-to-peak",
+                            res["ripple"] / exact, tol["ripple"]))
+    fig, ax = _figure(figsize=(8, 3.6))
+    ax.plot(res["x"], res["z"] * 1e3, "C0", lw=1, label="vtim, load starting from the static state")
+    ax.axhline(exact * 1e3, color="k", ls="--", lw=1, label="Fryba steady state")
+    ax.set_xlabel("distance run [m]")
+    ax.set_ylabel("rail deflection under the load [mm]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    out.figures.append(_save(fig, ctx, "track_fryba"))
+    return out
+
+
+def case_vehicle(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    out = Outcome()
+    points = []
+    for f in sizes["frequencies_Hz"]:
+        res = vc.vehicle_harmonic_response(f, dt=sizes["dt_s"], duration=sizes["duration_s"], settle=sizes["settle_s"])
+        points.append((f, res["computed"]))
+        out.checks.append(Check(f"car-body acceleration amplitude at {f:g} Hz",
+                                f"(K − ω²M + iωC)⁻¹: {res['expected']:.4g} m/s²", f"{res['computed']:.4g} m/s²",
+                                abs(res["computed"] / res["expected"] - 1), tol["amplitude"]))
+    grid = np.geomspace(0.3, 20, 300)
+    fig, ax = _figure(figsize=(8, 3.6))
+    ax.loglog(grid, vc.vehicle_frf(grid), "k-", lw=1.2, label="frequency domain")
+    ax.loglog(*zip(*points), "C3o", label="time stepping (Newmark), steady amplitude")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("car-body acceleration amplitude [m/s²]\nper 1 mm harmonic irregularity")
+    ax.legend()
+    ax.grid(alpha=0.3, which="both")
+    out.figures.append(_save(fig, ctx, "vehicle_frequency_response"))
+    return out
+
+
+def case_ccm_moving_loads(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    res = vc.ccm_vs_fixed_moving_loads(sizes["distance_m"], sizes["fixed_track_m"], sizes["dt_s"],
+                                       reference_rear_m=sizes["reference_rear_m"])
+    peak = float(np.max(np.abs(res["fixed"])))
+    diff = float(np.max(np.abs(res["cyclic"] - res["fixed"])))
+    out = Outcome()
+    out.checks.append(Check(f"rail z under 4 loads, {sizes['distance_m']:g} m at 350 km/h ({res['shifts']} shifts)",
+                            f"fixed track {res['fixed_range'][0]:g}…{res['fixed_range'][1]:g} m, peak {_mm(peak)}",
+                            f"max diff {_mm(diff)}", diff / peak, tol["vs_fixed"]))
+    start = res["distance"] > sizes["start_stage_m"]
+    conv = float(np.max(np.abs(res["cyclic"] - res["doubled"])[start]))
+    out.checks.append(Check(f"buffer L = {res['buffer']:g} m against 2L, after {sizes['start_stage_m']:g} m",
+                            "CCM with 2L", f"max diff {_mm(conv)}", conv / peak, tol["buffer"]))
+    fig, (a1, a2) = _figure(2, 1, figsize=(9, 5.5), sharex=True)
+    d = res["distance"]
+    for j, c in ((0, "C0"), (3, "C2")):
+        a1.plot(d, res["fixed"][:, j] * 1e3, c, lw=1.6, label=f"fixed track, load {j + 1}")
+        a1.plot(d, res["cyclic"][:, j] * 1e3, "k--", lw=0.8, label=f"CCM, load {j + 1}" if j == 0 else None)
+        a2.plot(d, (res["cyclic"][:, j] - res["fixed"][:, j]) / peak * 100, c, lw=0.8, label=f"load {j + 1}")
+    a1.set_ylabel("rail z under the load [mm]")
+    a1.legend(ncol=3, fontsize=8)
+    a2.set_ylabel("CCM − fixed [% of peak]")
+    a2.set_xlabel("distance run [m]")
+    a2.legend(ncol=2, fontsize=8)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    out.figures.append(_save(fig, ctx, "ccm_moving_loads"))
+    return out
+
+
+def _force_diff(a: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
+    """(max |a − ref|, peak |ref|, peak |ref − its static value|)."""
+    diff = float(np.max(np.abs(a - ref)))
+    return diff, float(np.max(np.abs(ref))), float(np.max(np.abs(ref - ref[0])))
+
+
+def case_ccm_coupled(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    base = vc.coupled_scenario(distance_m=sizes["distance_m"], coupling="monolithic", dt_s=sizes["dt_s"])
+    fixed_params = {"cyclic": False, "fixed_track_length": sizes["fixed_track_m"],
+                    "buffer_length": sizes["reference_rear_m"]}
+    folder = ctx.runs / "ccm-coupled"
+    fixed = vc.run_scenario(replace(base, track_parameters=fixed_params), folder / "fixed")
+    windows = {"default": vc.run_scenario(base, folder / "ccm")}
+    for longer in sizes["longer_buffers_m"]:
+        windows[f"L = {longer:g} m"] = vc.run_scenario(replace(base, track_parameters={"buffer_length": longer}),
+                                                       folder / f"ccm-buffer-{longer:g}")
+    out = Outcome()
+    from fmu_track.parameters import WindowParams
+
+    default_l = WindowParams().buffer_length
+    x = fixed["x"][:, 0]
+    lo = x[0] - 20.0 - sizes["reference_rear_m"]
+    fig, (a1, a2) = _figure(2, 1, figsize=(9, 5.5), sharex=True)
+    a1.plot(x, fixed["force"][:, 0] / 1e3, "C0", lw=1.4, label="long fixed track")
+    for (name, run), (colour, dash) in zip(windows.items(), (("k", "--"), ("C3", ":"), ("C2", "-."))):
+        diff, peak, dyn = _force_diff(run["force"], fixed["force"])
+        label = f"CCM, default buffer L = {default_l:g} m" if name == "default" else f"CCM, buffer {name}"
+        out.checks.append(Check(f"{label}: wheel–rail force, car over {sizes['distance_m']:g} m",
+                                f"fixed track of {sizes['fixed_track_m']:g} m, peak {peak / 1e3:.1f} kN",
+                                f"max diff {diff:.1f} N", diff / peak, tol["force"]))
+        az_diff = float(np.max(np.abs(run["carbody_az"] - fixed["carbody_az"])))
+        out.notes.append(f"{label}: largest force difference {diff:.1f} N = {100 * diff / dyn:.3g} % of the largest "
+                         f"dynamic force |F − F(0)| = {dyn / 1e3:.1f} kN, first above 0.1 % of the peak at "
+                         f"x = {_first_above(x, run['force'], fixed['force'], 1e-3 * peak)}; car-body acceleration "
+                         f"differs by at most {az_diff:.2e} m/s² (peak {np.max(np.abs(fixed['carbody_az'])):.3f} m/s²).")
+        a1.plot(x, run["force"][:, 0] / 1e3, color=colour, ls=dash, lw=0.7, label=label)
+        a2.plot(x, np.max(np.abs(run["force"] - fixed["force"]), axis=1) / peak * 100, color=colour, lw=0.7, label=label)
+    out.notes.append(f"The fixed track starts {sizes['reference_rear_m']:g} m behind the rear wheelset "
+                     f"(x = {lo:.1f} m or before, at a slab joint) and is {sizes['fixed_track_m']:g} m long; all runs use the "
+                     "monolithic scheme and the same irregularity sample, so the comparison isolates the window.")
+    a2.axhline(100 * tol["force"], color="grey", lw=0.8, ls="-.", label="tolerance")
+    a1.set_ylabel("force, wheelset 1 [kN]")
+    a1.legend(fontsize=8)
+    a2.set_ylabel("max over wheelsets\n|CCM − fixed| [% of peak]")
+    a2.set_xlabel("position of wheelset 1 [m]")
+    a2.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    out.figures.append(_save(fig, ctx, "ccm_coupled"))
+    return out
+
+
+def _first_above(x, a, ref, threshold) -> str:
+    over = np.max(np.abs(a - ref), axis=1) > threshold
+    return f"{x[np.argmax(over)]:.1f} m" if over.any() else "never"
+
+
+def case_cosim(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    base = vc.coupled_scenario(distance_m=sizes["distance_m"], dt_s=sizes["dt_s"])
+    folder = ctx.runs / "cosim"
+    runs = {c: vc.run_scenario(replace(base, coupling=c), folder / c) for c in ("monolithic", *sizes["schemes"])}
+    ref = runs["monolithic"]["force"]
+    out = Outcome()
+    fig, ax = _figure(figsize=(9, 3.6))
+    x = runs["monolithic"]["x"][:, 0]
+    for c in sizes["schemes"]:
+        diff, peak, _ = _force_diff(runs[c]["force"], ref)
+        out.checks.append(Check(f"{c} (FMUs): wheel–rail force over {sizes['distance_m']:g} m",
+                                f"monolithic, peak {peak / 1e3:.1f} kN", f"max diff {diff:.3g} N", diff / peak,
+                                tol["force"]))
+        ax.semilogy(x, np.max(np.abs(runs[c]["force"] - ref), axis=1) / peak * 100 + 1e-12, lw=0.7, label=c)
+        it = runs[c]["summary"].get("contact_iterations_per_step")
+        out.notes.append(f"{c}: {runs[c]['summary']['wall_time_s']:.1f} s wall time, "
+                         f"{it:.2f} contact iterations per step." if it is not None else f"{c}: ran.")
+    out.notes.append(f"monolithic: {runs['monolithic']['summary']['wall_time_s']:.1f} s wall time.")
+    ax.set_xlabel("position of wheelset 1 [m]")
+    ax.set_ylabel("max over wheelsets |F − F_mono|\n[% of peak]")
+    ax.legend()
+    ax.grid(alpha=0.3, which="both")
+    out.figures.append(_save(fig, ctx, "cosim_vs_monolithic"))
+    return out
+
+
+def case_static_start(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    base = vc.coupled_scenario(speed_m_s=0.0, duration_s=sizes["duration_s"], dt_s=sizes["dt_s"],
+                               irregularity={"type": "none"})
+    out = Outcome()
+    for c in sizes["schemes"]:
+        res = vc.run_scenario(replace(base, coupling=c), ctx.runs / "static-start" / c)
+        dev = float(np.max(np.abs(res["force"] / vc.P0 - 1)))
+        out.checks.append(Check(f"standing car, perfect rail, {c}, {sizes['duration_s']:g} s",
+                                f"P₀ = (M_c/4 + M_t/2 + M_w) g = {vc.P0 / 1e3:.3f} kN",
+                                f"max |F/P₀ − 1| = {dev:.1e}", dev, tol["force"]))
+    return out
+
+
+def case_psd(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    res = vc.psd_ensemble(range(sizes["seeds"]), sizes["length_m"], sizes["dx_m"], sizes["segment_m"])
+    bands = vc.octaves(0.005, 0.5)
+    target = vc.chinese_octave_targets(bands)
+    est = vc.octave_powers(res["n"], res["G"], bands)
+    out = Outcome()
+    for (lo, hi), t, e in zip(bands, target, est):
+        out.checks.append(Check(f"octave {1 / hi:.3g}–{1 / lo:.3g} m", f"∫G dn = {t * 1e6:.4g} mm²",
+                                f"{e * 1e6:.4g} mm²", abs(e / t - 1), tol["octave"]))
+    rms_target = math.sqrt(vc.chinese_octave_targets([(0.005, 0.5)])[0])
+    rms = math.sqrt(res["mean_square"])
+    out.checks.append(Check("RMS over 2–200 m", f"√∫G dn = {rms_target * 1e3:.4f} mm", f"{rms * 1e3:.4f} mm",
+                            abs(rms / rms_target - 1), tol["rms"]))
+    out.notes.append(f"Ensemble: {sizes['seeds']} samples of {sizes['length_m'] / 1e3:g} km at dx = {sizes['dx_m']:g} m "
+                     f"from `generate_profile`, Welch segments of {sizes['segment_m'] / 1e3:g} km; the target is the "
+                     "TB/T 3352-2014 power law integrated in closed form per octave.")
+    n = res["n"][1:]
+    sel = (n >= 0.003) & (n <= 0.6)
+    grid = np.geomspace(0.005, 0.5, 400)
+    g_ref = np.zeros_like(grid)
+    for a, b, A, k in vc.CHINA_PIECES:
+        m = (grid >= a) & (grid <= b)
+        g_ref[m] = A / grid[m] ** k
+    fig, ax = _figure(figsize=(8, 4))
+    ax.loglog(n[sel], res["G"][1:][sel] * 1e6, "C0", lw=0.6, label=f"ensemble of {sizes['seeds']} samples")
+    ax.loglog(grid, g_ref, "k-", lw=1.4, label="TB/T 3352-2014")
+    ax.set_xlabel("spatial frequency [1/m]")
+    ax.set_ylabel("PSD [mm²/(1/m)]")
+    ax.legend()
+    ax.grid(alpha=0.3, which="both")
+    out.figures.append(_save(fig, ctx, "irregularity_psd"))
+    return out
+
+
+def case_ccm_fpe(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    base = vc.coupled_scenario(distance_m=sizes["distance_m"], coupling=sizes["coupling"], dt_s=sizes["dt_s"],
+                               output_every=sizes["output_every"])
+    folder = ctx.runs / "ccm-fpe"
+    ccm = vc.run_scenario(base, folder / "ccm")
+    fpe = vc.run_scenario(replace(base, mode="fixed-point"), folder / "fpe")
+    rms_c = float(np.sqrt(np.mean(ccm["carbody_az"] ** 2)))
+    rms_f = float(np.sqrt(np.mean(fpe["carbody_az"] ** 2)))
+    out = Outcome()
+    out.checks.append(Check(f"car-body acceleration RMS, {sizes['distance_m'] / 1e3:g} km at 350 km/h",
+                            f"FPE: {rms_f:.4f} m/s²", f"CCM: {rms_c:.4f} m/s²", abs(rms_c / rms_f - 1), tol["rms"]))
+    d = ccm["x"][:, 0] - ccm["x"][0, 0]
+    diff = ccm["carbody_az"] - fpe["carbody_az"]
+    corr = float(np.corrcoef(ccm["carbody_az"], fpe["carbody_az"])[0, 1])
+    out.notes.append(f"Peak |a|: CCM {np.max(np.abs(ccm['carbody_az'])):.4f} m/s², FPE "
+                     f"{np.max(np.abs(fpe['carbody_az'])):.4f} m/s²; RMS of the difference "
+                     f"{np.sqrt(np.mean(diff ** 2)):.2e} m/s²; correlation {corr:.5f}. Both runs use the "
+                     f"`{sizes['coupling']}` scheme and the same irregularity sample (seed 1); the CCM run moves the "
+                     "car over the track, the FPE run holds it still and moves the irregularity under it, so "
+                     "the difference is what the moving track adds (fastener and slab passing, the moving "
+                     "load on the track). Wall time: CCM "
+                     f"{ccm['summary']['wall_time_s']:.0f} s, FPE {fpe['summary']['wall_time_s']:.0f} s.")
+    fig, axes = _figure(3, 1, figsize=(10, 8.5))
+    a1, a2, a3 = axes
+    a1.plot(d, ccm["carbody_az"], "C3", lw=0.5, label="CCM")
+    a1.plot(d, fpe["carbody_az"], "k", lw=0.4, alpha=0.7, label="FPE")
+    a1.set_xlabel("distance [m]")
+    a1.set_ylabel("car-body acc. [m/s²]")
+    a1.legend(loc="upper right")
+    zoom = (d >= d[-1] / 2) & (d <= d[-1] / 2 + min(300.0, d[-1] / 4))
+    a2.plot(d[zoom], ccm["carbody_az"][zoom], "C3", lw=1.0, label="CCM")
+    a2.plot(d[zoom], fpe["carbody_az"][zoom], "k--", lw=0.9, label="FPE")
+    a2.set_xlabel("distance [m] (detail)")
+    a2.set_ylabel("car-body acc. [m/s²]")
+    a2.legend(loc="upper right")
+    dt_rec = sizes["dt_s"] * sizes["output_every"]
+    from .statistics import welch_psd
+
+    nper = min(len(d), int(2 ** math.floor(math.log2(max(16, 10.0 / dt_rec)))))
+    for series, style, label in ((ccm, "C3", "CCM"), (fpe, "k", "FPE")):
+        f, p = welch_psd(series["carbody_az"], 1 / dt_rec, nperseg=nper)
+        a3.loglog(f[1:], p[1:], style, lw=0.8, label=label)
+    a3.set_xlabel("frequency [Hz]")
+    a3.set_ylabel("PSD [(m/s²)²/Hz]")
+    a3.legend()
+    for a in axes:
+        a.grid(alpha=0.3, which="both")
+    out.figures.append(_save(fig, ctx, "ccm_vs_fpe"))
+    return out
+
+
+CASES: list[Case] = [
+    Case("track-boef", "Track: static deflection against a beam on elastic foundation", """
+Rail on pads over a rigid slab under a static 100 kN point load, against the beam on a continuous
+elastic foundation, w(0) = Pβ/(2k) with k = 2k_pad/spacing and β = (k/4EI)^¼ (Hetényi). The pads
+are discrete (every 0.65 m, about 1/7 of the 4.6 m deflection wavelength), so the model and the
+continuous foundation differ by the discreteness itself: the tolerance is 2 %, at three load positions
+within a fastener spacing.""", case_boef, {"deflection": 0.02},
+         {"offset_fractions": (0.0, 0.25, 0.5), "load_N": 1e5}, {"offset_fractions": (0.0, 0.25, 0.5), "load_N": 1e5}),
+    Case("track-fryba", "Track: moving load against Fryba's steady state", """
+A constant 100 kN load at half the critical speed of the rail on a viscoelastic Winkler foundation
+(pads every 0.1 m approximate the foundation; Table 1 stiffness and damping per metre), started from
+the static state, against the exact steady-state Fourier integral (Fryba 1972). Tolerance 2 % on the
+steady deflection under the load, and the ripple left from discrete pads and the start below 1 %.""",
+         case_fryba, {"deflection": 0.02, "ripple": 0.01},
+         {"speed_ratio": 0.5, "pad_spacing_m": 0.1, "element_m": 0.05, "dt_s": 2e-5, "run_m": 25.0, "steady_m": 5.0},
+         {"speed_ratio": 0.5, "pad_spacing_m": 0.1, "element_m": 0.05, "dt_s": 2e-5, "run_m": 25.0, "steady_m": 5.0}),
+    Case("vehicle-frequency", "Vehicle: harmonic response against the frequency domain", """
+The 10-DOF car on a rigid rail with a linear contact spring (k_H = 1.2e9 N/m) over a 1 mm harmonic
+irregularity: the steady car-body acceleration amplitude from Newmark time stepping (a sine fitted
+after 5 s) against |ω²U_c| with U = (K + k_H SᵀS − ω²M + iωC)⁻¹ k_H Sᵀ r̂, from the same M, C, K.
+Newmark's period error at ω·Δt ≤ 0.025 is far below the 1 % tolerance.""", case_vehicle, {"amplitude": 0.01},
+         {"frequencies_Hz": (1.0, 3.0, 8.0), "dt_s": 5e-4, "duration_s": 8.0, "settle_s": 5.0},
+         {"frequencies_Hz": (1.0, 3.0, 8.0), "dt_s": 5e-4, "duration_s": 8.0, "settle_s": 5.0}),
+    Case("ccm-moving-loads", "CCM against a long fixed track: moving loads", """
+The paper car's four static wheelset loads at 350 km/h on the default slab track, from the static
+state: rail displacement under every load with the cyclic window (CCM) against one fixed track that
+covers the whole run (no shifts; it starts 100 m behind the rear load), within 0.5 % of the peak
+displacement at every step. And the buffer L (26 m) is converged for this load case: doubling it
+changes the answer by less than 0.1 % of the peak once the
+start-up stage (the paper's M, 50 m) is over.""", case_ccm_moving_loads, {"vs_fixed": 0.005, "buffer": 0.001},
+         {"distance_m": 100.0, "fixed_track_m": 280.0, "reference_rear_m": 100.0, "dt_s": 5e-4, "start_stage_m": 50.0},
+         {"distance_m": 300.0, "fixed_track_m": 480.0, "reference_rear_m": 100.0, "dt_s": 5e-4, "start_stage_m": 50.0}),
+    Case("ccm-coupled", "CCM against a long fixed track: the coupled car", """
+The paper car at 350 km/h over the Chinese spectrum (seed 1), Hertz contact, Δt = 1e-4 s, monolithic
+scheme: wheel–rail forces with the cyclic window against a fixed track covering the whole run (it
+starts 100 m behind the rear wheelset, so that its own rear end is out of reach). CCM is a
+computational device and must not change the answer: within 0.5 % of the peak force, every step,
+every wheelset. Checked with the default buffer L (what users run) and with a longer one (does the
+method converge to the fixed track as L grows?).""", case_ccm_coupled, {"force": 0.005},
+         {"distance_m": 60.0, "fixed_track_m": 250.0, "reference_rear_m": 100.0, "longer_buffers_m": (52.0,), "dt_s": 1e-4},
+         {"distance_m": 300.0, "fixed_track_m": 500.0, "reference_rear_m": 100.0, "longer_buffers_m": (52.0, 78.0), "dt_s": 1e-4}),
+    Case("cosim", "Co-simulation against the monolithic scheme", """
+The default scenario (paper car and track as FMUs, 350 km/h, Chinese spectrum) co-simulated with
+direct feedthrough (one doStep per FMU per step) and with rollback iteration, against the monolithic
+reference that couples the same cores in one process with Newton on the contact: wheel–rail force
+within 0.5 % of the peak at every step.""", case_cosim, {"force": 0.005},
+         {"distance_m": 30.0, "dt_s": 1e-4, "schemes": ("feedthrough", "rollback")},
+         {"distance_m": 300.0, "dt_s": 1e-4, "schemes": ("feedthrough", "rollback")}),
+    Case("static-start", "Perfect rail, standing car: the static start is an equilibrium", """
+A standing car on a perfect rail, started from static equilibrium (MODEL.md §5), must keep its static
+wheelset loads: the force stays at P₀ computed by hand from Table 2, to round-off (1e-9), both through
+the FMUs (feedthrough) and monolithic.""", case_static_start, {"force": 1e-9},
+         {"duration_s": 1.0, "dt_s": 1e-3, "schemes": ("feedthrough", "monolithic")},
+         {"duration_s": 1.0, "dt_s": 1e-3, "schemes": ("feedthrough", "monolithic")}),
+    Case("irregularity-psd", "Irregularity samples reproduce the Chinese spectrum", """
+An ensemble of random-phase samples of the TB/T 3352-2014 ballastless-track spectrum from the
+generator: the ensemble-average Welch PSD integrated over each octave of 2–200 m against the closed-form
+integral of the standard's power law (±15 %), and the samples' RMS against √∫G dn (±2 %).""", case_psd,
+         {"octave": 0.15, "rms": 0.02},
+         {"seeds": 10, "length_m": 10_000.0, "dx_m": 0.25, "segment_m": 5_000.0},
+         {"seeds": 20, "length_m": 20_000.0, "dx_m": 0.25, "segment_m": 10_000.0}),
+    Case("ccm-fpe", "CCM against the fixed-point excitation method (paper Fig. 5)", """
+The paper's validation: the car at 350 km/h over the Chinese spectrum with the cyclic window (the car
+moves over the track) against the fixed-point excitation method (FPE: the car stands on a short track
+and the irregularity moves under it at the running speed): car-body vertical acceleration RMS within
+5 %, and the two histories over each other. Both use the monolithic scheme (this case is about CCM, not
+the coupling; the co-simulation case shows the schemes agree).""", case_ccm_fpe, {"rms": 0.05},
+         {"distance_m": 500.0, "dt_s": 1e-4, "coupling": "monolithic", "output_every": 10},
+         {"distance_m": 10_000.0, "dt_s": 1e-4, "coupling": "monolithic", "output_every": 10}),
+]
+
+
+# -- running ------------------------------------------------------------------------------------------
+def run_cases(cases: list[Case], ctx: Context, log=print) -> list[CaseResult]:
+    """Run every case; a case that raises is a failed case (with its traceback)."""
+    results = []
+    for case in cases:
+        sizes = case.quick if ctx.quick else case.full
+        log(f"[{case.key}] {case.title} ...")
+        started = time.perf_counter()
+        try:
+            outcome = case.run(dict(sizes), dict(case.tolerances), ctx)
+            error = ""
+        except Exception:  # noqa: BLE001 - a case that cannot run is a failed case, said so
+            outcome, error = None, traceback.format_exc()
+        res = CaseResult(case, dict(sizes), outcome, time.perf_counter() - started, error)
+        status = "pass" if res.passed else "FAIL"
+        log(f"[{case.key}] {status} in {res.seconds:.1f} s" + (f": {error.strip().splitlines()[-1]}" if error else ""))
+        results.append(res)
+    return results
+
+
+def select(names: list[str] | None, cases: list[Case] | None = None) -> list[Case]:
+    cases = CASES if cases is None else cases
+    if not names:
+        return list(cases)
+    known = {c.key: c for c in cases}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError(f"unknown case {unknown[0]!r}; known cases: {', '.join(known)}")
+    return [known[n] for n in names]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "validate", help="run the verification cases and report (table, Markdown, plots)",
+        description="Run the verification cases (closed forms, frequency domain, CCM against a long fixed track "
+                    "and against FPE, co-simulation against monolithic, static start, irregularity PSD), print "
+                    "a table of reference, value, tolerance and pass/fail, and write a Markdown report with "
+                    "plots. Exit 0 when every case passes, 1 when any fails.")
+    p.add_argument("--quick", action="store_true", help="small sizes (CI, a few minutes) instead of the full set")
+    p.add_argument("--report", help="write the Markdown report to this file, its figures to "
+                                    "<its folder>/figures/<its name>/ (e.g. docs/verification.md); "
+                                    "default: verification.md in the run folder")
+    p.add_argument("--out", help="folder for the runs the cases make (default: runs/validate-<time>)")
+    p.add_argument("--case", action="append", dest="cases", metavar="NAME",
+                   help=f"run only this case (repeatable): {', '.join(c.key for c in CASES)}")
+    p.set_defaults(handler=main)
+
+
+def main(args, cases: list[Case] | None = None) -> int:
+    """The ``validate`` command; ``cases`` replaces the registry (for tests). 0: all passed."""
+    chosen = select(getattr(args, "cases", None), cases)
+    out = Path(args.out) if args.out else Path("runs") / f"validate-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"folder {out} exists and is not empty; choose another --out")
+    report = Path(args.report) if args.report else out / "verification.md"
+    ctx = Context(figures=report.parent / "figures" / report.stem, runs=out / "runs", quick=bool(args.quick))
+    ctx.runs.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    results = run_cases(chosen, ctx, log=lambda s: print(s, flush=True))
+    total = time.perf_counter() - started
+    print()
+    print(text_table(results))
+    command = "vtim validate" + (" --quick" if args.quick else "") + "".join(f" --case {c.key}" for c in chosen
+                                                                             if getattr(args, "cases", None))
+    report.parent.mkdir(parents=True, exist_ok=True)
+    report.write_text(markdown_report(results, quick=bool(args.quick), report_path=report,
+                                      total_seconds=total, command=command))
+    failed = [r.case.key for r in results if not r.passed]
+    print(f"\n{len(results) - len(failed)} of {len(results)} cases pass ({total:.0f} s); report: {report}")
+    if failed:
+        print(f"failed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0

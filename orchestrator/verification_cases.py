@@ -1,0 +1,253 @@
+"""Verification computations: each function computes one quantity by the model and its
+reference by an independent route (a closed form, a second method, a long fixed track, the
+monolithic scheme, the fixed-point excitation method) and returns both, with the histories a
+plot needs. No pass/fail here: :mod:`orchestrator.validate` applies the tolerances, and tests
+can call these functions with their own.
+
+Units are SI throughout. "Rail" is the combined rail line (two rails as one, MODEL.md §1).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from fmu_track.model import SlabTrack
+from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+
+G_ACC = 9.81
+# Paper Table 2 (MODEL.md §3), typed here so that the static load is checked by hand.
+TABLE2 = {"M_c": 31994.0, "M_t": 3333.0, "M_w": 1650.0}
+P0 = (TABLE2["M_c"] / 4 + TABLE2["M_t"] / 2 + TABLE2["M_w"]) * G_ACC  # static wheelset load, N
+SPEED = 350 / 3.6
+CAR_OFFSETS = np.array([0.0, -2.5, -17.5, -20.0])  # paper car: wheelsets behind wheelset 1 (m)
+
+# TB/T 3352-2014 vertical profile of Chinese ballastless track (MODEL.md §6): G(n) = A/n^k in
+# mm²/(1/m) on [n_lo, n_hi). Written out here from the standard, independent of the generator.
+CHINA_PIECES = ((0.005, 0.0187, 1.0544e-5, 3.3891), (0.0187, 0.0474, 3.5588e-3, 1.9271),
+                (0.0474, 0.1533, 1.9784e-2, 1.3643), (0.1533, 0.5, 3.9488e-4, 3.4516))
+
+
+# -- helpers ------------------------------------------------------------------------------------
+def moving_loads_history(track: SlabTrack, x_start, loads, speed: float, dt: float, steps: int,
+                         record: str = "z") -> np.ndarray:
+    """Constant ``loads`` moving at ``speed`` from the static start; rail ``record`` under each
+    load after every step, shape (steps, loads)."""
+    x_start = np.asarray(x_start, dtype=float)
+    loads = np.asarray(loads, dtype=float)
+    track.static(loads)
+    history = np.empty((steps, loads.size))
+    for n in range(steps):
+        track.step(x_start + speed * dt * (n + 1), loads, dt)
+        history[n] = track.contact_response()[record]
+    return history
+
+
+def rail_on_dense_pads(spacing: float) -> TrackParams:
+    """Rail on pads over a rigid slab, pads every ``spacing`` m with Table 1's stiffness and
+    damping per metre of track: a discrete approximation of a Winkler foundation."""
+    scale = spacing / 0.65
+    return TrackParams(rigid_slab=True, fastener_spacing=spacing, fastener_offset=spacing / 2,
+                       slab_pitch=10 * spacing, pad_stiffness=60e6 * scale, pad_damping=75e3 * scale)
+
+
+def foundation_constants(track: TrackParams) -> dict:
+    """Winkler constants of the rail on pads: k, c per metre, EI, m of the combined rail line."""
+    return {"k": 2 * track.pad_stiffness / track.fastener_spacing,
+            "c": 2 * track.pad_damping / track.fastener_spacing,
+            "EI": 2 * track.rail_E * track.rail_I, "m": 2 * track.rail_mass}
+
+
+# -- track closed forms -------------------------------------------------------------------------
+def boef_static(offset_fraction: float, load: float = 1e5, track: TrackParams | None = None) -> dict:
+    """Static rail deflection under a point load on the rail-on-pads track (rigid slab) against
+    the beam on elastic foundation, w(0) = Pβ/(2k), β = (k/4EI)^¼ (Hetényi). The load stands
+    ``offset_fraction`` of a fastener spacing past a fastener. Also the deflection line."""
+    track = track or TrackParams(rigid_slab=True)
+    fc = foundation_constants(track)
+    k, EI = fc["k"], fc["EI"]
+    beta = (k / (4 * EI)) ** 0.25
+    x_load = 39.0 + track.fastener_offset + offset_fraction * track.fastener_spacing
+    model = SlabTrack([x_load], track)
+    model.static([load])
+    computed = float(model.contact_response()["z"][0])
+    xs = x_load + np.linspace(-8.0, 8.0, 321)
+    line = model.rail_profile(xs)["z"]
+    s = beta * np.abs(xs - x_load)
+    exact_line = load * beta / (2 * k) * np.exp(-s) * (np.cos(s) + np.sin(s))
+    return {"computed": computed, "exact": load * beta / (2 * k), "x": xs - x_load,
+            "line": line, "exact_line": exact_line}
+
+
+def fryba_steady_state(speed_ratio: float = 0.5, *, spacing: float = 0.1, element: float = 0.05,
+                       dt: float = 2e-5, run_m: float = 25.0, steady_m: float = 5.0,
+                       load: float = 1e5) -> dict:
+    """A constant load at ``speed_ratio``·v_cr on the rail over densely spaced pads (rigid slab)
+    against the steady state of a beam on a viscoelastic Winkler foundation (Fryba 1972),
+    w(0) = (P/π) ∫₀^∞ Re[1/(EIq⁴ − mv²q² + k + icvq)] dq, evaluated by quadrature. The model's
+    answer is the mean over the last ``steady_m`` of the run (its ripple is reported too)."""
+    from scipy.integrate import quad
+
+    track = rail_on_dense_pads(spacing)
+    fc = foundation_constants(track)
+    k, c, EI, m = fc["k"], fc["c"], fc["EI"], fc["m"]
+    v_cr = (4 * k * EI / m**2) ** 0.25
+    v = speed_ratio * v_cr
+
+    def integrand(q):
+        re = EI * q**4 - m * v * v * q * q + k
+        return re / (re**2 + (c * v * q) ** 2)
+
+    exact = load / math.pi * quad(integrand, 0, np.inf, limit=400, epsabs=0, epsrel=1e-10)[0]
+    model = SlabTrack([20.0], track, MeshParams(element), WindowParams(cycle_length=10 * spacing, buffer_length=12.0))
+    steps = int(run_m / (v * dt))
+    z = moving_loads_history(model, [20.0], [load], v, dt, steps)[:, 0]
+    steady = z[-int(steady_m / (v * dt)):]
+    return {"mean": float(steady.mean()), "ripple": float(np.ptp(steady)), "exact": exact,
+            "v": v, "v_cr": v_cr, "x": v * dt * np.arange(1, steps + 1), "z": z}
+
+
+# -- vehicle ------------------------------------------------------------------------------------
+def vehicle_harmonic_response(frequency: float, *, k_h: float = 1.2e9, amplitude: float = 1e-3,
+                              speed: float = 97.0, dt: float = 5e-4, duration: float = 8.0,
+                              settle: float = 5.0) -> dict:
+    """The car on a rigid rail with a linear contact spring F = P0 + k_H(z_w − r), over
+    r = A cos(2πx/λ) with λ = v/f: car-body acceleration amplitude from time stepping (a
+    least-squares sine fit after ``settle`` s) against |ω² U_c| of U = (K + k_H SᵀS − ω²M +
+    iωC)⁻¹ k_H Sᵀ r̂, the frequency-domain solution with the same matrices."""
+    from fmu_vehicle import Car, CarParams, Motion
+    from fmu_vehicle.model import car_matrices
+
+    params = CarParams()
+    M, C, K = car_matrices(params)
+    S = np.eye(10)[6:]
+    w, wavelength = 2 * np.pi * frequency, speed / frequency
+    car = Car(params, Motion(speed=speed, x_start=3.0))
+    static = car.static_loads
+    phase = 2 * np.pi * car.wheelset_x(0.0) / wavelength
+    U = np.linalg.solve(K + k_h * S.T @ S - w**2 * M + 1j * w * C, k_h * S.T @ (amplitude * np.exp(1j * phase)))
+    expected = float(w**2 * abs(U[0]))
+    n_steps = int(round(duration / dt))
+    acc, t_end = np.empty(n_steps), np.arange(1, n_steps + 1) * dt
+    j_az = car.output_names.index("carbody.az")
+    for n in range(n_steps):
+        car.predict(dt)
+        z_free = car.wheelset_z(np.zeros(4))
+        r = amplitude * np.cos(2 * np.pi * car.wheelset_x(t_end[n]) / wavelength)
+        F = np.linalg.solve(np.eye(4) - k_h * car.compliance, static + k_h * (z_free - r))
+        acc[n] = car.output_vector(F)[j_az]
+        car.commit(F)
+    tail = t_end > settle
+    basis = np.column_stack([np.ones(tail.sum()), np.cos(w * t_end[tail]), np.sin(w * t_end[tail])])
+    coef = np.linalg.lstsq(basis, acc[tail], rcond=None)[0]
+    return {"computed": float(np.hypot(coef[1], coef[2])), "expected": expected, "t": t_end, "acc": acc}
+
+
+def vehicle_frf(frequencies, *, k_h: float = 1.2e9, amplitude: float = 1e-3, speed: float = 97.0) -> np.ndarray:
+    """Car-body acceleration amplitude of :func:`vehicle_harmonic_response`'s frequency-domain
+    solution over an array of frequencies (for the plot)."""
+    from fmu_vehicle import Car, CarParams, Motion
+    from fmu_vehicle.model import car_matrices
+
+    params = CarParams()
+    M, C, K = car_matrices(params)
+    S = np.eye(10)[6:]
+    x = Car(params, Motion(speed=speed, x_start=3.0)).wheelset_x(0.0)
+    out = []
+    for f in np.atleast_1d(frequencies):
+        w = 2 * np.pi * f
+        U = np.linalg.solve(K + k_h * S.T @ S - w**2 * M + 1j * w * C,
+                            k_h * S.T @ (amplitude * np.exp(2j * np.pi * x * f / speed)))
+        out.append(w**2 * abs(U[0]))
+    return np.array(out)
+
+
+# -- CCM against a long fixed track ---------------------------------------------------------------
+def ccm_vs_fixed_moving_loads(distance: float = 300.0, fixed_length: float = 480.0, dt: float = 5e-4,
+                              x_front: float = 40.0, with_doubled_buffer: bool = True,
+                              reference_rear_m: float = 100.0) -> dict:
+    """The paper car's four static loads at 350 km/h on the default slab track: CCM window
+    against one fixed track covering the whole run, rail displacement under every load; and
+    the CCM answer with the buffer L doubled. The fixed track starts ``reference_rear_m``
+    behind the rear load (its buffer), so that its own rear end is far from the loads."""
+    x = x_front + CAR_OFFSETS
+    loads = np.full(4, P0)
+    steps = int(distance / (SPEED * dt))
+    cyclic = SlabTrack(x)
+    z_cyclic = moving_loads_history(cyclic, x, loads, SPEED, dt, steps)
+    fixed = SlabTrack(x, window=WindowParams(cyclic=False, fixed_track_length=fixed_length,
+                                             buffer_length=reference_rear_m))
+    z_fixed = moving_loads_history(fixed, x, loads, SPEED, dt, steps)
+    out = {"distance": SPEED * dt * np.arange(1, steps + 1), "cyclic": z_cyclic, "fixed": z_fixed,
+           "fixed_range": fixed.window_range,
+           "shifts": cyclic.shifts, "buffer": cyclic.window.buffer_length}
+    if with_doubled_buffer:
+        doubled = SlabTrack(x, window=WindowParams(buffer_length=2 * WindowParams().buffer_length))
+        out["doubled"] = moving_loads_history(doubled, x, loads, SPEED, dt, steps)
+    return out
+
+
+# -- coupled runs -------------------------------------------------------------------------------
+def run_scenario(scenario, folder: Path) -> dict:
+    """Run a scenario into ``folder`` (in this process; FMU schemes need the caller to leave
+    with os._exit, as the vtim command does) and return its recorded histories."""
+    import h5py
+
+    from .run import run
+
+    summary = run(scenario, Path(folder), progress=False)
+    with h5py.File(Path(folder) / "results.h5", "r") as f:
+        if not f.attrs["complete"]:
+            raise RuntimeError(f"run in {folder} is incomplete")
+        data = {name: f[name][:] for name in ("t", "x", "force", "rail_z", "carbody_az")}
+    data["summary"] = summary
+    return data
+
+
+def coupled_scenario(**changes):
+    """The default scenario (paper car and track, 350 km/h, Chinese spectrum, seed 1) without
+    plots, with ``changes``."""
+    from .scenario import Scenario
+
+    return replace(Scenario(plots=False), **changes)
+
+
+def chinese_octave_targets(edges) -> np.ndarray:
+    """∫G dn (m²) of the TB/T 3352 spectrum over each [lo, hi) in ``edges`` (cycles/m), in
+    closed form: ∫A n^-k dn = A (hi^(1-k) − lo^(1-k))/(1 − k) on each piece."""
+    out = []
+    for lo, hi in edges:
+        total = 0.0
+        for a, b, A, k in CHINA_PIECES:
+            l, h = max(lo, a), min(hi, b)
+            if h > l:
+                total += A * (h ** (1 - k) - l ** (1 - k)) / (1 - k)
+        out.append(total * 1e-6)  # mm² → m²
+    return np.array(out)
+
+
+def octaves(n_lo: float, n_hi: float) -> list[tuple[float, float]]:
+    """Octave bands from ``n_lo`` upwards, the last one cut at ``n_hi``."""
+    edges = [n_lo]
+    while edges[-1] * 2 < n_hi * 0.999:
+        edges.append(edges[-1] * 2)
+    return list(zip(edges, edges[1:] + [n_hi]))
+
+
+def psd_ensemble(seeds, length: float, dx: float, segment: float) -> dict:
+    """Ensemble-average Welch PSD of Chinese-spectrum samples from the generator, and the
+    mean square of the samples."""
+    from . import irregularity as irr
+    from .statistics import ensemble_average_psd
+
+    samples = [irr.generate_profile("china-ballastless", length, dx, seed=s).r for s in seeds]
+    n, g = ensemble_average_psd(samples, 1.0 / dx, nperseg=int(round(segment / dx)))
+    return {"n": n, "G": g, "mean_square": float(np.mean([np.mean(r**2) for r in samples]))}
+
+
+def octave_powers(n: np.ndarray, g: np.ndarray, bands) -> np.ndarray:
+    """Σ G Δn of a PSD estimate over each band [lo, hi)."""
+    dn = n[1] - n[0]
+    return np.array([g[(n >= lo) & (n < hi)].sum() * dn for lo, hi in bands])

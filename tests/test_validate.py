@@ -1,0 +1,119 @@
+"""``vtim validate``: the table and report, exit status on failure, and the quick set end to end."""
+import argparse
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from orchestrator import validate as v
+from orchestrator import verification_cases as vc
+
+
+def _args(tmp_path, **extra):
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    v.register(sub)
+    argv = ["validate", "--out", str(tmp_path / "out"), "--report", str(tmp_path / "doc" / "report.md")]
+    for key, value in extra.items():
+        argv += [f"--{key}"] + ([] if value is True else [str(value)])
+    return parser.parse_args(argv)
+
+
+def _fake_case(key, error, tolerance, raises=False):
+    def run(sizes, tol, ctx):
+        if raises:
+            raise RuntimeError("the model blew up")
+        fig, ax = v._figure()
+        ax.plot([0, 1], [0, sizes["n"]])
+        return v.Outcome([v.Check("a | b", "ref 1", "got 2", error, tol["t"])], [v._save(fig, ctx, key)], ["a note"])
+
+    return v.Case(key, f"Title {key}", "What it checks.", run, {"t": tolerance}, {"n": 1}, {"n": 2})
+
+
+def test_check_passes_within_tolerance_only():
+    assert v.Check("l", "r", "o", 0.01, 0.01).passed
+    assert not v.Check("l", "r", "o", 0.0100001, 0.01).passed
+    assert not v.Check("l", "r", "o", float("nan"), 0.01).passed
+    assert not v.Check("l", "r", "o", 1e-12, 0.0).passed
+
+
+def test_error_formatting():
+    assert v.fmt_error(0.005) == "0.5 %"
+    assert v.fmt_error(0.0) == "0"
+    assert v.fmt_error(3e-10) == "3.0e-10"
+    assert v.fmt_error(float("inf")) == "inf"
+
+
+def test_table_and_report_list_every_check_with_figures_relative_to_the_report(tmp_path):
+    ctx = v.Context(tmp_path / "doc" / "figures" / "report", tmp_path / "runs", quick=True)
+    cases = [_fake_case("good", 0.001, 0.01), _fake_case("bad", 0.02, 0.01), _fake_case("broken", 0, 1, raises=True)]
+    results = v.run_cases(cases, ctx, log=lambda s: None)
+    assert [r.passed for r in results] == [True, False, False]
+    assert results[0].sizes == {"n": 1}  # quick sizes
+    text = v.text_table(results)
+    lines = text.splitlines()
+    assert lines[0].split() == list(v.COLUMNS)
+    assert "pass" in lines[2] and "0.1 %" in lines[2] and "≤ 1 %" in lines[2]
+    assert lines[3].rstrip().endswith("FAIL")
+    assert "broken" in lines[4] and "the model blew up" in lines[4] and lines[4].rstrip().endswith("FAIL")
+    report_path = tmp_path / "doc" / "report.md"
+    md = v.markdown_report(results, quick=True, report_path=report_path, total_seconds=1.0, command="vtim validate")
+    assert "**1 of 3 cases pass.**" in md
+    assert "a \\| b" in md  # pipes in cells are escaped
+    assert md.count("**FAIL**") == 2
+    assert "![good](figures/report/good.png)" in md
+    assert (tmp_path / "doc" / "figures" / "report" / "good.png").stat().st_size > 1000
+    assert "RuntimeError: the model blew up" in md
+
+
+def test_main_returns_1_when_a_case_fails_and_0_when_all_pass(tmp_path):
+    boef = v.select(["track-boef"])[0]
+    assert v.main(_args(tmp_path / "a", quick=True), cases=[boef]) == 0
+    report = (tmp_path / "a" / "doc" / "report.md").read_text()
+    assert "**1 of 1 cases pass.**" in report and "quick" in report
+    impossible = replace(boef, tolerances={"deflection": 0.0})
+    assert v.main(_args(tmp_path / "b", quick=True), cases=[impossible]) == 1
+    assert "**FAIL**" in (tmp_path / "b" / "doc" / "report.md").read_text()
+
+
+def test_unknown_case_name_is_refused():
+    with pytest.raises(ValueError, match="unknown case 'nope'"):
+        v.select(["nope"])
+
+
+def test_every_case_has_quick_and_full_sizes_with_the_same_keys_and_tolerances():
+    keys = [c.key for c in v.CASES]
+    assert len(set(keys)) == len(keys)
+    for case in v.CASES:
+        assert set(case.quick) == set(case.full), case.key
+        assert case.tolerances and all(t >= 0 for t in case.tolerances.values()), case.key
+    full = {c.key: c.full for c in v.CASES}
+    assert full["ccm-fpe"]["distance_m"] == 10_000.0  # the paper's Fig. 5
+    assert full["ccm-coupled"]["distance_m"] == 300.0
+
+
+def test_chinese_octave_targets_add_up_to_the_band_rms():
+    """The closed-form power-law integral against MODEL.md's 1.22 mm and a numerical quadrature."""
+    from scipy.integrate import quad
+
+    total = vc.chinese_octave_targets([(0.005, 0.5)])[0]
+    assert np.sqrt(total) == pytest.approx(1.22e-3, rel=0.005)
+    parts = vc.chinese_octave_targets(vc.octaves(0.005, 0.5))
+    assert parts.sum() == pytest.approx(total, rel=1e-12)
+    piece = vc.CHINA_PIECES[2]
+    numeric = quad(lambda n: piece[2] / n ** piece[3], 0.05, 0.1)[0] * 1e-6
+    assert vc.chinese_octave_targets([(0.05, 0.1)])[0] == pytest.approx(numeric, rel=1e-9)
+
+
+def test_quick_set_exits_0_from_the_command_line(tmp_path):
+    started = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", "--quick", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=900)
+    elapsed = time.perf_counter() - started
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "FAIL" not in proc.stdout
+    assert (tmp_path / "o" / "verification.md").exists()
+    print(f"vtim validate --quick took {elapsed:.0f} s")
