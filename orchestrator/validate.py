@@ -90,6 +90,22 @@ class CaseResult:
             and all(c.passed for c in self.outcome.checks)
 
 
+def result_to_json(res: CaseResult) -> dict:
+    o = res.outcome
+    return {"case": res.case.key, "sizes": res.sizes, "seconds": res.seconds, "error": res.error,
+            "outcome": None if o is None else {
+                "checks": [dict(vars(c)) for c in o.checks],
+                "figures": [str(Path(f).resolve()) for f in o.figures], "notes": o.notes}}
+
+
+def result_from_json(data: dict, cases: list[Case] | None = None) -> CaseResult:
+    case = select([data["case"]], cases)[0]
+    o = data["outcome"]
+    outcome = None if o is None else Outcome([Check(**c) for c in o["checks"]], [Path(f) for f in o["figures"]],
+                                             list(o["notes"]))
+    return CaseResult(case, data["sizes"], outcome, data["seconds"], data["error"])
+
+
 # -- formatting -----------------------------------------------------------------------------------
 def fmt_error(value: float) -> str:
     """A relative error for the table: percent, or scientific when tiny."""
@@ -574,11 +590,12 @@ the coupling; the co-simulation case shows the schemes agree).""", case_ccm_fpe,
 
 
 # -- running ------------------------------------------------------------------------------------------
-def run_cases(cases: list[Case], ctx: Context, log=print) -> list[CaseResult]:
-    """Run every case; a case that raises is a failed case (with its traceback)."""
+def run_cases(cases: list[Case], ctx: Context, log=print, overrides: dict | None = None) -> list[CaseResult]:
+    """Run every case; a case that raises is a failed case (with its traceback). ``overrides``
+    maps a case key to sizes that replace its quick or full ones."""
     results = []
     for case in cases:
-        sizes = case.quick if ctx.quick else case.full
+        sizes = {**(case.quick if ctx.quick else case.full), **(overrides or {}).get(case.key, {})}
         log(f"[{case.key}] {case.title} ...")
         started = time.perf_counter()
         try:
@@ -618,12 +635,42 @@ def register(subparsers) -> None:
     p.add_argument("--out", help="folder for the runs the cases make (default: runs/validate-<time>)")
     p.add_argument("--case", action="append", dest="cases", metavar="NAME",
                    help=f"run only this case (repeatable): {', '.join(c.key for c in CASES)}")
+    p.add_argument("--set", action="append", dest="overrides", default=[], metavar="CASE.SIZE=VALUE",
+                   help="change one size of a case, e.g. --set ccm-fpe.distance_m=3000 (the report lists the sizes)")
+    p.add_argument("--combine", nargs="+", metavar="DIR",
+                   help="run nothing: write one report from the results.json of earlier runs' --out folders")
     p.set_defaults(handler=main)
+
+
+def parse_overrides(items: list[str], cases: list[Case]) -> dict:
+    """``case.size=value`` items (value as a Python literal) into {case: {size: value}}."""
+    import ast
+
+    out: dict = {}
+    known = {c.key: c for c in cases}
+    for item in items:
+        name, sep, text = item.partition("=")
+        key, dot, size = name.rpartition(".")
+        if not (sep and dot) or key not in known or size not in known[key].full:
+            raise ValueError(f"--set {item!r}: expected CASE.SIZE=VALUE with a known case and size "
+                             f"(cases: {', '.join(known)})")
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            raise ValueError(f"--set {item!r}: {text!r} is not a number, tuple or string literal") from None
+        out.setdefault(key, {})[size] = value
+    return out
 
 
 def main(args, cases: list[Case] | None = None) -> int:
     """The ``validate`` command; ``cases`` replaces the registry (for tests). 0: all passed."""
+    import json
+
+    registry = CASES if cases is None else cases
     chosen = select(getattr(args, "cases", None), cases)
+    overrides = parse_overrides(getattr(args, "overrides", None) or [], registry)
+    if getattr(args, "combine", None):
+        return _combine(args, registry)
     out = Path(args.out) if args.out else Path("runs") / f"validate-{datetime.datetime.now():%Y%m%d-%H%M%S}"
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"folder {out} exists and is not empty; choose another --out")
@@ -631,15 +678,43 @@ def main(args, cases: list[Case] | None = None) -> int:
     ctx = Context(figures=report.parent / "figures" / report.stem, runs=out / "runs", quick=bool(args.quick))
     ctx.runs.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    results = run_cases(chosen, ctx, log=lambda s: print(s, flush=True))
+    results = run_cases(chosen, ctx, log=lambda s: print(s, flush=True), overrides=overrides)
     total = time.perf_counter() - started
-    print()
-    print(text_table(results))
+    (out / "results.json").write_text(json.dumps({"quick": bool(args.quick), "seconds": total,
+                                                  "results": [result_to_json(r) for r in results]}, indent=1))
     command = "vtim validate" + (" --quick" if args.quick else "") + "".join(f" --case {c.key}" for c in chosen
                                                                              if getattr(args, "cases", None))
+    command += "".join(f" --set {item}" for item in getattr(args, "overrides", None) or [])
+    return _finish(results, report, bool(args.quick), total, command)
+
+
+def _combine(args, registry: list[Case]) -> int:
+    """One report from earlier runs' results.json (figures stay where those runs wrote them)."""
+    import json
+
+    results, total, quick = [], 0.0, set()
+    for folder in args.combine:
+        data = json.loads((Path(folder) / "results.json").read_text())
+        results += [result_from_json(r, registry) for r in data["results"]]
+        total += data["seconds"]
+        quick.add(bool(data["quick"]))
+    if len(quick) != 1:
+        raise ValueError("--combine: the runs mix quick and full sizes")
+    order = {c.key: i for i, c in enumerate(registry)}
+    results.sort(key=lambda r: order[r.case.key])
+    report = Path(args.report) if args.report else Path(args.combine[0]) / "verification.md"
+    print(text_table(results))
+    command = "vtim validate" + (" --quick" if quick.pop() else "") + " (combined from " \
+              f"{len(args.combine)} runs: " + ", ".join(f"{r.case.key}" for r in results) + ")"
+    return _finish(results, report, bool(data["quick"]), total, command, echo=False)
+
+
+def _finish(results: list[CaseResult], report: Path, quick: bool, total: float, command: str, echo: bool = True) -> int:
+    if echo:
+        print()
+        print(text_table(results))
     report.parent.mkdir(parents=True, exist_ok=True)
-    report.write_text(markdown_report(results, quick=bool(args.quick), report_path=report,
-                                      total_seconds=total, command=command))
+    report.write_text(markdown_report(results, quick=quick, report_path=report, total_seconds=total, command=command))
     failed = [r.case.key for r in results if not r.passed]
     print(f"\n{len(results) - len(failed)} of {len(results)} cases pass ({total:.0f} s); report: {report}")
     if failed:
