@@ -5,6 +5,8 @@ rotation θ = dw/dx. Shape functions are the cubic Hermite polynomials.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 _GAUSS_POINTS, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(4)  # exact to degree 7
@@ -12,18 +14,21 @@ _GAUSS_POINTS, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(4)  # exact to d
 
 def hermite_shape(s, l: float) -> np.ndarray:
     """Cubic Hermite shape functions N(s) at local coordinates ``s`` ∈ [0, l], shape (..., 4)."""
-    xi = np.asarray(s, dtype=float)[..., None] / l
-    return (xi ** _POWERS) @ _hermite_coefficients(l)
+    xi = np.asarray(s, dtype=float) / l
+    return (xi[..., None] ** _POWERS) @ _hermite_coefficients(l)
 
 
-_POWERS = np.arange(4)
+_POWERS = np.arange(4.0)
 
 
+@functools.lru_cache(maxsize=16)
 def _hermite_coefficients(l: float) -> np.ndarray:
     """Rows: powers ξ⁰…ξ³; columns: N₁…N₄ (N = [1, ξ, ξ², ξ³] @ this)."""
-    return np.array(
+    coefficients = np.array(
         [[1.0, 0.0, 0.0, 0.0], [0.0, l, 0.0, 0.0], [-3.0, -2 * l, 3.0, -l], [2.0, l, -2.0, l]]
     )
+    coefficients.flags.writeable = False  # shared by the cache
+    return coefficients
 
 
 def hermite_slope(s, l: float) -> np.ndarray:

@@ -42,6 +42,7 @@ class ContactGeometry:
     N: np.ndarray  # (n, 4) Hermite shape functions at the contacts
     slab_dofs: np.ndarray  # (n, 4)
     csl_dofs: np.ndarray  # (n, 4)
+    layer_dofs: np.ndarray  # (n, 4·layers): rail, then slab and CSL element DOFs
 
 
 def window_elements(track: TrackParams, mesh: MeshParams, window: WindowParams, span: float) -> int:
@@ -85,9 +86,10 @@ class SlabTrack:
         rail = self.fem.element_dofs("rail", elements)
         # One row per element: rail-DOF rows of K_eff⁻¹, then rail, slab and CSL DOFs.
         self._elem_table = np.hstack([rail_row[rail]] + [self.fem.element_dofs(l, elements) for l in layers])
+        self._n_layers = 3 if self._layered else 1
         self._shift_source = self._shift_map() if window.cyclic else None
         n = self.fem.n_dof
-        self.u, self.v, self.a = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.Y = np.zeros(3 * n)  # the state [u, v, a]
         self.t = 0.0
         self.shifts = 0
         self._stepper: NewmarkStepper | None = None
@@ -95,7 +97,18 @@ class SlabTrack:
         self._static_solver: BandedSolver | None = None
         self.geometry = self.locate(contact_x)
         self._pending = None
-        self._layer_gain: dict[str, np.ndarray] = {}
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.Y[: self.n_dof]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.Y[self.n_dof: 2 * self.n_dof]
+
+    @property
+    def a(self) -> np.ndarray:
+        return self.Y[2 * self.n_dof:]
 
     # -- geometry ----------------------------------------------------------------------------
     @property
@@ -116,53 +129,55 @@ class SlabTrack:
                 f"contact[{j + 1}].x = {float(x[j])} m is outside the track window [{lo}, {hi}] m "
                 "(contacts may only move forward, and by less than the buffer per step)"
             )
+        return self._geometry(x)
+
+    def _geometry(self, x: np.ndarray) -> ContactGeometry:
+        """:meth:`locate` for positions already checked."""
         le = self.mesh.element_length
         local = x - self.x0
-        e = np.minimum((local / le).astype(int), self.fem.n_elements - 1)
+        e = np.minimum((local * (1.0 / le)).astype(int), self.fem.n_elements - 1)
         N = hermite_shape(local - e * le, le)
         t = self._elem_table[e]
-        return ContactGeometry(x, e, t[:, 0:4], t[:, 4:8], N, t[:, 8:12], t[:, 12:16])
+        return ContactGeometry(x, e, t[:, 0:4], t[:, 4:8], N, t[:, 8:12], t[:, 12:16],
+                               t[:, 4:4 + 4 * self._n_layers])
 
     def _shift_map(self) -> np.ndarray:
-        """Source DOF of every DOF after a shift by N (``n_dof`` where it enters at rest)."""
+        """Source index in [u, v, a, 0] of every state entry after a shift by N (the trailing
+        zero where a DOF enters at rest)."""
         shift_nodes = round(self.window.cycle_length / self.mesh.element_length)
         kinds = self.fem.node_kinds()
         where = {kind: dof for dof, kind in enumerate(kinds)}
-        return np.array(
-            [where.get((node + shift_nodes, name), self.fem.n_dof) for node, name in kinds]
-        )
+        n = self.fem.n_dof
+        src = np.array([where.get((node + shift_nodes, name), -1) for node, name in kinds])
+        stacked = np.concatenate([np.where(src >= 0, src + block * n, 3 * n) for block in range(3)])
+        return stacked
 
     def _shift(self) -> None:
-        src = self._shift_source
-        for name in ("u", "v", "a"):
-            values = np.append(getattr(self, name), 0.0)
-            setattr(self, name, values[src])
+        self.Y = np.append(self.Y, 0.0)[self._shift_source]
         self.x0 += self.window.cycle_length
         self.shifts += 1
 
-    def _shift_due(self, x: np.ndarray) -> bool:
-        return self.window.cyclic and np.min(x) - self.x0 >= self.window.buffer_length + self.window.cycle_length - 1e-9
-
-    def check_positions(self, x) -> None:
-        """Refuse, without changing anything, contact positions that the next step cannot take:
-        outside the window as it will be after this step's shift, or so far ahead that more than
-        one shift would be due (contacts may move forward by less than N per step)."""
-        x = _finite_array("contact x", x)
-        shift = self.window.cycle_length if self._shift_due(x) else 0.0
-        lo = self.x0 + shift
+    def _plan_window(self, x: np.ndarray) -> bool:
+        """Whether this step shifts the window by N (the rearmost contact is L + N past its
+        start); refuses, without changing anything, positions the step cannot take: outside
+        the window as it will be, or so far ahead that more than one shift would be due."""
+        w = self.window
+        x_min, x_max = float(x.min()), float(x.max())
+        limit = w.buffer_length + w.cycle_length - 1e-9
+        shift = w.cyclic and x_min - self.x0 >= limit
+        lo = self.x0 + (w.cycle_length if shift else 0.0)
         hi = lo + self.fem.length
-        too_far = self.window.cyclic and np.min(x) - lo >= self.window.buffer_length + self.window.cycle_length - 1e-9
-        if x.min() < lo or x.max() > hi or too_far:
-            j = int(np.argmax(x)) if (too_far or x.max() > hi) else int(np.argmin(x))
+        if x_min < lo or x_max > hi or (w.cyclic and x_min - lo >= limit):
+            j = int(np.argmin(x)) if x_min < lo else int(np.argmax(x))
             raise ContactOutsideWindow(
                 f"contact[{j + 1}].x = {float(x[j])} m is outside the track window [{lo}, {hi}] m "
                 "(contacts may only move forward, and by less than one cycle length per step)"
             )
+        return shift
 
-    def _advance_window(self, x: np.ndarray) -> None:
-        """Shift the window by N when the rearmost contact is L + N past its start."""
-        if self._shift_due(x):
-            self._shift()
+    def check_positions(self, x) -> None:
+        """Refuse contact positions the next step cannot take (see :meth:`_plan_window`)."""
+        self._plan_window(_finite_array("contact x", x))
 
     # -- solves ------------------------------------------------------------------------------
     def static(self, forces) -> None:
@@ -172,9 +187,7 @@ class SlabTrack:
             self._static_solver = BandedSolver(self.fem.K)
         f = np.zeros(self.n_dof)
         np.add.at(f, self.geometry.dofs, forces[:, None] * self.geometry.N)
-        self.u = self._static_solver.solve(f)
-        self.v = np.zeros(self.n_dof)
-        self.a = np.zeros(self.n_dof)
+        self.Y = np.concatenate([self._static_solver.solve(f), np.zeros(2 * self.n_dof)])
         self._pending = None
 
     def stepper(self, dt: float) -> NewmarkStepper:
@@ -191,34 +204,35 @@ class SlabTrack:
 
         Afterwards ``compliance[j, k]`` = ∂z_j/∂F_k (m/N) for the rail under the contacts.
         """
-        stepper = self.stepper(dt)
+        stepper = self._stepper if self._stepper is not None and self._stepper.dt == dt else self.stepper(dt)
         x = _finite_array("contact x", x, len(self.geometry.x))
-        self.check_positions(x)
-        self._advance_window(x)
-        geo = self.locate(x)
-        u_free = stepper.free_displacement(self.u, self.v, self.a)
+        if self._plan_window(x):
+            self._shift()
+        geo = self._geometry(x)
+        N, n, L = geo.N, x.size, self._n_layers
+        d_free = stepper.free_increment(self.Y)
         rows = self._gain_rows[geo.rows.ravel()]  # (n·4, n_dof): K_eff⁻¹ rows of the contact DOFs
-        self._pending = (geo, u_free, rows)
+        layers = geo.layer_dofs  # (n, L·4): rail, slab, CSL element DOFs
+        # ∂(N_j·u[layer dofs_j])/∂F_k for every layer at once: [layer, j, k]
+        gains = np.einsum("kq,jp,kqjlp->ljk", N, N, rows[:, layers.ravel()].reshape(n, 4, n, L, 4))
+        # Free values at the contacts in one contraction: u of every layer, then the rail's
+        # d, v₀ and a₀ (Newmark: v₁ = (2/Δt) d − v₀, a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀).
+        nd = self.n_dof
+        d_layers = d_free[layers]
+        state = self.Y[np.concatenate([layers, geo.dofs + nd, geo.dofs + 2 * nd], axis=1)]
+        values = np.concatenate([state[:, :4 * L] + d_layers, d_layers[:, :4], state[:, 4 * L:]], axis=1)
+        at = np.einsum("jp,jlp->lj", N, values.reshape(n, L + 3, 4))
+        free_u, delta, v0_c, a0_c = at[:L], at[L], at[L + 1], at[L + 2]
+        self._pending = (geo, d_free, rows)
         self.geometry = geo
-        self.compliance = self._gain_at(rows, geo.dofs)
-        d = geo.dofs
-        a_free = stepper.a0 * (u_free[d] - self.u[d]) - stepper.a2 * self.v[d] - self.a[d]
+        self.compliance = gains[0]
+        self._layer_gain = gains
         self._free_at_contacts = {
-            "z": _dot(geo.N, u_free[d]),
-            "vz": _dot(geo.N, self.v[d] + 0.5 * dt * (self.a[d] + a_free)),
-            "az": _dot(geo.N, a_free),
+            "z": free_u[0],
+            "vz": stepper.a1 * delta - v0_c,
+            "az": stepper.a0 * delta - stepper.a2 * v0_c - a0_c,
+            "layers": free_u,
         }
-        if self._layered:
-            for layer, dofs in (("slab_z", geo.slab_dofs), ("csl_z", geo.csl_dofs)):
-                self._free_at_contacts[layer] = _dot(geo.N, u_free[dofs])
-                self._layer_gain[layer] = self._gain_at(rows, dofs)
-
-    def _gain_at(self, rows: np.ndarray, dofs: np.ndarray) -> np.ndarray:
-        """∂(N_j·u[dofs_j])/∂F_k from the K_eff⁻¹ rows of the contact rail DOFs."""
-        n = dofs.shape[0]
-        N = self.geometry.N
-        block = rows[:, dofs.ravel()].reshape(n, 4, n, 4)  # [k, q, j, p]
-        return np.einsum("jp,kq,kqjp->jk", N, N, block)
 
     def rail_z(self, forces) -> np.ndarray:
         """Rail displacement under the contacts at the end of the pending step for ``forces``."""
@@ -226,15 +240,19 @@ class SlabTrack:
 
     def end_state(self, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u, v, a) at the end of the predicted step for end-of-step contact ``forces``."""
-        geo, u_free, rows = self._require_pending()
-        u = u_free + (np.asarray(forces, dtype=float)[:, None] * geo.N).ravel() @ rows
-        v, a = self._stepper.rates(self.u, self.v, self.a, u)
-        return u, v, a
+        Y = self._end_Y(forces)
+        n = self.n_dof
+        return Y[:n], Y[n:2 * n], Y[2 * n:]
+
+    def _end_Y(self, forces) -> np.ndarray:
+        geo, d_free, rows = self._require_pending()
+        d = d_free + (np.asarray(forces, dtype=float)[:, None] * geo.N).ravel() @ rows
+        return self._stepper.advance(self.Y, d)
 
     def commit(self, forces) -> None:
         """Accept the predicted step with end-of-step contact ``forces`` (N, downward)."""
         forces = _finite_array("contact force", forces, len(self.geometry.x))
-        self.u, self.v, self.a = self.end_state(forces)
+        self.Y = self._end_Y(forces)
         self.t += self._stepper.dt
         self._pending = None
 
@@ -260,12 +278,13 @@ class SlabTrack:
                 out["slab_z"] = _dot(geo.N, self.u[geo.slab_dofs])
                 out["csl_z"] = _dot(geo.N, self.u[geo.csl_dofs])
             return out
-        dz = self.compliance @ np.asarray(forces, dtype=float)
-        dt = self._stepper.dt
+        forces = np.asarray(forces, dtype=float)
         free = self._free_at_contacts
-        out = {"z": free["z"] + dz, "vz": free["vz"] + (2.0 / dt) * dz, "az": free["az"] + (4.0 / dt**2) * dz}
-        for layer, gain in self._layer_gain.items():
-            out[layer] = free[layer] + gain @ forces
+        layers = free["layers"] + self._layer_gain @ forces  # (L, n)
+        dz = layers[0] - free["z"]
+        out = {"z": layers[0], "vz": free["vz"] + self._stepper.a1 * dz, "az": free["az"] + self._stepper.a0 * dz}
+        if self._layered:
+            out["slab_z"], out["csl_z"] = layers[1], layers[2]
         return out
 
     def rail_profile(self, x) -> dict[str, np.ndarray]:
@@ -291,11 +310,11 @@ class SlabTrack:
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state`'s copy; any pending step is dropped."""
-        for name in ("u", "v", "a"):
-            values = np.array(state[name], dtype=float)
+        parts = [np.array(state[name], dtype=float) for name in ("u", "v", "a")]
+        for name, values in zip(("u", "v", "a"), parts):
             if values.shape != (self.n_dof,):
                 raise ValueError(f"state {name} has shape {values.shape}, expected ({self.n_dof},)")
-            setattr(self, name, values)
+        self.Y = np.concatenate(parts)
         self.x0, self.t, self.shifts = float(state["x0"]), float(state["t"]), int(state["shifts"])
         self.geometry = self.locate(state["contact_x"])
         self._pending = None
@@ -307,10 +326,12 @@ def _dot(N: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def _finite_array(name: str, values, length: int | None = None) -> np.ndarray:
-    array = np.atleast_1d(np.asarray(values, dtype=float))
+    array = np.asarray(values, dtype=float)
+    if array.ndim != 1:
+        array = np.atleast_1d(array)
     if array.ndim != 1 or (length is not None and array.size != length):
         raise ValueError(f"{name} must be a 1-D sequence of {length or 'n'} numbers, got shape {array.shape}")
-    if not np.isfinite(array.sum()):
+    if not math.isfinite(array.sum()):
         bad = np.flatnonzero(~np.isfinite(array))
         raise ValueError(f"{name}[{bad[0] + 1}] = {float(array[bad[0]])} is not allowed: must be finite")
     return array

@@ -8,7 +8,7 @@ Newmark (1959), β = 1/4, γ = 1/2, with the load taken at the END of the step:
 
 (primes: accelerations). K_eff is symmetric positive definite and banded; it is factorised
 once (LAPACK dpbtrf) and every step is one banded back-substitution (dpbtrs) plus one
-sparse product with [M C].
+sparse product.
 """
 from __future__ import annotations
 
@@ -52,23 +52,33 @@ class BandedSolver:
 
 
 class NewmarkStepper:
-    """Newmark average acceleration for M ü + C u̇ + K u = f with a fixed step ``dt``."""
+    """Newmark average acceleration for M ü + C u̇ + K u = f with a fixed step ``dt``.
+
+    Solved for the increment d = u₁ − u₀ (better round-off than for u₁ itself):
+    K_eff d = f₁ − K u₀ + M(a₂v₀ + a₀') + C v₀, one sparse product B Y with the stacked state
+    Y = [u₀, v₀, a₀] and B = [−K, a₂M + C, M], and one banded solve.
+    """
 
     def __init__(self, M: sp.spmatrix, C: sp.spmatrix, K: sp.spmatrix, dt: float):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"step size dt = {dt!r} is not allowed: must be a finite number > 0")
         self.dt = dt
         self.a0, self.a1, self.a2 = 4.0 / dt**2, 2.0 / dt, 4.0 / dt
-        self._MC = sp.hstack([M, C]).tocsr()  # one sparse product gives M w₁ + C w₂
+        self.n = M.shape[0]
+        self._B = sp.hstack([-K, self.a2 * M + C, M]).tocsr()
         self.solver = BandedSolver(K + self.a0 * M + self.a1 * C)
 
-    def free_displacement(self, u: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """u₁ for zero load at the end of the step; a load f₁ adds K_eff⁻¹ f₁."""
-        rhs = self._MC @ np.concatenate([self.a0 * u + self.a2 * v + a, self.a1 * u + v])
-        return self.solver.solve(rhs)
+    def free_increment(self, Y: np.ndarray) -> np.ndarray:
+        """d = u₁ − u₀ for zero load at the end of the step; a load f₁ adds K_eff⁻¹ f₁."""
+        return self.solver.solve(self._B @ Y)
 
-    def rates(self, u0, v0, a0, u1):
-        """(v₁, a₁) from the new displacement u₁ (Newmark's update formulas)."""
-        a1 = self.a0 * (u1 - u0) - self.a2 * v0 - a0
-        v1 = v0 + 0.5 * self.dt * (a0 + a1)
-        return v1, a1
+    def advance(self, Y: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Y₁ = [u₀ + d, v₁, a₁]: Newmark's formulas give v₁ = (2/Δt) d − v₀ and
+        a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀."""
+        n = self.n
+        u0, v0, a0 = Y[:n], Y[n:2 * n], Y[2 * n:]
+        out = np.empty_like(Y)
+        np.add(u0, d, out=out[:n])
+        np.subtract(self.a1 * d, v0, out=out[n:2 * n])
+        out[2 * n:] = self.a0 * d - self.a2 * v0 - a0
+        return out

@@ -26,6 +26,7 @@ from fmu_track.model import SlabTrack
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
+OUTPUTS = ("z", "vz", "az", "slab_z", "csl_z")  # per contact
 
 
 class VtimTrack(Fmi2Slave):
@@ -43,8 +44,9 @@ class VtimTrack(Fmi2Slave):
         self.model = None  # SlabTrack, built in exit_initialization_mode
         self.pending = False
         self.dt = 0.0
-        self._response = None
+        self._table = None  # all outputs as one vector, None when stale
         self._compliance = np.zeros((n, n))
+        self._output_position = {}  # value reference -> position in the output table
 
         self.register_variable(Integer("n_contacts", causality=Fmi2Causality.calculatedParameter,
                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
@@ -67,14 +69,10 @@ class VtimTrack(Fmi2Slave):
             self.register_variable(Real(f"{c}.force", causality=Fmi2Causality.input, start=0.0,
                                         getter=lambda j=j: self.forces[j],
                                         setter=lambda v, j=j: self._set_force(j, v)), nested=False)
-            for out in ("z", "vz", "az", "slab_z", "csl_z"):
-                self.register_variable(Real(f"{c}.{out}", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
-                                            start=0.0, getter=lambda j=j, out=out: self._output(out, j)),
-                                       nested=False)
+            for i, out in enumerate(OUTPUTS):
+                self._register_output(f"{c}.{out}", i * n + j)
             for k in range(n):
-                self.register_variable(Real(f"{c}.compliance[{k + 1}]", causality=Fmi2Causality.output,
-                                            initial=Fmi2Initial.exact, start=0.0,
-                                            getter=lambda j=j, k=k: self._compliance[j, k]), nested=False)
+                self._register_output(f"{c}.compliance[{k + 1}]", len(OUTPUTS) * n + j * n + k)
         self.register_variable(Real("window_start", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
                                     start=0.0, getter=lambda: self.model.x0 if self.model else 0.0), nested=False)
 
@@ -84,14 +82,35 @@ class VtimTrack(Fmi2Slave):
 
     def _set_force(self, j: int, value: float) -> None:
         self.forces[j] = value
-        self._response = None
+        self._table = None
 
-    def _output(self, name: str, j: int) -> float:
-        if self.model is None:
-            return 0.0
-        if self._response is None:
-            self._response = self.model.contact_response(self.forces)
-        return float(self._response[name][j])
+    def _register_output(self, name: str, position: int) -> None:
+        var = Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact, start=0.0,
+                   getter=lambda: self._outputs()[position])
+        self.register_variable(var, nested=False)
+        self._output_position[var.value_reference] = position
+
+    def _outputs(self) -> np.ndarray:
+        """Every contact output, [z, vz, az, slab_z, csl_z] per contact then the compliance,
+        for the forces currently set (recomputed only after a step or a force change)."""
+        if self._table is None:
+            n = self.n_contacts
+            if self.model is None:
+                self._table = np.zeros(len(OUTPUTS) * n + n * n)
+            else:
+                response = self.model.contact_response(self.forces)
+                zeros = np.zeros(n)
+                self._table = np.concatenate([response.get(name, zeros) for name in OUTPUTS]
+                                             + [self._compliance.ravel()])
+        return self._table
+
+    def get_real(self, vrs):
+        """One vectorised read when every requested variable is a contact output (the
+        master's hot path; pythonfmu would call one getter per variable)."""
+        positions = [self._output_position.get(vr) for vr in vrs]
+        if None in positions:
+            return super().get_real(vrs)
+        return self._outputs()[positions].tolist()
 
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -106,7 +125,7 @@ class VtimTrack(Fmi2Slave):
         except ValueError as exc:
             self._error(f"track FMU initialisation failed: {exc}")
             raise
-        self._response = None
+        self._table = None
 
     @staticmethod
     def _typed(field, value):
@@ -134,7 +153,7 @@ class VtimTrack(Fmi2Slave):
             return False
         self.dt = step_size
         self._compliance = model.compliance if self.pending else np.zeros_like(self._compliance)
-        self._response = None
+        self._table = None
         return True
 
     # -- rollback: the numpy state too (the base class saves only registered variables) --------
@@ -161,7 +180,7 @@ class VtimTrack(Fmi2Slave):
             if self.pending:
                 self.model.predict(np.array(state["model"]["contact_x"]), self.dt)
         self._compliance = self.model.compliance if self.pending else np.zeros_like(self._compliance)
-        self._response = None
+        self._table = None
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -81,20 +81,34 @@ class VehicleSlave(Fmi2Slave):
                 getter=lambda i=i: self._forces[i], setter=lambda value, i=i: self._set_force(i, value),
             ), nested=False)
         start = self._model.output_vector(self._forces)
+        self._output_position = {}  # value reference -> index in output_vector
         for j, name in enumerate(self._model.output_names):
-            self.register_variable(Real(
+            var = Real(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.exact, start=float(start[j]), getter=lambda j=j: self._output(j),
-            ), nested=False)
+            )
+            self.register_variable(var, nested=False)
+            self._output_position[var.value_reference] = j
 
     def _set_force(self, i: int, value: float) -> None:
         self._forces[i] = value
         self._values = None
 
     def _output(self, j: int) -> float:
+        return self._output_values()[j]
+
+    def _output_values(self) -> np.ndarray:
         if self._values is None:
             self._values = self._model.output_vector(self._forces)
-        return self._values[j]
+        return self._values
+
+    def get_real(self, vrs):
+        """One vectorised read when every requested variable is an output (the master's hot
+        path; pythonfmu would call one getter per variable)."""
+        positions = [self._output_position.get(vr) for vr in vrs]
+        if None in positions:
+            return super().get_real(vrs)
+        return self._output_values()[positions].tolist()
 
     # -- life cycle -----------------------------------------------------------------------------
     def exit_initialization_mode(self):

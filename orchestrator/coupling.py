@@ -149,29 +149,48 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, feedthrou
         raise
 
 
+class Reader:
+    """One vectorised getReal of several named blocks, split into arrays on return."""
+
+    def __init__(self, inst: FmuInstance, blocks: dict[str, list[str]]):
+        self.blocks = {name: names for name, names in blocks.items() if names}
+        self._get = inst.real_getter([name for names in self.blocks.values() for name in names])
+        bounds = np.cumsum([0] + [len(names) for names in self.blocks.values()])
+        self._slices = {name: slice(bounds[i], bounds[i + 1]) for i, name in enumerate(self.blocks)}
+
+    def __call__(self) -> dict[str, np.ndarray]:
+        values = self._get()
+        return {name: values[sl] for name, sl in self._slices.items()}
+
+
+def _present(inst: FmuInstance, names: list[str]) -> list[str]:
+    """``names`` if the FMU has all of them, else none (optional outputs come whole or not)."""
+    return names if all(inst.has(name) for name in names) else []
+
+
 def _accessors(pair: FmuPair) -> dict:
+    """The few vectorised reads and writes of a step: after doStep and after setting forces."""
     v, t, n = pair.vehicle, pair.track, pair.n
-    acc = {
-        "veh_x": v.real_getter(wheelset_names("wheelset", n, "x")),
-        "veh_z": v.real_getter(wheelset_names("wheelset", n, "z")),
+    compliance = pair.feedthrough
+    return {
+        "veh_step": Reader(v, {"x": wheelset_names("wheelset", n, "x"), "z": wheelset_names("wheelset", n, "z"),
+                               "C": matrix_names("wheelset", n) if compliance else []}),
+        "trk_step": Reader(t, {"z": wheelset_names("contact", n, "z"),
+                               "C": matrix_names("contact", n) if compliance else []}),
+        "veh_rec": Reader(v, {"z": wheelset_names("wheelset", n, "z"),
+                              "carbody_az": _present(v, ["carbody.az"]), "carbody_z": _present(v, ["carbody.z"])}),
+        "trk_rec": Reader(t, {"z": wheelset_names("contact", n, "z"),
+                              **{f: _present(t, wheelset_names("contact", n, f)) for f in ("vz", "az", "slab_z", "csl_z")}}),
         "veh_f": v.real_setter(wheelset_names("wheelset", n, "force")),
         "trk_x": t.real_setter(wheelset_names("contact", n, "x")),
-        "trk_z": t.real_getter(wheelset_names("contact", n, "z")),
         "trk_f": t.real_setter(wheelset_names("contact", n, "force")),
-        "trk_rec": t.real_getter(
-            [f"contact[{i + 1}].{f}" for f in ("vz", "az", "slab_z", "csl_z") for i in range(n)
-             if t.has(f"contact[{i + 1}].{f}")]),
-        "veh_rec": v.real_getter([name for name in ("carbody.az", "carbody.z") if v.has(name)]),
     }
-    if pair.feedthrough:
-        acc["veh_c"] = v.real_getter(matrix_names("wheelset", n))
-        acc["trk_c"] = t.real_getter(matrix_names("contact", n))
-    return acc
 
 
 # -- stepping -------------------------------------------------------------------------------------
 class Coupler:
-    """Drives one coupled run step by step; each scheme is one ``_step_*`` method."""
+    """Drives one coupled run step by step; each scheme is one ``_step_*`` method, which
+    returns (x, r, iterations) at the end of the step; :meth:`record` reads what results keep."""
 
     def __init__(self, scheme: str, hertz: Hertz, irregularity, dt: float, *, pair: FmuPair | None = None,
                  cores=None, extrapolate: bool = False, tol: float = 1e-9, max_iter: int = 30,
@@ -196,9 +215,8 @@ class Coupler:
         else:
             self.n = pair.n
             loads = pair.static_loads
-            a = pair.accessors
-            x0 = a["veh_x"]()
-            rail0, wheel0 = a["trk_z"](), a["veh_z"]()
+            veh, trk = pair.accessors["veh_step"](), pair.accessors["trk_step"]()
+            x0, rail0, wheel0 = veh["x"], trk["z"], veh["z"]
         self.static_loads = loads
         self.force = loads.copy()
         self.force_before = loads.copy()
@@ -207,62 +225,69 @@ class Coupler:
         self.offset = hertz.compression(loads) + rail0 + self.r(x0) - wheel0
         self.interface_compliance = None
         self.total_iterations = 0
+        self._last = None
 
     def r(self, x):
         """Rail irregularity under wheel positions ``x`` at the end of the current step."""
         return self.irregularity.at(x + self.irregularity_speed * self.t_end)
 
-    def gap(self, wheel_z, rail_z, x):
-        return wheel_z + self.offset - rail_z - self.r(x)
+    def gap(self, wheel_z, rail_z, r):
+        """Hertz compression δ = z_wheel + offset − z_rail − r."""
+        return wheel_z + self.offset - rail_z - r
 
-    def step(self, k: int) -> StepData:
-        """Advance from t_k = k·Δt to t_{k+1}; return what the results need."""
+    def step(self, k: int, record: bool = True) -> StepData | None:
+        """Advance from t_k = k·Δt to t_{k+1}; return what the results need if ``record``."""
         t = k * self.dt
         self.t_end = (k + 1) * self.dt
         try:
-            data = self._step(t)
+            x, r, iterations = self._step(t)
+            self.total_iterations += iterations
+            return self.record(x, r, iterations) if record else None
         except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
             raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
-        self.total_iterations += data.iterations
-        return data
 
-    # feedthrough ----------------------------------------------------------------------------------
+    # FMU helpers -----------------------------------------------------------------------------------
     def _do_step(self, inst: FmuInstance, t: float) -> None:
         if not inst.do_step(t, self.dt):
             raise CouplingError(f"{inst.name} rejected the step: {' | '.join(str(r) for r in inst.errors()[-1:])}")
 
-    def _step_both(self, t: float) -> np.ndarray:
-        """Step the vehicle, move the contacts to its wheelsets, step the track; return x."""
+    def _step_both(self, t: float):
+        """Step the vehicle, move the contacts to its wheelsets, step the track; return the
+        vehicle's and the track's reads after the step."""
         a = self.pair.accessors
         self._do_step(self.pair.vehicle, t)
-        x = a["veh_x"]()
-        a["trk_x"](x)
+        veh = a["veh_step"]()
+        a["trk_x"](veh["x"])
         self._do_step(self.pair.track, t)
-        return x
+        return veh, a["trk_step"]()
 
-    def _step_feedthrough(self, t: float) -> StepData:
-        a, dt = self.pair.accessors, self.dt
-        x = self._step_both(t)
-        n = self.n
-        coupling = a["veh_c"]().reshape(n, n) - a["trk_c"]().reshape(n, n)
-        gap = self.gap(a["veh_z"](), a["trk_z"](), x)
-        guess = self.force
-        force, iterations = solve_contact(self.hertz, gap, coupling, guess, self.tol, self.max_iter)
-        a["veh_f"](force)
-        a["trk_f"](force)
-        self.force = force
-        return self._record_fmus(t + dt, x, iterations)
-
-    # rollback ---------------------------------------------------------------------------------------
-    def _advance_fmus(self, t: float, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Set end-of-step forces, step both FMUs (Gauss–Seidel order for x), return (x, gap)."""
+    def _set_forces(self, force: np.ndarray) -> None:
         a = self.pair.accessors
         a["veh_f"](force)
         a["trk_f"](force)
-        x = self._step_both(t)
-        return x, self.gap(a["veh_z"](), a["trk_z"](), x)
 
-    def _step_rollback(self, t: float) -> StepData:
+    # feedthrough ----------------------------------------------------------------------------------
+    def _step_feedthrough(self, t: float):
+        veh, trk = self._step_both(t)
+        n, x = self.n, veh["x"]
+        r = self.r(x)
+        coupling = veh["C"].reshape(n, n) - trk["C"].reshape(n, n)
+        force, iterations = solve_contact(self.hertz, self.gap(veh["z"], trk["z"], r), coupling,
+                                          self.force, self.tol, self.max_iter)
+        self._set_forces(force)
+        self.force = force
+        return x, r, iterations
+
+    # rollback ---------------------------------------------------------------------------------------
+    def _advance_fmus(self, t: float, force: np.ndarray):
+        """Set end-of-step forces, step both FMUs; return (x, r, gap)."""
+        self._set_forces(force)
+        veh, trk = self._step_both(t)
+        x = veh["x"]
+        r = self.r(x)
+        return x, r, self.gap(veh["z"], trk["z"], r)
+
+    def _step_rollback(self, t: float):
         pair = self.pair
         saved = (pair.vehicle.get_state(), pair.track.get_state())
 
@@ -273,17 +298,17 @@ class Coupler:
         force = self.force + (self.force - self.force_before) if self.extrapolate else self.force.copy()
         try:
             if self.interface_compliance is None:  # ∂gap/∂F by finite differences, once
-                _, base = self._advance_fmus(t, force)
+                _, _, base = self._advance_fmus(t, force)
                 columns = []
                 for k in range(self.n):
                     restore()
                     dF = 1e-3 * max(float(np.max(self.static_loads)), 1.0)
-                    _, shifted = self._advance_fmus(t, force + dF * np.eye(self.n)[k])
+                    _, _, shifted = self._advance_fmus(t, force + dF * np.eye(self.n)[k])
                     columns.append((shifted - base) / dF)
                 self.interface_compliance = np.column_stack(columns)
                 restore()
             for iteration in range(1, self.max_iter + 1):
-                x, gap = self._advance_fmus(t, force)
+                x, r, gap = self._advance_fmus(t, force)
                 residual = force - self.hertz.force(gap)
                 if np.max(np.abs(residual)) <= self.tol * max(float(np.max(np.abs(force))), 1.0) * 10:
                     break
@@ -296,7 +321,7 @@ class Coupler:
             for inst, state in zip((pair.vehicle, pair.track), saved):
                 inst.free_state(state)
         self.force_before, self.force = self.force, force
-        return self._record_fmus(t + self.dt, x, iteration)
+        return x, r, iteration
 
     # explicit -----------------------------------------------------------------------------------------
     def _held_force(self) -> np.ndarray:
@@ -304,55 +329,56 @@ class Coupler:
             return np.maximum(2 * self.force - self.force_before, 0.0)
         return self.force
 
-    def _step_jacobi(self, t: float) -> StepData:
-        x, gap = self._advance_fmus(t, self._held_force())
+    def _step_jacobi(self, t: float):
+        x, r, gap = self._advance_fmus(t, self._held_force())
         self.force_before, self.force = self.force, self.hertz.force(gap)
-        return self._record_fmus(t + self.dt, x, 1)
+        return x, r, 1
 
-    def _step_gauss_seidel(self, t: float) -> StepData:
-        a, dt = self.pair.accessors, self.dt
+    def _step_gauss_seidel(self, t: float):
+        a, pair = self.pair.accessors, self.pair
         a["veh_f"](self._held_force())
-        self._do_step(self.pair.vehicle, t)
-        x = a["veh_x"]()
-        wheel = a["veh_z"]()
+        self._do_step(pair.vehicle, t)
+        veh = a["veh_step"]()
+        x = veh["x"]
+        r = self.r(x)
         a["trk_x"](x)
-        a["trk_f"](self.hertz.force(self.gap(wheel, a["trk_z"](), x)))  # with the new wheels
-        self._do_step(self.pair.track, t)
-        self.force_before, self.force = self.force, self.hertz.force(self.gap(wheel, a["trk_z"](), x))
-        return self._record_fmus(t + dt, x, 1)
-
-    def _record_fmus(self, t: float, x: np.ndarray, iterations: int) -> StepData:
-        a, n = self.pair.accessors, self.n
-        track = a["trk_rec"]()
-        veh = a["veh_rec"]()
-        rail_z = a["trk_z"]()
-        nan = np.full(n, np.nan)
-        parts = [track[i * n:(i + 1) * n] if track.size >= (i + 1) * n else nan for i in range(4)]
-        return StepData(t, x, self.force, a["veh_z"](), rail_z, parts[0], parts[1], parts[2], parts[3],
-                        self.r(x), float(veh[0]) if veh.size else np.nan,
-                        float(veh[1]) if veh.size > 1 else np.nan, iterations)
+        a["trk_f"](self.hertz.force(self.gap(veh["z"], a["trk_step"]()["z"], r)))  # with the new wheels
+        self._do_step(pair.track, t)
+        self.force_before, self.force = self.force, self.hertz.force(self.gap(veh["z"], a["trk_step"]()["z"], r))
+        return x, r, 1
 
     # monolithic -----------------------------------------------------------------------------------------
-    def _step_monolithic(self, t: float) -> StepData:
+    def _step_monolithic(self, t: float):
         vehicle, track = self.cores
         dt = self.dt
         vehicle.predict(dt)
         x = vehicle.wheelset_x(t + dt)
         track.predict(x, dt)
+        r = self.r(x)
         guess = self.force
-        gap = self.gap(vehicle.wheelset_z(guess), track.rail_z(guess), x)
+        gap = self.gap(vehicle.wheelset_z(guess), track.rail_z(guess), r)
         force, iterations = solve_contact(self.hertz, gap, vehicle.compliance - track.compliance, guess,
                                           self.tol, self.max_iter)
-        response = track.contact_response(force)
-        outputs = vehicle.outputs(force)
-        wheel_z = vehicle.wheelset_z(force)
+        self._last = (track.contact_response(force), vehicle.outputs(force), vehicle.wheelset_z(force))
         vehicle.commit(force)
         track.commit(force)
         self.force = force
+        return x, r, iterations
+
+    # results ----------------------------------------------------------------------------------------------
+    def record(self, x: np.ndarray, r: np.ndarray, iterations: int) -> StepData:
+        """What the results keep of the step just made (read after the forces were set)."""
         nan = np.full(self.n, np.nan)
-        return StepData(t + dt, x, force, wheel_z, response["z"], response["vz"], response["az"],
-                        response.get("slab_z", nan), response.get("csl_z", nan), self.r(x),
-                        outputs.get("carbody.az", np.nan), outputs.get("carbody.z", np.nan), iterations)
+        if self.scheme == "monolithic":
+            rail, car, wheel_z = self._last
+            car_az, car_z = car.get("carbody.az", np.nan), car.get("carbody.z", np.nan)
+        else:
+            veh, rail = self.pair.accessors["veh_rec"](), self.pair.accessors["trk_rec"]()
+            wheel_z = veh["z"]
+            car_az = float(veh["carbody_az"][0]) if "carbody_az" in veh else np.nan
+            car_z = float(veh["carbody_z"][0]) if "carbody_z" in veh else np.nan
+        return StepData(self.t_end, x, self.force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
+                        rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z, iterations)
 
 
 def make_in_process_slave(cls, parameters: dict, build_options: dict | None = None):

@@ -96,13 +96,15 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     started = time.perf_counter()
     k = 0
     try:
+        every = scenario.output_every
         for k in range(steps):
-            data = coupler.step(k)
-            if (k + 1) % scenario.output_every == 0 or k + 1 == steps:
+            data = coupler.step(k, record=(k + 1) % every == 0 or k + 1 == steps)
+            if data is not None:
                 writer.add(data)
             if (k + 1) % 2000 == 0:
                 bar.update(2000)
-                bar.set_postfix_str(f"{(k + 1) * scenario.dt_s * scenario.speed_m_s:.0f} m at {scenario.speed_m_s * 3.6:.0f} km/h")
+                bar.set_postfix_str(f"{(k + 1) * scenario.dt_s * scenario.speed_m_s:.0f} m at "
+                                    f"{scenario.speed_m_s * 3.6:.0f} km/h")
         wall = time.perf_counter() - started
         bar.update(steps - bar.n)
     except BaseException as exc:
