@@ -703,10 +703,24 @@ def _combine(args, registry: list[Case]) -> int:
     order = {c.key: i for i, c in enumerate(registry)}
     results.sort(key=lambda r: order[r.case.key])
     report = Path(args.report) if args.report else Path(args.combine[0]) / "verification.md"
+    figures = report.parent / "figures" / report.stem
+    for r in results:  # the report's figures go next to it
+        if r.outcome is not None:
+            r.outcome.figures = [_copy_into(f, figures) for f in r.outcome.figures]
     print(text_table(results))
     command = "vtim validate" + (" --quick" if quick.pop() else "") + " (combined from " \
               f"{len(args.combine)} runs: " + ", ".join(f"{r.case.key}" for r in results) + ")"
     return _finish(results, report, bool(data["quick"]), total, command, echo=False)
+
+
+def _copy_into(path: Path, folder: Path) -> Path:
+    import shutil
+
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / Path(path).name
+    if Path(path).resolve() != target.resolve():
+        shutil.copyfile(path, target)
+    return target
 
 
 def _finish(results: list[CaseResult], report: Path, quick: bool, total: float, command: str, echo: bool = True) -> int:

@@ -79,6 +79,31 @@ def test_main_returns_1_when_a_case_fails_and_0_when_all_pass(tmp_path):
     assert "**FAIL**" in (tmp_path / "b" / "doc" / "report.md").read_text()
 
 
+def test_runs_combine_into_one_report_with_the_figures_next_to_it(tmp_path):
+    cases = [_fake_case("first", 0.001, 0.01), _fake_case("second", 0.5, 0.01)]
+    assert v.main(_args(tmp_path / "a", case="first"), cases=cases) == 0
+    assert v.main(_args(tmp_path / "b", case="second", set="second.n=5"), cases=cases) == 1
+    second = (tmp_path / "b" / "out" / "results.json").read_text()
+    assert '"n": 5' in second  # the override is what ran, and it is recorded
+    parser = argparse.ArgumentParser()
+    v.register(parser.add_subparsers(dest="command"))
+    report = tmp_path / "c" / "combined.md"
+    args = parser.parse_args(["validate", "--combine", str(tmp_path / "b" / "out"), str(tmp_path / "a" / "out"),
+                              "--report", str(report)])
+    assert v.main(args, cases=cases) == 1
+    md = report.read_text()
+    assert md.index("## Title first") < md.index("## Title second")  # registry order
+    assert "**1 of 2 cases pass.**" in md
+    assert (report.parent / "figures" / "combined" / "second.png").exists()
+    assert "](figures/combined/first.png)" in md
+
+
+def test_bad_size_override_is_refused():
+    with pytest.raises(ValueError, match="expected CASE.SIZE=VALUE"):
+        v.parse_overrides(["ccm-fpe.nonsense=3"], v.CASES)
+    assert v.parse_overrides(["ccm-fpe.distance_m=3000"], v.CASES) == {"ccm-fpe": {"distance_m": 3000}}
+
+
 def test_unknown_case_name_is_refused():
     with pytest.raises(ValueError, match="unknown case 'nope'"):
         v.select(["nope"])
