@@ -172,3 +172,28 @@ def assemble(track: TrackParams, mesh: MeshParams, n_elements: int) -> TrackMesh
         m.sum_duplicates()
     return TrackMesh(le, n_elements, n, rail, slab_left, slab_right, csl,
                      is_joint, is_fastener, mats["M"], mats["C"], mats["K"])
+
+
+def absorbing_damping(fem: TrackMesh, length: float, c_end: float) -> sp.csr_matrix:
+    """Dashpots to ground in a zone of ``length`` at each end of the window, c(s) = c_end·(1 −
+    s/length)² at distance s from the end, on every layer (consistent c∫NᵀN per element): waves
+    leaving the window are absorbed instead of reflected by its free ends."""
+    n_el = fem.n_elements
+    le = fem.element_length
+    centres = (np.arange(n_el) + 0.5) * le
+    distance = np.minimum(centres, fem.length - centres)
+    c = c_end * np.clip(1.0 - distance / length, 0.0, None) ** 2 if length > 0 else np.zeros(n_el)
+    unit = elements.foundation(1.0, le)
+    rows, cols, vals = [], [], []
+    layers = ["rail"] + ([] if fem.slab_right[0, 0] == NO_DOF else ["slab", "csl"])
+    for layer in layers:
+        dofs = fem.element_dofs(layer, np.arange(n_el))
+        for e in np.flatnonzero(c):
+            r, k = np.meshgrid(dofs[e], dofs[e], indexing="ij")
+            rows.append(r.ravel())
+            cols.append(k.ravel())
+            vals.append((c[e] * unit).ravel())
+    if not rows:
+        return sp.csr_matrix((fem.n_dof, fem.n_dof))
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(fem.n_dof, fem.n_dof))

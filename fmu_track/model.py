@@ -16,12 +16,13 @@ from the rows of K_eff⁻¹ for all rail DOFs, precomputed once (``n_rail × n_d
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .assembly import NO_DOF, TrackMesh, assemble
+from .assembly import NO_DOF, TrackMesh, absorbing_damping, assemble
 from .elements import hermite_shape, hermite_slope
 from .newmark import BandedSolver, NewmarkStepper
 from .parameters import MeshParams, ParameterError, TrackParams, WindowParams
@@ -70,6 +71,9 @@ class SlabTrack:
         self.track, self.mesh, self.window = track, mesh, window
         span = float(np.max(contact_x) - np.min(contact_x))
         self.fem: TrackMesh = assemble(track, mesh, window_elements(track, mesh, window, span))
+        if window.absorbing_length > 0 and window.absorbing_damping > 0:
+            extra = absorbing_damping(self.fem, window.absorbing_length, window.absorbing_damping)
+            self.fem = dataclasses.replace(self.fem, C=(self.fem.C + extra).tocsr())
         pitch = track.slab_pitch
         self.x0 = math.floor((np.min(contact_x) - window.buffer_length) / pitch + 1e-9) * pitch
         if not window.cyclic and np.max(contact_x) > self.x0 + self.fem.length:

@@ -134,15 +134,29 @@ class WindowParams:
     slab pitches; ``buffer_length`` (L) is the track kept behind the last and ahead of the
     first contact. With ``cyclic = False`` the window is a fixed track of
     ``fixed_track_length`` that never shifts (the reference CCM is checked against).
+    ``absorbing_fraction`` (of L) and ``absorbing_damping`` add dashpots to ground that grow towards
+    both window ends (assembly.absorbing_damping), so that waves leaving the window are not
+    reflected back to the wheels by its free ends (without them, a coupled car on an
+    irregular rail differs from a long track by 1.6 % in force at L = 26 m; with them 0.1 %).
     """
 
     cycle_length: float = 6.5  # m (N)
     buffer_length: float = 26.0  # m (L), converged to 0.1 % (tests/test_track.py)
     cyclic: bool = True
     fixed_track_length: float = 0.0  # m, only used when cyclic is False
+    absorbing_fraction: float = 0.75  # damping zone at each window end, as a part of L (0: none)
+    absorbing_damping: float = 3e5  # N·s/m² per layer at the very ends, quadratic ramp inwards
+
+    @property
+    def absorbing_length(self) -> float:
+        return self.absorbing_fraction * self.buffer_length
 
     def check_against(self, track: TrackParams) -> None:
         _positive(self, ["buffer_length"])
+        _non_negative(self, ["absorbing_damping"])
+        _check("absorbing_fraction", self.absorbing_fraction,
+               "must be in [0, 1): the zone lies inside the buffer, where no contact is",
+               _finite(self.absorbing_fraction) and 0 <= self.absorbing_fraction < 1)
         if self.cyclic:
             _check(
                 "cycle_length", self.cycle_length,
