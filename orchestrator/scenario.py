@@ -148,7 +148,8 @@ def make_irregularity(scenario: Scenario):
             band = tuple(spec["band_m"]) if "band_m" in spec else psd.band
             if scenario.speed_m_s > 0:
                 band = irr.check_resolvable(band, scenario.speed_m_s, scenario.dt_s, mode="cut")
-            length = scenario.run_distance + 100.0 + scenario.x_start_m + 50.0
+            # the wheels run from x_start − span to x_start + distance; no shorter than the band
+            length = max(scenario.run_distance + 100.0 + scenario.x_start_m, band[1]) + 50.0
             dx = spec.get("dx_m", min(0.05, band[0] / 10))
             profile = irr.generate_profile(psd, length, dx, seed=spec.get("seed", 1), band=band)
             return _Shifted(profile, -50.0)

@@ -111,3 +111,16 @@ def test_fmu_without_the_interface_is_refused(tmp_path, build):
     assert proc.returncode == 2
     assert "n_wheelsets" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_vtim_run_exits_0_ten_times_in_a_row(tmp_path):
+    """pythonfmu FMUs can abort the interpreter at exit (status 134); the CLI leaves with
+    os._exit after flushing, so the exit status is deterministic."""
+    scenario = tmp_path / "short.toml"
+    scenario.write_text("[run]\ndistance_m = 0.3\n[irregularity]\ntype = 'none'\n[output]\nplots = false\n")
+    for i in range(10):
+        proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
+                               "--out", str(tmp_path / f"run{i}"), "--no-progress"],
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, (i, proc.returncode, proc.stderr[-500:])
+        assert json.loads((tmp_path / f"run{i}" / "summary.json").read_text())["steps"] > 0
