@@ -124,3 +124,46 @@ def test_vtim_run_exits_0_ten_times_in_a_row(tmp_path):
                               capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, (i, proc.returncode, proc.stderr[-500:])
         assert json.loads((tmp_path / f"run{i}" / "summary.json").read_text())["steps"] > 0
+
+
+def test_track_with_too_few_contacts_is_refused(build):
+    from orchestrator.coupling import InterfaceError, open_pair
+
+    with pytest.raises(InterfaceError, match="accepts 4 contacts but the vehicle has 12 wheelsets"):
+        open_pair(build("train"), build("track"), speed=97.0, x_start=80.0, feedthrough=True,
+                  vehicle_parameters={}, track_parameters={})
+
+
+class FailingIrregularity:
+    """A perfect rail that fails after ``calls`` evaluations, like a record that ends early."""
+
+    def __init__(self, calls):
+        self.calls = calls
+
+    def at(self, x):
+        self.calls -= 1
+        if self.calls < 0:
+            raise ValueError("irregularity record ends at x = 12.0 m")
+        return np.zeros_like(x)
+
+
+def test_interrupted_run_leaves_a_readable_file_marked_incomplete(tmp_path):
+    from orchestrator.coupling import CouplingError
+
+    scenario = Scenario(distance_m=5.0, coupling="monolithic", plots=False, output_every=10)
+    with pytest.raises(CouplingError, match=r"step \d+ .*record ends"):
+        run(scenario, tmp_path / "run", progress=False, irregularity=FailingIrregularity(300))
+    with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
+        assert not f.attrs["complete"]
+        assert "record ends" in f.attrs["note"]
+        assert f["force"].shape[0] > 0  # what was computed before the failure is kept
+    assert not (tmp_path / "run" / "summary.json").exists()
+
+
+def test_fmu_cache_rebuilds_only_when_the_source_changes(build):
+    from orchestrator.fmu_build import ensure_built, source_digest
+
+    first = build("car")
+    stamp = first.stat().st_mtime_ns
+    assert ensure_built("car") == first and first.stat().st_mtime_ns == stamp  # no rebuild
+    assert source_digest("track", {"n_contacts": 4}) != source_digest("track", {"n_contacts": 8})
