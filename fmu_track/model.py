@@ -102,17 +102,10 @@ class SlabTrack:
         self.geometry = self.locate(contact_x)
         self._pending = None
 
-    @property
-    def u(self) -> np.ndarray:
-        return self.Y[: self.n_dof]
-
-    @property
-    def v(self) -> np.ndarray:
-        return self.Y[self.n_dof: 2 * self.n_dof]
-
-    @property
-    def a(self) -> np.ndarray:
-        return self.Y[2 * self.n_dof:]
+    # Views of the state Y = [u, v, a]: displacements, velocities, accelerations.
+    u = property(lambda self: self.Y[: self.n_dof])
+    v = property(lambda self: self.Y[self.n_dof: 2 * self.n_dof])
+    a = property(lambda self: self.Y[2 * self.n_dof:])
 
     # -- geometry ----------------------------------------------------------------------------
     @property
