@@ -22,7 +22,9 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10, help="record every n-th step")
     args = parser.parse_args()
     tmp = workdir()
-    rows = []
+    print(f"`vtim run`, default scenario, Δt = {args.dt * 1e3:g} ms\n")
+    print("| distance | coupling | wall time (s) | µs/step | peak RSS (MB) | time / monolithic | force error vs monolithic |")
+    print("|---|---|---|---|---|---|---|", flush=True)
     for distance in args.distances:
         results = {}
         for coupling in ("monolithic", "feedthrough"):
@@ -30,17 +32,13 @@ def main() -> None:
                         "output": {"plots": False, "every": args.every}}
             summary, out = vtim_run(sections, tmp, f"{coupling}-{distance:g}")
             results[coupling] = (summary, forces(out))
-            print(f"  done: {coupling} over {distance:g} m", flush=True)
         (mono, f_mono), (cosim, f_cosim) = results["monolithic"], results["feedthrough"]
         error = np.max(np.abs(f_cosim - f_mono)) / np.max(np.abs(f_mono))
         for name, summary in (("monolithic", mono), ("feedthrough", cosim)):
-            rows.append((distance, name, summary["wall_time_s"], summary["steps"], summary["peak_rss_mb"],
-                         summary["wall_time_s"] / mono["wall_time_s"], error if name == "feedthrough" else 0.0))
-    print(f"\n`vtim run`, default scenario, Δt = {args.dt * 1e3:g} ms\n")
-    print("| distance | coupling | wall time (s) | µs/step | peak RSS (MB) | time / monolithic | force error vs monolithic |")
-    print("|---|---|---|---|---|---|---|")
-    for distance, name, wall, steps, rss, ratio, error in rows:
-        print(f"| {distance / 1e3:g} km | {name} | {wall:.1f} | {wall / steps * 1e6:.0f} | {rss:.0f} | {ratio:.2f} | {error:.1e} |")
+            wall, steps = summary["wall_time_s"], summary["steps"]
+            print(f"| {distance / 1e3:g} km | {name} | {wall:.1f} | {wall / steps * 1e6:.0f} | "
+                  f"{summary['peak_rss_mb']:.0f} | {wall / mono['wall_time_s']:.2f} | "
+                  f"{error if name == 'feedthrough' else 0.0:.1e} |", flush=True)
 
 
 if __name__ == "__main__":
