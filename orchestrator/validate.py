@@ -470,8 +470,8 @@ def case_ccm_fpe(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     base = vc.coupled_scenario(distance_m=sizes["distance_m"], coupling=sizes["coupling"], dt_s=sizes["dt_s"],
                                output_every=sizes["output_every"])
     folder = ctx.runs / "ccm-fpe"
-    ccm = vc.run_scenario(base, folder / "ccm")
-    fpe = vc.run_scenario(replace(base, mode="fixed-point"), folder / "fpe")
+    # two processes: the runs are independent and long
+    ccm, fpe = vc.run_scenarios_in_parallel([(base, folder / "ccm"), (replace(base, mode="fixed-point"), folder / "fpe")])
     rms_c = float(np.sqrt(np.mean(ccm["carbody_az"] ** 2)))
     rms_f = float(np.sqrt(np.mean(fpe["carbody_az"] ** 2)))
     out = Outcome()

@@ -206,6 +206,72 @@ def run_scenario(scenario, folder: Path) -> dict:
     return data
 
 
+def scenario_toml(scenario) -> str:
+    """The scenario as a TOML file for ``vtim run`` (README "Scenario reference")."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(float(v)) if isinstance(v, float) else str(v)
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        raise TypeError(f"cannot write {v!r} to TOML")
+
+    run = {"speed_m_s": scenario.speed_m_s, "distance_m": scenario.distance_m, "dt_s": scenario.dt_s,
+           "x_start_m": scenario.x_start_m, "coupling": scenario.coupling, "mode": scenario.mode,
+           "extrapolate": scenario.extrapolate}
+    if scenario.duration_s is not None:
+        run["duration_s"] = scenario.duration_s
+    sections = {
+        "vehicle": {"model": scenario.vehicle, "parameters": scenario.vehicle_parameters, "build": scenario.vehicle_build},
+        "track": {"fmu": scenario.track, "parameters": scenario.track_parameters},
+        "run": run,
+        "irregularity": scenario.irregularity,
+        "output": {"every": scenario.output_every, "plots": scenario.plots},
+        "contact": {"wheel_radius_m": scenario.wheel_radius_m},
+    }
+    return "".join(f"[{name}]\n" + "".join(f"{k} = {value(v)}\n" for k, v in body.items()) + "\n"
+                   for name, body in sections.items())
+
+
+def run_scenarios_in_parallel(jobs: list, timeout: float | None = None) -> list[dict]:
+    """Run several (scenario, folder) pairs at once, each with ``vtim run`` in its own process
+    (for long runs on a machine with more than one core), and return their histories as
+    :func:`run_scenario` does."""
+    import subprocess
+    import sys
+
+    import h5py
+
+    procs = []
+    for scenario, folder in jobs:
+        folder = Path(folder)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        toml = folder.parent / f"{folder.name}.toml"
+        toml.write_text(scenario_toml(scenario))
+        log = open(folder.parent / f"{folder.name}.log", "w")
+        procs.append((subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(toml), "--out", str(folder),
+                                        "--no-progress"], stdout=log, stderr=subprocess.STDOUT), folder, log))
+    out = []
+    for proc, folder, log in procs:
+        status = proc.wait(timeout=timeout)
+        log.close()
+        if status != 0:
+            tail = (folder.parent / f"{folder.name}.log").read_text()[-2000:]
+            raise RuntimeError(f"vtim run into {folder} exited with {status}: {tail}")
+        import json
+
+        with h5py.File(folder / "results.h5", "r") as f:
+            data = {name: f[name][:] for name in ("t", "x", "force", "rail_z", "carbody_az")}
+        data["summary"] = json.loads((folder / "summary.json").read_text())
+        out.append(data)
+    return out
+
+
 def coupled_scenario(**changes):
     """The default scenario (paper car and track, 350 km/h, Chinese spectrum, seed 1) without
     plots, with ``changes``."""

@@ -169,3 +169,15 @@ def test_known_failing_quick_case(tmp_path, case):
         pytest.xfail(KNOWN_FAILING[case])  # fails its tolerance, as reported
     assert proc.returncode != 0, f"{case} passes now: remove it from KNOWN_FAILING"
     pytest.fail(f"{case} did not fail as known (exit {proc.returncode}): {proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+
+
+def test_scenario_toml_round_trips(tmp_path):
+    """The parallel runs go through `vtim run SCEN.toml`: the file must give the same scenario."""
+    from orchestrator.scenario import describe, from_toml
+
+    scenario = vc.coupled_scenario(distance_m=1234.5, coupling="monolithic", mode="fixed-point", output_every=10,
+                                   track_parameters={"cyclic": False, "fixed_track_length": 400.0},
+                                   irregularity={"type": "harmonic", "amplitude_m": 1e-3, "wavelength_m": 20.0})
+    path = tmp_path / "s.toml"
+    path.write_text(vc.scenario_toml(scenario))
+    assert describe(from_toml(path)) == describe(scenario)
