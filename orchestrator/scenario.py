@@ -9,6 +9,8 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+import numpy as np
+
 from . import irregularity as irr
 from .coupling import SCHEMES
 
@@ -141,7 +143,13 @@ def make_irregularity(scenario: Scenario):
             return irr.cosine_dip(spec["depth_m"], spec["length_m"], spec["position_m"])
         if kind == "file":
             _known(spec, {"path", "x_unit", "r_unit"}, kind)
-            return irr.read_profile(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
+            profile = irr.read_profile(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
+            shortest = profile.band[0] if profile.band else 2.0 * float(np.max(np.diff(profile.x)))
+            if scenario.speed_m_s > 0 and shortest < irr.resolvable_wavelength(scenario.speed_m_s, scenario.dt_s):
+                # a measured record: cut (with a warning) what the step cannot resolve
+                band = irr.check_resolvable(profile, scenario.speed_m_s, scenario.dt_s, mode="cut")
+                profile = irr.lowpass(profile, band[0])
+            return profile
         if kind == "psd":
             _known(spec, {"psd", "seed", "band_m", "dx_m"}, kind)
             psd = irr.psd(spec.get("psd", "china-ballastless"))

@@ -167,3 +167,21 @@ def test_fmu_cache_rebuilds_only_when_the_source_changes(build):
     stamp = first.stat().st_mtime_ns
     assert ensure_built("car") == first and first.stat().st_mtime_ns == stamp  # no rebuild
     assert source_digest("track", {"n_contacts": 4}) != source_digest("track", {"n_contacts": 8})
+
+
+def test_measured_record_with_unresolvable_wavelengths_is_cut_with_a_warning(tmp_path):
+    """A record sampled every 1 cm at 350 km/h, Δt = 0.1 ms: waves shorter than 10 steps of
+    travel (0.097 m) are filtered out, and a warning says so; never silently aliased."""
+    from orchestrator import irregularity as irr
+    from orchestrator.scenario import from_dict, make_irregularity
+
+    x = np.arange(0, 400, 0.01)
+    short = irr.IrregularityProfile(x, 1e-4 * np.sin(2 * np.pi * x / 0.05) + 1e-3 * np.sin(2 * np.pi * x / 20.0))
+    path = tmp_path / "record.txt"
+    irr.write_profile(short, path)
+    scenario = from_dict({"run": {"distance_m": 100.0}, "irregularity": {"type": "file", "path": str(path)}})
+    with pytest.warns(irr.BandCutWarning):
+        profile = make_irregularity(scenario)
+    r = profile.at(np.arange(50, 350, 0.01))
+    long_wave = 1e-3 * np.sin(2 * np.pi * np.arange(50, 350, 0.01) / 20.0)
+    assert np.max(np.abs(r - long_wave)) < 0.05 * 1e-4  # the 0.05 m wave is gone, the 20 m one kept
