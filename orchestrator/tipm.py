@@ -621,8 +621,8 @@ def _plt():
     return plt
 
 
-def plot_pdfs(curves: dict, path: Path) -> Path:
-    """Paper Fig. 7 style: PDFs of the responses, long run against TIPM (2 × 2 panels)."""
+def _four_panels(curves: dict, path: Path, draw) -> Path:
+    """The four responses in 2 × 2 panels, ``draw(ax, tag, curve, label, unit, factor)`` each."""
     plt = _plt()
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     for ax, (tag, key) in zip(axes.ravel(), zip("abcd", RESPONSES)):
@@ -630,13 +630,7 @@ def plot_pdfs(curves: dict, path: Path) -> Path:
             ax.set_axis_off()
             continue
         _, _, label, unit, factor = RESPONSES[key]
-        c = curves[key]
-        ax.plot(c["pdf_x"] * factor, c["pdf_long"] / factor, "k-", lw=1.4, label="long run (CCM-VTIM)")
-        ax.plot(c["pdf_x"] * factor, c["pdf_tipm"] / factor, "r--", lw=1.4, label="TIPM-VTIM")
-        ax.set_xlabel(f"{label} [{unit}]")
-        ax.set_ylabel(f"PDF [1/{unit}]")
-        ax.set_title(f"({tag})", loc="left")
-        ax.grid(alpha=0.3)
+        draw(ax, tag, curves[key], label, unit, factor)
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -644,16 +638,24 @@ def plot_pdfs(curves: dict, path: Path) -> Path:
     return path
 
 
+def plot_pdfs(curves: dict, path: Path) -> Path:
+    """Paper Fig. 7 style: PDFs of the responses, long run against TIPM (2 × 2 panels)."""
+
+    def draw(ax, tag, c, label, unit, factor):
+        ax.plot(c["pdf_x"] * factor, c["pdf_long"] / factor, "k-", lw=1.4, label="long run (CCM-VTIM)")
+        ax.plot(c["pdf_x"] * factor, c["pdf_tipm"] / factor, "r--", lw=1.4, label="TIPM-VTIM")
+        ax.set_xlabel(f"{label} [{unit}]")
+        ax.set_ylabel(f"PDF [1/{unit}]")
+        ax.set_title(f"({tag})", loc="left")
+        ax.grid(alpha=0.3)
+
+    return _four_panels(curves, path, draw)
+
+
 def plot_psds(curves: dict, path: Path, band_hz=(1.0, 200.0)) -> Path:
     """Paper Fig. 8 style: (ensemble-average) PSDs of the responses, long run against TIPM."""
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
-    for ax, (tag, key) in zip(axes.ravel(), zip("abcd", RESPONSES)):
-        if key not in curves:
-            ax.set_axis_off()
-            continue
-        _, _, label, unit, factor = RESPONSES[key]
-        c = curves[key]
+
+    def draw(ax, tag, c, label, unit, factor):
         f = c["f"]
         sel = f > 0
         ax.loglog(f[sel], c["psd_long"][sel] * factor**2, "k-", lw=1.0, label="long run (CCM-VTIM)")
@@ -663,11 +665,8 @@ def plot_psds(curves: dict, path: Path, band_hz=(1.0, 200.0)) -> Path:
         ax.set_ylabel(f"PSD [{unit}²/Hz]")
         ax.set_title(f"({tag}) {label}", loc="left", fontsize=9)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+
+    return _four_panels(curves, path, draw)
 
 
 def plot_irregularity(segments: SegmentPsds, dist: PsdDistribution, drawn: np.ndarray, path: Path,
