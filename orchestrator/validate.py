@@ -470,12 +470,26 @@ def case_ccm_fpe(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     base = vc.coupled_scenario(distance_m=sizes["distance_m"], coupling=sizes["coupling"], dt_s=sizes["dt_s"],
                                output_every=sizes["output_every"])
     folder = ctx.runs / "ccm-fpe"
-    # two processes: the runs are independent and long
-    ccm, fpe = vc.run_scenarios_in_parallel([(base, folder / "ccm"), (replace(base, mode="fixed-point"), folder / "fpe")])
+    if sizes["reuse_runs"]:  # evaluate runs made before (complete or interrupted) instead of running
+        ccm, fpe = (vc.read_run(Path(sizes["reuse_runs"]) / name) for name in ("ccm", "fpe"))
+        rows = min(len(ccm["t"]), len(fpe["t"]))
+        for run in (ccm, fpe):
+            for name in ("t", "x", "force", "rail_z", "carbody_az"):
+                run[name] = run[name][:rows]
+        covered = rows * sizes["output_every"] * sizes["dt_s"] * base.speed_m_s
+        out_notes = [f"Evaluated from the runs in `{sizes['reuse_runs']}` "
+                     f"({'complete' if ccm['complete'] and fpe['complete'] else 'interrupted'}): the first "
+                     f"{covered / 1e3:.2f} km of the {sizes['distance_m'] / 1e3:g} km asked for."]
+    else:
+        # two processes: the runs are independent and long
+        ccm, fpe = vc.run_scenarios_in_parallel([(base, folder / "ccm"),
+                                                 (replace(base, mode="fixed-point"), folder / "fpe")])
+        covered = sizes["distance_m"]
+        out_notes = []
     rms_c = float(np.sqrt(np.mean(ccm["carbody_az"] ** 2)))
     rms_f = float(np.sqrt(np.mean(fpe["carbody_az"] ** 2)))
-    out = Outcome()
-    out.checks.append(Check(f"car-body acceleration RMS, {sizes['distance_m'] / 1e3:g} km at 350 km/h",
+    out = Outcome(notes=out_notes)
+    out.checks.append(Check(f"car-body acceleration RMS, {covered / 1e3:.3g} km at 350 km/h",
                             f"FPE: {rms_f:.4f} m/s²", f"CCM: {rms_c:.4f} m/s²", abs(rms_c / rms_f - 1), tol["rms"]))
     d = ccm["x"][:, 0] - ccm["x"][0, 0]
     diff = ccm["carbody_az"] - fpe["carbody_az"]
@@ -486,8 +500,9 @@ def case_ccm_fpe(sizes: dict, tol: dict, ctx: Context) -> Outcome:
                      f"`{sizes['coupling']}` scheme and the same irregularity sample (seed 1); the CCM run moves the "
                      "car over the track, the FPE run holds it still and moves the irregularity under it, so "
                      "the difference is what the moving track adds (fastener and slab passing, the moving "
-                     "load on the track). Wall time: CCM "
-                     f"{ccm['summary']['wall_time_s']:.0f} s, FPE {fpe['summary']['wall_time_s']:.0f} s.")
+                     "load on the track)." + (f" Wall time: CCM {ccm['summary']['wall_time_s']:.0f} s, FPE "
+                                              f"{fpe['summary']['wall_time_s']:.0f} s (run at the same time)."
+                                              if ccm["summary"] and fpe["summary"] else ""))
     fig, axes = _figure(3, 1, figsize=(10, 8.5))
     a1, a2, a3 = axes
     a1.plot(d, ccm["carbody_az"], "C3", lw=0.5, label="CCM")
@@ -584,8 +599,8 @@ moves over the track) against the fixed-point excitation method (FPE: the car st
 and the irregularity moves under it at the running speed): car-body vertical acceleration RMS within
 5 %, and the two histories over each other. Both use the monolithic scheme (this case is about CCM, not
 the coupling; the co-simulation case shows the schemes agree).""", case_ccm_fpe, {"rms": 0.05},
-         {"distance_m": 500.0, "dt_s": 1e-4, "coupling": "monolithic", "output_every": 10},
-         {"distance_m": 10_000.0, "dt_s": 1e-4, "coupling": "monolithic", "output_every": 10}),
+         {"distance_m": 500.0, "dt_s": 1e-4, "coupling": "monolithic", "output_every": 10, "reuse_runs": ""},
+         {"distance_m": 10_000.0, "dt_s": 1e-4, "coupling": "monolithic", "output_every": 10, "reuse_runs": ""}),
 ]
 
 

@@ -272,6 +272,22 @@ def run_scenarios_in_parallel(jobs: list, timeout: float | None = None) -> list[
     return out
 
 
+def read_run(folder: Path) -> dict:
+    """The histories of a run folder, complete or not (an interrupted run keeps what it
+    recorded); ``complete`` says which, ``summary`` is None when the run did not finish."""
+    import json
+
+    import h5py
+
+    folder = Path(folder)
+    with h5py.File(folder / "results.h5", "r") as f:
+        data = {name: f[name][:] for name in ("t", "x", "force", "rail_z", "carbody_az")}
+        data["complete"] = bool(f.attrs["complete"])
+    summary = folder / "summary.json"
+    data["summary"] = json.loads(summary.read_text()) if summary.exists() else None
+    return data
+
+
 def coupled_scenario(**changes):
     """The default scenario (paper car and track, 350 km/h, Chinese spectrum, seed 1) without
     plots, with ``changes``."""

@@ -135,11 +135,7 @@ def test_chinese_octave_targets_add_up_to_the_band_rms():
 
 # Cases of the quick set that fail today, with why (found by `vtim validate`, reported on the
 # issue); the strict xfail below turns red once one is fixed, so the entry is then removed.
-KNOWN_FAILING = {
-    "ccm-coupled": "default CCM buffer L = 26 m: the coupled car's wheel-rail force differs from the long "
-                   "fixed track by ~1.6 % of the peak (0.4 % with L = 52 m); the default L needs raising in "
-                   "fmu_track/parameters.py",
-}
+KNOWN_FAILING: dict = {}
 
 
 def _validate(tmp_path, cases):
