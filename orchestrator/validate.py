@@ -345,7 +345,7 @@ def _force_diff(a: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
 def case_ccm_coupled(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     base = vc.coupled_scenario(distance_m=sizes["distance_m"], coupling="monolithic", dt_s=sizes["dt_s"])
     fixed_params = {"cyclic": False, "fixed_track_length": sizes["fixed_track_m"],
-                    "buffer_length": sizes["reference_rear_m"]}
+                    "buffer_length": sizes["reference_rear_m"], **vc.PLAIN_ENDS}
     folder = ctx.runs / "ccm-coupled"
     fixed = vc.run_scenario(replace(base, track_parameters=fixed_params), folder / "fixed")
     windows = {"default": vc.run_scenario(base, folder / "ccm")}
@@ -695,7 +695,7 @@ def main(args, cases: list[Case] | None = None) -> int:
     started = time.perf_counter()
     results = run_cases(chosen, ctx, log=lambda s: print(s, flush=True), overrides=overrides)
     total = time.perf_counter() - started
-    (out / "results.json").write_text(json.dumps({"quick": bool(args.quick), "seconds": total,
+    (out / "results.json").write_text(json.dumps({"quick": bool(args.quick), "seconds": total, "commit": _git_commit(),
                                                   "results": [result_to_json(r) for r in results]}, indent=1))
     command = "vtim validate" + (" --quick" if args.quick else "") + "".join(f" --case {c.key}" for c in chosen
                                                                              if getattr(args, "cases", None))
@@ -707,9 +707,10 @@ def _combine(args, registry: list[Case]) -> int:
     """One report from earlier runs' results.json (figures stay where those runs wrote them)."""
     import json
 
-    results, total, quick = [], 0.0, set()
+    results, total, quick, commits = [], 0.0, set(), []
     for folder in args.combine:
         data = json.loads((Path(folder) / "results.json").read_text())
+        commits.append(f"{', '.join(r['case'] for r in data['results'])} at commit {data.get('commit', 'unknown')}")
         results += [result_from_json(r, registry) for r in data["results"]]
         total += data["seconds"]
         quick.add(bool(data["quick"]))
@@ -724,7 +725,7 @@ def _combine(args, registry: list[Case]) -> int:
             r.outcome.figures = [_copy_into(f, figures) for f in r.outcome.figures]
     print(text_table(results))
     command = "vtim validate" + (" --quick" if quick.pop() else "") + " (combined from " \
-              f"{len(args.combine)} runs: " + ", ".join(f"{r.case.key}" for r in results) + ")"
+              f"{len(args.combine)} runs: " + "; ".join(commits) + ")"
     return _finish(results, report, bool(data["quick"]), total, command, echo=False)
 
 

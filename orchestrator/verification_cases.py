@@ -30,6 +30,11 @@ CHINA_PIECES = ((0.005, 0.0187, 1.0544e-5, 3.3891), (0.0187, 0.0474, 3.5588e-3, 
                 (0.0474, 0.1533, 1.9784e-2, 1.3643), (0.1533, 0.5, 3.9488e-4, 3.4516))
 
 
+# The long fixed reference track has plain (free) ends, far from the loads: no absorbing zones,
+# whose dashpots would reach the loads on a track that does not move with them.
+PLAIN_ENDS = {"absorbing_fraction": 0.0}
+
+
 # -- helpers ------------------------------------------------------------------------------------
 def moving_loads_history(track: SlabTrack, x_start, loads, speed: float, dt: float, steps: int,
                          record: str = "z") -> np.ndarray:
@@ -178,7 +183,7 @@ def ccm_vs_fixed_moving_loads(distance: float = 300.0, fixed_length: float = 480
     cyclic = SlabTrack(x)
     z_cyclic = moving_loads_history(cyclic, x, loads, SPEED, dt, steps)
     fixed = SlabTrack(x, window=WindowParams(cyclic=False, fixed_track_length=fixed_length,
-                                             buffer_length=reference_rear_m))
+                                             buffer_length=reference_rear_m, **PLAIN_ENDS))
     z_fixed = moving_loads_history(fixed, x, loads, SPEED, dt, steps)
     out = {"distance": SPEED * dt * np.arange(1, steps + 1), "cyclic": z_cyclic, "fixed": z_fixed,
            "fixed_range": fixed.window_range,
