@@ -653,7 +653,8 @@ def register(subparsers) -> None:
     p.add_argument("--set", action="append", dest="overrides", default=[], metavar="CASE.SIZE=VALUE",
                    help="change one size of a case, e.g. --set ccm-fpe.distance_m=3000 (the report lists the sizes)")
     p.add_argument("--combine", nargs="+", metavar="DIR",
-                   help="run nothing: write one report from the results.json of earlier runs' --out folders")
+                   help="run nothing: write one report from the results.json of earlier runs' --out folders "
+                        "(a case found in several takes the last folder's result)")
     p.set_defaults(handler=main)
 
 
@@ -710,12 +711,14 @@ def _combine(args, registry: list[Case]) -> int:
     results, total, quick, commits = [], 0.0, set(), []
     for folder in args.combine:
         data = json.loads((Path(folder) / "results.json").read_text())
-        commits.append(f"{', '.join(r['case'] for r in data['results'])} at commit {data.get('commit', 'unknown')}")
+        commits += [(r["case"], data.get("commit", "unknown")) for r in data["results"]]
         results += [result_from_json(r, registry) for r in data["results"]]
         total += data["seconds"]
         quick.add(bool(data["quick"]))
     if len(quick) != 1:
         raise ValueError("--combine: the runs mix quick and full sizes")
+    latest = {r.case.key: r for r in results}  # a case run again in a later folder replaces the earlier one
+    results = list(latest.values())
     order = {c.key: i for i, c in enumerate(registry)}
     results.sort(key=lambda r: order[r.case.key])
     report = Path(args.report) if args.report else Path(args.combine[0]) / "verification.md"
@@ -724,8 +727,11 @@ def _combine(args, registry: list[Case]) -> int:
         if r.outcome is not None:
             r.outcome.figures = [_copy_into(f, figures) for f in r.outcome.figures]
     print(text_table(results))
+    by_commit: dict = {}
+    for key, commit in dict(commits).items():  # the last run of each case
+        by_commit.setdefault(commit, []).append(key)
     command = "vtim validate" + (" --quick" if quick.pop() else "") + " (combined from " \
-              f"{len(args.combine)} runs: " + "; ".join(commits) + ")"
+              f"{len(args.combine)} runs: " + "; ".join(f"{', '.join(k)} at commit {c}" for c, k in by_commit.items()) + ")"
     return _finish(results, report, bool(data["quick"]), total, command, echo=False)
 
 
