@@ -147,6 +147,7 @@ def _validate(tmp_path, cases):
     return proc, time.perf_counter() - started
 
 
+@pytest.mark.slow  # about 2 min on an idle 2-core machine, 5 min when it is shared
 def test_quick_set_exits_0_from_the_command_line(tmp_path):
     """Every quick case but the known failures, end to end through the command (FMUs in the
     subprocess, which leaves with os._exit)."""
@@ -158,6 +159,7 @@ def test_quick_set_exits_0_from_the_command_line(tmp_path):
     print(f"vtim validate --quick ({len(cases)} cases) took {elapsed:.0f} s")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(KNOWN_FAILING))
 def test_known_failing_quick_case(tmp_path, case):
     proc, _ = _validate(tmp_path, [case])
