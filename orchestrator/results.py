@@ -23,7 +23,8 @@ class ResultWriter:
 
     def __init__(self, path: Path, n: int, attrs: dict, chunk: int = 2048):
         self.path, self.n, self.chunk = Path(path), n, chunk
-        self.file = h5py.File(self.path, "w")
+        # Rows are appended once and never read back: a small chunk cache keeps memory flat.
+        self.file = h5py.File(self.path, "w", rdcc_nbytes=64 * 1024)
         self.file.attrs["complete"] = False
         for key, value in attrs.items():
             self.file.attrs[key] = json.dumps(value) if isinstance(value, (dict, list)) else value
