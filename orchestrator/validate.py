@@ -220,6 +220,13 @@ def _relative(path: Path, start: Path) -> str:
 
 
 # -- plotting ---------------------------------------------------------------------------------------
+def _finish_axes(ax, xlabel: str, ylabel: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend()
+    ax.grid(alpha=0.3)
+
+
 def _figure(*args, **kwargs):
     import matplotlib
 
@@ -255,10 +262,7 @@ def case_boef(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     ax.plot(res["x"], res["exact_line"] * 1e3, "k-", lw=1.5, label="BOEF closed form (continuous foundation)")
     ax.plot(res["x"], res["line"] * 1e3, "C1--", lw=1.2, label=f"vtim, discrete pads (load {frac:g} spacing past a fastener)")
     ax.invert_yaxis()
-    ax.set_xlabel("distance from the load [m]")
-    ax.set_ylabel("rail deflection [mm] (down)")
-    ax.legend()
-    ax.grid(alpha=0.3)
+    _finish_axes(ax, "distance from the load [m]", "rail deflection [mm] (down)")
     out.figures.append(_save(fig, ctx, "track_boef"))
     return out
 
@@ -277,10 +281,7 @@ def case_fryba(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     fig, ax = _figure(figsize=(8, 3.6))
     ax.plot(res["x"], res["z"] * 1e3, "C0", lw=1, label="vtim, load starting from the static state")
     ax.axhline(exact * 1e3, color="k", ls="--", lw=1, label="Fryba steady state")
-    ax.set_xlabel("distance run [m]")
-    ax.set_ylabel("rail deflection under the load [mm]")
-    ax.legend()
-    ax.grid(alpha=0.3)
+    _finish_axes(ax, "distance run [m]", "rail deflection under the load [mm]")
     out.figures.append(_save(fig, ctx, "track_fryba"))
     return out
 
