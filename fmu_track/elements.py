@@ -14,15 +14,19 @@ _GAUSS_POINTS, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(4)  # exact to d
 
 def hermite_shape(s, l: float) -> np.ndarray:
     """Cubic Hermite shape functions N(s) at local coordinates ``s`` ∈ [0, l], shape (..., 4)."""
-    xi = np.asarray(s, dtype=float) / l
-    return (xi[..., None] ** _POWERS) @ _hermite_coefficients(l)
+    return hermite_at(np.asarray(s, dtype=float) / l, hermite_coefficients(l))
+
+
+def hermite_at(xi: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """N at ξ = s/l ∈ [0, 1] from :func:`hermite_coefficients` (the stepping's hot path)."""
+    return (xi[..., None] ** _POWERS) @ coefficients
 
 
 _POWERS = np.arange(4.0)
 
 
 @functools.lru_cache(maxsize=16)
-def _hermite_coefficients(l: float) -> np.ndarray:
+def hermite_coefficients(l: float) -> np.ndarray:
     """Rows: powers ξ⁰…ξ³; columns: N₁…N₄ (N = [1, ξ, ξ², ξ³] @ this)."""
     coefficients = np.array(
         [[1.0, 0.0, 0.0, 0.0], [0.0, l, 0.0, 0.0], [-3.0, -2 * l, 3.0, -l], [2.0, l, -2.0, l]]

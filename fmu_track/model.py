@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .assembly import NO_DOF, TrackMesh, absorbing_damping, assemble
-from .elements import hermite_shape, hermite_slope
+from .elements import hermite_at, hermite_coefficients, hermite_slope
 from .newmark import BandedSolver, NewmarkStepper
 from .parameters import MeshParams, ParameterError, TrackParams, WindowParams
 
@@ -32,7 +32,7 @@ class ContactOutsideWindow(ValueError):
     """A contact point lies outside the current track window."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ContactGeometry:
     """Where the contacts act: element, rail DOFs and shape-function values per contact."""
 
@@ -43,7 +43,20 @@ class ContactGeometry:
     N: np.ndarray  # (n, 4) Hermite shape functions at the contacts
     slab_dofs: np.ndarray  # (n, 4)
     csl_dofs: np.ndarray  # (n, 4)
-    layer_dofs: np.ndarray  # (n, 4·layers): rail, then slab and CSL element DOFs
+
+
+@dataclass(slots=True)
+class ContactGains:
+    """The K_eff⁻¹ entries that contacts in a given set of elements need (MODEL.md §5).
+
+    Built when a contact enters another element (every ~30 steps at 350 km/h), not per step.
+    """
+
+    elements: bytes  # the element indices they belong to
+    rows: np.ndarray  # (n·4, n_dof): K_eff⁻¹ rows of the contacts' rail DOFs, g = rowsᵀ (F N)
+    rail: np.ndarray  # (n, 4, n, 4): K_eff⁻¹ between those rail DOFs, [j, p, k, q]
+    state_index: np.ndarray  # (3, n, 4): where u, v, a of those DOFs sit in the state Y
+    layer_dofs: np.ndarray  # (2, n, 4): slab and CSL DOFs of the contacts' elements
 
 
 def window_elements(track: TrackParams, mesh: MeshParams, window: WindowParams, span: float) -> int:
@@ -90,14 +103,19 @@ class SlabTrack:
         rail = self.fem.element_dofs("rail", elements)
         # One row per element: rail-DOF rows of K_eff⁻¹, then rail, slab and CSL DOFs.
         self._elem_table = np.hstack([rail_row[rail]] + [self.fem.element_dofs(l, elements) for l in layers])
-        self._n_layers = 3 if self._layered else 1
         self._shift_source = self._shift_map() if window.cyclic else None
+        self._per_element = 1.0 / mesh.element_length
+        self._shape_coefficients = hermite_coefficients(mesh.element_length)
         n = self.fem.n_dof
         self.Y = np.zeros(3 * n)  # the state [u, v, a]
         self.t = 0.0
         self.shifts = 0
         self._stepper: NewmarkStepper | None = None
         self._gain_rows: np.ndarray | None = None
+        self._gains: ContactGains | None = None
+        self._increment = (None, None, None)  # (forces as bytes, end-of-step increment d, its load part)
+        self._load_response = None  # K_eff⁻¹ f of the committed state's forces while in equilibrium
+        self._steps_in_equilibrium = 0
         self._static_solver: BandedSolver | None = None
         self.geometry = self.locate(contact_x)
         self._pending = None
@@ -130,13 +148,12 @@ class SlabTrack:
 
     def _geometry(self, x: np.ndarray) -> ContactGeometry:
         """:meth:`locate` for positions already checked."""
-        le = self.mesh.element_length
-        local = x - self.x0
-        e = np.minimum((local * (1.0 / le)).astype(int), self.fem.n_elements - 1)
-        N = hermite_shape(local - e * le, le)
+        scaled = (x - self.x0) * self._per_element  # position in element lengths
+        e = scaled.astype(np.intp)
+        np.minimum(e, self.fem.n_elements - 1, out=e)
+        N = hermite_at(scaled - e, self._shape_coefficients)
         t = self._elem_table[e]
-        return ContactGeometry(x, e, t[:, 0:4], t[:, 4:8], N, t[:, 8:12], t[:, 12:16],
-                               t[:, 4:4 + 4 * self._n_layers])
+        return ContactGeometry(x, e, t[:, 0:4], t[:, 4:8], N, t[:, 8:12], t[:, 12:16])
 
     def _shift_map(self) -> np.ndarray:
         """Source index in [u, v, a, 0] of every state entry after a shift by N (the trailing
@@ -153,6 +170,7 @@ class SlabTrack:
         self.Y = np.append(self.Y, 0.0)[self._shift_source]
         self.x0 += self.window.cycle_length
         self.shifts += 1
+        self._load_response = None  # the shifted state is not in equilibrium at the window ends
 
     def _plan_window(self, x: np.ndarray) -> bool:
         """Whether this step shifts the window by N (the rearmost contact is L + N past its
@@ -186,15 +204,30 @@ class SlabTrack:
         np.add.at(f, self.geometry.dofs, forces[:, None] * self.geometry.N)
         self.Y = np.concatenate([self._static_solver.solve(f), np.zeros(2 * self.n_dof)])
         self._pending = None
+        self._load_response = None
 
     def stepper(self, dt: float) -> NewmarkStepper:
         """The Newmark stepper for ``dt``, with K_eff⁻¹ rows of the rail DOFs (built once per dt)."""
         if self._stepper is None or self._stepper.dt != dt:
             self._stepper = NewmarkStepper(self.fem.M, self.fem.C, self.fem.K, dt)
+            self._load_response = None
             unit = np.zeros((self.n_dof, self.rail_dofs.size))
             unit[self.rail_dofs, np.arange(self.rail_dofs.size)] = 1.0
             self._gain_rows = np.ascontiguousarray(self._stepper.solver.solve(unit).T)
+            self._gains = None
         return self._stepper
+
+    def _contact_gains(self, geo: ContactGeometry) -> ContactGains:
+        """:class:`ContactGains` of the contacts' elements (rebuilt only when those change)."""
+        key = geo.element.tobytes()
+        if self._gains is None or self._gains.elements != key:
+            n, nd = geo.x.size, self.n_dof
+            rows = self._gain_rows[geo.rows.ravel()]
+            rail = rows[:, geo.dofs.ravel()].reshape(n, 4, n, 4).transpose(2, 3, 0, 1)
+            self._gains = ContactGains(key, rows, np.ascontiguousarray(rail),
+                                       np.stack([geo.dofs, geo.dofs + nd, geo.dofs + 2 * nd]),
+                                       np.stack([geo.slab_dofs, geo.csl_dofs]))
+        return self._gains
 
     def predict(self, x, dt: float) -> None:
         """Free response over one step of ``dt`` with the contacts at ``x`` at the end of it.
@@ -206,52 +239,49 @@ class SlabTrack:
         if self._plan_window(x):
             self._shift()
         geo = self._geometry(x)
-        N, n, L = geo.N, x.size, self._n_layers
-        d_free = stepper.free_increment(self.Y)
-        rows = self._gain_rows[geo.rows.ravel()]  # (n·4, n_dof): K_eff⁻¹ rows of the contact DOFs
-        layers = geo.layer_dofs  # (n, L·4): rail, slab, CSL element DOFs
-        # ∂(N_j·u[layer dofs_j])/∂F_k for every layer at once: [layer, j, k]
-        gains = np.einsum("kq,jp,kqjlp->ljk", N, N, rows[:, layers.ravel()].reshape(n, 4, n, L, 4))
-        # Free values at the contacts in one contraction: u of every layer, then the rail's
-        # d, v₀ and a₀ (Newmark: v₁ = (2/Δt) d − v₀, a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀).
-        nd = self.n_dof
-        d_layers = d_free[layers]
-        state = self.Y[np.concatenate([layers, geo.dofs + nd, geo.dofs + 2 * nd], axis=1)]
-        values = np.concatenate([state[:, :4 * L] + d_layers, d_layers[:, :4], state[:, 4 * L:]], axis=1)
-        at = np.einsum("jp,jlp->lj", N, values.reshape(n, L + 3, 4))
-        free_u, delta, v0_c, a0_c = at[:L], at[L], at[L + 1], at[L + 2]
-        self._pending = (geo, d_free, rows)
+        gains = self._contact_gains(geo)
+        d_free = stepper.free_increment(self.Y, self._load_response)
+        N = geo.N
+        # Free rail z, vz, az at the contacts from N·(u₀, v₀, a₀, d) (Newmark:
+        # v₁ = (2/Δt) d − v₀, a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀), and ∂z_j/∂F_k = N_j·K_eff⁻¹·N_k.
+        at = np.einsum("jp,ijp->ij", N, np.concatenate([self.Y.take(gains.state_index), d_free.take(geo.dofs)[None]]))
+        free = stepper.free_from_contacts @ at
+        self.compliance = np.einsum("jp,jpkq,kq->jk", N, gains.rail, N)
         self.geometry = geo
-        self.compliance = gains[0]
-        self._layer_gain = gains
-        self._free_at_contacts = {
-            "z": free_u[0],
-            "vz": stepper.a1 * delta - v0_c,
-            "az": stepper.a0 * delta - stepper.a2 * v0_c - a0_c,
-            "layers": free_u,
-        }
+        self._pending = (geo, gains, d_free, free)
+        self._increment = (None, None, None)
 
     def rail_z(self, forces) -> np.ndarray:
         """Rail displacement under the contacts at the end of the pending step for ``forces``."""
-        return self._free_at_contacts["z"] + self.compliance @ forces
+        return self._require_pending()[3][0] + self.compliance @ forces
+
+    def _end_increment(self, forces) -> np.ndarray:
+        """d = u₁ − u₀ of the pending step for end-of-step contact ``forces``: the free
+        increment plus Σ_j F_j g_j (kept for the last ``forces`` asked for)."""
+        forces = np.asarray(forces, dtype=float)
+        key = forces.tobytes()
+        if self._increment[0] != key:
+            geo, gains, d_free, _ = self._require_pending()
+            load_response = (forces[:, None] * geo.N).ravel() @ gains.rows  # K_eff⁻¹ Σ F_j S_jᵀ
+            self._increment = (key, d_free + load_response, load_response)
+        return self._increment[1]
 
     def end_state(self, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u, v, a) at the end of the predicted step for end-of-step contact ``forces``."""
-        Y = self._end_Y(forces)
+        Y = self._stepper.advance(self.Y, self._end_increment(forces))
         n = self.n_dof
         return Y[:n], Y[n:2 * n], Y[2 * n:]
-
-    def _end_Y(self, forces) -> np.ndarray:
-        geo, d_free, rows = self._require_pending()
-        d = d_free + (np.asarray(forces, dtype=float)[:, None] * geo.N).ravel() @ rows
-        return self._stepper.advance(self.Y, d)
 
     def commit(self, forces) -> None:
         """Accept the predicted step with end-of-step contact ``forces`` (N, downward)."""
         forces = _finite_array("contact force", forces, len(self.geometry.x))
-        self.Y = self._end_Y(forces)
+        self.Y = self._stepper.advance(self.Y, self._end_increment(forces))
         self.t += self._stepper.dt
         self._pending = None
+        # The new state is in equilibrium under these forces (see NewmarkStepper); a full
+        # step now and then keeps round-off from accumulating in that assumption.
+        self._steps_in_equilibrium += 1
+        self._load_response = self._increment[2] if self._steps_in_equilibrium % 1000 else None
 
     def step(self, x, forces, dt: float) -> None:
         """One monolithic Newmark step with prescribed end-of-step ``forces`` at ``x``."""
@@ -264,10 +294,10 @@ class SlabTrack:
         return self._pending
 
     # -- outputs -----------------------------------------------------------------------------
-    def contact_response(self, forces=None) -> dict[str, np.ndarray]:
-        """Rail z, vz, az and slab/CSL z at the contacts: after a pending step for end-of-step
-        ``forces`` (affine in them, through the compliance), or for the committed state when
-        no step is pending."""
+    def contact_response(self, forces=None, layers: bool = True) -> dict[str, np.ndarray]:
+        """Rail z, vz, az and (with ``layers``) slab/CSL z at the contacts: after a pending
+        step for end-of-step ``forces`` (affine in them, through the compliance), or for the
+        committed state when no step is pending."""
         geo = self.geometry
         if self._pending is None:
             out = {name: _dot(geo.N, vec[geo.dofs]) for name, vec in (("z", self.u), ("vz", self.v), ("az", self.a))}
@@ -276,12 +306,12 @@ class SlabTrack:
                 out["csl_z"] = _dot(geo.N, self.u[geo.csl_dofs])
             return out
         forces = np.asarray(forces, dtype=float)
-        free = self._free_at_contacts
-        layers = free["layers"] + self._layer_gain @ forces  # (L, n)
-        dz = layers[0] - free["z"]
-        out = {"z": layers[0], "vz": free["vz"] + self._stepper.a1 * dz, "az": free["az"] + self._stepper.a0 * dz}
-        if self._layered:
-            out["slab_z"], out["csl_z"] = layers[1], layers[2]
+        free = self._pending[3]
+        dz = self.compliance @ forces
+        out = {"z": free[0] + dz, "vz": free[1] + self._stepper.a1 * dz, "az": free[2] + self._stepper.a0 * dz}
+        if self._layered and layers:
+            dofs = self._pending[1].layer_dofs
+            out["slab_z"], out["csl_z"] = np.einsum("jp,ijp->ij", geo.N, self.Y.take(dofs) + self._end_increment(forces).take(dofs))
         return out
 
     def rail_profile(self, x) -> dict[str, np.ndarray]:
@@ -303,7 +333,12 @@ class SlabTrack:
         """A copy of the committed state (u, v, a, window origin, time, shift count)."""
         return {"u": self.u.copy(), "v": self.v.copy(), "a": self.a.copy(),
                 "x0": self.x0, "t": self.t, "shifts": self.shifts,
-                "contact_x": self.geometry.x.copy()}
+                "contact_x": self.geometry.x.copy(),
+                # what the next step takes from the committed forces, so that a restored
+                # state steps bit for bit as the original did
+                "load_response": None if self._load_response is None else self._load_response.copy(),
+                "load_response_dt": self._stepper.dt if self._load_response is not None else None,
+                "steps_in_equilibrium": self._steps_in_equilibrium}
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state`'s copy; any pending step is dropped."""
@@ -315,6 +350,13 @@ class SlabTrack:
         self.x0, self.t, self.shifts = float(state["x0"]), float(state["t"]), int(state["shifts"])
         self.geometry = self.locate(state["contact_x"])
         self._pending = None
+        load_response = state.get("load_response")
+        if self._stepper is None or state.get("load_response_dt") != self._stepper.dt:
+            load_response = None  # K_eff⁻¹ f for another step size: the next step is a full one
+        self._load_response = None if load_response is None else np.array(load_response, dtype=float)
+        if self._load_response is not None and self._load_response.shape != (self.n_dof,):
+            raise ValueError(f"state load_response has shape {self._load_response.shape}, expected ({self.n_dof},)")
+        self._steps_in_equilibrium = int(state.get("steps_in_equilibrium", 0))
 
 
 def _dot(N: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -323,8 +365,12 @@ def _dot(N: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def _finite_array(name: str, values, length: int | None = None) -> np.ndarray:
+    """``values`` as a 1-D float array of ``length`` finite numbers, or a ValueError naming the
+    first bad entry."""
     array = np.asarray(values, dtype=float)
-    if array.ndim != 1:
+    if array.ndim == 1 and (length is None or array.size == length) and math.isfinite(array.sum()):
+        return array  # the stepping's fast path
+    if array.ndim == 0:
         array = np.atleast_1d(array)
     if array.ndim != 1 or (length is not None and array.size != length):
         raise ValueError(f"{name} must be a 1-D sequence of {length or 'n'} numbers, got shape {array.shape}")

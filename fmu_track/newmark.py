@@ -57,6 +57,10 @@ class NewmarkStepper:
     Solved for the increment d = u₁ − u₀ (better round-off than for u₁ itself):
     K_eff d = f₁ − K u₀ + M(a₂v₀ + a₀') + C v₀, one sparse product B Y with the stacked state
     Y = [u₀, v₀, a₀] and B = [−K, a₂M + C, M], and one banded solve.
+
+    A state that a step has produced is in equilibrium, M a₀' + C v₀ + K u₀ = f₀ (Newmark
+    solves for exactly that), so then K_eff d = f₁ − f₀ + (a₂M + 2C) v₀ + 2M a₀' needs one
+    third fewer products: :meth:`free_increment` with ``load_response`` = K_eff⁻¹ f₀.
     """
 
     def __init__(self, M: sp.spmatrix, C: sp.spmatrix, K: sp.spmatrix, dt: float):
@@ -66,19 +70,33 @@ class NewmarkStepper:
         self.a0, self.a1, self.a2 = 4.0 / dt**2, 2.0 / dt, 4.0 / dt
         self.n = M.shape[0]
         self._B = sp.hstack([-K, self.a2 * M + C, M]).tocsr()
+        self._B_equilibrium = sp.hstack([self.a2 * M + 2 * C, 2 * M]).tocsr()
         self.solver = BandedSolver(K + self.a0 * M + self.a1 * C)
+        # (u₁, v₁, a₁) from (u₀, v₀, a₀, d), as in advance(): rows u, v, a
+        self.free_from_contacts = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, -1.0, 0.0, self.a1],
+                                            [0.0, -self.a2, -1.0, self.a0]])
 
-    def free_increment(self, Y: np.ndarray) -> np.ndarray:
-        """d = u₁ − u₀ for zero load at the end of the step; a load f₁ adds K_eff⁻¹ f₁."""
-        return self.solver.solve(self._B @ Y)
+    def free_increment(self, Y: np.ndarray, load_response: np.ndarray | None = None) -> np.ndarray:
+        """d = u₁ − u₀ for zero load at the end of the step; a load f₁ adds K_eff⁻¹ f₁.
+
+        ``load_response`` = K_eff⁻¹ f₀ if Y is in equilibrium under f₀ (class doc), else None.
+        """
+        if load_response is None:
+            return self.solver.solve(self._B @ Y)
+        d = self.solver.solve(self._B_equilibrium @ Y[self.n:])
+        d -= load_response
+        return d
 
     def advance(self, Y: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Y₁ = [u₀ + d, v₁, a₁]: Newmark's formulas give v₁ = (2/Δt) d − v₀ and
         a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀."""
         n = self.n
-        u0, v0, a0 = Y[:n], Y[n:2 * n], Y[2 * n:]
         out = np.empty_like(Y)
-        np.add(u0, d, out=out[:n])
-        np.subtract(self.a1 * d, v0, out=out[n:2 * n])
-        out[2 * n:] = self.a0 * d - self.a2 * v0 - a0
+        u1, v1, a1 = out[:n], out[n:2 * n], out[2 * n:]
+        np.add(Y[:n], d, out=u1)
+        np.multiply(d, self.a1, out=v1)
+        v1 -= Y[n:2 * n]
+        np.multiply(d, self.a0, out=a1)
+        a1 -= Y[2 * n:]
+        a1 -= self.a2 * Y[n:2 * n]
         return out

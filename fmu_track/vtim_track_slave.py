@@ -44,7 +44,9 @@ class VtimTrack(Fmi2Slave):
         self.model = None  # SlabTrack, built in exit_initialization_mode
         self.pending = False
         self.dt = 0.0
-        self._table = None  # all outputs as one vector, None when stale
+        self._table = None  # all outputs as one vector
+        self._table_level = 0  # how much of it is current: 0 nothing, 1 rail and compliance, 2 all
+        self._read_plans = {}  # value references asked for -> (table positions, needs layers)
         self._compliance = np.zeros((n, n))
         self._output_position = {}  # value reference -> position in the output table
 
@@ -82,7 +84,7 @@ class VtimTrack(Fmi2Slave):
 
     def _set_force(self, j: int, value: float) -> None:
         self.forces[j] = value
-        self._table = None
+        self._table_level = 0
 
     def _register_output(self, name: str, position: int) -> None:
         var = Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact, start=0.0,
@@ -90,27 +92,38 @@ class VtimTrack(Fmi2Slave):
         self.register_variable(var, nested=False)
         self._output_position[var.value_reference] = position
 
-    def _outputs(self) -> np.ndarray:
+    def _outputs(self, layers: bool = True) -> np.ndarray:
         """Every contact output, [z, vz, az, slab_z, csl_z] per contact then the compliance,
-        for the forces currently set (recomputed only after a step or a force change)."""
-        if self._table is None:
+        for the forces currently set (recomputed only after a step or a force change; the
+        slab and CSL parts only when asked for, as they need the whole end-of-step state)."""
+        level = 2 if layers else 1
+        if self._table_level < level:
             n = self.n_contacts
-            if self.model is None:
+            if self._table is None:
                 self._table = np.zeros(len(OUTPUTS) * n + n * n)
-            else:
-                response = self.model.contact_response(self.forces)
-                zeros = np.zeros(n)
-                self._table = np.concatenate([response.get(name, zeros) for name in OUTPUTS]
-                                             + [self._compliance.ravel()])
+            if self.model is not None:
+                response = self.model.contact_response(self.forces, layers=layers)
+                for i, name in enumerate(OUTPUTS):
+                    if name in response:
+                        self._table[i * n:(i + 1) * n] = response[name]
+                self._table[len(OUTPUTS) * n:] = self._compliance.ravel()
+            self._table_level = level
         return self._table
 
     def get_real(self, vrs):
         """One vectorised read when every requested variable is a contact output (the
         master's hot path; pythonfmu would call one getter per variable)."""
-        positions = [self._output_position.get(vr) for vr in vrs]
-        if None in positions:
-            return super().get_real(vrs)
-        return self._outputs()[positions].tolist()
+        key = tuple(vrs)
+        plan = self._read_plans.get(key)
+        if plan is None:
+            positions = [self._output_position.get(vr) for vr in vrs]
+            if None in positions:
+                return super().get_real(vrs)
+            n = self.n_contacts
+            layer_block = range(OUTPUTS.index("slab_z") * n, len(OUTPUTS) * n)
+            plan = self._read_plans[key] = (np.array(positions), any(p in layer_block for p in positions))
+        positions, layers = plan
+        return self._outputs(layers)[positions].tolist()
 
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -125,7 +138,7 @@ class VtimTrack(Fmi2Slave):
         except ValueError as exc:
             self._error(f"track FMU initialisation failed: {exc}")
             raise
-        self._table = None
+        self._table_level = 0
 
     @staticmethod
     def _typed(field, value):
@@ -153,7 +166,7 @@ class VtimTrack(Fmi2Slave):
             return False
         self.dt = step_size
         self._compliance = model.compliance if self.pending else np.zeros_like(self._compliance)
-        self._table = None
+        self._table_level = 0
         return True
 
     # -- rollback: the numpy state too (the base class saves only registered variables) --------
@@ -180,7 +193,7 @@ class VtimTrack(Fmi2Slave):
             if self.pending:
                 self.model.predict(np.array(state["model"]["contact_x"]), self.dt)
         self._compliance = self.model.compliance if self.pending else np.zeros_like(self._compliance)
-        self._table = None
+        self._table_level = 0
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

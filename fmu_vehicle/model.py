@@ -220,7 +220,10 @@ class LinearVehicle:
         return Y + self._ops[dt]["D"] @ np.asarray(F, dtype=float)
 
     def wheelset_z(self, F) -> np.ndarray:
-        return self.S @ self._state_at_end(F)[: self.n_dof]
+        if self._pending is None:
+            return self.S @ self.u
+        dt, Y, _ = self._pending
+        return self.S @ Y[: self.n_dof] + self._ops[dt]["compliance"] @ np.asarray(F, dtype=float)
 
     def wheelset_vz(self, F) -> np.ndarray:
         return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]

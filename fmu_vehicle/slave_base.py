@@ -82,6 +82,7 @@ class VehicleSlave(Fmi2Slave):
             ), nested=False)
         start = self._model.output_vector(self._forces)
         self._output_position = {}  # value reference -> index in output_vector
+        self._read_plans = {}  # value references asked for -> their indices
         for j, name in enumerate(self._model.output_names):
             var = Real(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
@@ -105,9 +106,13 @@ class VehicleSlave(Fmi2Slave):
     def get_real(self, vrs):
         """One vectorised read when every requested variable is an output (the master's hot
         path; pythonfmu would call one getter per variable)."""
-        positions = [self._output_position.get(vr) for vr in vrs]
-        if None in positions:
-            return super().get_real(vrs)
+        key = tuple(vrs)
+        positions = self._read_plans.get(key)
+        if positions is None:
+            positions = [self._output_position.get(vr) for vr in vrs]
+            if None in positions:
+                return super().get_real(vrs)
+            positions = self._read_plans[key] = np.array(positions)
         return self._output_values()[positions].tolist()
 
     # -- life cycle -----------------------------------------------------------------------------

@@ -30,23 +30,17 @@ class Hertz:
         return 4.57e-8 * self.wheel_radius**-0.149
 
     @functools.cached_property
-    def _scale(self) -> float:
-        """F = scale · δ^{3/2} per wheelset: wheels / G^{3/2}."""
+    def coefficient(self) -> float:
+        """F = coefficient · δ^{3/2} per wheelset: wheels / G^{3/2} (N/m^{3/2})."""
         return self.wheels / self.G**1.5
 
     def force(self, delta: np.ndarray) -> np.ndarray:
         d = np.maximum(delta, 0.0)
-        return self._scale * d * np.sqrt(d)
+        return self.coefficient * d * np.sqrt(d)
 
     def stiffness(self, delta: np.ndarray) -> np.ndarray:
         """dF/dδ (0 where the wheel has lost contact)."""
-        return 1.5 * self._scale * np.sqrt(np.maximum(delta, 0.0))
-
-    def force_and_stiffness(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(F, dF/dδ) sharing one square root (the Newton loop's hot path)."""
-        d = np.maximum(delta, 0.0)
-        root = self._scale * np.sqrt(d)
-        return d * root, 1.5 * root
+        return 1.5 * self.coefficient * np.sqrt(np.maximum(delta, 0.0))
 
     def compression(self, force: np.ndarray) -> np.ndarray:
         """δ carrying ``force`` per wheelset (inverse of :meth:`force`)."""
@@ -57,26 +51,41 @@ class ContactNotConverged(RuntimeError):
     """Newton on the contact forces did not converge."""
 
 
-def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30) -> tuple[np.ndarray, int]:
+@functools.lru_cache(maxsize=8)
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
+                  start=None) -> tuple[np.ndarray, int]:
     """Solve F = Hertz(δ(F)) with δ affine in F: δ(F) = gap_at_guess + coupling·(F − guess).
 
     ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair).
-    Newton with the exact Jacobian I − diag(H'(δ))·coupling; loss of contact (δ ≤ 0) gives
-    F = 0 in the same iteration. Stops when the residual |F − Hertz(δ)| is below ``tol`` times the
-    force scale max(|F|, 1 N); returns (F, residual evaluations).
+    Newton with the exact Jacobian I − diag(H'(δ))·coupling, from ``start`` (default: the
+    guess); loss of contact (δ ≤ 0) gives F = 0 in the same iteration. Stops once the Newton
+    update is below ``tol`` times the force, in the 2-norm, with 1 N as the least force scale
+    (Newton converges quadratically, so the residual left is far smaller); returns
+    (F, Newton iterations).
     """
-    F = np.array(guess, dtype=float)
-    eye = np.eye(F.size)
-    limit = tol * max(float(np.abs(F).max()), 1.0)
+    guess = np.asarray(guess, dtype=float)
+    F = np.array(guess if start is None else start, dtype=float)
+    eye = _identity(F.size)
+    limit = tol * tol * max(float(F @ F), 1.0)
+    scale = hertz.coefficient
     for iteration in range(1, max_iter + 1):
-        delta = gap_at_guess + coupling @ (F - guess)
-        force, stiffness = hertz.force_and_stiffness(delta)
-        residual = F - force
-        if np.abs(residual).max() <= limit:
-            return F, iteration
-        _, _, step, info = lapack.dgesv(eye - stiffness[:, None] * coupling, residual)
+        delta = coupling @ (F - guess)
+        delta += gap_at_guess
+        np.maximum(delta, 0.0, out=delta)
+        root = np.sqrt(delta)
+        root *= scale
+        residual = F - delta * root  # F − Hertz(δ)
+        _, _, step, info = lapack.dgesv(eye - (1.5 * root)[:, None] * coupling, residual)
         if info != 0:
             raise ContactNotConverged(f"contact Jacobian is singular (dgesv info = {info})")
-        F = F - step
+        F -= step
+        if float(step @ step) <= limit:
+            return F, iteration
     raise ContactNotConverged(f"contact Newton did not converge in {max_iter} iterations "
-                              f"(last residual {np.abs(residual).max():.3g} N)")
+                              f"(last update {np.abs(step).max():.3g} N)")

@@ -273,10 +273,18 @@ class Coupler:
         r = self.r(x)
         coupling = veh["C"].reshape(n, n) - trk["C"].reshape(n, n)
         force, iterations = solve_contact(self.hertz, self.gap(veh["z"], trk["z"], r), coupling,
-                                          self.force, self.tol, self.max_iter)
+                                          self.force, self.tol, self.max_iter, self._extrapolated_force())
         self._set_forces(force)
-        self.force = force
+        self.force_before, self.force = self.force, force
         return x, r, iterations
+
+    def _extrapolated_force(self) -> np.ndarray:
+        """The forces extrapolated linearly from the last two steps, at least 0: where the
+        contact Newton starts (one iteration fewer than from the last forces), and the
+        explicit schemes' held force with ``extrapolate``."""
+        start = 2.0 * self.force - self.force_before
+        np.maximum(start, 0.0, out=start)
+        return start
 
     # rollback ---------------------------------------------------------------------------------------
     def _advance_fmus(self, t: float, force: np.ndarray):
@@ -295,7 +303,7 @@ class Coupler:
             pair.vehicle.set_state(saved[0])
             pair.track.set_state(saved[1])
 
-        force = self.force + (self.force - self.force_before) if self.extrapolate else self.force.copy()
+        force = self._extrapolated_force() if self.extrapolate else self.force.copy()
         try:
             if self.interface_compliance is None:  # ∂gap/∂F by finite differences, once
                 _, _, base = self._advance_fmus(t, force)
@@ -325,9 +333,7 @@ class Coupler:
 
     # explicit -----------------------------------------------------------------------------------------
     def _held_force(self) -> np.ndarray:
-        if self.extrapolate:
-            return np.maximum(2 * self.force - self.force_before, 0.0)
-        return self.force
+        return self._extrapolated_force() if self.extrapolate else self.force
 
     def _step_jacobi(self, t: float):
         x, r, gap = self._advance_fmus(t, self._held_force())
@@ -358,11 +364,11 @@ class Coupler:
         guess = self.force
         gap = self.gap(vehicle.wheelset_z(guess), track.rail_z(guess), r)
         force, iterations = solve_contact(self.hertz, gap, vehicle.compliance - track.compliance, guess,
-                                          self.tol, self.max_iter)
+                                          self.tol, self.max_iter, self._extrapolated_force())
         self._last = (track.contact_response(force), vehicle.outputs(force), vehicle.wheelset_z(force))
         vehicle.commit(force)
         track.commit(force)
-        self.force = force
+        self.force_before, self.force = self.force, force
         return x, r, iterations
 
     # results ----------------------------------------------------------------------------------------------

@@ -339,9 +339,10 @@ def interpolate(profile: IrregularityProfile, x) -> np.ndarray | float:
     any x lies outside [x[0], x[-1]] (1 nm of slack for rounding).
     """
     xq = np.asarray(x, dtype=float)
-    lo, hi = profile.x[0], profile.x[-1]
-    slack = 1e-9
-    if xq.size:
+    out = np.interp(xq, profile.x, profile.r, left=np.nan, right=np.nan)
+    if not math.isfinite(np.sum(out)):  # rare: find out why, with the slack for rounding
+        lo, hi = profile.x[0], profile.x[-1]
+        slack = 1e-9
         if not np.all(np.isfinite(xq)):
             raise OutOfRangeError("track position x contains NaN or inf")
         q_min, q_max = float(xq.min()), float(xq.max())
@@ -350,8 +351,8 @@ def interpolate(profile: IrregularityProfile, x) -> np.ndarray | float:
             raise OutOfRangeError(
                 f"track position x={worst:.6g} m is outside the profile range "
                 f"[{lo:.6g}, {hi:.6g}] m ({profile.source or profile.psd or 'profile'})")
-    out = np.interp(xq, profile.x, profile.r)
-    return float(out) if np.ndim(x) == 0 else out
+        out = np.interp(np.clip(xq, lo, hi), profile.x, profile.r)
+    return float(out) if out.ndim == 0 else out
 
 
 def _band_lines(spec: Psd, band, length: float, dx: float, n_points: int):

@@ -143,6 +143,28 @@ def test_newmark_step_matches_an_independent_sparse_solve_and_feedthrough_is_aff
     assert np.max(np.abs(model.u - u1)) < 1e-12 * np.max(np.abs(u1))  # round-off
 
 
+def test_steps_from_equilibrium_equal_full_newmark_steps_across_shifts():
+    """The stepping's shortcut (a committed state is in equilibrium, so K u₀ need not be
+    formed; NewmarkStepper) against the full Newmark right-hand side at every step, over
+    varying forces and several window shifts: equal to round-off."""
+    x = 40.0 + CAR_OFFSETS
+    dt = 2e-4
+    shortcut, full = SlabTrack(x), SlabTrack(x)
+    for model in (shortcut, full):
+        model.static(np.full(4, P0))
+    for n in range(1, 1200):
+        forces = P0 * (1 + 0.05 * np.sin(0.05 * n + np.arange(4)))
+        full._load_response = None  # forces the full right-hand side
+        for model in (shortcut, full):
+            model.step(x + SPEED * dt * n, forces, dt)
+    assert shortcut.shifts >= 3
+    assert shortcut._load_response is not None  # the shortcut was in use at the end
+    scale = np.max(np.abs(full.Y[: full.n_dof]))
+    assert np.max(np.abs(shortcut.Y[: full.n_dof] - full.Y[: full.n_dof])) < 1e-9 * scale
+    a = full.Y[2 * full.n_dof:]
+    assert np.max(np.abs(shortcut.Y[2 * full.n_dof:] - a)) < 1e-7 * np.max(np.abs(a))
+
+
 def test_cyclic_window_changes_nothing_against_a_long_fixed_track():
     """Four constant loads at 350 km/h over 300 m: CCM against one fixed track covering the
     run, within 0.5 % of the peak over every step; and doubling L changes the CCM answer by

@@ -1,0 +1,71 @@
+"""Hertz contact law and the contact Newton (MODEL.md §4), against closed forms and scipy."""
+import numpy as np
+import pytest
+from scipy.optimize import fsolve
+
+from orchestrator.contact import Hertz, solve_contact
+
+P0 = (31994 / 4 + 3333 / 2 + 1650) * 9.81
+
+
+def test_hertz_law_matches_zhai_constant_and_model_figures():
+    hertz = Hertz(0.43)
+    G = 4.57e-8 * 0.43**-0.149
+    delta = np.array([-1e-5, 0.0, 5e-5, 1e-4])
+    assert np.allclose(hertz.force(delta), 2 * (np.maximum(delta, 0) / G) ** 1.5, rtol=1e-14)
+    # Static compression δ₀ = G (P₀/2)^{2/3} per wheel (0.075 mm; MODEL.md rounds it to 0.09)
+    # and the linearised stiffness 1.5 (P₀/2)/δ₀ per wheel (1.1e9 N/m; MODEL.md: ≈ 1.2e9)
+    delta0 = hertz.compression(P0)
+    assert delta0 == pytest.approx(G * (P0 / 2) ** (2 / 3), rel=1e-12)
+    assert hertz.force(delta0) == pytest.approx(P0, rel=1e-12)
+    assert hertz.stiffness(delta0) / 2 == pytest.approx(1.5 * (P0 / 2) / delta0, rel=1e-12)
+    h = 1e-10  # the stiffness is the derivative of the force
+    assert hertz.stiffness(delta0) == pytest.approx((hertz.force(delta0 + h) - hertz.force(delta0 - h)) / (2 * h), rel=1e-6)
+
+
+def coupled_case(n=4, seed=3):
+    """A symmetric negative-definite ∂δ/∂F like a wheelset on a rail (m/N) and a gap."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n)) * 2e-10
+    coupling = -(A @ A.T + 1.5e-9 * np.eye(n))
+    gap = Hertz().compression(np.full(n, P0)) * rng.uniform(0.8, 1.3, n)
+    return coupling, gap
+
+
+@pytest.mark.parametrize("start", [None, "far"])
+def test_contact_newton_agrees_with_scipy_fsolve(start):
+    hertz = Hertz()
+    coupling, gap = coupled_case()
+    guess = np.full(4, P0)
+    begin = None if start is None else np.full(4, 3 * P0)
+    F, iterations = solve_contact(hertz, gap, coupling, guess, tol=1e-12, start=begin)
+    reference = fsolve(lambda f: f - hertz.force(gap + coupling @ (f - guess)), guess, xtol=1e-14)
+    assert np.allclose(F, reference, rtol=1e-10)
+    assert np.max(np.abs(F - hertz.force(gap + coupling @ (F - guess)))) < 1e-9 * P0
+    assert iterations < 30
+
+
+def test_contact_newton_converges_quadratically():
+    """Each Newton update is about the square of the last (relative to the force)."""
+    hertz = Hertz()
+    coupling, gap = coupled_case()
+    guess = np.full(4, P0)
+    solution, _ = solve_contact(hertz, gap, coupling, guess, tol=1e-14)
+    F = guess.copy()  # one Newton iteration at a time (an infinite tolerance stops after one)
+    errors = []
+    for _ in range(3):
+        F, _ = solve_contact(hertz, gap + coupling @ (F - guess), coupling, F, max_iter=1, tol=np.inf)
+        errors.append(np.abs(F - solution).max() / P0)
+    assert errors[1] < 10 * errors[0] ** 2 and errors[2] < max(10 * errors[1] ** 2, 1e-14)
+
+
+def test_lost_contact_gives_zero_force_and_the_rest_still_solves():
+    hertz = Hertz()
+    coupling, gap = coupled_case()
+    gap[1] = -2e-4  # wheelset 2 is lifted well clear of the rail
+    guess = np.full(4, P0)
+    F, _ = solve_contact(hertz, gap, coupling, guess, tol=1e-12)
+    assert F[1] == 0.0
+    delta = gap + coupling @ (F - guess)
+    assert delta[1] < 0
+    assert np.allclose(F, hertz.force(delta), rtol=1e-10, atol=1e-6)
