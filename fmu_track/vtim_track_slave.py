@@ -17,6 +17,7 @@ discarded (fmi2Discard).
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -146,7 +147,7 @@ class VtimTrack(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         model = self.model
-        if not (np.isfinite(self.forces).all() and np.isfinite(self.x).all()):
+        if not math.isfinite(self.forces.sum() + self.x.sum()):
             bad = [f"contact[{j + 1}].{name} = {vals[j]}" for name, vals in (("force", self.forces), ("x", self.x))
                    for j in np.flatnonzero(~np.isfinite(vals))]
             self._error(f"step at t = {current_time} s rejected: {', '.join(bad)} is not finite")

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+import math
+
 import numpy as np
 from scipy.linalg import block_diag
 
@@ -63,6 +65,8 @@ class VehicleModel(Protocol):
 def force_problem(F, n: int) -> str | None:
     """A message naming the first bad contact force in ``F`` (shape (n,), finite), else None."""
     F = np.asarray(F, dtype=float)
+    if F.shape == (n,) and math.isfinite(F.sum()):
+        return None  # the stepping's fast path
     if F.shape != (n,):
         return f"contact forces have shape {F.shape}; ({n},) are required (one per wheelset)"
     bad = np.flatnonzero(~np.isfinite(F))
@@ -74,8 +78,9 @@ def force_problem(F, n: int) -> str | None:
 
 def _checked_forces(F, n: int) -> np.ndarray:
     F = np.asarray(F, dtype=float)
-    if F.shape != (n,) or not np.isfinite(F).all():
-        raise ValueError(force_problem(F, n))
+    problem = force_problem(F, n)
+    if problem:
+        raise ValueError(problem)
     return F
 
 

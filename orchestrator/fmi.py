@@ -188,10 +188,11 @@ class FmuInstance:
         n = len(names)
         refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
         buf = (ctypes.c_double * n)()
+        view = np.frombuffer(buf, dtype=np.float64)  # numpy writes straight into the ctypes buffer
         component, set_real = self._component, self._set_real
 
         def set_(values) -> None:
-            buf[:] = [float(v) for v in values]
+            view[:] = values
             status = set_real(component, refs, n, buf)
             if status > fmi2Warning:
                 raise self._fail(f"fmi2SetReal of {names[0]}…", status)

@@ -126,6 +126,19 @@ def from_dict(data: dict, source: str = "scenario") -> Scenario:
     return scenario
 
 
+SAMPLE_LENGTHS_M = (10_240.0, 102_400.0, 1_024_000.0)
+
+
+def sample_length(needed: float) -> float:
+    """Length of the generated rail sample: the first of :data:`SAMPLE_LENGTHS_M` that holds
+    ``needed`` metres, so that runs of different distances with the same seed and band see
+    the same rail (every run up to about 10 km the same one)."""
+    for length in SAMPLE_LENGTHS_M:
+        if needed <= length:
+            return length
+    return needed
+
+
 def make_irregularity(scenario: Scenario):
     """The irregularity object (with ``.at(x)``) the scenario asks for, checked against the
     wavelengths the time step can resolve at the running speed (never silently aliased)."""
@@ -157,9 +170,9 @@ def make_irregularity(scenario: Scenario):
             if scenario.speed_m_s > 0:
                 band = irr.check_resolvable(band, scenario.speed_m_s, scenario.dt_s, mode="cut")
             # the wheels run from x_start − span to x_start + distance; no shorter than the band
-            length = max(scenario.run_distance + 100.0 + scenario.x_start_m, band[1]) + 50.0
+            needed = max(scenario.run_distance + 100.0 + scenario.x_start_m, band[1]) + 50.0
             dx = spec.get("dx_m", min(0.05, band[0] / 10))
-            profile = irr.generate_profile(psd, length, dx, seed=spec.get("seed", 1), band=band)
+            profile = irr.generate_profile(psd, sample_length(needed), dx, seed=spec.get("seed", 1), band=band)
             return _Shifted(profile, -50.0)
     except KeyError as exc:
         raise ScenarioError(f"irregularity of type {kind!r} needs the key {exc.args[0]!r}") from None

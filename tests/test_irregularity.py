@@ -387,3 +387,16 @@ def test_deterministic_shapes_are_validated():
         irr.harmonic(1e-3, 0.0)
     with pytest.raises(IrregularityError, match=r"`amplitude` must be a finite number >= 0"):
         irr.harmonic(-1e-3, 1.0)
+
+
+def test_same_seed_gives_the_same_rail_for_any_run_distance_and_speed():
+    """A scenario's rail sample depends on its seed and band, not on how far or fast it runs."""
+    from orchestrator.scenario import Scenario, make_irregularity
+
+    x = np.linspace(-20.0, 290.0, 5001)
+    rails = [make_irregularity(Scenario(distance_m=d, speed_m_s=v, plots=False)).at(x)
+             for d, v in ((300.0, 350 / 3.6), (1000.0, 350 / 3.6), (5000.0, 250 / 3.6))]
+    assert np.all(rails[0] == rails[1]) and np.all(rails[0] == rails[2])
+    other = make_irregularity(Scenario(distance_m=300.0, irregularity={"type": "psd", "seed": 2})).at(x)
+    assert np.corrcoef(rails[0], other)[0, 1] < 0.5  # another seed is another rail
+    assert 0.8e-3 < np.std(rails[0]) < 2e-3  # and a rail of the Chinese spectrum (1.22 mm RMS)
