@@ -38,10 +38,35 @@ def test_perfect_rail_standing_vehicle_stays_at_rest(tmp_path, coupling):
 
 @pytest.mark.xfail(strict=True, reason="discrete fasteners every 0.65 m excite the wheels at 150 Hz at "
                    "350 km/h (sleeper-passing), and the start at speed from the static basin adds a "
-                   "transient: forces vary by several per cent, not 0.1 % (issue note)")
+                   "transient: forces vary by 1-2 % in steady state and 8 % at the start, not 0.1 % "
+                   "(issue 4 note); what holds instead is the test after this one")
 def test_perfect_rail_at_350_kmh_keeps_static_loads_within_0_1_percent(tmp_path):
     deviation, _ = _perfect_rail(tmp_path, "feedthrough", 350 / 3.6)
     assert np.max(np.abs(deviation)) < 1e-3
+
+
+def test_perfect_rail_at_350_kmh_loads_average_to_static_and_vary_only_with_the_track(tmp_path):
+    """What does hold at speed (MODEL.md §5, restating the 0.1 % criterion above): once the
+    start-up has died out (0.5 s), the wheel–rail forces average to the static loads within
+    0.05 %, and what varies is periodic with the track (one slab pitch of 6.5 m, ten fastener
+    bays): sleeper passing, not drift or numerical noise. Co-simulated equals monolithic."""
+    speed, pitch, per_pitch = 350 / 3.6, 6.5, 670
+    dt = pitch / speed / per_pitch  # a whole number of steps per slab pitch
+    histories = {}
+    for coupling in ("feedthrough", "monolithic"):
+        scenario = Scenario(duration_s=1.0, speed_m_s=speed, irregularity=PERFECT, coupling=coupling,
+                            plots=False, dt_s=dt)
+        summary = run(scenario, tmp_path / coupling, progress=False)
+        force, t = forces(tmp_path / coupling)
+        histories[coupling] = force / np.array(summary["static_wheelset_load_N"]) - 1
+    deviation = histories["feedthrough"]
+    assert np.max(np.abs(deviation - histories["monolithic"])) < 1e-8
+    steady = np.flatnonzero(t >= 0.5)
+    steady = steady[: (steady.size // per_pitch) * per_pitch]  # whole pitches
+    assert np.max(np.abs(deviation[steady].mean(axis=0))) < 5e-4
+    earlier = steady[per_pitch:] - per_pitch
+    assert np.max(np.abs(deviation[steady[per_pitch:]] - deviation[earlier])) < 1e-3
+    assert np.max(np.abs(deviation[steady])) > 5e-3  # the sleeper passing itself is there
 
 
 def _compare_schemes(tmp_path, distance, dt):
