@@ -140,6 +140,10 @@ class VehicleSlave(Fmi2Slave):
                 return False
         if self._pending:
             model.commit(self._forces)
+        # The master's clock, not a sum of steps: wheelset positions are then exactly
+        # x_start − offset + v·(t + Δt), as in the monolithic reference (no drift in which step
+        # a CCM window shift falls on).
+        model.t = float(current_time)
         model.predict(step_size)
         self._pending = self._feedthrough
         if not self._feedthrough:

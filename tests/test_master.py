@@ -79,6 +79,8 @@ def _compare_schemes(tmp_path, distance, dt):
     for coupling in ("feedthrough", "rollback"):
         assert np.max(np.abs(results[coupling] - results["monolithic"])) < 0.005 * peak
     assert np.max(np.abs(results["feedthrough"] - results["rollback"])) < 0.005 * peak
+    # direct feedthrough is the monolithic solution up to the Newton tolerance (1e-9)
+    assert np.max(np.abs(results["feedthrough"] - results["monolithic"])) < 1e-8 * peak
     return results
 
 

@@ -67,6 +67,7 @@ def test_fmu_agrees_with_the_model_in_process(build, name):
         assert inst.do_step(k * h, h)
         if k:
             model.commit(_forces(n, k - 1))
+        model.t = k * h  # the FMU runs on the master's clock
         model.predict(h)
         set_forces(F)
         np.testing.assert_array_equal(get(), model.output_vector(F))  # direct feedthrough
