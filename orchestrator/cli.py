@@ -52,7 +52,7 @@ EXTRA_COMMANDS = [name for name in ("tipm", "validate")
 
 
 def _run(args) -> int:
-    from .scenario import Scenario, ScenarioError, from_dict, from_toml
+    from .scenario import Scenario, ScenarioError, from_toml
     from .run import discard, run
 
     scenario = from_toml(args.scenario) if args.scenario else Scenario()

@@ -220,11 +220,11 @@ def _relative(path: Path, start: Path) -> str:
 
 
 # -- plotting ---------------------------------------------------------------------------------------
-def _finish_axes(ax, xlabel: str, ylabel: str) -> None:
+def _finish_axes(ax, xlabel: str, ylabel: str, grid: str = "major") -> None:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.legend()
-    ax.grid(alpha=0.3)
+    ax.grid(alpha=0.3, which=grid)
 
 
 def _figure(*args, **kwargs):
@@ -299,10 +299,7 @@ def case_vehicle(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     fig, ax = _figure(figsize=(8, 3.6))
     ax.loglog(grid, vc.vehicle_frf(grid), "k-", lw=1.2, label="frequency domain")
     ax.loglog(*zip(*points), "C3o", label="time stepping (Newmark), steady amplitude")
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("car-body acceleration amplitude [m/s²]\nper 1 mm harmonic irregularity")
-    ax.legend()
-    ax.grid(alpha=0.3, which="both")
+    _finish_axes(ax, "frequency [Hz]", "car-body acceleration amplitude [m/s²]\nper 1 mm harmonic irregularity", grid="both")
     out.figures.append(_save(fig, ctx, "vehicle_frequency_response"))
     return out
 
@@ -412,10 +409,7 @@ def case_cosim(sizes: dict, tol: dict, ctx: Context) -> Outcome:
         out.notes.append(f"{c}: {runs[c]['summary']['wall_time_s']:.1f} s wall time, "
                          f"{it:.2f} contact iterations per step." if it is not None else f"{c}: ran.")
     out.notes.append(f"monolithic: {runs['monolithic']['summary']['wall_time_s']:.1f} s wall time.")
-    ax.set_xlabel("position of wheelset 1 [m]")
-    ax.set_ylabel("max over wheelsets |F − F_mono|\n[% of peak]")
-    ax.legend()
-    ax.grid(alpha=0.3, which="both")
+    _finish_axes(ax, "position of wheelset 1 [m]", "max over wheelsets |F − F_mono|\n[% of peak]", grid="both")
     out.figures.append(_save(fig, ctx, "cosim_vs_monolithic"))
     return out
 
@@ -459,10 +453,7 @@ def case_psd(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     fig, ax = _figure(figsize=(8, 4))
     ax.loglog(n[sel], res["G"][1:][sel] * 1e6, "C0", lw=0.6, label=f"ensemble of {sizes['seeds']} samples")
     ax.loglog(grid, g_ref, "k-", lw=1.4, label="TB/T 3352-2014")
-    ax.set_xlabel("spatial frequency [1/m]")
-    ax.set_ylabel("PSD [mm²/(1/m)]")
-    ax.legend()
-    ax.grid(alpha=0.3, which="both")
+    _finish_axes(ax, "spatial frequency [1/m]", "PSD [mm²/(1/m)]", grid="both")
     out.figures.append(_save(fig, ctx, "irregularity_psd"))
     return out
 

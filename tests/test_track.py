@@ -1,7 +1,6 @@
 """The slab-track core against closed forms, a second method, and its own invariants."""
 import numpy as np
 import pytest
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.integrate import quad
 
