@@ -427,6 +427,62 @@ def case_static_start(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     return out
 
 
+def case_sleeper_passing(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    base_le, base_n = sizes["element_m"], sizes["steps_per_pitch"]
+    variants = {"default": (base_le, base_n), "Δt / 2": (base_le, 2 * base_n)}
+    variants.update({f"element / {r}": (base_le / r, base_n) for r in sizes["element_refinements"]})
+    common = {"duration": sizes["duration_s"], "settle": sizes["settle_s"]}
+    runs = {name: vc.perfect_rail_at_speed(ctx.runs / "sleeper-passing" / f"le{le:g}-n{n}", element_length=le,
+                                           steps_per_pitch=n, **common)
+            for name, (le, n) in variants.items()}
+    ref = runs["default"]
+    k = ref["fastener_harmonic"] - 1  # index of v/spacing in the amplitude arrays
+    f_fastener = ref["frequency"][k]
+    out = Outcome()
+    out.checks.append(Check(f"mean force over {ref['pitches']} slab pitches after {sizes['settle_s']:g} s",
+                            f"static load P₀ = {vc.P0 / 1e3:.3f} kN", f"max |mean F/P₀ − 1| = {np.max(np.abs(ref['mean'])):.1e}",
+                            float(np.max(np.abs(ref["mean"]))), tol["mean"]))
+    amplitude = ref["amplitude"][k]
+    for name, run in runs.items():
+        if name != "default":
+            other = run["amplitude"][k]
+            out.checks.append(Check(f"fastener-passing amplitude ({f_fastener:.1f} Hz), element {base_le:g} m, "
+                                    f"Δt {ref['dt'] * 1e3:.4f} ms", f"{name}: {100 * np.max(other):.4f} % of P₀",
+                                    f"{100 * np.max(amplitude):.4f} % of P₀",
+                                    float(np.max(np.abs(amplitude / other - 1))), tol["amplitude"]))
+    shown = [1, 10, 20, 30, 40]
+    header = "| run | element | Δt | " + " | ".join(f"{ref['frequency'][h - 1]:.0f} Hz" for h in shown) + \
+             " | peak after settle | peak in the start |"
+    rows = [header, "|" + "---|" * (len(shown) + 5)]
+    for name, run in runs.items():
+        le, n = variants[name]
+        amps = " | ".join(f"{100 * np.max(run['amplitude'][h - 1]):.3f} %" for h in shown)
+        rows.append(f"| {name} | {le:g} m | {run['dt'] * 1e3:.4f} ms | {amps} | {100 * run['steady_peak']:.2f} % "
+                    f"| {100 * run['start_peak']:.2f} % |")
+    out.notes.append("Amplitudes of F/P₀ − 1 at harmonics of the slab-pitch passing frequency (largest over the "
+                     "wheelsets), and the largest |F/P₀ − 1|:\n\n" + "\n".join(rows))
+    out.notes.append(f"A perfect rail on discrete fasteners is not a constant support: the wheels see the rail "
+                     f"stiffer over each fastener and softer between them (parametric excitation at v/spacing = "
+                     f"{f_fastener:.0f} Hz, and at v/pitch = {ref['frequency'][0]:.0f} Hz from the slab joints). "
+                     f"That variation is a converged property of the model, not a numerical error: it does not "
+                     f"change when the mesh or the step is refined. A component at v/element length "
+                     f"(wheels crossing element nodes, where the cubic rail's curvature jumps) is the mesh's "
+                     f"own, and it falls as the elements shrink: compare the {ref['frequency'][19]:.0f} Hz column "
+                     f"for {base_le:g} m elements, and the {ref['frequency'][39]:.0f} Hz column for {base_le / 2:g} m.")
+    fig, (a1, a2) = _figure(2, 1, figsize=(9, 6.5))
+    for (name, run), colour, size in zip(runs.items(), ("k", "C3", "C0", "C2"), (6, 4.5, 3, 2)):
+        last = run["t"] >= run["t"][-1] - 2 * ref["frequency"][0] ** -1
+        a1.plot(run["x"][last], 100 * run["deviation"][last, 0], color=colour, lw=0.9, label=name)
+        a2.semilogy(run["frequency"], 100 * np.max(run["amplitude"], axis=1), "o", color=colour, ms=size, label=name)
+    a1.set_title("perfect rail at 350 km/h, wheelset 1, last two slab pitches", fontsize=10)
+    _finish_axes(a1, "position of wheelset 1 [m]", "F / P₀ − 1 [%]")
+    a2.set_xlim(0, 1.05 * ref["frequency"][min(44, ref["frequency"].size - 1)])
+    a2.set_ylim(1e-4, 3)
+    _finish_axes(a2, "frequency [Hz] (harmonics of the slab-pitch passing)", "amplitude [% of P₀]", grid="both")
+    out.figures.append(_save(fig, ctx, "sleeper_passing"))
+    return out
+
+
 def case_psd(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     res = vc.psd_ensemble(range(sizes["seeds"]), sizes["length_m"], sizes["dx_m"], sizes["segment_m"])
     bands = vc.octaves(0.005, 0.5)
@@ -578,6 +634,16 @@ wheelset loads: the force stays at P₀ computed by hand from Table 2, to round-
 the FMUs (feedthrough) and monolithic.""", case_static_start, {"force": 1e-9},
          {"duration_s": 1.0, "dt_s": 1e-3, "schemes": ("feedthrough", "monolithic")},
          {"duration_s": 1.0, "dt_s": 1e-3, "schemes": ("feedthrough", "monolithic")}),
+    Case("sleeper-passing", "Perfect rail at speed: the force variation is the track's, and converged", """
+The paper car at 350 km/h on a perfect rail from the static start (monolithic). Only a standing car
+keeps the static loads exactly (`static-start`); a moving one is excited by the discrete fasteners and
+the slab joints, periodically with the slab pitch (6.5 m). Checked: over whole pitches after the start
+the forces average to the static load P₀ (vertical equilibrium of the car: within 0.05 %), and the
+fastener-passing amplitude does not change, within 1 %, when the element length or Δt is halved: it is
+the model's physics, not a discretisation error. Δt is a whole fraction of the pitch passing time, so
+the harmonics fall on exact Fourier bins.""", case_sleeper_passing, {"mean": 5e-4, "amplitude": 0.01},
+         {"element_m": 0.325, "steps_per_pitch": 670, "element_refinements": (2,), "duration_s": 0.5, "settle_s": 0.2},
+         {"element_m": 0.325, "steps_per_pitch": 670, "element_refinements": (2, 4), "duration_s": 1.0, "settle_s": 0.3}),
     Case("irregularity-psd", "Irregularity samples reproduce the Chinese spectrum", """
 An ensemble of random-phase samples of the TB/T 3352-2014 ballastless-track spectrum from the
 generator: the ensemble-average Welch PSD integrated over each octave of 2–200 m against the closed-form

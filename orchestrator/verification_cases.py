@@ -301,6 +301,39 @@ def coupled_scenario(**changes):
     return replace(Scenario(plots=False), **changes)
 
 
+def harmonic_amplitudes(samples: np.ndarray, periods: int) -> np.ndarray:
+    """Amplitudes of harmonics 1, 2, … (rows) of a signal sampled evenly over a whole number of
+    its ``periods`` (first axis: time): DFT bin ``periods``·k is harmonic k, with no leakage."""
+    spectrum = np.abs(np.fft.rfft(samples, axis=0)) * 2 / samples.shape[0]
+    return spectrum[periods::periods]
+
+
+def perfect_rail_at_speed(folder: Path, *, element_length: float, steps_per_pitch: int, duration: float,
+                          settle: float) -> dict:
+    """The paper car on a perfect rail at 350 km/h from the static start (monolithic), with
+    Δt a whole fraction of the time to pass one slab pitch. Returns the deviation F/P₀ − 1
+    per wheelset, and over whole pitches after ``settle`` its mean and the amplitude of each
+    harmonic of the slab-pitch passing frequency v/pitch (the fastener passing v/spacing is
+    harmonic pitch/spacing): a perfect rail on discrete supports is a periodic excitation."""
+    track = TrackParams()
+    dt = track.slab_pitch / SPEED / steps_per_pitch
+    scenario = coupled_scenario(duration_s=duration, dt_s=dt, irregularity={"type": "none"},
+                                track_parameters={"element_length": element_length})
+    run = run_scenario(scenario, folder)
+    deviation = run["force"] / np.asarray(run["summary"]["static_wheelset_load_N"]) - 1
+    steady = np.flatnonzero(run["t"] >= settle - 1e-12)
+    pitches = steady.size // steps_per_pitch
+    if pitches < 1:
+        raise ValueError(f"duration {duration} s leaves less than one slab pitch after settle = {settle} s")
+    window = deviation[steady[: pitches * steps_per_pitch]]
+    amplitude = harmonic_amplitudes(window, pitches)
+    return {"t": run["t"], "x": run["x"][:, 0], "deviation": deviation, "dt": dt, "mean": window.mean(axis=0),
+            "frequency": np.arange(1, amplitude.shape[0] + 1) * SPEED / track.slab_pitch, "amplitude": amplitude,
+            "fastener_harmonic": round(track.slab_pitch / track.fastener_spacing), "pitches": pitches,
+            "steady_peak": float(np.max(np.abs(window))), "start_peak": float(np.max(np.abs(deviation[: steady[0]]))),
+            "wall_time_s": run["summary"]["wall_time_s"]}
+
+
 def chinese_octave_targets(edges) -> np.ndarray:
     """∫G dn (m²) of the TB/T 3352 spectrum over each [lo, hi) in ``edges`` (cycles/m), in
     closed form: ∫A n^-k dn = A (hi^(1-k) − lo^(1-k))/(1 − k) on each piece."""

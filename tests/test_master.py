@@ -39,7 +39,8 @@ def test_perfect_rail_standing_vehicle_stays_at_rest(tmp_path, coupling):
 @pytest.mark.xfail(strict=True, reason="discrete fasteners every 0.65 m excite the wheels at 150 Hz at "
                    "350 km/h (sleeper-passing), and the start at speed from the static basin adds a "
                    "transient: forces vary by 1-2 % in steady state and 8 % at the start, not 0.1 % "
-                   "(issue 4 note); what holds instead is the test after this one")
+                   "(issue 4 note; converged under mesh and step refinement, `vtim validate` case "
+                   "sleeper-passing); what holds instead is the test after this one")
 def test_perfect_rail_at_350_kmh_keeps_static_loads_within_0_1_percent(tmp_path):
     deviation, _ = _perfect_rail(tmp_path, "feedthrough", 350 / 3.6)
     assert np.max(np.abs(deviation)) < 1e-3

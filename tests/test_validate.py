@@ -133,6 +133,17 @@ def test_chinese_octave_targets_add_up_to_the_band_rms():
     assert vc.chinese_octave_targets([(0.05, 0.1)])[0] == pytest.approx(numeric, rel=1e-9)
 
 
+def test_harmonic_amplitudes_of_a_periodic_signal_over_whole_periods():
+    periods, per_period = 3, 670
+    t = np.arange(periods * per_period) / per_period  # in periods
+    harmonics = 1.5 * np.cos(2 * np.pi * t + 0.3) + 0.04 * np.sin(2 * np.pi * 10 * t)
+    slower = 0.7 * np.sin(2 * np.pi * t / periods)  # one cycle over the window: not a harmonic
+    amplitude = vc.harmonic_amplitudes(np.column_stack([0.2 + harmonics + slower, -harmonics]), periods)
+    assert amplitude[[0, 9], 0] == pytest.approx([1.5, 0.04], abs=1e-12)
+    assert np.allclose(amplitude[:, 1], amplitude[:, 0], atol=1e-12)
+    assert np.max(np.delete(amplitude[:, 0], [0, 9])) < 1e-12
+
+
 # Cases of the quick set that fail today, with why (found by `vtim validate`, reported on the
 # issue); the strict xfail below turns red once one is fixed, so the entry is then removed.
 KNOWN_FAILING: dict = {}
