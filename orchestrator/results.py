@@ -21,7 +21,7 @@ SCALARS = {"t": "s", "carbody_az": "m/s²", "carbody_z": "m", "iterations": "-"}
 class ResultWriter:
     """Buffers :class:`StepData` rows and appends them to resizable HDF5 datasets."""
 
-    def __init__(self, path: Path, n: int, attrs: dict, chunk: int = 2048):
+    def __init__(self, path: Path, n: int, attrs: dict, chunk: int = 2048, statistics_from_s: float = 0.0):
         self.path, self.n, self.chunk = Path(path), n, chunk
         # Rows are appended once and never read back: a small chunk cache keeps memory flat.
         self.file = h5py.File(self.path, "w", rdcc_nbytes=64 * 1024)
@@ -37,7 +37,7 @@ class ResultWriter:
             self.sets[name] = ds
         self.buffer: list[StepData] = []
         self.rows = 0
-        self.stats = RunningStats()
+        self.stats = RunningStats(statistics_from_s)
 
     def add(self, data: StepData) -> None:
         self.buffer.append(data)
@@ -67,15 +67,27 @@ class ResultWriter:
         self.file.close()
 
 
-class RunningStats:
-    """Extremes and sums over the run, updated per written block."""
+def past_preliminary(t: np.ndarray, from_s: float) -> np.ndarray:
+    """Which recorded end-of-step times ``t`` lie past the preliminary stage that ends at ``from_s``."""
+    return t >= from_s * (1 - 1e-12)
 
-    def __init__(self):
+
+class RunningStats:
+    """Extremes and sums over the recorded steps from ``from_s`` on (the preliminary stage
+    before it is left out), updated per written block."""
+
+    def __init__(self, from_s: float = 0.0):
+        self.from_s = from_s
         self.f_max, self.f_min = -np.inf, np.inf
         self.az_sq, self.az_max, self.az_count = 0.0, 0.0, 0
         self.rail_max = 0.0
 
     def update(self, block: dict) -> None:
+        if self.from_s > 0:
+            kept = past_preliminary(block["t"], self.from_s)
+            if not kept.any():
+                return
+            block = {name: values[kept] for name, values in block.items()}
         force = block["force"]
         self.f_max = max(self.f_max, float(force.max()))
         self.f_min = min(self.f_min, float(force.min()))
@@ -106,6 +118,7 @@ def summary(scenario, steps: int, wall_time: float, stats: RunningStats, static_
         "carbody_acceleration_max_m_s2": stats.az_max if has_car else None,
         "rail_displacement_max_m": stats.rail_max,
         "wheel_load_reduction_max": (p0 - stats.f_min) / p0,
+        "statistics_from_m": scenario.statistics_from_m,
         "static_wheelset_load_N": [float(v) for v in static_loads],
         "peak_rss_mb": peak_rss_mb,
     }
@@ -122,7 +135,10 @@ def plot(folder: Path) -> list[Path]:
 
     with h5py.File(folder / "results.h5", "r") as f:
         t = f["t"][:]
-        x = f["x"][:, 0]
+        scenario = json.loads(f.attrs["scenario"])
+        # distance run: where wheelset 1 is, or in fixed-point mode how far the rail has moved
+        x = scenario["x_start_m"] + scenario["speed_m_s"] * t
+        preliminary_m = scenario.get("statistics_from_m", 0.0)
         series = {
             "wheel_rail_force": (f["force"][:, 0] / 1e3, "wheel–rail force, wheelset 1 [kN]"),
             "carbody_acceleration": (f["carbody_az"][:], "car-body vertical acceleration [m/s²]"),
@@ -135,12 +151,17 @@ def plot(folder: Path) -> list[Path]:
             continue
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5))
         ax1.plot(x, values, lw=0.6)
-        ax1.set_xlabel("distance of wheelset 1 [m]")
+        if preliminary_m > 0:
+            ax1.axvspan(scenario["x_start_m"], scenario["x_start_m"] + preliminary_m, color="grey", alpha=0.15,
+                        label=f"first {preliminary_m:g} m: not in the summary statistics or the PSD")
+            ax1.legend(loc="upper right", fontsize=8)
+        ax1.set_xlabel("distance run [m] (position of wheelset 1 when moving)")
         ax1.set_ylabel(label)
         ax1.grid(alpha=0.3)
-        nper = min(len(values), 2**14)
+        kept = values[past_preliminary(t, preliminary_m / scenario["speed_m_s"] if preliminary_m > 0 else 0.0)]
+        nper = min(len(kept), 2**14)
         if nper > 16:
-            freq, psd = welch(values - np.mean(values), fs=fs, nperseg=nper)
+            freq, psd = welch(kept - np.mean(kept), fs=fs, nperseg=nper)
             ax2.loglog(freq[1:], psd[1:], lw=0.7)
         ax2.set_xlabel("frequency [Hz]")
         ax2.set_ylabel("PSD [unit²/Hz]")

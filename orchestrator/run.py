@@ -89,7 +89,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         coupler = Coupler(scenario.coupling, hertz, irregularity, scenario.dt_s, pair=pair,
                           extrapolate=scenario.extrapolate, irregularity_speed=scenario.irregularity_speed)
     folder.mkdir(parents=True)
-    writer = ResultWriter(folder / "results.h5", coupler.n, {"scenario": describe(scenario)})
+    writer = ResultWriter(folder / "results.h5", coupler.n, {"scenario": describe(scenario)},
+                          statistics_from_s=scenario.statistics_from_s)
     steps = scenario.steps
     bar = tqdm(total=steps, disable=not progress, unit="step", mininterval=0.5,
                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}] {postfix}")

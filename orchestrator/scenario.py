@@ -36,6 +36,7 @@ class Scenario:
     extrapolate: bool = False
     irregularity: dict = field(default_factory=lambda: {"type": "psd", "psd": "china-ballastless", "seed": 1})
     output_every: int = 1
+    statistics_from_m: float = 0.0  # distance run before the summary statistics start (the paper's M)
     plots: bool = True
     wheel_radius_m: float = 0.43
 
@@ -57,11 +58,23 @@ class Scenario:
             raise ScenarioError(f"mode = {self.mode!r} is not allowed: choose moving or fixed-point")
         if not (isinstance(self.output_every, int) and self.output_every >= 1):
             raise ScenarioError(f"output_every = {self.output_every!r} is not allowed: must be a whole number >= 1")
+        m = self.statistics_from_m
+        if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0):
+            raise ScenarioError(f"output.statistics_from_m = {m!r} is not allowed: must be a number >= 0")
+        covered = self.distance_m if self.duration_s is None else self.speed_m_s * self.duration_s
+        if m > 0 and m >= covered:
+            raise ScenarioError(f"output.statistics_from_m = {m!r} m is not allowed: must be shorter than the "
+                                f"{covered:g} m the run covers, or 0")
 
     @property
     def run_distance(self) -> float:
         """Distance the irregularity passes under the wheels over the run (m)."""
         return self.steps * self.dt_s * self.speed_m_s
+
+    @property
+    def statistics_from_s(self) -> float:
+        """Time at which the summary statistics start: ``statistics_from_m`` run at speed."""
+        return self.statistics_from_m / self.speed_m_s if self.statistics_from_m > 0 else 0.0
 
     @property
     def vehicle_speed(self) -> float:
@@ -86,7 +99,7 @@ _SECTIONS = {
     "run": {"speed_kmh": None, "speed_m_s": "speed_m_s", "distance_m": "distance_m", "duration_s": "duration_s", "dt_s": "dt_s",
             "x_start_m": "x_start_m", "coupling": "coupling", "extrapolate": "extrapolate", "mode": "mode"},
     "irregularity": None,
-    "output": {"every": "output_every", "plots": "plots"},
+    "output": {"every": "output_every", "statistics_from_m": "statistics_from_m", "plots": "plots"},
     "contact": {"wheel_radius_m": "wheel_radius_m"},
 }
 

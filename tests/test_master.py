@@ -106,6 +106,30 @@ def test_same_scenario_runs_with_another_vehicle(tmp_path, vehicle, n):
         assert np.max(np.abs(force / np.array(summary["static_wheelset_load_N"]) - 1)) < 1e-3
 
 
+@pytest.mark.parametrize("statistics_from_m, every", [(0.0, 1), (12.0, 3)])
+def test_summary_statistics_are_those_of_the_recorded_histories_after_the_preliminary_stage(
+        tmp_path, statistics_from_m, every):
+    scenario = Scenario(distance_m=30.0, coupling="monolithic", plots=False, output_every=every,
+                        statistics_from_m=statistics_from_m)
+    summary = run(scenario, tmp_path / "run", progress=False)
+    with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
+        t, force, az, rail = f["t"][:], f["force"][:], f["carbody_az"][:], f["rail_z"][:]
+    assert t.size == -(-scenario.steps // every)  # every n-th step and the last
+    kept = t * scenario.speed_m_s >= statistics_from_m - 1e-9
+    assert kept.sum() < t.size if statistics_from_m else kept.all()
+    p0 = min(summary["static_wheelset_load_N"])
+    expected = {"wheel_rail_force_max_N": force[kept].max(), "wheel_rail_force_min_N": force[kept].min(),
+                "carbody_acceleration_rms_m_s2": np.sqrt(np.mean(az[kept] ** 2)),
+                "carbody_acceleration_max_m_s2": np.abs(az[kept]).max(),
+                "rail_displacement_max_m": rail[kept].max(),
+                "wheel_load_reduction_max": (p0 - force[kept].min()) / p0}
+    for key, value in expected.items():
+        assert summary[key] == pytest.approx(value, rel=1e-12), key
+    assert summary["statistics_from_m"] == statistics_from_m
+    if statistics_from_m:  # the start-up stage left out changes the figures
+        assert summary["carbody_acceleration_rms_m_s2"] != pytest.approx(np.sqrt(np.mean(az ** 2)), rel=1e-3)
+
+
 BAD = {
     "distance": "[run]\ndistance_m = -5\n",
     "dt": "[run]\ndt_s = 0\n",
@@ -113,6 +137,8 @@ BAD = {
     "toml": "[run\ndistance_m = 5\n",
     "unknown": "[run]\ndistanse_m = 5\n",
     "missing_fmu": "[vehicle]\nmodel = 'nowhere.fmu'\n",
+    "statistics_from_beyond_the_run": "[run]\ndistance_m = 20\n[output]\nstatistics_from_m = 20\n",
+    "statistics_from_negative": "[output]\nstatistics_from_m = -1\n",
 }
 
 
