@@ -177,7 +177,8 @@ class SlabTrack:
         start); refuses, without changing anything, positions the step cannot take: outside
         the window as it will be, or so far ahead that more than one shift would be due."""
         w = self.window
-        x_min, x_max = float(x.min()), float(x.max())
+        values = x.tolist()
+        x_min, x_max = min(values), max(values)
         limit = w.buffer_length + w.cycle_length - 1e-9
         shift = w.cyclic and x_min - self.x0 >= limit
         lo = self.x0 + (w.cycle_length if shift else 0.0)
@@ -368,13 +369,13 @@ def _finite_array(name: str, values, length: int | None = None) -> np.ndarray:
     """``values`` as a 1-D float array of ``length`` finite numbers, or a ValueError naming the
     first bad entry."""
     array = np.asarray(values, dtype=float)
-    if array.ndim == 1 and (length is None or array.size == length) and math.isfinite(array.sum()):
-        return array  # the stepping's fast path
+    if array.ndim == 1 and (length is None or array.size == length) and math.isfinite(sum(array.tolist())):
+        return array  # the stepping's fast path (a Python sum of a few floats beats numpy's)
     if array.ndim == 0:
         array = np.atleast_1d(array)
     if array.ndim != 1 or (length is not None and array.size != length):
         raise ValueError(f"{name} must be a 1-D sequence of {length or 'n'} numbers, got shape {array.shape}")
-    if not math.isfinite(array.sum()):
-        bad = np.flatnonzero(~np.isfinite(array))
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:  # (a sum can overflow where every entry is finite)
         raise ValueError(f"{name}[{bad[0] + 1}] = {float(array[bad[0]])} is not allowed: must be finite")
     return array

@@ -50,6 +50,8 @@ class VtimTrack(Fmi2Slave):
         self._read_plans = {}  # value references asked for -> (table positions, needs layers)
         self._compliance = np.zeros((n, n))
         self._output_position = {}  # value reference -> position in the output table
+        self._input_position = {}  # value reference -> ("x" or "forces", contact index)
+        self._write_plans = {}  # value references written -> (that input array, contact indices)
 
         self.register_variable(Integer("n_contacts", causality=Fmi2Causality.calculatedParameter,
                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
@@ -66,12 +68,12 @@ class VtimTrack(Fmi2Slave):
                                nested=False)
         for j in range(n):
             c = f"contact[{j + 1}]"
-            self.register_variable(Real(f"{c}.x", causality=Fmi2Causality.input, start=0.0,
-                                        getter=lambda j=j: self.x[j], setter=lambda v, j=j: self._set_x(j, v)),
-                                   nested=False)
-            self.register_variable(Real(f"{c}.force", causality=Fmi2Causality.input, start=0.0,
-                                        getter=lambda j=j: self.forces[j],
-                                        setter=lambda v, j=j: self._set_force(j, v)), nested=False)
+            for name, array, setter in (("x", "x", self._set_x), ("force", "forces", self._set_force)):
+                var = Real(f"{c}.{name}", causality=Fmi2Causality.input, start=0.0,
+                           getter=lambda j=j, array=array: getattr(self, array)[j],
+                           setter=lambda v, j=j, setter=setter: setter(j, v))
+                self.register_variable(var, nested=False)
+                self._input_position[var.value_reference] = (array, j)
             for i, out in enumerate(OUTPUTS):
                 self._register_output(f"{c}.{out}", i * n + j)
             for k in range(n):
@@ -126,6 +128,22 @@ class VtimTrack(Fmi2Slave):
         positions, layers = plan
         return self._outputs(layers)[positions].tolist()
 
+    def set_real(self, vrs, values):
+        """One vectorised write when every variable is a contact position, or every one a
+        contact force (the master's hot path; pythonfmu would call one setter per variable)."""
+        key = tuple(vrs)
+        plan = self._write_plans.get(key)
+        if plan is None:
+            targets = [self._input_position.get(vr, (None, None)) for vr in vrs]
+            arrays = {array for array, _ in targets}
+            if len(arrays) != 1 or None in arrays:
+                return super().set_real(vrs, values)
+            plan = self._write_plans[key] = (arrays.pop(), np.array([j for _, j in targets]))
+        array, positions = plan
+        getattr(self, array)[positions] = values
+        if array == "forces":
+            self._table_level = 0
+
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
 
@@ -147,9 +165,10 @@ class VtimTrack(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         model = self.model
-        if not math.isfinite(self.forces.sum() + self.x.sum()):
-            bad = [f"contact[{j + 1}].{name} = {vals[j]}" for name, vals in (("force", self.forces), ("x", self.x))
-                   for j in np.flatnonzero(~np.isfinite(vals))]
+        bad = [] if math.isfinite(sum(self.forces.tolist()) + sum(self.x.tolist())) else \
+            [f"contact[{j + 1}].{name} = {vals[j]}" for name, vals in (("force", self.forces), ("x", self.x))
+             for j in np.flatnonzero(~np.isfinite(vals))]
+        if bad:
             self._error(f"step at t = {current_time} s rejected: {', '.join(bad)} is not finite")
             return False
         try:

@@ -65,8 +65,8 @@ class VehicleModel(Protocol):
 def force_problem(F, n: int) -> str | None:
     """A message naming the first bad contact force in ``F`` (shape (n,), finite), else None."""
     F = np.asarray(F, dtype=float)
-    if F.shape == (n,) and math.isfinite(F.sum()):
-        return None  # the stepping's fast path
+    if F.shape == (n,) and math.isfinite(sum(F.tolist())):
+        return None  # the stepping's fast path (a Python sum of a few floats beats numpy's)
     if F.shape != (n,):
         return f"contact forces have shape {F.shape}; ({n},) are required (one per wheelset)"
     bad = np.flatnonzero(~np.isfinite(F))

@@ -74,12 +74,16 @@ class VehicleSlave(Fmi2Slave):
                 name, causality=Fmi2Causality.calculatedParameter, variability=Fmi2Variability.fixed,
                 initial=Fmi2Initial.calculated, getter=lambda value=value: value,
             ), nested=False)
+        self._force_position = {}  # value reference -> wheelset index
+        self._write_plans = {}  # value references written -> their wheelset indices
         for i in range(n):
-            self.register_variable(Real(
+            var = Real(
                 f"wheelset[{i + 1}].force", causality=Fmi2Causality.input,
                 variability=Fmi2Variability.continuous, start=float(self._forces[i]),
                 getter=lambda i=i: self._forces[i], setter=lambda value, i=i: self._set_force(i, value),
-            ), nested=False)
+            )
+            self.register_variable(var, nested=False)
+            self._force_position[var.value_reference] = i
         start = self._model.output_vector(self._forces)
         self._output_position = {}  # value reference -> index in output_vector
         self._read_plans = {}  # value references asked for -> their indices
@@ -114,6 +118,19 @@ class VehicleSlave(Fmi2Slave):
                 return super().get_real(vrs)
             positions = self._read_plans[key] = np.array(positions)
         return self._output_values()[positions].tolist()
+
+    def set_real(self, vrs, values):
+        """One vectorised write when every variable is a force input (the master's hot path;
+        pythonfmu would call one setter per variable)."""
+        key = tuple(vrs)
+        positions = self._write_plans.get(key)
+        if positions is None:
+            positions = [self._force_position.get(vr) for vr in vrs]
+            if None in positions:
+                return super().set_real(vrs, values)
+            positions = self._write_plans[key] = np.array(positions)
+        self._forces[positions] = values
+        self._values = None
 
     # -- life cycle -----------------------------------------------------------------------------
     def exit_initialization_mode(self):

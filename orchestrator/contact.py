@@ -63,29 +63,44 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     """Solve F = Hertz(δ(F)) with δ affine in F: δ(F) = gap_at_guess + coupling·(F − guess).
 
     ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair).
-    Newton with the exact Jacobian I − diag(H'(δ))·coupling, from ``start`` (default: the
-    guess); loss of contact (δ ≤ 0) gives F = 0 in the same iteration. Stops once the Newton
-    update is below ``tol`` times the force, in the 2-norm, with 1 N as the least force scale
-    (Newton converges quadratically, so the residual left is far smaller); returns
-    (F, Newton iterations).
+    Newton with the exact Jacobian J = I − diag(H'(δ))·coupling, from ``start`` (default: the
+    guess); loss of contact (δ ≤ 0) gives F = 0 in the same iteration. Returns (F, Newton
+    iterations) once the error left in F is below ``tol`` times the force (2-norm, 1 N the least
+    force scale): when the update s itself is that small, or, with every wheel in contact
+    and s small, when the error Newton's quadratic convergence leaves after it is ten times
+    smaller, e ≈ J⁻¹·½H''(δ)(coupling·s)² with H'' = ¾c²/(c√δ) (Kelley 1995, §5.1), which
+    saves the iteration that would only confirm it.
     """
     guess = np.asarray(guess, dtype=float)
     F = np.array(guess if start is None else start, dtype=float)
     eye = _identity(F.size)
-    limit = tol * tol * max(float(F @ F), 1.0)
+    force_scale = max(float(F @ F), 1.0)
+    limit = tol * tol * force_scale
     scale = hertz.coefficient
+    offset = gap_at_guess - coupling @ guess  # δ(F) = offset + coupling·F
+    jacobian_part = -1.5 * coupling  # J = I + diag(c√δ)·(−1.5 coupling)
     for iteration in range(1, max_iter + 1):
-        delta = coupling @ (F - guess)
-        delta += gap_at_guess
+        delta = coupling @ F
+        delta += offset
         np.maximum(delta, 0.0, out=delta)
         root = np.sqrt(delta)
         root *= scale
         residual = F - delta * root  # F − Hertz(δ)
-        _, _, step, info = lapack.dgesv(eye - (1.5 * root)[:, None] * coupling, residual)
+        jacobian = root[:, None] * jacobian_part
+        jacobian += eye
+        _, _, step, info = lapack.dgesv(jacobian, residual)
         if info != 0:
             raise ContactNotConverged(f"contact Jacobian is singular (dgesv info = {info})")
         F -= step
-        if float(step @ step) <= limit:
+        size = float(step @ step)
+        if size <= limit:
             return F, iteration
+        if size <= 1e-6 * force_scale and min(root.tolist()) > 0.0:  # asymptotic, all wheels in contact
+            change = coupling @ step
+            left = change * change
+            left /= root
+            left *= 0.375 * scale * scale
+            if float(left @ left) <= 1e-2 * limit:
+                return F, iteration
     raise ContactNotConverged(f"contact Newton did not converge in {max_iter} iterations "
                               f"(last update {np.abs(step).max():.3g} N)")

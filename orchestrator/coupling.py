@@ -226,6 +226,7 @@ class Coupler:
         self.interface_compliance = None
         self.total_iterations = 0
         self._last = None
+        self._recording = True  # whether the step being made will be recorded
 
     def r(self, x):
         """Rail irregularity under wheel positions ``x`` at the end of the current step."""
@@ -239,6 +240,7 @@ class Coupler:
         """Advance from t_k = k·Δt to t_{k+1}; return what the results need if ``record``."""
         t = k * self.dt
         self.t_end = (k + 1) * self.dt
+        self._recording = record
         try:
             x, r, iterations = self._step(t)
             self.total_iterations += iterations
@@ -365,7 +367,8 @@ class Coupler:
         gap = self.gap(vehicle.wheelset_z(guess), track.rail_z(guess), r)
         force, iterations = solve_contact(self.hertz, gap, vehicle.compliance - track.compliance, guess,
                                           self.tol, self.max_iter, self._extrapolated_force())
-        self._last = (track.contact_response(force), vehicle.outputs(force), vehicle.wheelset_z(force))
+        if self._recording:  # read while the step is pending, as the FMUs' outputs are
+            self._last = (track.contact_response(force), vehicle.outputs(force), vehicle.wheelset_z(force))
         vehicle.commit(force)
         track.commit(force)
         self.force_before, self.force = self.force, force

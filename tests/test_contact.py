@@ -59,6 +59,36 @@ def test_contact_newton_converges_quadratically():
     assert errors[1] < 10 * errors[0] ** 2 and errors[2] < max(10 * errors[1] ** 2, 1e-14)
 
 
+def _dynamic_coupling(diagonal):
+    """∂δ/∂F over one step as the coupled run has it (wheel and rail inertia dominate): a
+    diagonal ``diagonal`` (m/N) and weak coupling within each bogie."""
+    coupling = np.diag(diagonal)
+    coupling[0, 1] = coupling[1, 0] = coupling[2, 3] = coupling[3, 2] = 1e-4 * np.mean(diagonal)
+    return coupling
+
+
+@pytest.mark.parametrize("coupling", [_dynamic_coupling([-1.78e-11, -1.72e-11, -1.70e-11, -1.78e-11]),  # Δt 0.05 ms
+                                      _dynamic_coupling([-1.35e-10, -1.34e-10, -1.33e-10, -1.36e-10]),  # Δt 0.2 ms
+                                      coupled_case()[0]],  # static-like, strongly coupled
+                         ids=["dt-0.05ms", "dt-0.2ms", "static"])
+def test_contact_newton_stops_early_only_with_the_error_within_tolerance(coupling):
+    """After an update s, Newton's quadratic convergence predicts the error left; stopping on
+    that prediction saves the confirming iteration and must keep F within tol of the solution
+    (from fsolve). Starts from 1e-6 to 1e-2 of the force away: both outcomes occur."""
+    hertz, tol = Hertz(), 1e-9
+    guess = np.full(4, P0)
+    gap = hertz.compression(guess) * np.array([1.0, 1.01, 0.99, 1.02])
+    exact = fsolve(lambda f: f - hertz.force(gap + coupling @ (f - guess)), guess, xtol=1e-15)
+    iterations = set()
+    for distance in np.geomspace(1e-6, 1e-2, 17):
+        for sign in (1, -1):
+            start = exact * (1 + sign * distance * np.array([1.0, -0.5, 0.8, -1.0]))
+            F, it = solve_contact(hertz, gap, coupling, guess, tol=tol, start=start)
+            assert np.linalg.norm(F - exact) <= tol * np.linalg.norm(exact), (distance, it)
+            iterations.add(it)
+    assert 1 in iterations and max(iterations) >= 2
+
+
 def test_lost_contact_gives_zero_force_and_the_rest_still_solves():
     hertz = Hertz()
     coupling, gap = coupled_case()
