@@ -191,9 +191,6 @@ class SlabTrack:
             )
         return shift
 
-    def check_positions(self, x) -> None:
-        """Refuse contact positions the next step cannot take (see :meth:`_plan_window`)."""
-        self._plan_window(_finite_array("contact x", x))
 
     # -- solves ------------------------------------------------------------------------------
     def static(self, forces) -> None:
@@ -235,9 +232,22 @@ class SlabTrack:
 
         Afterwards ``compliance[j, k]`` = ∂z_j/∂F_k (m/N) for the rail under the contacts.
         """
-        stepper = self._stepper if self._stepper is not None and self._stepper.dt == dt else self.stepper(dt)
         x = _finite_array("contact x", x, len(self.geometry.x))
-        if self._plan_window(x):
+        self._predict(x, self._plan_window(x), dt)
+
+    def commit_and_predict(self, forces, x, dt: float) -> None:
+        """:meth:`commit` the pending step with ``forces``, then :meth:`predict` the next one
+        to ``x``, refusing bad input before anything changes (a discarded FMU step must leave
+        the state as it was)."""
+        x = _finite_array("contact x", x, len(self.geometry.x))
+        shift = self._plan_window(x)  # the window origin does not change in a commit
+        self.commit(forces)
+        self._predict(x, shift, dt)
+
+    def _predict(self, x: np.ndarray, shift: bool, dt: float) -> None:
+        """:meth:`predict` for positions already checked, ``shift`` from :meth:`_plan_window`."""
+        stepper = self._stepper if self._stepper is not None and self._stepper.dt == dt else self.stepper(dt)
+        if shift:
             self._shift()
         geo = self._geometry(x)
         gains = self._contact_gains(geo)
@@ -255,6 +265,11 @@ class SlabTrack:
     def rail_z(self, forces) -> np.ndarray:
         """Rail displacement under the contacts at the end of the pending step for ``forces``."""
         return self._require_pending()[3][0] + self.compliance @ forces
+
+    def rail_response(self, forces) -> np.ndarray:
+        """Rail [z; vz; az] (3 × contacts) under the contacts at the end of the pending step
+        for ``forces``: the free response plus (1, 2/Δt, 4/Δt²)·compliance·F (Newmark)."""
+        return self._require_pending()[3] + self._stepper.response_rates * (self.compliance @ forces)
 
     def _end_increment(self, forces) -> np.ndarray:
         """d = u₁ − u₀ of the pending step for end-of-step contact ``forces``: the free
@@ -307,9 +322,8 @@ class SlabTrack:
                 out["csl_z"] = _dot(geo.N, self.u[geo.csl_dofs])
             return out
         forces = np.asarray(forces, dtype=float)
-        free = self._pending[3]
-        dz = self.compliance @ forces
-        out = {"z": free[0] + dz, "vz": free[1] + self._stepper.a1 * dz, "az": free[2] + self._stepper.a0 * dz}
+        rail = self.rail_response(forces)
+        out = {"z": rail[0], "vz": rail[1], "az": rail[2]}
         if self._layered and layers:
             dofs = self._pending[1].layer_dofs
             out["slab_z"], out["csl_z"] = np.einsum("jp,ijp->ij", geo.N, self.Y.take(dofs) + self._end_increment(forces).take(dofs))

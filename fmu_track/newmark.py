@@ -75,6 +75,7 @@ class NewmarkStepper:
         # (u₁, v₁, a₁) from (u₀, v₀, a₀, d), as in advance(): rows u, v, a
         self.free_from_contacts = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, -1.0, 0.0, self.a1],
                                             [0.0, -self.a2, -1.0, self.a0]])
+        self.response_rates = self.free_from_contacts[:, 3:]  # ∂(u₁, v₁, a₁)/∂d, a column
 
     def free_increment(self, Y: np.ndarray, load_response: np.ndarray | None = None) -> np.ndarray:
         """d = u₁ − u₀ for zero load at the end of the step; a load f₁ adds K_eff⁻¹ f₁.

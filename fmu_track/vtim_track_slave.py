@@ -104,12 +104,14 @@ class VtimTrack(Fmi2Slave):
             n = self.n_contacts
             if self._table is None:
                 self._table = np.zeros(len(OUTPUTS) * n + n * n)
-            if self.model is not None:
+            if self.model is not None and self.pending and not layers:  # the hot path: z, vz, az at once
+                self._table[:3 * n] = self.model.rail_response(self.forces).ravel()
+            elif self.model is not None:
                 response = self.model.contact_response(self.forces, layers=layers)
                 for i, name in enumerate(OUTPUTS):
                     if name in response:
                         self._table[i * n:(i + 1) * n] = response[name]
-                self._table[len(OUTPUTS) * n:] = self._compliance.ravel()
+            self._table[len(OUTPUTS) * n:] = self._compliance.ravel()
             self._table_level = level
         return self._table
 
@@ -129,20 +131,37 @@ class VtimTrack(Fmi2Slave):
         return self._outputs(layers)[positions].tolist()
 
     def set_real(self, vrs, values):
-        """One vectorised write when every variable is a contact position, or every one a
-        contact force (the master's hot path; pythonfmu would call one setter per variable)."""
+        """Vectorised writes when every variable is a contact input: positions, forces, or a
+        block of each (the master's hot path; pythonfmu would call one setter per variable)."""
         key = tuple(vrs)
         plan = self._write_plans.get(key)
         if plan is None:
-            targets = [self._input_position.get(vr, (None, None)) for vr in vrs]
-            arrays = {array for array, _ in targets}
-            if len(arrays) != 1 or None in arrays:
+            plan = self._write_plans[key] = self._write_plan(vrs)
+            if plan is None:
                 return super().set_real(vrs, values)
-            plan = self._write_plans[key] = (arrays.pop(), np.array([j for _, j in targets]))
-        array, positions = plan
-        getattr(self, array)[positions] = values
-        if array == "forces":
+        groups, forces_change = plan
+        for array, positions, block in groups:
+            getattr(self, array)[positions] = values[block]
+        if forces_change:
             self._table_level = 0
+
+    def _write_plan(self, vrs):
+        """([(input array, contact indices, slice of the values)], whether forces change), or
+        None unless the variables are contact inputs in at most one block per array."""
+        targets = [self._input_position.get(vr) for vr in vrs]
+        if None in targets:
+            return None
+        groups, start = [], 0
+        while start < len(targets):
+            array = targets[start][0]
+            stop = start
+            while stop < len(targets) and targets[stop][0] == array:
+                stop += 1
+            groups.append((array, np.array([j for _, j in targets[start:stop]]), slice(start, stop)))
+            start = stop
+        if len({array for array, _, _ in groups}) != len(groups):
+            return None
+        return groups, any(array == "forces" for array, _, _ in groups)
 
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -172,11 +191,11 @@ class VtimTrack(Fmi2Slave):
             self._error(f"step at t = {current_time} s rejected: {', '.join(bad)} is not finite")
             return False
         try:
-            model.check_positions(self.x)  # before committing: a discarded step changes nothing
-            if self.pending:
-                model.commit(self.forces)
+            if self.pending:  # checks before committing: a discarded step changes nothing
+                model.commit_and_predict(self.forces, self.x, step_size)
                 self.pending = False
-            model.predict(self.x, step_size)
+            else:
+                model.predict(self.x, step_size)
             if self.direct_feedthrough:
                 self.pending = True
             else:

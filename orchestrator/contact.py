@@ -65,11 +65,12 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair).
     Newton with the exact Jacobian J = I − diag(H'(δ))·coupling, from ``start`` (default: the
     guess); loss of contact (δ ≤ 0) gives F = 0 in the same iteration. Returns (F, Newton
-    iterations) once the error left in F is below ``tol`` times the force (2-norm, 1 N the least
-    force scale): when the update s itself is that small, or, with every wheel in contact
-    and s small, when the error Newton's quadratic convergence leaves after it is ten times
-    smaller, e ≈ J⁻¹·½H''(δ)(coupling·s)² with H'' = ¾c²/(c√δ) (Kelley 1995, §5.1), which
-    saves the iteration that would only confirm it.
+    iterations) once the error left in F is below ``tol`` times the force (2-norm; 1 N is the
+    least force scale). That holds when the update s is that small; or, when every wheel is
+    in contact and s is small, when the error that quadratic convergence predicts after s is
+    ten times smaller: e ≈ J⁻¹·½H''(δ)(coupling·s)², with H'' = ¾c²/(c√δ) and ‖J⁻¹‖ ≲ 1
+    (Newton's local convergence, e.g. Kelley 1995, §5.1). The second test saves the
+    iteration that would only confirm convergence.
     """
     guess = np.asarray(guess, dtype=float)
     F = np.array(guess if start is None else start, dtype=float)

@@ -184,6 +184,7 @@ def _accessors(pair: FmuPair) -> dict:
         "veh_f": v.real_setter(wheelset_names("wheelset", n, "force")),
         "trk_x": t.real_setter(wheelset_names("contact", n, "x")),
         "trk_f": t.real_setter(wheelset_names("contact", n, "force")),
+        "trk_fx": t.real_setter(wheelset_names("contact", n, "force") + wheelset_names("contact", n, "x")),
     }
 
 
@@ -253,13 +254,17 @@ class Coupler:
         if not inst.do_step(t, self.dt):
             raise CouplingError(f"{inst.name} rejected the step: {' | '.join(str(r) for r in inst.errors()[-1:])}")
 
-    def _step_both(self, t: float):
-        """Step the vehicle, move the contacts to its wheelsets, step the track; return the
-        vehicle's and the track's reads after the step."""
+    def _step_both(self, t: float, track_forces: np.ndarray | None = None):
+        """Step the vehicle, move the contacts to its wheelsets (and set ``track_forces`` on
+        the track in the same call, if given), step the track; return the vehicle's and the
+        track's reads after the step."""
         a = self.pair.accessors
         self._do_step(self.pair.vehicle, t)
         veh = a["veh_step"]()
-        a["trk_x"](veh["x"])
+        if track_forces is None:
+            a["trk_x"](veh["x"])
+        else:
+            a["trk_fx"](np.concatenate([track_forces, veh["x"]]))
         self._do_step(self.pair.track, t)
         return veh, a["trk_step"]()
 
@@ -270,13 +275,18 @@ class Coupler:
 
     # feedthrough ----------------------------------------------------------------------------------
     def _step_feedthrough(self, t: float):
-        veh, trk = self._step_both(t)
+        # The last step's end forces reach the track with the new positions, in one FMI call
+        # (INTERFACE.md: set after that step, before the next); on a recorded step they were
+        # also set at once, so that the outputs recorded include them.
+        veh, trk = self._step_both(t, track_forces=self.force)
         n, x = self.n, veh["x"]
         r = self.r(x)
         coupling = veh["C"].reshape(n, n) - trk["C"].reshape(n, n)
         force, iterations = solve_contact(self.hertz, self.gap(veh["z"], trk["z"], r), coupling,
                                           self.force, self.tol, self.max_iter, self._extrapolated_force())
-        self._set_forces(force)
+        self.pair.accessors["veh_f"](force)
+        if self._recording:
+            self.pair.accessors["trk_f"](force)
         self.force_before, self.force = self.force, force
         return x, r, iterations
 
