@@ -109,9 +109,12 @@ def test_same_scenario_runs_with_another_vehicle(tmp_path, vehicle, n):
 @pytest.mark.parametrize("statistics_from_m, every", [(0.0, 1), (12.0, 3)])
 def test_summary_statistics_are_those_of_the_recorded_histories_after_the_preliminary_stage(
         tmp_path, statistics_from_m, every):
-    scenario = Scenario(distance_m=30.0, coupling="monolithic", plots=False, output_every=every,
+    scenario = Scenario(distance_m=30.0, coupling="monolithic", plots=bool(statistics_from_m), output_every=every,
                         statistics_from_m=statistics_from_m)
     summary = run(scenario, tmp_path / "run", progress=False)
+    if statistics_from_m:  # the plots shade the preliminary stage and take the PSD after it
+        assert {p.name for p in (tmp_path / "run").glob("*.png")} == {
+            "wheel_rail_force.png", "carbody_acceleration.png", "rail_displacement.png"}
     with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
         t, force, az, rail = f["t"][:], f["force"][:], f["carbody_az"][:], f["rail_z"][:]
     assert t.size == -(-scenario.steps // every)  # every n-th step and the last
