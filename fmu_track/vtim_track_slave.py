@@ -16,6 +16,7 @@ discarded (fmi2Discard).
 """
 
 import dataclasses
+import itertools
 import json
 import math
 
@@ -51,7 +52,7 @@ class VtimTrack(Fmi2Slave):
         self._compliance = np.zeros((n, n))
         self._output_position = {}  # value reference -> position in the output table
         self._input_position = {}  # value reference -> ("x" or "forces", contact index)
-        self._write_plans = {}  # value references written -> (that input array, contact indices)
+        self._write_plans = {}  # value references written -> _write_plan(them), None if not all inputs
 
         self.register_variable(Integer("n_contacts", causality=Fmi2Causality.calculatedParameter,
                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
@@ -134,11 +135,11 @@ class VtimTrack(Fmi2Slave):
         """Vectorised writes when every variable is a contact input: positions, forces, or a
         block of each (the master's hot path; pythonfmu would call one setter per variable)."""
         key = tuple(vrs)
-        plan = self._write_plans.get(key)
+        if key not in self._write_plans:
+            self._write_plans[key] = self._write_plan(vrs)
+        plan = self._write_plans[key]
         if plan is None:
-            plan = self._write_plans[key] = self._write_plan(vrs)
-            if plan is None:
-                return super().set_real(vrs, values)
+            return super().set_real(vrs, values)
         groups, forces_change = plan
         for array, positions, block in groups:
             getattr(self, array)[positions] = values[block]
@@ -151,14 +152,10 @@ class VtimTrack(Fmi2Slave):
         targets = [self._input_position.get(vr) for vr in vrs]
         if None in targets:
             return None
-        groups, start = [], 0
-        while start < len(targets):
-            array = targets[start][0]
-            stop = start
-            while stop < len(targets) and targets[stop][0] == array:
-                stop += 1
-            groups.append((array, np.array([j for _, j in targets[start:stop]]), slice(start, stop)))
-            start = stop
+        groups = []
+        for array, block in itertools.groupby(enumerate(targets), key=lambda item: item[1][0]):
+            block = list(block)
+            groups.append((array, np.array([j for _, (_, j) in block]), slice(block[0][0], block[-1][0] + 1)))
         if len({array for array, _, _ in groups}) != len(groups):
             return None
         return groups, any(array == "forces" for array, _, _ in groups)

@@ -75,7 +75,7 @@ class VehicleSlave(Fmi2Slave):
                 initial=Fmi2Initial.calculated, getter=lambda value=value: value,
             ), nested=False)
         self._force_position = {}  # value reference -> wheelset index
-        self._write_plans = {}  # value references written -> their wheelset indices
+        self._write_plans = {}  # value references written -> their wheelset indices, None if not all forces
         for i in range(n):
             var = Real(
                 f"wheelset[{i + 1}].force", causality=Fmi2Causality.input,
@@ -123,12 +123,12 @@ class VehicleSlave(Fmi2Slave):
         """One vectorised write when every variable is a force input (the master's hot path;
         pythonfmu would call one setter per variable)."""
         key = tuple(vrs)
-        positions = self._write_plans.get(key)
-        if positions is None:
+        if key not in self._write_plans:  # None: not all of them are forces
             positions = [self._force_position.get(vr) for vr in vrs]
-            if None in positions:
-                return super().set_real(vrs, values)
-            positions = self._write_plans[key] = np.array(positions)
+            self._write_plans[key] = None if None in positions else np.array(positions)
+        positions = self._write_plans[key]
+        if positions is None:
+            return super().set_real(vrs, values)
         self._forces[positions] = values
         self._values = None
 

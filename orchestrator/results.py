@@ -26,6 +26,7 @@ class ResultWriter:
         # Rows are appended once and never read back: a small chunk cache keeps memory flat.
         self.file = h5py.File(self.path, "w", rdcc_nbytes=64 * 1024)
         self.file.attrs["complete"] = False
+        self.file.attrs["statistics_from_s"] = statistics_from_s  # where the summary statistics start
         for key, value in attrs.items():
             self.file.attrs[key] = json.dumps(value) if isinstance(value, (dict, list)) else value
         self.sets = {}
@@ -139,6 +140,7 @@ def plot(folder: Path) -> list[Path]:
         # distance run: where wheelset 1 is, or in fixed-point mode how far the rail has moved
         x = scenario["x_start_m"] + scenario["speed_m_s"] * t
         preliminary_m = scenario.get("statistics_from_m", 0.0)
+        from_s = float(f.attrs.get("statistics_from_s", 0.0))
         series = {
             "wheel_rail_force": (f["force"][:, 0] / 1e3, "wheel–rail force, wheelset 1 [kN]"),
             "carbody_acceleration": (f["carbody_az"][:], "car-body vertical acceleration [m/s²]"),
@@ -158,7 +160,7 @@ def plot(folder: Path) -> list[Path]:
         ax1.set_xlabel("distance run [m] (position of wheelset 1 when moving)")
         ax1.set_ylabel(label)
         ax1.grid(alpha=0.3)
-        kept = values[past_preliminary(t, preliminary_m / scenario["speed_m_s"] if preliminary_m > 0 else 0.0)]
+        kept = values[past_preliminary(t, from_s)]
         nper = min(len(kept), 2**14)
         if nper > 16:
             freq, psd = welch(kept - np.mean(kept), fs=fs, nperseg=nper)
