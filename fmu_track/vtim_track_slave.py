@@ -18,7 +18,6 @@ discarded (fmi2Discard).
 import dataclasses
 import itertools
 import json
-import math
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -29,6 +28,7 @@ from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 OUTPUTS = ("z", "vz", "az", "slab_z", "csl_z")  # per contact
+RAIL_Z, RAIL, ALL = 1, 2, 3  # how much of the output table a read needs: rail z; rail z, vz, az; all
 
 
 class VtimTrack(Fmi2Slave):
@@ -46,10 +46,11 @@ class VtimTrack(Fmi2Slave):
         self.model = None  # SlabTrack, built in exit_initialization_mode
         self.pending = False
         self.dt = 0.0
-        self._table = None  # all outputs as one vector
-        self._table_level = 0  # how much of it is current: 0 nothing, 1 rail and compliance, 2 all
-        self._read_plans = {}  # value references asked for -> (table positions, needs layers)
-        self._compliance = np.zeros((n, n))
+        # All outputs as one vector, [z, vz, az, slab_z, csl_z] per contact then the compliance;
+        # the compliance block is written when it changes, the rest computed when asked for.
+        self._table = np.zeros(len(OUTPUTS) * n + n * n)
+        self._table_level = 0  # how much of it is current: 0 nothing, then RAIL_Z, RAIL or ALL
+        self._read_plans = {}  # value references asked for -> (table positions, level they need)
         self._output_position = {}  # value reference -> position in the output table
         self._input_position = {}  # value reference -> ("x" or "forces", contact index)
         self._write_plans = {}  # value references written -> _write_plan(them), None if not all inputs
@@ -92,29 +93,34 @@ class VtimTrack(Fmi2Slave):
 
     def _register_output(self, name: str, position: int) -> None:
         var = Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact, start=0.0,
-                   getter=lambda: self._outputs()[position])
+                   getter=lambda: self._outputs(self._level_of(position))[position])
         self.register_variable(var, nested=False)
         self._output_position[var.value_reference] = position
 
-    def _outputs(self, layers: bool = True) -> np.ndarray:
-        """Every contact output, [z, vz, az, slab_z, csl_z] per contact then the compliance,
-        for the forces currently set (recomputed only after a step or a force change; the
-        slab and CSL parts only when asked for, as they need the whole end-of-step state)."""
-        level = 2 if layers else 1
+    def _outputs(self, level: int = ALL) -> np.ndarray:
+        """The output table, current up to ``level`` for the forces currently set (recomputed
+        only after a step or a force change, and only as far as asked: the master's hot path
+        needs the rail z alone; slab and CSL need the whole end-of-step state)."""
         if self._table_level < level:
-            n = self.n_contacts
-            if self._table is None:
-                self._table = np.zeros(len(OUTPUTS) * n + n * n)
-            if self.model is not None and self.pending and not layers:  # the hot path: z, vz, az at once
-                self._table[:3 * n] = self.model.rail_response(self.forces).ravel()
-            elif self.model is not None:
-                response = self.model.contact_response(self.forces, layers=layers)
+            n, model = self.n_contacts, self.model
+            if model is not None and self.pending and level == RAIL_Z:
+                self._table[:n] = model.rail_z(self.forces)
+            elif model is not None and self.pending and level == RAIL:
+                self._table[:3 * n] = model.rail_response(self.forces).ravel()
+            elif model is not None:
+                response = model.contact_response(self.forces, layers=True)
                 for i, name in enumerate(OUTPUTS):
                     if name in response:
                         self._table[i * n:(i + 1) * n] = response[name]
-            self._table[len(OUTPUTS) * n:] = self._compliance.ravel()
+                level = ALL
             self._table_level = level
         return self._table
+
+    def _set_compliance(self) -> None:
+        """Write the compliance of the step now pending (zero if none) into the output table."""
+        n = self.n_contacts
+        self._table[len(OUTPUTS) * n:] = self.model.compliance.ravel() if self.pending else 0.0
+        self._table_level = 0
 
     def get_real(self, vrs):
         """One vectorised read when every requested variable is a contact output (the
@@ -125,11 +131,16 @@ class VtimTrack(Fmi2Slave):
             positions = [self._output_position.get(vr) for vr in vrs]
             if None in positions:
                 return super().get_real(vrs)
-            n = self.n_contacts
-            layer_block = range(OUTPUTS.index("slab_z") * n, len(OUTPUTS) * n)
-            plan = self._read_plans[key] = (np.array(positions), any(p in layer_block for p in positions))
-        positions, layers = plan
-        return self._outputs(layers)[positions].tolist()
+            plan = self._read_plans[key] = (np.array(positions), max(self._level_of(p) for p in positions))
+        positions, level = plan
+        return self._outputs(level)[positions].tolist()
+
+    def _level_of(self, position: int) -> int:
+        """How far the output table must be current to read ``position`` of it."""
+        n = self.n_contacts
+        if position < n or position >= len(OUTPUTS) * n:  # rail z, or the compliance
+            return RAIL_Z
+        return RAIL if position < 3 * n else ALL
 
     def set_real(self, vrs, values):
         """Vectorised writes when every variable is a contact input: positions, forces, or a
@@ -181,14 +192,15 @@ class VtimTrack(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         model = self.model
-        bad = [] if math.isfinite(sum(self.forces.tolist()) + sum(self.x.tolist())) else \
-            [f"contact[{j + 1}].{name} = {vals[j]}" for name, vals in (("force", self.forces), ("x", self.x))
-             for j in np.flatnonzero(~np.isfinite(vals))]
-        if bad:
-            self._error(f"step at t = {current_time} s rejected: {', '.join(bad)} is not finite")
+        # A discarded step must change nothing: the model checks its inputs before it changes
+        # anything, except that without feedthrough the forces are committed after a predict
+        # (which may shift the window), so they are checked first.
+        problem = "" if self.direct_feedthrough else self._not_finite()
+        if problem:
+            self._error(f"step at t = {current_time} s rejected: {problem}")
             return False
         try:
-            if self.pending:  # checks before committing: a discarded step changes nothing
+            if self.pending:
                 model.commit_and_predict(self.forces, self.x, step_size)
                 self.pending = False
             else:
@@ -198,12 +210,17 @@ class VtimTrack(Fmi2Slave):
             else:
                 model.commit(self.forces)
         except ValueError as exc:
-            self._error(f"step at t = {current_time} s rejected: {exc}")
+            self._error(f"step at t = {current_time} s rejected: {self._not_finite() or exc}")
             return False
         self.dt = step_size
-        self._compliance = model.compliance if self.pending else np.zeros_like(self._compliance)
-        self._table_level = 0
+        self._set_compliance()
         return True
+
+    def _not_finite(self) -> str:
+        """The inputs that are not finite, by FMI name ("" if none)."""
+        bad = [f"contact[{j + 1}].{name} = {values[j]}" for name, values in (("force", self.forces), ("x", self.x))
+               for j in np.flatnonzero(~np.isfinite(values))]
+        return f"{', '.join(bad)} is not finite" if bad else ""
 
     # -- rollback: the numpy state too (the base class saves only registered variables) --------
     def _get_fmu_state(self):
@@ -228,8 +245,7 @@ class VtimTrack(Fmi2Slave):
             self.model.set_state(state["model"])
             if self.pending:
                 self.model.predict(np.array(state["model"]["contact_x"]), self.dt)
-        self._compliance = self.model.compliance if self.pending else np.zeros_like(self._compliance)
-        self._table_level = 0
+        self._set_compliance()
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

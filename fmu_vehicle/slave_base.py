@@ -150,13 +150,17 @@ class VehicleSlave(Fmi2Slave):
                      "it must be finite and > 0", Fmi2Status.error)
             return False
         model = self._model
-        if self._pending or not self._feedthrough:
-            problem = force_problem(self._forces, model.n_wheelsets)
-            if problem:
-                self.log(f"doStep at t = {current_time!r} s refused: {problem}", Fmi2Status.error)
-                return False
-        if self._pending:
-            model.commit(self._forces)
+        # A refused step changes nothing: commit checks the forces before it changes anything;
+        # without feedthrough they are committed after the predict, so they are checked first.
+        problem = None if self._feedthrough else force_problem(self._forces, model.n_wheelsets)
+        if self._pending and not problem:
+            try:
+                model.commit(self._forces)
+            except ValueError as exc:
+                problem = str(exc)
+        if problem:
+            self.log(f"doStep at t = {current_time!r} s refused: {problem}", Fmi2Status.error)
+            return False
         # The master's clock, not a sum of steps: wheelset positions are then exactly
         # x_start − offset + v·(t + Δt), as in the monolithic reference (no drift in which step
         # a CCM window shift falls on).

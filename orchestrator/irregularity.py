@@ -344,7 +344,7 @@ def interpolate(profile: IrregularityProfile, x) -> np.ndarray | float:
     xq = np.asarray(x, dtype=float)
     px, pr = profile.x.base, profile.r.base  # writeable: no copy in np.interp (see _readonly)
     out = np.interp(xq, px, pr, left=np.nan, right=np.nan)
-    if not math.isfinite(out.sum()):  # rare: find out why, with the slack for rounding
+    if not math.isfinite(sum(out.ravel().tolist())):  # (a Python sum of a few floats beats numpy's)  # rare: find out why, with the slack for rounding
         lo, hi = profile.x[0], profile.x[-1]
         slack = 1e-9
         if not np.all(np.isfinite(xq)):

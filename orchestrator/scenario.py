@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -186,7 +186,7 @@ def make_irregularity(scenario: Scenario):
             needed = max(scenario.run_distance + 100.0 + scenario.x_start_m, band[1]) + 50.0
             dx = spec.get("dx_m", min(0.05, band[0] / 10))
             profile = irr.generate_profile(psd, sample_length(needed), dx, seed=spec.get("seed", 1), band=band)
-            return _Shifted(profile, -50.0)
+            return replace(profile, x=profile.x - 50.0)  # the rear wheelsets start behind 0
     except KeyError as exc:
         raise ScenarioError(f"irregularity of type {kind!r} needs the key {exc.args[0]!r}") from None
     except irr.IrregularityError as exc:
@@ -199,17 +199,6 @@ def _known(spec: dict, allowed: set, kind: str) -> None:
     if unknown:
         raise ScenarioError(f"unknown key irregularity.{sorted(unknown)[0]} for type {kind!r}; "
                             f"allowed: {', '.join(sorted(allowed)) or 'none'}")
-
-
-@dataclass(frozen=True)
-class _Shifted:
-    """A generated profile whose x starts at ``origin`` (the rear wheelsets start behind 0)."""
-
-    profile: object
-    origin: float
-
-    def at(self, x):
-        return self.profile.at(x - self.origin)
 
 
 def describe(scenario: Scenario) -> dict:

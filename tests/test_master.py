@@ -236,7 +236,8 @@ def test_measured_record_with_unresolvable_wavelengths_is_cut_with_a_warning(tmp
     short = irr.IrregularityProfile(x, 1e-4 * np.sin(2 * np.pi * x / 0.05) + 1e-3 * np.sin(2 * np.pi * x / 20.0))
     path = tmp_path / "record.txt"
     irr.write_profile(short, path)
-    scenario = from_dict({"run": {"distance_m": 100.0}, "irregularity": {"type": "file", "path": str(path)}})
+    with pytest.warns(irr.BandCutWarning):  # when the scenario is read, and when the run makes its rail
+        scenario = from_dict({"run": {"distance_m": 100.0}, "irregularity": {"type": "file", "path": str(path)}})
     with pytest.warns(irr.BandCutWarning):
         profile = make_irregularity(scenario)
     r = profile.at(np.arange(50, 350, 0.01))

@@ -252,6 +252,9 @@ def test_outputs_depend_on_forces_set_after_the_step_through_the_compliance(buil
             F = P0 * np.array([1.1, 0.8, 1.3, 0.95]) * (1 + 0.01 * k)  # any forces, set after doStep
             track.set_F(F)
             ref = model.contact_response(F)
+            # the master's read (rail z alone) first, then everything: the FMU computes its
+            # outputs only as far as a read needs, and must complete them for the next one
+            np.testing.assert_allclose(track.z(), ref["z"], rtol=1e-12, atol=1e-15 * np.abs(ref["z"]).max())
             out = track.outputs()
             for name in OUTPUTS:
                 np.testing.assert_allclose(out[name], ref[name], rtol=1e-12, atol=1e-15 * np.abs(ref[name]).max())
@@ -268,7 +271,8 @@ def test_outputs_depend_on_forces_set_after_the_step_through_the_compliance(buil
             for name in fd:
                 fd[name][:, j] = (out[name] - base[name]) / dF
         track.set_F(F)
-        np.testing.assert_array_equal(track.outputs()["z"], base["z"])  # setting F back restores z
+        np.testing.assert_array_equal(track.z(), base["z"])  # setting F back restores z
+        np.testing.assert_array_equal(track.outputs()["z"], base["z"])
         diag = np.min(np.diag(C))
         assert diag > 0
         assert np.max(np.abs(fd["z"] - C)) < 1e-7 * diag
@@ -337,6 +341,26 @@ def test_contact_outside_the_window_is_discarded_and_changes_nothing(build, dire
         assert track.step(3, x_at(3), forces(3))
         np.testing.assert_array_equal(np.concatenate([track._out(), track._C(), track.window_start()]), retried)
         inst.free_state(state)
+
+
+def test_without_feedthrough_a_nan_force_is_refused_before_the_window_shifts(build):
+    """Without feedthrough the forces are committed after the predict, which may shift the
+    window: they are checked first, so the refused step leaves the window where it was."""
+    k_shift = first_shift_step()
+    with Track(build("track"), direct_feedthrough=False, **PARAMS) as track:
+        track.start()
+        for k in range(k_shift):
+            track.set_F(forces(k))
+            assert track.step(k, x_at(k))
+        start, before = track.window_start()[0], track._out()
+        track.set_F(forces(k_shift) * np.array([1.0, 1.0, np.nan, 1.0]))
+        assert track.step(k_shift, x_at(k_shift)) is False  # fmi2Discard
+        assert any(r.status == 3 and "contact[3].force = nan" in r.message for r in track.inst.log)
+        assert track.window_start()[0] == start
+        np.testing.assert_array_equal(track._out(), before)
+        track.set_F(forces(k_shift))
+        assert track.step(k_shift, x_at(k_shift))  # the retried step shifts, as it would have
+        assert track.window_start()[0] > start
 
 
 def test_nan_force_is_discarded_and_named_in_the_log(build):
