@@ -24,7 +24,7 @@ import numpy as np
 
 from .assembly import NO_DOF, TrackMesh, absorbing_damping, assemble
 from .elements import hermite_at, hermite_coefficients, hermite_slope
-from .newmark import BandedSolver, NewmarkStepper
+from .newmark import BandedSolver, NewmarkStepper, same_step
 from .parameters import MeshParams, ParameterError, TrackParams, WindowParams
 
 
@@ -205,8 +205,9 @@ class SlabTrack:
         self._load_response = None
 
     def stepper(self, dt: float) -> NewmarkStepper:
-        """The Newmark stepper for ``dt``, with K_eff⁻¹ rows of the rail DOFs (built once per dt)."""
-        if self._stepper is None or self._stepper.dt != dt:
+        """The Newmark stepper for ``dt``, with K_eff⁻¹ rows of the rail DOFs (built once per
+        step size; a size within 1e-9 of the last one reuses it, see :func:`same_step`)."""
+        if self._stepper is None or not same_step(dt, self._stepper.dt):
             self._stepper = NewmarkStepper(self.fem.M, self.fem.C, self.fem.K, dt)
             self._load_response = None
             unit = np.zeros((self.n_dof, self.rail_dofs.size))
@@ -246,7 +247,7 @@ class SlabTrack:
 
     def _predict(self, x: np.ndarray, shift: bool, dt: float) -> None:
         """:meth:`predict` for positions already checked, ``shift`` from :meth:`_plan_window`."""
-        stepper = self._stepper if self._stepper is not None and self._stepper.dt == dt else self.stepper(dt)
+        stepper = self.stepper(dt)
         if shift:
             self._shift()
         geo = self._geometry(x)

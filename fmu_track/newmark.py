@@ -17,6 +17,13 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 
+def same_step(dt: float, reference: float) -> bool:
+    """Whether ``dt`` is the step size ``reference`` (to 1e-9 of it). Masters that compute a
+    step as t_{k+1} − t_k pass sizes that differ from step to step in the last digits; each
+    would otherwise rebuild the stepper (about 40 ms for the default track)."""
+    return abs(dt - reference) <= 1e-9 * reference
+
+
 def bandwidth(A: sp.spmatrix) -> int:
     coo = A.tocoo()
     return int(np.max(np.abs(coo.row - coo.col))) if coo.nnz else 0

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from scipy.linalg import block_diag
 
-from .newmark import Newmark
+from .newmark import Newmark, same_step
 from .parameters import CarParams, Motion, MovingLoadParams, TrainParams
 
 
@@ -190,7 +190,9 @@ class LinearVehicle:
         self._const[load_pos] = self.static_loads
 
     def _operators(self, dt: float) -> dict:
-        ops = self._ops.get(dt)
+        """The step operators for ``dt`` (cached; ``ops["dt"]`` is the step size they were
+        built for, which a size within 1e-9 of it shares, see :func:`same_step`)."""
+        ops = self._ops.get(dt) or next((ops for key, ops in self._ops.items() if same_step(dt, key)), None)
         if ops is None:
             if len(self._ops) >= 4:
                 self._ops.pop(next(iter(self._ops)))
@@ -199,7 +201,7 @@ class LinearVehicle:
             compliance = self.S @ D[: self.n_dof]
             const = self._const.copy()
             const[self._comp_pos] = compliance.ravel()
-            ops = self._ops[dt] = {"A": A, "b": B @ self._f_static, "D": D, "compliance": compliance,
+            ops = self._ops[dt] = {"dt": dt, "A": A, "b": B @ self._f_static, "D": D, "compliance": compliance,
                                    "const": const, "gain": self._Q @ D}
         return ops
 
@@ -209,6 +211,7 @@ class LinearVehicle:
 
     def predict(self, dt: float) -> None:
         ops = self._operators(dt)
+        dt = ops["dt"]
         Y = ops["A"] @ self.Y + ops["b"]
         self._pending = (dt, Y, ops["const"] + (self.t + dt) * self._x_rate + self._Q @ Y)
 

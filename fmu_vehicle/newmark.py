@@ -21,6 +21,13 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
 
+def same_step(dt: float, reference: float) -> bool:
+    """Whether ``dt`` is the step size ``reference`` (to 1e-9 of it). Masters that compute a
+    step as t_{k+1} − t_k pass sizes that differ from step to step in the last digits; each
+    would otherwise be a new step size, with its own propagator."""
+    return abs(dt - reference) <= 1e-9 * reference
+
+
 class Newmark:
     """A stepper for fixed M, C, K; the step size may change, factorisations are cached."""
 

@@ -110,6 +110,26 @@ def test_moving_load_matches_fryba_steady_state_at_half_critical_speed():
     assert np.ptp(steady) < 0.01 * exact
 
 
+def test_step_sizes_differing_in_the_last_digits_share_one_stepper():
+    """A master that computes each step as t_{k+1} − t_k passes sizes that jitter by ~1e-16
+    relative: they reuse the stepper (rebuilding it costs ~40 ms), and the run equals one with
+    the exact size; a real change of step size builds a new one."""
+    x = 100.0 + CAR_OFFSETS
+    jittered, exact = SlabTrack(x), SlabTrack(x)
+    dt = 1e-4
+    for model in (jittered, exact):
+        model.static(np.full(4, P0))
+    stepper = jittered.stepper(dt)
+    sizes = [(k + 1) * dt - k * dt for k in range(40)]
+    assert len(set(sizes)) > 1  # the sizes do jitter
+    for k, size in enumerate(sizes):
+        jittered.step(x + SPEED * dt * (k + 1), np.full(4, P0), size)
+        exact.step(x + SPEED * dt * (k + 1), np.full(4, P0), dt)
+    assert jittered.stepper(dt) is stepper
+    np.testing.assert_array_equal(jittered.Y, exact.Y)
+    assert jittered.stepper(2 * dt) is not stepper
+
+
 def test_newmark_step_matches_an_independent_sparse_solve_and_feedthrough_is_affine():
     """predict + contact_response(F) equals a plain Newmark step with F at the end of the step;
     the compliance equals a finite difference."""

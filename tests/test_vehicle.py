@@ -318,3 +318,22 @@ def test_moving_loads_follow_the_rail_and_carry_their_loads():
         assert np.abs(F - loads.static_loads).max() <= dr / params.c_soft + 1e-6
         assert np.abs(z - r(t1)).max() <= dr / (params.c_soft * k_h) + 1e-13
     assert worst_dr / params.c_soft < 1e-3 * params.loads[0]  # loads held to 0.1 %
+
+
+def test_step_sizes_differing_in_the_last_digits_are_one_step_size():
+    """A master that computes each step as t_{k+1} − t_k passes sizes that jitter by ~1e-16
+    relative: they share one propagator (no rebuild per step), and the run equals one with
+    the exact size; a real change of step size still gets its own."""
+    dt = 1e-4
+    jittered, exact = _excited_car(), _excited_car()
+    F = P0 * np.array([1.1, 0.9, 1.3, 0.7])
+    for k in range(50):
+        jittered.predict((k + 1) * dt - k * dt)
+        jittered.commit(F)
+        exact.predict(dt)
+        exact.commit(F)
+    assert len({(k + 1) * dt - k * dt for k in range(50)}) > 1  # the sizes did jitter
+    assert len(jittered._ops) == 1
+    np.testing.assert_array_equal(jittered.Y, exact.Y)
+    jittered.predict(2 * dt)
+    assert len(jittered._ops) == 2
