@@ -125,6 +125,11 @@ class SlabTrack:
     v = property(lambda self: self.Y[self.n_dof: 2 * self.n_dof])
     a = property(lambda self: self.Y[2 * self.n_dof:])
 
+    def energy(self) -> float:
+        """Kinetic plus strain energy of the window, ½u̇ᵀMu̇ + ½uᵀKu (J), of the committed state."""
+        M, K = self.fem.M, self.fem.K
+        return float(0.5 * self.v @ (M @ self.v) + 0.5 * self.u @ (K @ self.u))
+
     # -- geometry ----------------------------------------------------------------------------
     @property
     def n_dof(self) -> int:

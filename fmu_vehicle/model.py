@@ -152,6 +152,12 @@ class LinearVehicle:
     def u(self) -> np.ndarray:
         return self.Y[: self.n_dof]
 
+    def energy(self) -> float:
+        """Kinetic plus suspension strain energy about static equilibrium, ½u̇ᵀMu̇ + ½uᵀKu (J)
+        (the committed state; the static loads' work is the importer's to add)."""
+        M, K = self._newmark.M, self._newmark.K
+        return float(0.5 * self.v @ M @ self.v + 0.5 * self.u @ K @ self.u)
+
     @property
     def v(self) -> np.ndarray:
         return self.Y[self.n_dof: 2 * self.n_dof]

@@ -42,6 +42,12 @@ class Hertz:
         """dF/dδ (0 where the wheel has lost contact)."""
         return 1.5 * self.coefficient * np.sqrt(np.maximum(delta, 0.0))
 
+    def potential(self, delta: np.ndarray) -> np.ndarray:
+        """Elastic energy stored in the contact, ∫₀^δ F dδ = (2/5)·coefficient·δ^{5/2} (J; 0
+        out of contact)."""
+        d = np.maximum(delta, 0.0)
+        return 0.4 * self.coefficient * d * d * np.sqrt(d)
+
     def compression(self, force: np.ndarray) -> np.ndarray:
         """δ carrying ``force`` per wheelset (inverse of :meth:`force`)."""
         return self.G * (np.asarray(force, dtype=float) / self.wheels) ** (2.0 / 3.0)

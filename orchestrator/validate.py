@@ -483,6 +483,40 @@ def case_sleeper_passing(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     return out
 
 
+def case_energy(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    steps = [sizes["dt_s"] / 2**k for k in range(sizes["halvings"] + 1)]
+    runs = [vc.undamped_energy_history(dt, sizes["duration_s"], sizes["wheelset_velocity_m_s"]) for dt in steps]
+    errors = [(h["E"] - h["E"][0]) / h["initial_kinetic"] for h in runs]
+    peak = [float(np.max(np.abs(e))) for e in errors]
+    rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
+    order = float(np.polyfit(np.log(steps), np.log(rms), 1)[0])  # least squares over all the step sizes
+    out = Outcome()
+    out.checks.append(Check(f"energy drift over {sizes['duration_s']:g} s, Δt = {steps[-1] * 1e3:g} ms",
+                            f"conserved: E(0) ({1e3 * runs[0]['initial_kinetic']:.3g} mJ kinetic)",
+                            f"max |E − E(0)| = {peak[-1]:.2e} of it", peak[-1], tol["drift"]))
+    out.checks.append(Check(f"order of the RMS drift, Δt = {steps[0] * 1e3:g} … {steps[-1] * 1e3:g} ms",
+                            "2 (trapezoidal work)", f"{order:.2f}", abs(order - 2.0) / 2.0, tol["order"]))
+    rows = ["| Δt | max drift | RMS drift |", "|---|---|---|"]
+    rows += [f"| {dt * 1e3:g} ms | {a:.2e} | {b:.2e} |" for dt, a, b in zip(steps, peak, rms)]
+    out.notes.append("|E − E(0)| as a part of the initial kinetic energy:\n\n" + "\n".join(rows))
+    out.notes.append("Scaled by (Δt₀/Δt)², the drift curves fall on each other: the energy error is second "
+                     "order in Δt. It comes from the contact's non-linear spring, whose work over a step the "
+                     "scheme takes as the trapezoid (F_n + F_{n+1})/2 · Δδ; the linear car and track conserve "
+                     "their own energy exactly under Newmark's average acceleration. Most of it appears in the "
+                     "first steps, where the sudden start excites the stiff contact resonance.")
+    fig, (a1, a2) = _figure(2, 1, figsize=(9, 6.5), sharex=True)
+    for dt, h, e, colour in zip(steps, runs, errors, ("C3", "C0", "C2", "k")):
+        a1.plot(h["t"], h["force"][:, 0], color=colour, lw=0.8, label=f"Δt = {dt * 1e3:g} ms")
+        scale = (steps[0] / dt) ** 2
+        a2.plot(h["t"], scale * e, color=colour, lw=0.8, label=f"Δt = {dt * 1e3:g} ms, × {scale:g}")
+    a1.set_title("undamped car and track, standing, perfect rail, wheelset 1 started at "
+                 f"{sizes['wheelset_velocity_m_s']:g} m/s", fontsize=10)
+    _finish_axes(a1, "", "F / P₀, wheelset 1")
+    _finish_axes(a2, "time [s]", "(E − E(0)) / kinetic E(0), × (Δt₀/Δt)²")
+    out.figures.append(_save(fig, ctx, "energy"))
+    return out
+
+
 def case_psd(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     res = vc.psd_ensemble(range(sizes["seeds"]), sizes["length_m"], sizes["dx_m"], sizes["segment_m"])
     bands = vc.octaves(0.005, 0.5)
@@ -644,6 +678,18 @@ the model's physics, not a discretisation error. Δt is a whole fraction of the 
 the harmonics fall on exact Fourier bins.""", case_sleeper_passing, {"mean": 5e-4, "amplitude": 0.01},
          {"element_m": 0.325, "steps_per_pitch": 670, "element_refinements": (2,), "duration_s": 0.5, "settle_s": 0.2},
          {"element_m": 0.325, "steps_per_pitch": 670, "element_refinements": (2, 4), "duration_s": 1.0, "settle_s": 0.3}),
+    Case("energy", "Undamped coupled system: energy is conserved to second order in Δt", """
+The standing paper car on the paper track with every damper set to zero (suspensions, pads, mortar,
+subgrade, joints, absorbing zones), on a perfect rail, started from static equilibrium with wheelset 1
+moving down (monolithic: Newmark on both, Newton on the Hertz contact). The total energy — kinetic and
+strain energy of car and track, the contact's elastic energy (2/5)·c·δ^{5/2}, and the static loads'
+potential — is a constant of the continuous motion. Checked: its largest change over the run, as a
+part of the initial kinetic energy, at the finest Δt (below 1e-5), and that its RMS falls as Δt²
+(order fitted over Δt, Δt/2, … within 10 % of 2). The contact force swings by ±15 % of P₀, so the
+Hertz spring's non-linearity is exercised; a force applied a step late, or with work that does not
+match the two sides, would show as first-order drift.""", case_energy, {"drift": 1e-5, "order": 0.1},
+         {"dt_s": 1e-4, "halvings": 2, "duration_s": 0.05, "wheelset_velocity_m_s": 0.03},
+         {"dt_s": 1e-4, "halvings": 3, "duration_s": 0.2, "wheelset_velocity_m_s": 0.03}),
     Case("irregularity-psd", "Irregularity samples reproduce the Chinese spectrum", """
 An ensemble of random-phase samples of the TB/T 3352-2014 ballastless-track spectrum from the
 generator: the ensemble-average Welch PSD integrated over each octave of 2–200 m against the closed-form

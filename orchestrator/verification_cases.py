@@ -334,6 +334,53 @@ def perfect_rail_at_speed(folder: Path, *, element_length: float, steps_per_pitc
             "wall_time_s": run["summary"]["wall_time_s"]}
 
 
+UNDAMPED_TRACK = {"pad_damping": 0.0, "mortar_damping": 0.0, "subgrade_damping": 0.0, "joint_damping": 0.0,
+                  "absorbing_damping": 0.0}
+
+
+def undamped_energy_history(dt: float, duration: float, wheelset_velocity: float) -> dict:
+    """The standing paper car on the paper track, both without damping, on a perfect rail
+    (monolithic Newmark + Newton on the Hertz contact), started from static equilibrium with
+    wheelset 1 moving down at ``wheelset_velocity``. Returns the total energy at every step,
+
+        E = E_vehicle + E_track + Σ V_Hertz(δ) − Σ P₀ z_wheel,
+
+    (kinetic and strain energy of each, the contact's elastic energy, the static loads'
+    potential; z positive down, from static equilibrium for the car), which the continuous
+    system conserves (dE/dt = ż_w(P₀ − F) + ż_r F + F(ż_w − ż_r) − P₀ż_w = 0). Newmark's
+    average acceleration conserves a linear system's energy exactly; with the contact force
+    taken at the step ends (trapezoidal work on a non-linear spring) the drift is O(Δt²)."""
+    from .contact import Hertz
+    from .coupling import Coupler
+    from .irregularity import none
+    from .run import _monolithic_cores
+
+    scenario = coupled_scenario(speed_m_s=0.0, duration_s=duration, dt_s=dt, x_start_m=30.0,
+                                irregularity={"type": "none"}, vehicle_parameters={"c_p": 0.0, "c_s": 0.0},
+                                track_parameters=UNDAMPED_TRACK)
+    hertz = Hertz(scenario.wheel_radius_m)
+    vehicle, track = _monolithic_cores(scenario)
+    coupler = Coupler("monolithic", hertz, none(), dt, cores=(vehicle, track))
+    state = vehicle.get_state()
+    state["v"] = wheelset_velocity * vehicle.S[0]
+    vehicle.set_state(state)
+    kinetic = vehicle.energy()  # at static equilibrium: all of it kinetic
+    loads = vehicle.static_loads
+
+    def energy() -> float:
+        wheel, rail = vehicle.wheelset_z(loads), track.contact_response()["z"]  # committed states
+        delta = coupler.gap(wheel, rail, 0.0)
+        return vehicle.energy() + track.energy() + float(np.sum(hertz.potential(delta)) - loads @ wheel)
+
+    steps = round(duration / dt)
+    E, force = np.empty(steps + 1), np.empty((steps + 1, loads.size))
+    E[0], force[0] = energy(), loads
+    for k in range(steps):
+        coupler.step(k, record=False)
+        E[k + 1], force[k + 1] = energy(), coupler.force
+    return {"t": dt * np.arange(steps + 1), "E": E, "initial_kinetic": kinetic, "force": force / loads}
+
+
 def chinese_octave_targets(edges) -> np.ndarray:
     """∫G dn (m²) of the TB/T 3352 spectrum over each [lo, hi) in ``edges`` (cycles/m), in
     closed form: ∫A n^-k dn = A (hi^(1-k) − lo^(1-k))/(1 − k) on each piece."""

@@ -99,3 +99,13 @@ def test_lost_contact_gives_zero_force_and_the_rest_still_solves():
     delta = gap + coupling @ (F - guess)
     assert delta[1] < 0
     assert np.allclose(F, hertz.force(delta), rtol=1e-10, atol=1e-6)
+
+
+def test_hertz_potential_is_the_work_of_the_force():
+    """V(δ) = ∫₀^δ F: its derivative is the force (central differences) and it vanishes out of contact."""
+    hertz = Hertz(0.43)
+    delta = np.array([1e-5, 5e-5, 1e-4])
+    h = 1e-9
+    np.testing.assert_allclose((hertz.potential(delta + h) - hertz.potential(delta - h)) / (2 * h),
+                               hertz.force(delta), rtol=1e-6)
+    assert hertz.potential(np.array([-1e-5, 0.0])).tolist() == [0.0, 0.0]

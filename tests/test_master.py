@@ -243,3 +243,22 @@ def test_measured_record_with_unresolvable_wavelengths_is_cut_with_a_warning(tmp
     r = profile.at(np.arange(50, 350, 0.01))
     long_wave = 1e-3 * np.sin(2 * np.pi * np.arange(50, 350, 0.01) / 20.0)
     assert np.max(np.abs(r - long_wave)) < 0.05 * 1e-4  # the 0.05 m wave is gone, the 20 m one kept
+
+
+def test_undamped_coupled_system_conserves_energy_to_second_order():
+    """Car and track without damping, standing on a perfect rail, wheelset 1 started moving:
+    the total energy (car, track, Hertz contact, static loads' potential) is a constant of the
+    motion; the scheme's drift comes from the contact's trapezoidal work and is O(Δt²)
+    (verification case `energy`, which also plots it)."""
+    from orchestrator import verification_cases as vc
+
+    steps = [1e-4, 5e-5, 2.5e-5]
+    drift = []
+    for dt in steps:
+        h = vc.undamped_energy_history(dt, 0.03, 0.03)
+        assert 0.8 < h["force"].min() and h["force"].max() > 1.1  # in contact, and well away from P₀
+        e = (h["E"] - h["E"][0]) / h["initial_kinetic"]
+        drift.append(np.sqrt(np.mean(e * e)))
+    order = np.polyfit(np.log(steps), np.log(drift), 1)[0]
+    assert 1.8 < order < 2.2
+    assert drift[-1] < 1e-5
