@@ -262,7 +262,7 @@ class SlabTrack:
         # Free rail z, vz, az at the contacts from N·(u₀, v₀, a₀, d) (Newmark:
         # v₁ = (2/Δt) d − v₀, a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀), and ∂z_j/∂F_k = N_j·K_eff⁻¹·N_k.
         at = np.einsum("jp,ijp->ij", N, np.concatenate([self.Y.take(gains.state_index), d_free.take(geo.dofs)[None]]))
-        free = stepper.free_from_contacts @ at
+        free = stepper.free_from_contacts.dot(at)  # (ndarray.dot: half the call cost of @ on arrays this small)
         self.compliance = np.einsum("jp,jpkq,kq->jk", N, gains.rail, N)
         self.geometry = geo
         self._pending = (geo, gains, d_free, free)
@@ -270,12 +270,12 @@ class SlabTrack:
 
     def rail_z(self, forces) -> np.ndarray:
         """Rail displacement under the contacts at the end of the pending step for ``forces``."""
-        return self._require_pending()[3][0] + self.compliance @ forces
+        return self._require_pending()[3][0] + self.compliance.dot(forces)
 
     def rail_response(self, forces) -> np.ndarray:
         """Rail [z; vz; az] (3 × contacts) under the contacts at the end of the pending step
         for ``forces``: the free response plus (1, 2/Δt, 4/Δt²)·compliance·F (Newmark)."""
-        return self._require_pending()[3] + self._stepper.response_rates * (self.compliance @ forces)
+        return self._require_pending()[3] + self._stepper.response_rates * self.compliance.dot(forces)
 
     def _end_increment(self, forces) -> np.ndarray:
         """d = u₁ − u₀ of the pending step for end-of-step contact ``forces``: the free
@@ -284,7 +284,7 @@ class SlabTrack:
         key = forces.tobytes()
         if self._increment[0] != key:
             geo, gains, d_free, _ = self._require_pending()
-            load_response = (forces[:, None] * geo.N).ravel() @ gains.rows  # K_eff⁻¹ Σ F_j S_jᵀ
+            load_response = (forces[:, None] * geo.N).ravel().dot(gains.rows)  # K_eff⁻¹ Σ F_j S_jᵀ
             self._increment = (key, d_free + load_response, load_response)
         return self._increment[1]
 

@@ -218,8 +218,8 @@ class LinearVehicle:
     def predict(self, dt: float) -> None:
         ops = self._operators(dt)
         dt = ops["dt"]
-        Y = ops["A"] @ self.Y + ops["b"]
-        self._pending = (dt, Y, ops["const"] + (self.t + dt) * self._x_rate + self._Q @ Y)
+        Y = ops["A"].dot(self.Y) + ops["b"]  # (ndarray.dot: half the call cost of @ on arrays this small)
+        self._pending = (dt, Y, ops["const"] + (self.t + dt) * self._x_rate + self._Q.dot(Y))
 
     @property
     def compliance(self) -> np.ndarray:
@@ -231,13 +231,13 @@ class LinearVehicle:
         if self._pending is None:
             return self.Y.copy()
         dt, Y, _ = self._pending
-        return Y + self._ops[dt]["D"] @ np.asarray(F, dtype=float)
+        return Y + self._ops[dt]["D"].dot(np.asarray(F, dtype=float))
 
     def wheelset_z(self, F) -> np.ndarray:
         if self._pending is None:
             return self.S @ self.u
         dt, Y, _ = self._pending
-        return self.S @ Y[: self.n_dof] + self._ops[dt]["compliance"] @ np.asarray(F, dtype=float)
+        return self.S.dot(Y[: self.n_dof]) + self._ops[dt]["compliance"].dot(np.asarray(F, dtype=float))
 
     def wheelset_vz(self, F) -> np.ndarray:
         return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]
@@ -246,7 +246,7 @@ class LinearVehicle:
         if self._pending is None:
             return self._const + self.t * self._x_rate + self._Q @ self.Y
         dt, _, base = self._pending
-        return base + self._ops[dt]["gain"] @ np.asarray(F, dtype=float)
+        return base + self._ops[dt]["gain"].dot(np.asarray(F, dtype=float))
 
     def outputs(self, F) -> dict[str, float]:
         return dict(zip(self.output_names, self.output_vector(F).tolist()))

@@ -81,13 +81,13 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     guess = np.asarray(guess, dtype=float)
     F = np.array(guess if start is None else start, dtype=float)
     eye = _identity(F.size)
-    force_scale = max(float(F @ F), 1.0)
+    force_scale = max(float(F.dot(F)), 1.0)  # (ndarray.dot: half the call cost of @ on arrays this small)
     limit = tol * tol * force_scale
     scale = hertz.coefficient
-    offset = gap_at_guess - coupling @ guess  # δ(F) = offset + coupling·F
+    offset = gap_at_guess - coupling.dot(guess)  # δ(F) = offset + coupling·F
     jacobian_part = -1.5 * coupling  # J = I + diag(c√δ)·(−1.5 coupling)
     for iteration in range(1, max_iter + 1):
-        delta = coupling @ F
+        delta = coupling.dot(F)
         delta += offset
         np.maximum(delta, 0.0, out=delta)
         root = np.sqrt(delta)
@@ -99,15 +99,15 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
         if info != 0:
             raise ContactNotConverged(f"contact Jacobian is singular (dgesv info = {info})")
         F -= step
-        size = float(step @ step)
+        size = float(step.dot(step))
         if size <= limit:
             return F, iteration
         if size <= 1e-6 * force_scale and min(root.tolist()) > 0.0:  # asymptotic, all wheels in contact
-            change = coupling @ step
+            change = coupling.dot(step)
             left = change * change
             left /= root
             left *= 0.375 * scale * scale
-            if float(left @ left) <= 1e-2 * limit:
+            if float(left.dot(left)) <= 1e-2 * limit:
                 return F, iteration
     raise ContactNotConverged(f"contact Newton did not converge in {max_iter} iterations "
                               f"(last update {np.abs(step).max():.3g} N)")
