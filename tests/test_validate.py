@@ -60,8 +60,9 @@ def test_table_and_report_list_every_check_with_figures_relative_to_the_report(t
     assert lines[3].rstrip().endswith("FAIL")
     assert "broken" in lines[4] and "the model blew up" in lines[4] and lines[4].rstrip().endswith("FAIL")
     report_path = tmp_path / "doc" / "report.md"
-    md = v.markdown_report(results, quick=True, report_path=report_path, total_seconds=1.0, command="vtim validate")
-    assert "**1 of 3 cases pass.**" in md
+    md = v.markdown_report(results, quick=True, report_path=report_path, total_seconds=1.0, command="vtim validate",
+                           commit="abc1234")
+    assert "**1 of 3 cases pass.**" in md and "commit abc1234," in md
     assert "a \\| b" in md  # pipes in cells are escaped
     assert md.count("**FAIL**") == 2
     assert "![good](figures/report/good.png)" in md
@@ -77,6 +78,16 @@ def test_main_returns_1_when_a_case_fails_and_0_when_all_pass(tmp_path):
     impossible = replace(boef, tolerances={"deflection": 0.0})
     assert v.main(_args(tmp_path / "b", quick=True), cases=[impossible]) == 1
     assert "**FAIL**" in (tmp_path / "b" / "doc" / "report.md").read_text()
+
+
+def test_report_names_the_commit_as_it_was_before_the_cases_wrote_their_figures(tmp_path, monkeypatch):
+    """The report's figures may be tracked files (docs/figures/...): once written, the tree
+    looks changed, but the report was computed from the commit as it stood at the start."""
+    stamps = iter(["abc1234", "abc1234 (with uncommitted changes)"])
+    monkeypatch.setattr(v, "_git_commit", lambda: next(stamps))
+    assert v.main(_args(tmp_path), cases=[_fake_case("good", 0.001, 0.01)]) == 0
+    assert "commit abc1234," in (tmp_path / "doc" / "report.md").read_text()
+    assert '"commit": "abc1234"' in (tmp_path / "out" / "results.json").read_text()
 
 
 def test_runs_combine_into_one_report_with_the_figures_next_to_it(tmp_path):
