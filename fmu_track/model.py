@@ -196,7 +196,6 @@ class SlabTrack:
             )
         return shift
 
-
     # -- solves ------------------------------------------------------------------------------
     def static(self, forces) -> None:
         """Static equilibrium K u = Σ F_j S_jᵀ under contact ``forces`` at the current contacts."""

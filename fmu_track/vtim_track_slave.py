@@ -101,13 +101,13 @@ class VtimTrack(Fmi2Slave):
         """The output table, current up to ``level`` for the forces currently set (recomputed
         only after a step or a force change, and only as far as asked: the master's hot path
         needs the rail z alone; slab and CSL need the whole end-of-step state)."""
-        if self._table_level < level:
+        if self._table_level < level and self.model is not None:  # (before initialisation: start values)
             n, model = self.n_contacts, self.model
-            if model is not None and self.pending and level == RAIL_Z:
+            if self.pending and level == RAIL_Z:
                 self._table[:n] = model.rail_z(self.forces)
-            elif model is not None and self.pending and level == RAIL:
+            elif self.pending and level == RAIL:
                 self._table[:3 * n] = model.rail_response(self.forces).ravel()
-            elif model is not None:
+            else:
                 response = model.contact_response(self.forces, layers=True)
                 for i, name in enumerate(OUTPUTS):
                     if name in response:

@@ -486,9 +486,8 @@ def case_sleeper_passing(sizes: dict, tol: dict, ctx: Context) -> Outcome:
 def case_energy(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     steps = [sizes["dt_s"] / 2**k for k in range(sizes["halvings"] + 1)]
     runs = [vc.undamped_energy_history(dt, sizes["duration_s"], sizes["wheelset_velocity_m_s"]) for dt in steps]
-    errors = [(h["E"] - h["E"][0]) / h["initial_kinetic"] for h in runs]
-    peak = [float(np.max(np.abs(e))) for e in errors]
-    rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
+    peak = [float(np.max(np.abs(h["drift"]))) for h in runs]
+    rms = [float(np.sqrt(np.mean(h["drift"] ** 2))) for h in runs]
     order = float(np.polyfit(np.log(steps), np.log(rms), 1)[0])  # least squares over all the step sizes
     out = Outcome()
     out.checks.append(Check(f"energy drift over {sizes['duration_s']:g} s, Δt = {steps[-1] * 1e3:g} ms",
@@ -505,10 +504,10 @@ def case_energy(sizes: dict, tol: dict, ctx: Context) -> Outcome:
                      "their own energy exactly under Newmark's average acceleration. Most of it appears in the "
                      "first steps, where the sudden start excites the stiff contact resonance.")
     fig, (a1, a2) = _figure(2, 1, figsize=(9, 6.5), sharex=True)
-    for dt, h, e, colour in zip(steps, runs, errors, ("C3", "C0", "C2", "k")):
+    for dt, h, colour in zip(steps, runs, ("C3", "C0", "C2", "k")):
         a1.plot(h["t"], h["force"][:, 0], color=colour, lw=0.8, label=f"Δt = {dt * 1e3:g} ms")
         scale = (steps[0] / dt) ** 2
-        a2.plot(h["t"], scale * e, color=colour, lw=0.8, label=f"Δt = {dt * 1e3:g} ms, × {scale:g}")
+        a2.plot(h["t"], scale * h["drift"], color=colour, lw=0.8, label=f"Δt = {dt * 1e3:g} ms, × {scale:g}")
     a1.set_title("undamped car and track, standing, perfect rail, wheelset 1 started at "
                  f"{sizes['wheelset_velocity_m_s']:g} m/s", fontsize=10)
     _finish_axes(a1, "", "F / P₀, wheelset 1")

@@ -349,7 +349,8 @@ def undamped_energy_history(dt: float, duration: float, wheelset_velocity: float
     potential; z positive down, from static equilibrium for the car), which the continuous
     system conserves (dE/dt = ż_w(P₀ − F) + ż_r F + F(ż_w − ż_r) − P₀ż_w = 0). Newmark's
     average acceleration conserves a linear system's energy exactly; with the contact force
-    taken at the step ends (trapezoidal work on a non-linear spring) the drift is O(Δt²)."""
+    taken at the step ends (trapezoidal work on a non-linear spring) the drift, (E − E(0)) as a part
+    of the initial kinetic energy, is O(Δt²)."""
     from .contact import Hertz
     from .coupling import Coupler
     from .irregularity import none
@@ -378,7 +379,8 @@ def undamped_energy_history(dt: float, duration: float, wheelset_velocity: float
     for k in range(steps):
         coupler.step(k, record=False)
         E[k + 1], force[k + 1] = energy(), coupler.force
-    return {"t": dt * np.arange(steps + 1), "E": E, "initial_kinetic": kinetic, "force": force / loads}
+    return {"t": dt * np.arange(steps + 1), "E": E, "initial_kinetic": kinetic, "drift": (E - E[0]) / kinetic,
+            "force": force / loads}
 
 
 def chinese_octave_targets(edges) -> np.ndarray:

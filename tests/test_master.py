@@ -257,8 +257,7 @@ def test_undamped_coupled_system_conserves_energy_to_second_order():
     for dt in steps:
         h = vc.undamped_energy_history(dt, 0.03, 0.03)
         assert 0.8 < h["force"].min() and h["force"].max() > 1.1  # in contact, and well away from P₀
-        e = (h["E"] - h["E"][0]) / h["initial_kinetic"]
-        drift.append(np.sqrt(np.mean(e * e)))
+        drift.append(np.sqrt(np.mean(h["drift"] ** 2)))
     order = np.polyfit(np.log(steps), np.log(drift), 1)[0]
     assert 1.8 < order < 2.2
     assert drift[-1] < 1e-5
