@@ -5,4 +5,4 @@ compiler is found the install still succeeds and the track runs on its numpy pat
 from setuptools import Extension, setup
 
 setup(ext_modules=[Extension("fmu_track._kernels", ["fmu_track/_kernels.c"], optional=True,
-                             extra_compile_args=["-O3", "-fno-math-errno"])])
+                             extra_compile_args=["-O3", "-fno-math-errno", "-ffp-contract=off"])])

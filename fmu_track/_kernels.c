@@ -2,94 +2,179 @@
  * "Compiled stepping kernels"), called from Python with numpy arrays (buffer protocol).
  *
  *   free_increment: d = K_eff^-1 (B Y + r f_n) - s   (the history product B Y = sum_m A_m
- *                   (c_u u + c_v v + c_a a) over symmetric banded M, C, K, an optional scatter
- *                   of the previous loads, one banded Cholesky solve, an optional subtraction),
- *                   eqs. 18-20 of the paper and Chung & Hulbert (1993);
- *   advance:        Y1 = G [u0; v0; a0; d] with the scheme's 3 x 4 update matrix G.
+ *                   (c_u u + c_v v + c_a a) over the symmetric banded K, M, C, an optional
+ *                   scatter of the previous loads, one banded Cholesky solve, an optional
+ *                   subtraction), eqs. 18-20 of the paper and Chung & Hulbert (1993);
+ *   advance:        Y1 = G [u0; v0; a0; d] with the scheme's 3 x 4 update matrix G;
+ *   track_predict, track_commit, track_response: one whole step of the track on its moving
+ *                   window (fmu_track/model.py SlabTrack): the contacts' elements and Hermite
+ *                   shape functions, the free increment, the free rail response and the
+ *                   compliance at the contacts; the load response K_eff^-1 sum_j F_j S_j^T and
+ *                   the update; the rail and layer response for given end-of-step forces.
  *
- * The banded solve is LAPACK dpbtrs (upper storage ab[kd + i - j + j (kd + 1)] = U[i, j],
- * A = U^T U) with the reciprocal diagonal precomputed and the sums split so that only the
- * latest unknown is on the critical path. Each A_m is kept as its kd + 1 upper diagonals, so
- * the product streams over contiguous memory, half of what the full band would read.
+ * The banded solve is LAPACK dpbtrs's (A = U^T U, U upper banded) with the factor kept twice,
+ * by columns and by rows, so that both substitutions are dot products over contiguous memory;
+ * for the common half-bandwidths the loops are unrolled (constant trip counts) and the sums
+ * split so that only the latest unknowns are on the critical path. Each A_m is kept as its
+ * kd + 1 upper diagonals; one pass per diagonal adds its upper and lower parts. The loops that
+ * stream over the window are compiled twice (AVX2 and baseline x86-64, chosen at load time);
+ * floating-point contraction is off, so both give the same bits.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <string.h>
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define STREAMING __attribute__((target_clones("avx2", "default")))
+#else
+#define STREAMING
+#endif
 
 typedef struct {
     long n;               /* size of the system */
     long kd;              /* half-bandwidth of the factor and of every history matrix */
-    long n_terms;         /* 3 history terms A_m (c_u u + c_v v + c_a a), A_m symmetric banded */
-    const double *coef;   /* 3 x 3: c_u, c_v, c_a of each term */
-    const double *band;   /* 3 x (kd + 1) x n: band[(m (kd + 1) + k) n + i] = A_m[i, i + k] */
-    const double *ab;     /* Cholesky factor of K_eff, LAPACK upper band storage, column major */
+    const double *band;   /* 3 x (kd + 1) x n: band[(m (kd + 1) + k) n + i] = A_m[i, i + k], A = K, M, C */
+    const double *cols;   /* n x kd: cols[j kd + i] = U[j - kd + i, j] (0 above the matrix) */
+    const double *rows;   /* n x kd: rows[j kd + k] = U[j, j + 1 + k] (0 past its end) */
     const double *rdiag;  /* 1 / U[j, j] */
     double *work;         /* 3 n doubles of scratch */
 } stepper_t;
 
-static void banded_solve(const stepper_t *s, double *x)
+/* -- banded Cholesky solve ------------------------------------------------------------------ */
+
+/* U^T y = b (forward, row j of U^T is column j of U) then U x = y (backward, rows of U), in
+ * place; KD is the half-bandwidth, a constant where the caller inlines it. The oldest terms go
+ * to four partial sums, the two newest last. */
+static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, const long KD, double *restrict x)
 {
-    const long n = s->n, kd = s->kd, ld = kd + 1;
-    const double *ab = s->ab, *rd = s->rdiag;
-    /* U^T y = b: y_j = (b_j - sum_{i=j-kd}^{j-1} U[i, j] y_i) / U[j, j] */
-    for (long j = 0; j < n; ++j) {
-        const long i0 = j - kd > 0 ? j - kd : 0;
-        const double *col = ab + j * ld + kd - j; /* col[i] = U[i, j] */
-        double acc0 = 0.0, acc1 = 0.0;
-        long i = i0;
-        for (; i + 1 < j - 1; i += 2) {
-            acc0 += col[i] * x[i];
-            acc1 += col[i + 1] * x[i + 1];
-        }
-        for (; i < j - 1; ++i)
-            acc0 += col[i] * x[i];
-        double acc = x[j] - (acc0 + acc1);
-        if (j > 0)
-            acc -= col[j - 1] * x[j - 1];
+    const long n = s->n;
+    const double *restrict cols = s->cols, *restrict rows = s->rows, *restrict rd = s->rdiag;
+    long j = 0;
+    for (; j < n && j < KD; ++j) { /* the first rows: fewer terms */
+        double acc = x[j];
+        for (long i = KD - j; i < KD; ++i)
+            acc -= cols[j * KD + i] * x[j - KD + i];
         x[j] = acc * rd[j];
     }
-    /* U x = y, from the bottom: x_j = y_j / U[j, j], then y_i -= U[i, j] x_j above it */
-    for (long j = n - 1; j >= 0; --j) {
-        const long i0 = j - kd > 0 ? j - kd : 0;
-        const double *col = ab + j * ld + kd - j;
-        const double xj = x[j] * rd[j];
-        x[j] = xj;
-        for (long i = i0; i < j; ++i)
-            x[i] -= col[i] * xj;
+    for (; j < n; ++j) {
+        const double *c = cols + j * KD, *xx = x + j - KD;
+        double a[4] = {0.0, 0.0, 0.0, 0.0};
+#pragma GCC unroll 16
+        for (long i = 0; i < KD - 2; ++i)
+            a[i & 3] += c[i] * xx[i];
+        double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
+        if (KD >= 2)
+            acc -= c[KD - 2] * xx[KD - 2];
+        x[j] = (acc - c[KD - 1] * xx[KD - 1]) * rd[j];
+    }
+    j = n - 1;
+    for (; j >= 0 && j >= n - KD; --j) { /* the last rows: fewer terms */
+        double acc = x[j];
+        for (long k = 0; j + 1 + k < n; ++k)
+            acc -= rows[j * KD + k] * x[j + 1 + k];
+        x[j] = acc * rd[j];
+    }
+    for (; j >= 0; --j) {
+        const double *r = rows + j * KD, *xx = x + j + 1;
+        double a[4] = {0.0, 0.0, 0.0, 0.0};
+#pragma GCC unroll 16
+        for (long k = KD - 1; k >= 2; --k)
+            a[k & 3] += r[k] * xx[k];
+        double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
+        if (KD >= 2)
+            acc -= r[1] * xx[1];
+        x[j] = (acc - r[0] * xx[0]) * rd[j];
     }
 }
 
-/* out = sum_m A_m z_m for three symmetric banded A_m given by their upper diagonals
- * band[(m (kd + 1) + k) n + i] = A_m[i, i + k]; one pass over out per diagonal */
-static void symmetric_products(long n, long kd, const double *restrict band, const double *restrict z,
-                               double *restrict out)
+static void banded_solve(const stepper_t *s, double *x)
 {
-    const double *z0 = z, *z1 = z + n, *z2 = z + 2 * n;
-    const double *b0 = band, *b1 = band + (kd + 1) * n, *b2 = band + 2 * (kd + 1) * n;
-    for (long i = 0; i < n; ++i)
-        out[i] = b0[i] * z0[i] + b1[i] * z1[i] + b2[i] * z2[i];
-    for (long k = 1; k <= kd; ++k) {
-        const double *restrict d0 = b0 + k * n, *restrict d1 = b1 + k * n, *restrict d2 = b2 + k * n;
-        for (long i = 0; i + k < n; ++i)
-            out[i] += d0[i] * z0[i + k] + d1[i] * z1[i + k] + d2[i] * z2[i + k];
-        for (long i = 0; i + k < n; ++i)
-            out[i + k] += d0[i] * z0[i] + d1[i] * z1[i] + d2[i] * z2[i];
+    switch (s->kd) { /* the half-bandwidths of the track variants, unrolled; any other generic */
+    case 11: solve_kd(s, 11, x); break;
+    case 9: solve_kd(s, 9, x); break;
+    case 7: solve_kd(s, 7, x); break;
+    case 5: solve_kd(s, 5, x); break;
+    case 3: solve_kd(s, 3, x); break;
+    default: solve_kd(s, s->kd, x); break;
     }
 }
 
-static void free_increment_c(const stepper_t *s, const double *Y, double *restrict out, long n_load,
-                             const long *load_dofs, const double *load_values, double r,
-                             const double *sub)
+/* -- history product ------------------------------------------------------------------------ */
+
+/* out = sum_t A_t z_t over T terms (a constant where inlined), each A_t symmetric banded by its
+ * upper diagonals b[t]; one pass over out per diagonal adds its upper and lower parts */
+static inline __attribute__((always_inline)) void products_t(long n, long kd, const double *const *b,
+                                                             const double *const *z, const int T, double *restrict out)
+{
+    for (long i = 0; i < n; ++i) {
+        double acc = 0.0;
+        for (int t = 0; t < T; ++t)
+            acc += b[t][i] * z[t][i];
+        out[i] = acc;
+    }
+    for (long k = 1; k <= kd && k < n; ++k) {
+        const long kn = k * n;
+        for (long i = 0; i < k && i < n - k; ++i) { /* upper part only */
+            double acc = 0.0;
+            for (int t = 0; t < T; ++t)
+                acc += b[t][kn + i] * z[t][i + k];
+            out[i] += acc;
+        }
+        for (long i = k; i < n - k; ++i) { /* both */
+            double up = 0.0, low = 0.0;
+            for (int t = 0; t < T; ++t) {
+                up += b[t][kn + i] * z[t][i + k];
+                low += b[t][kn + i - k] * z[t][i - k];
+            }
+            out[i] += up + low;
+        }
+        for (long i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
+            double acc = 0.0;
+            for (int t = 0; t < T; ++t)
+                acc += b[t][kn + i - k] * z[t][i - k];
+            out[i] += acc;
+        }
+    }
+}
+
+/* out = sum of A_m z_m over the terms m with used[m] (of K, M, C) */
+STREAMING static void symmetric_products(long n, long kd, const double *band, const double *z, const int *used,
+                                         double *restrict out)
+{
+    const double *b[3], *zz[3];
+    int t = 0;
+    for (int m = 0; m < 3; ++m)
+        if (used[m]) {
+            b[t] = band + m * (kd + 1) * n;
+            zz[t++] = z + m * n;
+        }
+    if (t == 3)
+        products_t(n, kd, b, zz, 3, out);
+    else if (t == 2) /* Newmark's equilibrium form: M and C */
+        products_t(n, kd, b, zz, 2, out);
+    else
+        products_t(n, kd, b, zz, t, out);
+}
+
+/* d = K_eff^-1 (sum_m A_m (c_u u + c_v v + c_a a) + r f_n) - sub, coef[3 m + (0, 1, 2)] = the
+ * c_u, c_v, c_a of A_m (K, M, C); a term with no coefficient is skipped; f_n = values at dofs */
+STREAMING static void free_increment_c(const stepper_t *s, const double *coef, const double *Y, double *restrict out,
+                                       long n_load, const long *load_dofs, const double *load_values, double r,
+                                       const double *sub)
 {
     const long n = s->n;
     const double *u = Y, *v = Y + n, *a = Y + 2 * n;
+    int used[3];
     for (long m = 0; m < 3; ++m) {
-        const double cu = s->coef[3 * m], cv = s->coef[3 * m + 1], ca = s->coef[3 * m + 2];
+        const double cu = coef[3 * m], cv = coef[3 * m + 1], ca = coef[3 * m + 2];
         double *restrict z = s->work + m * n;
-        for (long i = 0; i < n; ++i)
-            z[i] = cu * u[i] + cv * v[i] + ca * a[i];
+        used[m] = cu != 0.0 || cv != 0.0 || ca != 0.0;
+        if (used[m])
+            for (long i = 0; i < n; ++i)
+                z[i] = cu * u[i] + cv * v[i] + ca * a[i];
     }
-    symmetric_products(n, s->kd, s->band, s->work, out);
+    symmetric_products(n, s->kd, s->band, s->work, used, out);
     for (long k = 0; k < n_load; ++k)
         out[load_dofs[k]] += r * load_values[k];
     banded_solve(s, out);
@@ -98,46 +183,176 @@ static void free_increment_c(const stepper_t *s, const double *Y, double *restri
             out[i] -= sub[i];
 }
 
-static void advance_c(long n, const double *G, const double *Y, const double *d, double *out)
+/* out = [u + d, G1 (v, a, d), G2 (v, a, d)] (out may be Y itself) */
+STREAMING static void advance_c(long n, const double *G, const double *Y, const double *d, double *out)
 {
     const double *u = Y, *v = Y + n, *a = Y + 2 * n;
     double *u1 = out, *v1 = out + n, *a1 = out + 2 * n;
+    const double g5 = G[5], g6 = G[6], g7 = G[7], g9 = G[9], g10 = G[10], g11 = G[11];
     for (long i = 0; i < n; ++i) {
         const double vi = v[i], ai = a[i], di = d[i];
         u1[i] = u[i] + di;
-        v1[i] = G[5] * vi + G[6] * ai + G[7] * di;
-        a1[i] = G[9] * vi + G[10] * ai + G[11] * di;
+        v1[i] = g5 * vi + g6 * ai + g7 * di;
+        a1[i] = g9 * vi + g10 * ai + g11 * di;
     }
 }
 
-/* The contacts' free response and compliance (fmu_track/model.py SlabTrack._predict):
- * at[i, j] = N_j . (u, v, a, d)_i at the DOFs of contact j, free = G at (3 x m);
- * compliance[j, k] = N_j . rail[j, :, k, :] . N_k (m x m), rail = K_eff^-1 between their DOFs. */
-static void contact_free_c(long m, long n, const double *N, const long *dofs, const double *Y, const double *d,
-                           const double *G, const double *rail, double *free_, double *compliance)
+/* -- the track on its window ---------------------------------------------------------------- */
+
+typedef struct {
+    stepper_t s;
+    const double *coef;             /* 3 x 3: the step's history coefficients (K, M, C rows) */
+    const double *coef_equilibrium; /* Newmark's equilibrium form (NULL for generalised-alpha) */
+    long use_equilibrium;           /* 1: the committed state is in equilibrium, load_response holds K_eff^-1 f */
+    long m;                         /* contacts */
+    long n_elements;
+    double x0;                      /* window origin (track coordinate of its first node) */
+    double per_element;             /* 1 / element length */
+    double r;                       /* factor of the previous load (generalised-alpha), 0 for Newmark */
+    const double *shape;            /* 4 x 4: N_p = sum_q xi^q shape[4 q + p] (Hermite) */
+    const long *table;              /* n_elements x 16: rail rows of gain_rows, rail, slab, CSL DOFs */
+    const double *gain_rows;        /* n_rail x n: the rows of K_eff^-1 at the rail DOFs */
+    const double *G;                /* 3 x 4 update of (u, v, a) from (u0, v0, a0, d) */
+    double *Y;                      /* 3 n: the committed state [u, v, a] */
+    double *d_free;                 /* n: the pending step's increment for zero end-of-step load */
+    double *load_response;          /* n: K_eff^-1 sum_j F_j S_j^T of the last commit */
+    double *x;                      /* m: the pending step's contact positions */
+    long *element;                  /* m: their elements */
+    double *N;                      /* 4 m: their shape functions */
+    double *free_;                  /* 3 m: free rail z, vz, az at the contacts */
+    double *compliance;             /* m x m: dz_j / dF_k */
+    double *prev_x, *prev_F;        /* m each: the committed forces and where they act */
+    long *prev_element;             /* m scratch: their elements now */
+    long *load_dofs;                /* 4 m scratch: the DOFs of the previous load */
+    double *load_values;            /* 4 m scratch: its values */
+} track_t;
+
+/* elements and Hermite shape functions at positions x (checked by the caller to lie in the window) */
+static void locate(const track_t *t, const double *x, long *element, double *N)
 {
+    for (long j = 0; j < t->m; ++j) {
+        const double scaled = (x[j] - t->x0) * t->per_element;
+        long e = (long)scaled;
+        if (e > t->n_elements - 1)
+            e = t->n_elements - 1;
+        if (e < 0)
+            e = 0;
+        const double xi = scaled - (double)e, p[4] = {1.0, xi, xi * xi, xi * xi * xi};
+        element[j] = e;
+        for (long q = 0; q < 4; ++q)
+            N[4 * j + q] = p[0] * t->shape[q] + p[1] * t->shape[4 + q] + p[2] * t->shape[8 + q] + p[3] * t->shape[12 + q];
+    }
+}
+
+/* the free increment of the step to positions x, the free rail response and the compliance */
+static void track_predict_c(track_t *t, const double *x)
+{
+    const long m = t->m, n = t->s.n;
+    memcpy(t->x, x, m * sizeof(double));
+    locate(t, t->x, t->element, t->N);
+    if (t->coef_equilibrium && t->use_equilibrium) { /* Newmark from equilibrium: subtract K_eff^-1 f_n */
+        free_increment_c(&t->s, t->coef_equilibrium, t->Y, t->d_free, 0, NULL, NULL, 0.0, t->load_response);
+    } else if (t->r != 0.0) { /* generalised-alpha: the load at the start of the step, where it acts now */
+        locate(t, t->prev_x, t->prev_element, t->load_values);
+        for (long j = 0; j < m; ++j) {
+            const long *row = t->table + 16 * t->prev_element[j];
+            for (long p = 0; p < 4; ++p) {
+                t->load_values[4 * j + p] *= t->prev_F[j];
+                t->load_dofs[4 * j + p] = row[4 + p];
+            }
+        }
+        free_increment_c(&t->s, t->coef, t->Y, t->d_free, 4 * m, t->load_dofs, t->load_values, t->r, NULL);
+    } else {
+        free_increment_c(&t->s, t->coef, t->Y, t->d_free, 0, NULL, NULL, 0.0, NULL);
+    }
+    const double *Y = t->Y, *d = t->d_free, *G = t->G, *N = t->N, *K = t->gain_rows;
     for (long j = 0; j < m; ++j) {
+        const long *row = t->table + 16 * t->element[j];
         double at[4] = {0.0, 0.0, 0.0, 0.0};
         for (long p = 0; p < 4; ++p) {
             const double w = N[4 * j + p];
-            const long dof = dofs[4 * j + p];
+            const long dof = row[4 + p];
             at[0] += w * Y[dof];
             at[1] += w * Y[n + dof];
             at[2] += w * Y[2 * n + dof];
             at[3] += w * d[dof];
         }
         for (long r = 0; r < 3; ++r)
-            free_[r * m + j] = G[4 * r] * at[0] + G[4 * r + 1] * at[1] + G[4 * r + 2] * at[2] + G[4 * r + 3] * at[3];
+            t->free_[r * m + j] = G[4 * r] * at[0] + G[4 * r + 1] * at[1] + G[4 * r + 2] * at[2] + G[4 * r + 3] * at[3];
+    }
+    for (long j = 0; j < m; ++j) { /* N_j . K_eff^-1 . N_k over the rail DOFs */
+        const long *rj = t->table + 16 * t->element[j];
         for (long k = 0; k < m; ++k) {
+            const long *rk = t->table + 16 * t->element[k];
             double acc = 0.0;
             for (long p = 0; p < 4; ++p) {
-                const double *row = rail + ((j * 4 + p) * m + k) * 4;
-                acc += N[4 * j + p] * (row[0] * N[4 * k] + row[1] * N[4 * k + 1] + row[2] * N[4 * k + 2] +
-                                       row[3] * N[4 * k + 3]);
+                const double *g = K + rj[p] * n;
+                acc += N[4 * j + p] * (g[rk[4]] * N[4 * k] + g[rk[5]] * N[4 * k + 1] + g[rk[6]] * N[4 * k + 2] +
+                                       g[rk[7]] * N[4 * k + 3]);
             }
-            compliance[j * m + k] = acc;
+            t->compliance[j * m + k] = acc;
         }
     }
+}
+
+/* out (n) = sum_j F_j sum_p N_jp K_eff^-1[rail row jp, :], four rows per pass */
+STREAMING static void load_response_c(const track_t *t, const double *F, double *restrict out)
+{
+    const long m = t->m, n = t->s.n;
+    memset(out, 0, n * sizeof(double));
+    for (long j = 0; j < m; ++j) {
+        const long *row = t->table + 16 * t->element[j];
+        const double *restrict g0 = t->gain_rows + row[0] * n, *restrict g1 = t->gain_rows + row[1] * n,
+                     *restrict g2 = t->gain_rows + row[2] * n, *restrict g3 = t->gain_rows + row[3] * n;
+        const double c0 = F[j] * t->N[4 * j], c1 = F[j] * t->N[4 * j + 1], c2 = F[j] * t->N[4 * j + 2],
+                     c3 = F[j] * t->N[4 * j + 3];
+        for (long i = 0; i < n; ++i)
+            out[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
+    }
+}
+
+/* accept the pending step for end-of-step forces F: Y += the step, the load recorded */
+STREAMING static void track_commit_c(track_t *t, const double *F)
+{
+    const long n = t->s.n;
+    double *restrict lr = t->load_response, *restrict d = t->s.work; /* (work: free until the next predict) */
+    load_response_c(t, F, lr);
+    for (long i = 0; i < n; ++i)
+        d[i] = t->d_free[i] + lr[i];
+    advance_c(n, t->G, t->Y, d, t->Y);
+    memcpy(t->prev_x, t->x, t->m * sizeof(double));
+    memcpy(t->prev_F, F, t->m * sizeof(double));
+}
+
+/* rail z, vz, az (3 m) and, with layers, slab and CSL z (2 m) at the contacts at the end of the
+ * pending step for forces F: the free response plus the scheme's dY/dd times the compliance F */
+static void track_response_c(const track_t *t, const double *F, int layers, double *out)
+{
+    const long m = t->m, n = t->s.n;
+    for (long j = 0; j < m; ++j) {
+        double cf = 0.0;
+        for (long k = 0; k < m; ++k)
+            cf += t->compliance[j * m + k] * F[k];
+        for (long r = 0; r < 3; ++r)
+            out[r * m + j] = t->free_[r * m + j] + t->G[4 * r + 3] * cf;
+    }
+    if (!layers)
+        return;
+    for (long layer = 0; layer < 2; ++layer)
+        for (long j = 0; j < m; ++j) {
+            const long *dofs = t->table + 16 * t->element[j] + 8 + 4 * layer;
+            double acc = 0.0;
+            for (long p = 0; p < 4; ++p) {
+                double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF */
+                for (long k = 0; k < m; ++k) {
+                    const long *rk = t->table + 16 * t->element[k];
+                    for (long q = 0; q < 4; ++q)
+                        lr += F[k] * t->N[4 * k + q] * t->gain_rows[rk[q] * n + dofs[p]];
+                }
+                acc += t->N[4 * j + p] * (t->Y[dofs[p]] + (t->d_free[dofs[p]] + lr));
+            }
+            out[(3 + layer) * m + j] = acc;
+        }
 }
 
 /* Hertz contact Newton of orchestrator/contact.py solve_contact (its docstring has the method):
@@ -263,26 +478,29 @@ static PyObject *size_error(const char *name)
 
 #define D ((Py_ssize_t)sizeof(double))
 
-/* free_increment(stepper, Y, out, load_dofs | None, load_values | None, r, subtract | None) */
+/* free_increment(stepper, coef, Y, out, load_dofs | None, load_values | None, r, subtract | None) */
 static PyObject *py_free_increment(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    static const int which[6] = {0, 1, 2, 3, 4, 6}, writable[6] = {0, 0, 1, 0, 0, 0}, optional[6] = {0, 0, 0, 1, 1, 1};
-    Py_buffer b[6];
-    int used[6];
-    if (check_args("free_increment", nargs, 7) < 0)
+    static const int which[7] = {0, 1, 2, 3, 4, 5, 7}, writable[7] = {0, 0, 0, 1, 0, 0, 0},
+                     optional[7] = {0, 0, 0, 0, 1, 1, 1};
+    Py_buffer b[7];
+    int used[7];
+    if (check_args("free_increment", nargs, 8) < 0)
         return NULL;
-    const double r = PyFloat_AsDouble(args[5]);
-    if ((r == -1.0 && PyErr_Occurred()) || acquire(args, 6, which, writable, optional, b, used) < 0)
+    const double r = PyFloat_AsDouble(args[6]);
+    if ((r == -1.0 && PyErr_Occurred()) || acquire(args, 7, which, writable, optional, b, used) < 0)
         return NULL;
     const stepper_t *s = b[0].buf;
-    const long n_load = used[3] ? (long)(b[3].len / (Py_ssize_t)sizeof(long)) : 0;
-    const int ok = b[0].len == (Py_ssize_t)sizeof(stepper_t) && s->n_terms == 3 && b[1].len == 3 * s->n * D &&
-                   b[2].len == s->n * D && used[3] == used[4] && (!used[4] || b[4].len == n_load * D) &&
-                   (!used[5] || b[5].len == s->n * D);
+    const long n_load = used[4] ? (long)(b[4].len / (Py_ssize_t)sizeof(long)) : 0;
+    int ok = b[0].len == (Py_ssize_t)sizeof(stepper_t) && b[1].len == 9 * D && b[2].len == 3 * s->n * D &&
+             b[3].len == s->n * D && used[4] == used[5] && (!used[5] || b[5].len == n_load * D) &&
+             (!used[6] || b[6].len == s->n * D);
+    for (long k = 0; ok && k < n_load; ++k)
+        ok = ((const long *)b[4].buf)[k] >= 0 && ((const long *)b[4].buf)[k] < s->n;
     if (ok)
-        free_increment_c(s, b[1].buf, b[2].buf, n_load, used[3] ? b[3].buf : NULL, used[4] ? b[4].buf : NULL, r,
-                         used[5] ? b[5].buf : NULL);
-    release(b, used, 6);
+        free_increment_c(s, b[1].buf, b[2].buf, b[3].buf, n_load, used[4] ? b[4].buf : NULL,
+                         used[5] ? b[5].buf : NULL, r, used[6] ? b[6].buf : NULL);
+    release(b, used, 7);
     if (!ok)
         return size_error("free_increment");
     Py_RETURN_NONE;
@@ -306,25 +524,63 @@ static PyObject *py_advance(PyObject *self, PyObject *const *args, Py_ssize_t na
     Py_RETURN_NONE;
 }
 
-/* contact_free(N, dofs, Y, d, G, rail, free, compliance) */
-static PyObject *py_contact_free(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* The track structure and `count` - 1 arrays of m doubles (x or F, then an output of
+ * out_per_contact doubles per contact); the structure itself is trusted (fmu_track/kernels.py
+ * builds it). 0, or -1 with the exception set and nothing held. */
+static int track_args(const char *name, PyObject *const *args, int count, long out_per_contact, Py_buffer *b,
+                      int *used, track_t **t)
 {
-    static const int which[8] = {0, 1, 2, 3, 4, 5, 6, 7}, writable[8] = {0, 0, 0, 0, 0, 0, 1, 1};
-    Py_buffer b[8];
-    int used[8];
-    if (check_args("contact_free", nargs, 8) < 0 || acquire(args, 8, which, writable, NULL, b, used) < 0)
+    static const int which[3] = {0, 1, 2}, writable[3] = {0, 0, 1};
+    if (acquire(args, count, which, writable, NULL, b, used) < 0)
+        return -1;
+    *t = b[0].buf;
+    if (b[0].len == (Py_ssize_t)sizeof(track_t) && b[1].len == (*t)->m * D &&
+        (count < 3 || b[2].len == out_per_contact * (*t)->m * D))
+        return 0;
+    release(b, used, count);
+    size_error(name);
+    return -1;
+}
+
+/* track_predict(track, x) */
+static PyObject *py_track_predict(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_buffer b[2];
+    int used[2];
+    track_t *t;
+    if (check_args("track_predict", nargs, 2) < 0 || track_args("track_predict", args, 2, 0, b, used, &t) < 0)
         return NULL;
-    const Py_ssize_t m = b[0].len / (4 * D), n = b[3].len / D;
-    int ok = b[1].len == 4 * m * (Py_ssize_t)sizeof(long) && b[2].len == 3 * n * D && b[4].len == 12 * D &&
-             b[5].len == 16 * m * m * D && b[6].len == 3 * m * D && b[7].len == m * m * D;
-    for (Py_ssize_t k = 0; ok && k < 4 * m; ++k)
-        ok = ((const long *)b[1].buf)[k] >= 0 && ((const long *)b[1].buf)[k] < n;
-    if (ok)
-        contact_free_c((long)m, (long)n, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[4].buf, b[5].buf, b[6].buf,
-                       b[7].buf);
-    release(b, used, 8);
-    if (!ok)
-        return size_error("contact_free");
+    track_predict_c(t, b[1].buf);
+    release(b, used, 2);
+    Py_RETURN_NONE;
+}
+
+/* track_commit(track, F) */
+static PyObject *py_track_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_buffer b[2];
+    int used[2];
+    track_t *t;
+    if (check_args("track_commit", nargs, 2) < 0 || track_args("track_commit", args, 2, 0, b, used, &t) < 0)
+        return NULL;
+    track_commit_c(t, b[1].buf);
+    release(b, used, 2);
+    Py_RETURN_NONE;
+}
+
+/* track_response(track, F, out, layers): out = rail z, vz, az, then (layers) slab z, CSL z */
+static PyObject *py_track_response(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_buffer b[3];
+    int used[3];
+    track_t *t;
+    if (check_args("track_response", nargs, 4) < 0)
+        return NULL;
+    const int layers = PyObject_IsTrue(args[3]);
+    if (layers < 0 || track_args("track_response", args, 3, layers ? 5 : 3, b, used, &t) < 0)
+        return NULL;
+    track_response_c(t, b[1].buf, layers, b[2].buf);
+    release(b, used, 3);
     Py_RETURN_NONE;
 }
 
@@ -351,12 +607,16 @@ static PyObject *py_contact_newton(PyObject *self, PyObject *const *args, Py_ssi
 }
 
 static PyMethodDef methods[] = {
-    {"contact_free", (PyCFunction)(void (*)(void))py_contact_free, METH_FASTCALL,
-     "contact_free(N, dofs, Y, d, G, rail, free, compliance): free response and compliance at the contacts"},
+    {"track_predict", (PyCFunction)(void (*)(void))py_track_predict, METH_FASTCALL,
+     "track_predict(track, x): the free step to contact positions x, its rail response and compliance"},
+    {"track_commit", (PyCFunction)(void (*)(void))py_track_commit, METH_FASTCALL,
+     "track_commit(track, F): accept the pending step for end-of-step contact forces F"},
+    {"track_response", (PyCFunction)(void (*)(void))py_track_response, METH_FASTCALL,
+     "track_response(track, F, out, layers): rail z, vz, az (and slab, CSL z) for end-of-step forces F"},
     {"contact_newton", (PyCFunction)(void (*)(void))py_contact_newton, METH_FASTCALL,
      "contact_newton(c, offset, coupling, F, limit, force_scale, max_iter, step, work): Hertz contact Newton"},
     {"free_increment", (PyCFunction)(void (*)(void))py_free_increment, METH_FASTCALL,
-     "free_increment(stepper, Y, out, load_dofs, load_values, r, subtract): out = K_eff^-1 (B x + r f) - s"},
+     "free_increment(stepper, coef, Y, out, load_dofs, load_values, r, subtract): out = K_eff^-1 (B Y + r f) - s"},
     {"advance", (PyCFunction)(void (*)(void))py_advance, METH_FASTCALL,
      "advance(G, Y, d, out): out = [u + d, G1 (v, a, d), G2 (v, a, d)]"},
     {NULL, NULL, 0, NULL}};

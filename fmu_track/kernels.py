@@ -28,12 +28,25 @@ CHOICES = ("auto", "compiled", "numpy")
 log = logging.getLogger(__name__)
 
 
+_ptr, _long, _double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+
+
 class _Stepper(ctypes.Structure):
     """``stepper_t`` of _kernels.c (a ctypes structure only for its layout and buffer)."""
 
-    _fields_ = [("n", ctypes.c_long), ("kd", ctypes.c_long), ("n_terms", ctypes.c_long),
-                ("coef", ctypes.c_void_p), ("band", ctypes.c_void_p), ("ab", ctypes.c_void_p),
-                ("rdiag", ctypes.c_void_p), ("work", ctypes.c_void_p)]
+    _fields_ = [("n", _long), ("kd", _long), ("band", _ptr), ("cols", _ptr), ("rows", _ptr), ("rdiag", _ptr),
+                ("work", _ptr)]
+
+
+class _Track(ctypes.Structure):
+    """``track_t`` of _kernels.c."""
+
+    _fields_ = [("s", _Stepper), ("coef", _ptr), ("coef_equilibrium", _ptr), ("use_equilibrium", _long),
+                ("m", _long), ("n_elements", _long), ("x0", _double), ("per_element", _double), ("r", _double),
+                ("shape", _ptr), ("table", _ptr), ("gain_rows", _ptr), ("G", _ptr), ("Y", _ptr), ("d_free", _ptr),
+                ("load_response", _ptr), ("x", _ptr), ("element", _ptr), ("N", _ptr), ("free_", _ptr),
+                ("compliance", _ptr), ("prev_x", _ptr), ("prev_F", _ptr), ("prev_element", _ptr),
+                ("load_dofs", _ptr), ("load_values", _ptr)]
 
 
 def available() -> bool:
@@ -68,33 +81,36 @@ def upper_diagonals(A: sp.spmatrix, kd: int) -> np.ndarray:
     return band
 
 
+def _address(array: np.ndarray) -> int:
+    return array.ctypes.data
+
+
 class CompiledSystem:
     """d = K_eff⁻¹ (B Y + r f_n) − s in one call (_kernels.c ``free_increment``), B Y given as
-    history terms Σ_m A_m (c_u u + c_v v + c_a a) with symmetric banded A_m (M, C, K), and the
-    banded Cholesky factor of K_eff in LAPACK upper storage."""
+    Σ_m A_m (c_u u + c_v v + c_a a) over the symmetric banded A_m = K, M, C with a 3 × 3 table
+    of coefficients per call, and the banded Cholesky factor of K_eff (LAPACK upper storage),
+    kept by columns and by rows for the two substitutions."""
 
-    def __init__(self, terms: list[tuple[sp.spmatrix, tuple[float, float, float]]], factor: np.ndarray):
+    def __init__(self, matrices: tuple[sp.spmatrix, sp.spmatrix, sp.spmatrix], factor: np.ndarray):
         kd = factor.shape[0] - 1
-        self.n = factor.shape[1]
-        if len(terms) > 3:
-            raise ValueError(f"{len(terms)} history terms: the kernel takes up to 3 (M, C, K)")
-        coef = np.zeros((3, 3))  # the kernel takes three terms; absent ones are zero
-        band = np.zeros((3, kd + 1, self.n))
-        for m, (A, c) in enumerate(terms):
-            coef[m], band[m] = c, upper_diagonals(A, kd)
-        self._keep = (coef, band, np.asfortranarray(factor, dtype=float),
-                      np.ascontiguousarray(1.0 / factor[-1]), np.zeros(3 * self.n))
-        coef, band, ab, rdiag, work = self._keep
-        self._struct = _Stepper(self.n, kd, 3, coef.ctypes.data, band.ctypes.data, ab.ctypes.data,
-                                rdiag.ctypes.data, work.ctypes.data)
+        self.n = n = factor.shape[1]
+        band = np.stack([upper_diagonals(A, kd) for A in matrices])
+        cols = np.ascontiguousarray(factor[:kd].T)  # cols[j, i] = U[j − kd + i, j]
+        rows = np.zeros((n, kd))  # rows[j, k] = U[j, j + 1 + k]
+        for k in range(kd):
+            rows[: n - 1 - k, k] = factor[kd - 1 - k, 1 + k:]
+        for j in range(min(kd, n)):  # (entries above the matrix: zero whatever dpbtrf left there)
+            cols[j, : kd - j] = 0.0
+        self._keep = (band, cols, rows, np.ascontiguousarray(1.0 / factor[-1]), np.zeros(3 * n))
+        self.struct = _Stepper(n, kd, *map(_address, self._keep))
 
-    def free_increment(self, Y: np.ndarray, dofs: np.ndarray | None = None, values: np.ndarray | None = None,
-                       r: float = 0.0, subtract: np.ndarray | None = None) -> np.ndarray:
+    def free_increment(self, coef: np.ndarray, Y: np.ndarray, dofs: np.ndarray | None = None,
+                       values: np.ndarray | None = None, r: float = 0.0, subtract: np.ndarray | None = None) -> np.ndarray:
         out = np.empty(self.n)
         if dofs is not None:
             dofs = np.ascontiguousarray(dofs, dtype=np.int_)
             values = np.ascontiguousarray(values, dtype=float)
-        _lib.free_increment(self._struct, Y, out, dofs, values, r, subtract)
+        _lib.free_increment(self.struct, coef, Y, out, dofs, values, r, subtract)
         return out
 
 
@@ -106,12 +122,56 @@ def advance(update: np.ndarray, Y: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out
 
 
-def contact_free(N: np.ndarray, dofs: np.ndarray, Y: np.ndarray, d: np.ndarray, update: np.ndarray,
-                 rail: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(free rail (z, vz, az) at the contacts, 3 × m; compliance N_j·K_eff⁻¹·N_k, m × m):
-    N·(u₀, v₀, a₀, d) at each contact's DOFs through the update matrix G, and the rail block of
-    K_eff⁻¹ (``rail[j, p, k, q]``) between the contacts' shape functions."""
-    m = N.shape[0]
-    free, compliance = np.empty((3, m)), np.empty((m, m))
-    _lib.contact_free(N, np.ascontiguousarray(dofs, dtype=np.int_), Y, d, update, rail, free, compliance)
-    return free, compliance
+class CompiledTrack:
+    """A whole track step in three calls (_kernels.c ``track_predict``, ``track_commit``,
+    ``track_response``) on arrays held here: the state Y (updated in place), the pending step's
+    contacts (``x``, ``element``, ``N``), free rail response (``free``, 3 × m) and
+    ``compliance`` (m × m), and the committed load (``prev_x``, ``prev_F``).
+
+    ``table`` has a row per element: the rows of ``gain_rows`` (K_eff⁻¹ at the rail DOFs) of its
+    four rail DOFs, then its rail, slab and CSL DOFs; ``shape`` the Hermite coefficients
+    (N = [1, ξ, ξ², ξ³] @ shape). ``x0`` (window origin) and ``use_equilibrium`` (Newmark: the
+    committed state is in equilibrium and ``load_response`` holds K_eff⁻¹ f of its forces) are
+    set by the model between calls.
+    """
+
+    def __init__(self, system: CompiledSystem, stepper, m: int, Y: np.ndarray, table: np.ndarray,
+                 gain_rows: np.ndarray, shape: np.ndarray, per_element: float, x0: float):
+        n = system.n
+        if Y.shape != (3 * n,) or not Y.flags.c_contiguous or Y.dtype != np.float64:
+            raise ValueError(f"state Y must be a contiguous float array of {3 * n}")
+        self.Y = Y
+        self.coef = np.ascontiguousarray(stepper.coef, dtype=float)
+        equilibrium = getattr(stepper, "coef_equilibrium", None)
+        self.coef_equilibrium = None if equilibrium is None else np.ascontiguousarray(equilibrium, dtype=float)
+        self.table = np.ascontiguousarray(table, dtype=np.int_)
+        self.gain_rows = np.ascontiguousarray(gain_rows, dtype=float)
+        self.shape = np.ascontiguousarray(shape, dtype=float)
+        self.G = np.ascontiguousarray(stepper.free_from_contacts, dtype=float)
+        self.d_free, self.load_response = np.zeros(n), np.zeros(n)
+        self.x, self.element, self.N = np.zeros(m), np.zeros(m, dtype=np.int_), np.zeros((m, 4))
+        self.free, self.compliance = np.zeros((3, m)), np.zeros((m, m))
+        self.prev_x, self.prev_F, self.prev_element = np.zeros(m), np.zeros(m), np.zeros(m, dtype=np.int_)
+        self.load_dofs, self.load_values = np.zeros(4 * m, dtype=np.int_), np.zeros(4 * m)
+        self._system = system  # keeps the stepper's arrays alive
+        arrays = (self.shape, self.table, self.gain_rows, self.G, self.Y, self.d_free, self.load_response, self.x,
+                  self.element, self.N, self.free, self.compliance, self.prev_x, self.prev_F, self.prev_element,
+                  self.load_dofs, self.load_values)
+        self.struct = _Track(system.struct, _address(self.coef),
+                             None if self.coef_equilibrium is None else _address(self.coef_equilibrium), 0, m,
+                             self.table.shape[0], x0, per_element, getattr(stepper, "previous_load_factor", 0.0),
+                             *map(_address, arrays))
+        self._rail, self._all = np.zeros(3 * m), np.zeros(5 * m)
+
+    def predict(self, x: np.ndarray) -> None:
+        _lib.track_predict(self.struct, x)
+
+    def commit(self, F: np.ndarray) -> None:
+        _lib.track_commit(self.struct, F)
+
+    def response(self, F: np.ndarray, layers: bool) -> np.ndarray:
+        """Rail z, vz, az (and with ``layers`` slab and CSL z) at the contacts for end-of-step
+        forces F, rows of m (a new array)."""
+        out = self._all if layers else self._rail
+        _lib.track_response(self.struct, F, out, layers)
+        return out.reshape(-1, self.x.size).copy()

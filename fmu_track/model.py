@@ -114,7 +114,7 @@ class SlabTrack:
         self._per_element = 1.0 / mesh.element_length
         self._shape_coefficients = hermite_coefficients(mesh.element_length)
         n = self.fem.n_dof
-        self.Y = np.zeros(3 * n)  # the state [u, v, a]
+        self.Y = np.zeros(3 * n)  # the state [u, v, a]: one buffer, written in place (the compiled step holds it)
         self.t = 0.0
         self.shifts = 0
         self._stepper: NewmarkStepper | GeneralizedAlphaStepper | None = None
@@ -124,9 +124,13 @@ class SlabTrack:
         self._load_response = None  # K_eff⁻¹ f of the committed state's forces while in equilibrium
         self._steps_in_equilibrium = 0
         self._static_solver: BandedSolver | None = None
-        self.geometry = self.locate(contact_x)
-        # The committed contact forces and where they act (generalised-α needs f_n)
-        self._forces, self._forces_at = np.zeros(contact_x.size), self.geometry
+        self._track: _kernels.CompiledTrack | None = None  # the compiled step, built with the stepper
+        self._m = contact_x.size
+        self._geo = self.locate(contact_x)
+        self._compliance = np.zeros((self._m, self._m))
+        # The committed contact forces and where they act (generalised-α needs f_n); on the
+        # compiled path the step keeps them (prev_F, prev_x) once it exists
+        self._forces, self._forces_at = np.zeros(contact_x.size), self._geo
         self._pending = None
 
     # Views of the state Y = [u, v, a]: displacements, velocities, accelerations.
@@ -181,9 +185,23 @@ class SlabTrack:
         stacked = np.concatenate([np.where(src >= 0, src + block * n, 3 * n) for block in range(3)])
         return stacked
 
+    @property
+    def geometry(self) -> ContactGeometry:
+        """Where the contacts are: those of the pending step, else of the last one."""
+        if self._geo is None:  # the compiled step located them
+            self._geo = self._geometry(self._track.x.copy())
+        return self._geo
+
+    @property
+    def compliance(self) -> np.ndarray:
+        """∂z_j/∂F_k (m/N) of the rail under the contacts for the pending step."""
+        return self._track.compliance.copy() if self._track is not None else self._compliance
+
     def _shift(self) -> None:
-        self.Y = np.append(self.Y, 0.0)[self._shift_source]
+        self.Y[:] = np.append(self.Y, 0.0)[self._shift_source]
         self.x0 += self.window.cycle_length
+        if self._track is not None:
+            self._track.struct.x0 = self.x0
         self.shifts += 1
         self._load_response = None  # the shifted state is not in equilibrium at the window ends
 
@@ -209,15 +227,27 @@ class SlabTrack:
     # -- solves ------------------------------------------------------------------------------
     def static(self, forces) -> None:
         """Static equilibrium K u = Σ F_j S_jᵀ under contact ``forces`` at the current contacts."""
-        forces = _finite_array("contact force", forces, len(self.geometry.x))
+        forces = _finite_array("contact force", forces, self._m)
         if self._static_solver is None:
             self._static_solver = BandedSolver(self.fem.K)
         f = np.zeros(self.n_dof)
-        np.add.at(f, self.geometry.dofs, forces[:, None] * self.geometry.N)
-        self.Y = np.concatenate([self._static_solver.solve(f), np.zeros(2 * self.n_dof)])
-        self._forces, self._forces_at = forces.copy(), self.geometry
+        geo = self.geometry
+        np.add.at(f, geo.dofs, forces[:, None] * geo.N)
+        self.Y[:] = np.concatenate([self._static_solver.solve(f), np.zeros(2 * self.n_dof)])
+        self._set_committed_load(forces, geo)
         self._pending = None
         self._load_response = None
+
+    def _set_committed_load(self, forces: np.ndarray, geo: ContactGeometry) -> None:
+        self._forces, self._forces_at = forces.copy(), geo
+        if self._track is not None:
+            self._track.prev_F[:], self._track.prev_x[:] = forces, geo.x
+
+    def _committed_load(self) -> tuple[np.ndarray, np.ndarray]:
+        """(forces, their positions) of the committed state."""
+        if self._track is not None:
+            return self._track.prev_F.copy(), self._track.prev_x.copy()
+        return self._forces.copy(), self._forces_at.x.copy()
 
     def stepper(self, dt: float) -> NewmarkStepper | GeneralizedAlphaStepper:
         """The stepper for ``dt`` (Newmark, or generalised-α when ``mesh.rho_infinity`` < 1),
@@ -232,6 +262,12 @@ class SlabTrack:
             unit[self.rail_dofs, np.arange(self.rail_dofs.size)] = 1.0
             self._gain_rows = np.ascontiguousarray(self._stepper.solver.solve(unit).T)
             self._gains = None
+            if self._stepper.compiled is not None:
+                forces, at = self._committed_load()
+                self._track = _kernels.CompiledTrack(self._stepper.compiled, self._stepper, self._m, self.Y,
+                                                     self._elem_table, self._gain_rows, self._shape_coefficients,
+                                                     self._per_element, self.x0)
+                self._track.prev_F[:], self._track.prev_x[:] = forces, at
         return self._stepper
 
     def _contact_gains(self, geo: ContactGeometry) -> ContactGains:
@@ -251,14 +287,14 @@ class SlabTrack:
 
         Afterwards ``compliance[j, k]`` = ∂z_j/∂F_k (m/N) for the rail under the contacts.
         """
-        x = _finite_array("contact x", x, len(self.geometry.x))
+        x = _finite_array("contact x", x, self._m)
         self._predict(x, self._plan_window(x), dt)
 
     def commit_and_predict(self, forces, x, dt: float) -> None:
         """:meth:`commit` the pending step with ``forces``, then :meth:`predict` the next one
         to ``x``, refusing bad input before anything changes (a discarded FMU step must leave
         the state as it was)."""
-        x = _finite_array("contact x", x, len(self.geometry.x))
+        x = _finite_array("contact x", x, self._m)
         shift = self._plan_window(x)  # the window origin does not change in a commit
         self.commit(forces)
         self._predict(x, shift, dt)
@@ -268,6 +304,14 @@ class SlabTrack:
         stepper = self.stepper(dt)
         if shift:
             self._shift()
+        track = self._track
+        if track is not None:  # the compiled step: geometry, free increment and response in one call
+            track.struct.use_equilibrium = self._load_response is not None
+            track.predict(np.ascontiguousarray(x))
+            self._geo = None
+            self._pending = True
+            self._increment = (None, None, None)
+            return
         geo = self._geometry(x)
         gains = self._contact_gains(geo)
         if self.mesh.newmark:
@@ -280,25 +324,25 @@ class SlabTrack:
         N = geo.N
         # Free rail z, vz, az at the contacts from N·(u₀, v₀, a₀, d) by the scheme's update
         # (Newmark: v₁ = (2/Δt) d − v₀, a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀), and ∂z_j/∂F_k = N_j·K_eff⁻¹·N_k.
-        if self.kernels == "compiled":  # the same sums in one call
-            free, self.compliance = _kernels.contact_free(N, geo.dofs, self.Y, d_free, stepper.free_from_contacts, gains.rail)
-        else:
-            at = np.einsum("jp,ijp->ij", N, np.concatenate([self.Y.take(gains.state_index), d_free.take(geo.dofs)[None]]))
-            free = stepper.free_from_contacts.dot(at)  # (ndarray.dot: half the call cost of @ on arrays this small)
-            self.compliance = np.einsum("jp,jpkq,kq->jk", N, gains.rail, N)
-        self.geometry = geo
+        at = np.einsum("jp,ijp->ij", N, np.concatenate([self.Y.take(gains.state_index), d_free.take(geo.dofs)[None]]))
+        free = stepper.free_from_contacts.dot(at)  # (ndarray.dot: half the call cost of @ on arrays this small)
+        self._compliance = np.einsum("jp,jpkq,kq->jk", N, gains.rail, N)
+        self._geo = geo
         self._pending = (geo, gains, d_free, free)
         self._increment = (None, None, None)
 
     def rail_z(self, forces) -> np.ndarray:
         """Rail displacement under the contacts at the end of the pending step for ``forces``."""
-        return self._require_pending()[3][0] + self.compliance.dot(forces)
+        return self.rail_response(forces)[0]
 
     def rail_response(self, forces) -> np.ndarray:
         """Rail [z; vz; az] (3 × contacts) under the contacts at the end of the pending step
         for ``forces``: the free response plus the scheme's ∂(u, v, a)/∂d · compliance·F
         ((1, 2/Δt, 4/Δt²) for Newmark)."""
-        return self._require_pending()[3] + self._stepper.response_rates * self.compliance.dot(forces)
+        pending = self._require_pending()
+        if self._track is not None:
+            return self._track.response(_contiguous(forces, self._m), False)
+        return pending[3] + self._stepper.response_rates * self._compliance.dot(forces)
 
     def _end_increment(self, forces) -> np.ndarray:
         """d = u₁ − u₀ of the pending step for end-of-step contact ``forces``: the free
@@ -306,8 +350,14 @@ class SlabTrack:
         forces = np.asarray(forces, dtype=float)
         key = forces.tobytes()
         if self._increment[0] != key:
-            geo, gains, d_free, _ = self._require_pending()
-            load_response = (forces[:, None] * geo.N).ravel().dot(gains.rows)  # K_eff⁻¹ Σ F_j S_jᵀ
+            self._require_pending()
+            if self._track is not None:  # (not on the compiled step's path: for end_state)
+                geo, d_free = self.geometry, self._track.d_free
+                rows = self._gain_rows[geo.rows.ravel()]
+            else:
+                geo, gains, d_free, _ = self._pending
+                rows = gains.rows
+            load_response = (forces[:, None] * geo.N).ravel().dot(rows)  # K_eff⁻¹ Σ F_j S_jᵀ
             self._increment = (key, d_free + load_response, load_response)
         return self._increment[1]
 
@@ -319,15 +369,21 @@ class SlabTrack:
 
     def commit(self, forces) -> None:
         """Accept the predicted step with end-of-step contact ``forces`` (N, downward)."""
-        forces = _finite_array("contact force", forces, len(self.geometry.x))
-        self.Y = self._stepper.advance(self.Y, self._end_increment(forces))
-        self._forces, self._forces_at = forces.copy(), self.geometry
+        forces = _finite_array("contact force", forces, self._m)
+        self._require_pending()
+        if self._track is not None:  # the load response, the update and the committed load in one call
+            self._track.commit(_contiguous(forces, self._m))
+            load_response = self._track.load_response
+        else:
+            self.Y[:] = self._stepper.advance(self.Y, self._end_increment(forces))
+            self._forces, self._forces_at = forces.copy(), self._geo
+            load_response = self._increment[2]
         self.t += self._stepper.dt
         self._pending = None
         # The new state is in equilibrium under these forces (see NewmarkStepper); a full
         # step now and then keeps round-off from accumulating in that assumption.
         self._steps_in_equilibrium += 1
-        self._load_response = self._increment[2] if self._steps_in_equilibrium % 1000 else None
+        self._load_response = load_response if self._steps_in_equilibrium % 1000 else None
 
     def step(self, x, forces, dt: float) -> None:
         """One monolithic step with prescribed end-of-step ``forces`` at ``x``."""
@@ -344,19 +400,24 @@ class SlabTrack:
         """Rail z, vz, az and (with ``layers``) slab/CSL z at the contacts: after a pending
         step for end-of-step ``forces`` (affine in them, through the compliance), or for the
         committed state when no step is pending."""
-        geo = self.geometry
         if self._pending is None:
+            geo = self.geometry
             out = {name: _dot(geo.N, vec[geo.dofs]) for name, vec in (("z", self.u), ("vz", self.v), ("az", self.a))}
             if self._layered:
                 out["slab_z"] = _dot(geo.N, self.u[geo.slab_dofs])
                 out["csl_z"] = _dot(geo.N, self.u[geo.csl_dofs])
             return out
         forces = np.asarray(forces, dtype=float)
+        if self._track is not None:
+            self._require_pending()
+            layers = self._layered and layers
+            rows = self._track.response(_contiguous(forces, self._m), layers)
+            return dict(zip(("z", "vz", "az", "slab_z", "csl_z") if layers else ("z", "vz", "az"), rows))
         rail = self.rail_response(forces)
         out = {"z": rail[0], "vz": rail[1], "az": rail[2]}
         if self._layered and layers:
             dofs = self._pending[1].layer_dofs
-            out["slab_z"], out["csl_z"] = np.einsum("jp,ijp->ij", geo.N, self.Y.take(dofs) + self._end_increment(forces).take(dofs))
+            out["slab_z"], out["csl_z"] = np.einsum("jp,ijp->ij", self._geo.N, self.Y.take(dofs) + self._end_increment(forces).take(dofs))
         return out
 
     def rail_profile(self, x) -> dict[str, np.ndarray]:
@@ -379,7 +440,7 @@ class SlabTrack:
         return {"u": self.u.copy(), "v": self.v.copy(), "a": self.a.copy(),
                 "x0": self.x0, "t": self.t, "shifts": self.shifts,
                 "contact_x": self.geometry.x.copy(),
-                "forces": self._forces.copy(), "forces_x": self._forces_at.x.copy(),  # the committed load
+                **dict(zip(("forces", "forces_x"), self._committed_load())),  # the committed load
                 # what the next step takes from the committed forces, so that a restored
                 # state steps bit for bit as the original did
                 "load_response": None if self._load_response is None else self._load_response.copy(),
@@ -392,25 +453,39 @@ class SlabTrack:
         for name, values in zip(("u", "v", "a"), parts):
             if values.shape != (self.n_dof,):
                 raise ValueError(f"state {name} has shape {values.shape}, expected ({self.n_dof},)")
-        self.Y = np.concatenate(parts)
-        self.x0, self.t, self.shifts = float(state["x0"]), float(state["t"]), int(state["shifts"])
-        self.geometry = self.locate(state["contact_x"])
-        n = self.geometry.x.size
-        self._forces = _finite_array("state forces", state.get("forces", np.zeros(n)), n).copy()
-        self._forces_at = self.locate(state.get("forces_x", state["contact_x"]))
-        self._pending = None
         load_response = state.get("load_response")
         if self._stepper is None or state.get("load_response_dt") != self._stepper.dt:
             load_response = None  # K_eff⁻¹ f for another step size: the next step is a full one
-        self._load_response = None if load_response is None else np.array(load_response, dtype=float)
-        if self._load_response is not None and self._load_response.shape != (self.n_dof,):
-            raise ValueError(f"state load_response has shape {self._load_response.shape}, expected ({self.n_dof},)")
+        if load_response is not None:
+            load_response = np.array(load_response, dtype=float)
+            if load_response.shape != (self.n_dof,):
+                raise ValueError(f"state load_response has shape {load_response.shape}, expected ({self.n_dof},)")
+        self.x0, self.t, self.shifts = float(state["x0"]), float(state["t"]), int(state["shifts"])
+        if self._track is not None:
+            self._track.struct.x0 = self.x0
+        self._geo = self.locate(state["contact_x"])
+        forces = _finite_array("state forces", state.get("forces", np.zeros(self._m)), self._m)
+        self._set_committed_load(forces, self.locate(state.get("forces_x", state["contact_x"])))
+        self.Y[:] = np.concatenate(parts)
+        self._pending = None
+        if load_response is not None and self._track is not None:  # the compiled step reads it from its buffer
+            self._track.load_response[:] = load_response
+            load_response = self._track.load_response
+        self._load_response = load_response
         self._steps_in_equilibrium = int(state.get("steps_in_equilibrium", 0))
 
 
 def _dot(N: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Row-wise Σ_q N_jq values_jq."""
     return np.einsum("jq,jq->j", N, values)
+
+
+def _contiguous(values: np.ndarray, length: int) -> np.ndarray:
+    """``values`` as a contiguous float array (what the compiled step reads), of ``length``."""
+    array = np.ascontiguousarray(values, dtype=float)
+    if array.shape != (length,):
+        raise ValueError(f"contact force must be a 1-D sequence of {length} numbers, got shape {array.shape}")
+    return array
 
 
 def _finite_array(name: str, values, length: int | None = None) -> np.ndarray:

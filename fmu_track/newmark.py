@@ -61,12 +61,13 @@ class BandedSolver:
         return x
 
 
-def history_matrix(n: int, terms) -> sp.csr_matrix:
-    """B = [Σ c_u A, Σ c_v A, Σ c_a A] over history ``terms`` (A, (c_u, c_v, c_a)), so that
-    B [u; v; a] = Σ A (c_u u + c_v v + c_a a); terms with a zero coefficient add nothing."""
+def history_matrix(n: int, matrices, coef) -> sp.csr_matrix:
+    """B = [Σ c_u A, Σ c_v A, Σ c_a A] over the ``matrices`` A (K, M, C) and their rows
+    (c_u, c_v, c_a) of ``coef``, so that B [u; v; a] = Σ A (c_u u + c_v v + c_a a); terms with a
+    zero coefficient add nothing."""
     blocks = []
     for b in range(3):
-        parts = [c[b] * A for A, c in terms if c[b] != 0]
+        parts = [c[b] * A for A, c in zip(matrices, coef) if c[b] != 0]
         blocks.append(sum(parts[1:], parts[0]) if parts else sp.csr_matrix((n, n)))
     return sp.hstack(blocks).tocsr()
 
@@ -89,30 +90,30 @@ class NewmarkStepper:
         self.dt = dt
         self.a0, self.a1, self.a2 = 4.0 / dt**2, 2.0 / dt, 4.0 / dt
         self.n = M.shape[0]
-        full = [(K, (-1.0, 0.0, 0.0)), (M, (0.0, self.a2, 1.0)), (C, (0.0, 1.0, 0.0))]  # [−K, a₂M + C, M]
-        equilibrium = [(M, (0.0, self.a2, 2.0)), (C, (0.0, 2.0, 0.0))]  # [0, a₂M + 2C, 2M]
-        self._B = history_matrix(self.n, full)
-        self._B_equilibrium = history_matrix(self.n, equilibrium)[:, self.n:]
+        self.matrices = (K, M, C)
+        # history coefficients (c_u, c_v, c_a) of K, M, C: B = [−K, a₂M + C, M]
+        self.coef = np.array([[-1.0, 0.0, 0.0], [0.0, self.a2, 1.0], [0.0, 1.0, 0.0]])
+        # from equilibrium: B = [0, a₂M + 2C, 2M]
+        self.coef_equilibrium = np.array([[0.0, 0.0, 0.0], [0.0, self.a2, 2.0], [0.0, 2.0, 0.0]])
+        self._B = history_matrix(self.n, self.matrices, self.coef)
+        self._B_equilibrium = history_matrix(self.n, self.matrices, self.coef_equilibrium)[:, self.n:]
         self.solver = BandedSolver(K + self.a0 * M + self.a1 * C)
         # (u₁, v₁, a₁) from (u₀, v₀, a₀, d), as in advance(): rows u, v, a
         self.free_from_contacts = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, -1.0, 0.0, self.a1],
                                             [0.0, -self.a2, -1.0, self.a0]])
         self.response_rates = self.free_from_contacts[:, 3:]  # ∂(u₁, v₁, a₁)/∂d, a column
         self.kernels = _kernels.choose(kernels)
-        if self.kernels == "compiled":
-            self._compiled = (_kernels.CompiledSystem(full, self.solver.factor),
-                              _kernels.CompiledSystem(equilibrium, self.solver.factor))
+        self.compiled = _kernels.CompiledSystem(self.matrices, self.solver.factor) if self.kernels == "compiled" else None
 
     def free_increment(self, Y: np.ndarray, load_response: np.ndarray | None = None) -> np.ndarray:
         """d = u₁ − u₀ for zero load at the end of the step; a load f₁ adds K_eff⁻¹ f₁.
 
         ``load_response`` = K_eff⁻¹ f₀ if Y is in equilibrium under f₀ (class doc), else None.
         """
-        if self.kernels == "compiled":
-            full, equilibrium = self._compiled
+        if self.compiled is not None:
             if load_response is None:
-                return full.free_increment(Y)
-            return equilibrium.free_increment(Y, subtract=load_response)
+                return self.compiled.free_increment(self.coef, Y)
+            return self.compiled.free_increment(self.coef_equilibrium, Y, subtract=load_response)
         if load_response is None:
             return self.solver.solve(self._B @ Y)
         d = self.solver.solve(self._B_equilibrium @ Y[self.n:])
@@ -122,7 +123,7 @@ class NewmarkStepper:
     def advance(self, Y: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Y₁ = [u₀ + d, v₁, a₁]: Newmark's formulas give v₁ = (2/Δt) d − v₀ and
         a₁ = (4/Δt²) d − (4/Δt) v₀ − a₀."""
-        if self.kernels == "compiled":
+        if self.compiled is not None:
             return _kernels.advance(self.free_from_contacts, Y, d)
         n = self.n
         out = np.empty_like(Y)
@@ -180,25 +181,26 @@ class GeneralizedAlphaStepper:
         s = (1 - am) / (1 - af)
         self.previous_load_factor = af / (1 - af)  # r
         self.solver = BandedSolver(K + s * c0 * M + c1 * C)
-        # B = [−K/(1 − α_f), s c₂ M − (1 − γ/β + r) C, ((1 − α_m) c₃ − α_m)/(1 − α_f) M − Δt (1 − γ/2β) C]
-        self._history = [(K, (-1 / (1 - af), 0.0, 0.0)),
-                         (M, (0.0, s * c2, ((1 - am) * c3 - am) / (1 - af))),
-                         (C, (0.0, -(1 - gamma / beta + self.previous_load_factor), -dt * (1 - gamma / (2 * beta))))]
-        self._B = history_matrix(self.n, self._history)
+        # B = [−K/(1 − α_f), s c₂ M − (1 − γ/β + r) C, ((1 − α_m) c₃ − α_m)/(1 − α_f) M − Δt (1 − γ/2β) C]:
+        # coefficients (c_u, c_v, c_a) of K, M, C
+        self.matrices = (K, M, C)
+        self.coef = np.array([[-1 / (1 - af), 0.0, 0.0],
+                              [0.0, s * c2, ((1 - am) * c3 - am) / (1 - af)],
+                              [0.0, -(1 - gamma / beta + self.previous_load_factor), -dt * (1 - gamma / (2 * beta))]])
+        self._B = history_matrix(self.n, self.matrices, self.coef)
         # (u₁, v₁, a₁) from (u₀, v₀, a₀, d): Newmark's update with β, γ; rows u, v, a
         self.free_from_contacts = np.array([[1.0, 0.0, 0.0, 1.0],
                                             [0.0, 1 - gamma / beta, dt * (1 - gamma / (2 * beta)), c1],
                                             [0.0, -c2, -c3, c0]])
         self.response_rates = self.free_from_contacts[:, 3:]  # ∂(u₁, v₁, a₁)/∂d, a column
         self.kernels = _kernels.choose(kernels)
-        if self.kernels == "compiled":
-            self._compiled = _kernels.CompiledSystem(self._history, self.solver.factor)
+        self.compiled = _kernels.CompiledSystem(self.matrices, self.solver.factor) if self.kernels == "compiled" else None
 
     def free_increment(self, Y: np.ndarray, previous_dofs: np.ndarray, previous_values: np.ndarray) -> np.ndarray:
         """d = u_{n+1} − u_n for zero load at the end of the step; a load f_{n+1} adds K̂⁻¹ f_{n+1}.
         The load at the start of the step, f_n, is given by the DOFs and values it acts on."""
-        if self.kernels == "compiled":
-            return self._compiled.free_increment(Y, previous_dofs, previous_values, self.previous_load_factor)
+        if self.compiled is not None:
+            return self.compiled.free_increment(self.coef, Y, previous_dofs, previous_values, self.previous_load_factor)
         rhs = self._B @ Y
         np.add.at(rhs, previous_dofs, self.previous_load_factor * previous_values)
         return self.solver.solve(rhs)
@@ -206,7 +208,7 @@ class GeneralizedAlphaStepper:
     def advance(self, Y: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Y₁ = [u₀ + d, v₁, a₁] by Newmark's update with this scheme's β, γ: one small matrix
         product, (3 × 4)·[u₀; v₀; a₀; d]."""
-        if self.kernels == "compiled":
+        if self.compiled is not None:
             return _kernels.advance(self.free_from_contacts, Y, d)
         stacked = np.empty((4, self.n))
         stacked[:3] = Y.reshape(3, self.n)

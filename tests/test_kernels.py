@@ -208,8 +208,15 @@ def test_kernels_refuse_arrays_that_do_not_fit():
         lib.advance(G, Y, d, np.zeros(29))
     with pytest.raises(ValueError, match="not C-contiguous"):
         lib.advance(G, Y, d, np.zeros(60)[::2])
-    with pytest.raises(ValueError, match="contact_free: buffer sizes \\(or DOFs\\)"):
-        lib.contact_free(np.zeros((1, 4)), np.array([[0, 1, 2, 10]]), Y, d, G, np.zeros(16),
-                         np.zeros(3), np.zeros(1))
+    with pytest.raises(ValueError, match="free_increment: buffer sizes \\(or DOFs\\)"):  # a DOF past the end
+        system = kernels.CompiledSystem((sp.eye(10), sp.eye(10), sp.eye(10)), np.ones((2, 10)))
+        lib.free_increment(system.struct, np.zeros((3, 3)), Y, d, np.array([10]), np.ones(1), 1.0, None)
+    model = SlabTrack(100.0 + CAR_OFFSETS, kernels="compiled")
+    model.static(np.full(4, P0))
+    model.stepper(DT)
+    with pytest.raises(ValueError, match="track_predict: buffer sizes"):  # 3 positions for 4 contacts
+        lib.track_predict(model._track.struct, np.zeros(3))
+    with pytest.raises(ValueError, match="track_response: buffer sizes"):  # layers need 5 rows
+        lib.track_response(model._track.struct, np.zeros(4), np.zeros(12), True)
     with pytest.raises(TypeError, match="advance takes 4 arguments"):
         lib.advance(G, Y, d)
