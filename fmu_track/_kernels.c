@@ -35,6 +35,10 @@ typedef struct {
     long n;               /* size of the system */
     long kd;              /* half-bandwidth of the factor and of every history matrix */
     const double *band;   /* 3 x (kd + 1) x n: band[(m (kd + 1) + k) n + i] = A_m[i, i + k], A = K, M, C */
+    const long *dense;    /* kd + 1: bit m set where diagonal k of A_m is streamed from band */
+    long n_sparse;        /* entries of the other diagonals (those with few nonzeros) */
+    const long *sparse_at;      /* 2 x n_sparse: row i, diagonal k */
+    const double *sparse_value; /* n_sparse x 3: A_m[i, i + k] for K, M, C (0 where streamed) */
     const double *cols;   /* n x kd: cols[j kd + i] = U[j - kd + i, j] (0 above the matrix) */
     const double *rows;   /* n x kd: rows[j kd + k] = U[j, j + 1 + k] (0 past its end) */
     const double *rdiag;  /* 1 / U[j, j] */
@@ -102,59 +106,75 @@ static void banded_solve(const stepper_t *s, double *x)
 
 /* -- history product ------------------------------------------------------------------------ */
 
-/* out = sum_t A_t z_t over T terms (a constant where inlined), each A_t symmetric banded by its
- * upper diagonals b[t]; one pass over out per diagonal adds its upper and lower parts */
-static inline __attribute__((always_inline)) void products_t(long n, long kd, const double *const *b,
+/* out += sum_t A_t z_t over diagonal k (and its mirror) of T terms (a constant where inlined),
+ * b[t][i] = A_t[i, i + k]: one pass over out adds the upper and the lower part */
+static inline __attribute__((always_inline)) void diagonal_t(long n, long k, const double *const *b,
                                                              const double *const *z, const int T, double *restrict out)
 {
-    for (long i = 0; i < n; ++i) {
+    if (k == 0) {
+        for (long i = 0; i < n; ++i) {
+            double acc = 0.0;
+            for (int t = 0; t < T; ++t)
+                acc += b[t][i] * z[t][i];
+            out[i] += acc;
+        }
+        return;
+    }
+    for (long i = 0; i < k && i < n - k; ++i) { /* upper part only */
         double acc = 0.0;
         for (int t = 0; t < T; ++t)
-            acc += b[t][i] * z[t][i];
-        out[i] = acc;
+            acc += b[t][i] * z[t][i + k];
+        out[i] += acc;
     }
-    for (long k = 1; k <= kd && k < n; ++k) {
-        const long kn = k * n;
-        for (long i = 0; i < k && i < n - k; ++i) { /* upper part only */
-            double acc = 0.0;
-            for (int t = 0; t < T; ++t)
-                acc += b[t][kn + i] * z[t][i + k];
-            out[i] += acc;
+    for (long i = k; i < n - k; ++i) { /* both */
+        double up = 0.0, low = 0.0;
+        for (int t = 0; t < T; ++t) {
+            up += b[t][i] * z[t][i + k];
+            low += b[t][i - k] * z[t][i - k];
         }
-        for (long i = k; i < n - k; ++i) { /* both */
-            double up = 0.0, low = 0.0;
-            for (int t = 0; t < T; ++t) {
-                up += b[t][kn + i] * z[t][i + k];
-                low += b[t][kn + i - k] * z[t][i - k];
-            }
-            out[i] += up + low;
-        }
-        for (long i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
-            double acc = 0.0;
-            for (int t = 0; t < T; ++t)
-                acc += b[t][kn + i - k] * z[t][i - k];
-            out[i] += acc;
-        }
+        out[i] += up + low;
+    }
+    for (long i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
+        double acc = 0.0;
+        for (int t = 0; t < T; ++t)
+            acc += b[t][i - k] * z[t][i - k];
+        out[i] += acc;
     }
 }
 
-/* out = sum of A_m z_m over the terms m with used[m] (of K, M, C) */
-STREAMING static void symmetric_products(long n, long kd, const double *band, const double *z, const int *used,
-                                         double *restrict out)
+/* out = sum of A_m z_m over the terms m with used[m] (of K, M, C): the streamed diagonals, then
+ * the few entries of the others */
+STREAMING static void symmetric_products(const stepper_t *s, const double *z, const int *used, double *restrict out)
 {
-    const double *b[3], *zz[3];
-    int t = 0;
-    for (int m = 0; m < 3; ++m)
-        if (used[m]) {
-            b[t] = band + m * (kd + 1) * n;
-            zz[t++] = z + m * n;
+    const long n = s->n, kd = s->kd;
+    memset(out, 0, n * sizeof(double));
+    for (long k = 0; k <= kd && k < n; ++k) {
+        const double *b[3], *zz[3];
+        int t = 0;
+        for (int m = 0; m < 3; ++m)
+            if (used[m] && (s->dense[k] >> m & 1)) {
+                b[t] = s->band + (m * (kd + 1) + k) * n;
+                zz[t++] = z + m * n;
+            }
+        if (t == 3)
+            diagonal_t(n, k, b, zz, 3, out);
+        else if (t == 2)
+            diagonal_t(n, k, b, zz, 2, out);
+        else if (t == 1)
+            diagonal_t(n, k, b, zz, 1, out);
+    }
+    for (int m = 0; m < 3; ++m) {
+        if (!used[m])
+            continue;
+        const double *zm = z + m * n;
+        for (long p = 0; p < s->n_sparse; ++p) {
+            const long i = s->sparse_at[p], k = s->sparse_at[s->n_sparse + p];
+            const double v = s->sparse_value[3 * p + m];
+            out[i] += v * zm[i + k];
+            if (k)
+                out[i + k] += v * zm[i];
         }
-    if (t == 3)
-        products_t(n, kd, b, zz, 3, out);
-    else if (t == 2) /* Newmark's equilibrium form: M and C */
-        products_t(n, kd, b, zz, 2, out);
-    else
-        products_t(n, kd, b, zz, t, out);
+    }
 }
 
 /* d = K_eff^-1 (sum_m A_m (c_u u + c_v v + c_a a) + r f_n) - sub, coef[3 m + (0, 1, 2)] = the
@@ -174,7 +194,7 @@ STREAMING static void free_increment_c(const stepper_t *s, const double *coef, c
             for (long i = 0; i < n; ++i)
                 z[i] = cu * u[i] + cv * v[i] + ca * a[i];
     }
-    symmetric_products(n, s->kd, s->band, s->work, used, out);
+    symmetric_products(s, s->work, used, out);
     for (long k = 0; k < n_load; ++k)
         out[load_dofs[k]] += r * load_values[k];
     banded_solve(s, out);
@@ -212,6 +232,7 @@ typedef struct {
     const double *shape;            /* 4 x 4: N_p = sum_q xi^q shape[4 q + p] (Hermite) */
     const long *table;              /* n_elements x 16: rail rows of gain_rows, rail, slab, CSL DOFs */
     const double *gain_rows;        /* n_rail x n: the rows of K_eff^-1 at the rail DOFs */
+    const long *support;            /* n_rail x 2: where each row is above 1e-20 of its largest entry */
     const double *G;                /* 3 x 4 update of (u, v, a) from (u0, v0, a0, d) */
     double *Y;                      /* 3 n: the committed state [u, v, a] */
     double *d_free;                 /* n: the pending step's increment for zero end-of-step load */
@@ -295,33 +316,35 @@ static void track_predict_c(track_t *t, const double *x)
     }
 }
 
-/* out (n) = sum_j F_j sum_p N_jp K_eff^-1[rail row jp, :], four rows per pass */
-STREAMING static void load_response_c(const track_t *t, const double *F, double *restrict out)
+/* lr (n) = sum_j F_j sum_p N_jp K_eff^-1[rail row jp, :] over the rows' numerical support (zero
+ * beyond it), four rows per pass; Y += the step for d = d_free + lr; the load recorded */
+STREAMING static void track_commit_c(track_t *t, const double *F)
 {
     const long m = t->m, n = t->s.n;
-    memset(out, 0, n * sizeof(double));
+    double *restrict lr = t->load_response;
+    long lo = n, hi = 0;
+    for (long j = 0; j < m; ++j)
+        for (long p = 0; p < 4; ++p) {
+            const long *range = t->support + 2 * t->table[16 * t->element[j] + p];
+            lo = range[0] < lo ? range[0] : lo;
+            hi = range[1] > hi ? range[1] : hi;
+        }
+    memset(lr, 0, n * sizeof(double));
     for (long j = 0; j < m; ++j) {
         const long *row = t->table + 16 * t->element[j];
         const double *restrict g0 = t->gain_rows + row[0] * n, *restrict g1 = t->gain_rows + row[1] * n,
                      *restrict g2 = t->gain_rows + row[2] * n, *restrict g3 = t->gain_rows + row[3] * n;
         const double c0 = F[j] * t->N[4 * j], c1 = F[j] * t->N[4 * j + 1], c2 = F[j] * t->N[4 * j + 2],
                      c3 = F[j] * t->N[4 * j + 3];
-        for (long i = 0; i < n; ++i)
-            out[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
+        for (long i = lo; i < hi; ++i)
+            lr[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
     }
-}
-
-/* accept the pending step for end-of-step forces F: Y += the step, the load recorded */
-STREAMING static void track_commit_c(track_t *t, const double *F)
-{
-    const long n = t->s.n;
-    double *restrict lr = t->load_response, *restrict d = t->s.work; /* (work: free until the next predict) */
-    load_response_c(t, F, lr);
+    double *restrict d = t->s.work; /* (scratch until the next predict) */
     for (long i = 0; i < n; ++i)
         d[i] = t->d_free[i] + lr[i];
     advance_c(n, t->G, t->Y, d, t->Y);
-    memcpy(t->prev_x, t->x, t->m * sizeof(double));
-    memcpy(t->prev_F, F, t->m * sizeof(double));
+    memcpy(t->prev_x, t->x, m * sizeof(double));
+    memcpy(t->prev_F, F, m * sizeof(double));
 }
 
 /* rail z, vz, az (3 m) and, with layers, slab and CSL z (2 m) at the contacts at the end of the

@@ -34,7 +34,8 @@ _ptr, _long, _double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
 class _Stepper(ctypes.Structure):
     """``stepper_t`` of _kernels.c (a ctypes structure only for its layout and buffer)."""
 
-    _fields_ = [("n", _long), ("kd", _long), ("band", _ptr), ("cols", _ptr), ("rows", _ptr), ("rdiag", _ptr),
+    _fields_ = [("n", _long), ("kd", _long), ("band", _ptr), ("dense", _ptr), ("n_sparse", _long),
+                ("sparse_at", _ptr), ("sparse_value", _ptr), ("cols", _ptr), ("rows", _ptr), ("rdiag", _ptr),
                 ("work", _ptr)]
 
 
@@ -43,7 +44,7 @@ class _Track(ctypes.Structure):
 
     _fields_ = [("s", _Stepper), ("coef", _ptr), ("coef_equilibrium", _ptr), ("use_equilibrium", _long),
                 ("m", _long), ("n_elements", _long), ("x0", _double), ("per_element", _double), ("r", _double),
-                ("shape", _ptr), ("table", _ptr), ("gain_rows", _ptr), ("G", _ptr), ("Y", _ptr), ("d_free", _ptr),
+                ("shape", _ptr), ("table", _ptr), ("gain_rows", _ptr), ("support", _ptr), ("G", _ptr), ("Y", _ptr), ("d_free", _ptr),
                 ("load_response", _ptr), ("x", _ptr), ("element", _ptr), ("N", _ptr), ("free_", _ptr),
                 ("compliance", _ptr), ("prev_x", _ptr), ("prev_F", _ptr), ("prev_element", _ptr),
                 ("load_dofs", _ptr), ("load_values", _ptr)]
@@ -89,20 +90,36 @@ class CompiledSystem:
     """d = K_eff⁻¹ (B Y + r f_n) − s in one call (_kernels.c ``free_increment``), B Y given as
     Σ_m A_m (c_u u + c_v v + c_a a) over the symmetric banded A_m = K, M, C with a 3 × 3 table
     of coefficients per call, and the banded Cholesky factor of K_eff (LAPACK upper storage),
-    kept by columns and by rows for the two substitutions."""
+    kept by columns and by rows for the two substitutions.
+
+    The product streams each A_m's upper diagonals that are more than a quarter full
+    (:data:`DENSE_DIAGONAL`) and visits the few entries of the others one by one (the track's
+    M has 5 such diagonals of 12, K and C 2)."""
+
+    DENSE_DIAGONAL = 0.25
 
     def __init__(self, matrices: tuple[sp.spmatrix, sp.spmatrix, sp.spmatrix], factor: np.ndarray):
         kd = factor.shape[0] - 1
         self.n = n = factor.shape[1]
-        band = np.stack([upper_diagonals(A, kd) for A in matrices])
+        band = np.stack([upper_diagonals(A, kd) for A in matrices])  # (3, kd + 1, n)
+        filled = np.count_nonzero(band, axis=2)  # (3, kd + 1)
+        streamed = (filled > self.DENSE_DIAGONAL * n) | (np.arange(kd + 1) == 0)
+        dense = (streamed * (1 << np.arange(3))[:, None]).sum(axis=0).astype(np.int_)
+        sparse = band * ~streamed[:, :, None]  # the entries visited one by one
+        k, i = np.nonzero(sparse.any(axis=0))
+        sparse_at = np.ascontiguousarray(np.stack([i, k]), dtype=np.int_)
+        sparse_value = np.ascontiguousarray(sparse[:, k, i].T)
+        band = band * streamed[:, :, None]
         cols = np.ascontiguousarray(factor[:kd].T)  # cols[j, i] = U[j − kd + i, j]
         rows = np.zeros((n, kd))  # rows[j, k] = U[j, j + 1 + k]
         for k in range(kd):
             rows[: n - 1 - k, k] = factor[kd - 1 - k, 1 + k:]
         for j in range(min(kd, n)):  # (entries above the matrix: zero whatever dpbtrf left there)
             cols[j, : kd - j] = 0.0
-        self._keep = (band, cols, rows, np.ascontiguousarray(1.0 / factor[-1]), np.zeros(3 * n))
-        self.struct = _Stepper(n, kd, *map(_address, self._keep))
+        self._keep = (band, dense, sparse_at, sparse_value, cols, rows, np.ascontiguousarray(1.0 / factor[-1]),
+                      np.zeros(3 * n))
+        a = list(map(_address, self._keep))
+        self.struct = _Stepper(n, kd, a[0], a[1], sparse_at.shape[1], *a[2:])
 
     def free_increment(self, coef: np.ndarray, Y: np.ndarray, dofs: np.ndarray | None = None,
                        values: np.ndarray | None = None, r: float = 0.0, subtract: np.ndarray | None = None) -> np.ndarray:
@@ -120,6 +137,22 @@ def advance(update: np.ndarray, Y: np.ndarray, d: np.ndarray) -> np.ndarray:
     out = np.empty_like(Y)
     _lib.advance(update, Y, d, out)
     return out
+
+
+SUPPORT = 1e-20  # K_eff⁻¹ rows are used where above this part of their largest entry
+
+
+def numerical_support(rows: np.ndarray, part: float) -> np.ndarray:
+    """[first, last + 1) of each row's entries above ``part`` of its largest magnitude (n_rows × 2).
+
+    K_eff⁻¹ = (K + c₀M + c₁C)⁻¹ of a mass-dominated K_eff decays fast away from the diagonal: at
+    Δt = 0.1 ms a rail row of the default track is above 1e-20 of its peak over ~260 of its
+    1604 entries. What is left out is below 1e-20 of the largest term of a sum, far below its
+    round-off (1.1e-16)."""
+    big = np.abs(rows) > part * np.max(np.abs(rows), axis=1, keepdims=True)
+    first = np.argmax(big, axis=1)
+    last = rows.shape[1] - np.argmax(big[:, ::-1], axis=1)
+    return np.ascontiguousarray(np.stack([first, last], axis=1), dtype=np.int_)
 
 
 class CompiledTrack:
@@ -146,6 +179,7 @@ class CompiledTrack:
         self.coef_equilibrium = None if equilibrium is None else np.ascontiguousarray(equilibrium, dtype=float)
         self.table = np.ascontiguousarray(table, dtype=np.int_)
         self.gain_rows = np.ascontiguousarray(gain_rows, dtype=float)
+        self.support = numerical_support(self.gain_rows, SUPPORT)
         self.shape = np.ascontiguousarray(shape, dtype=float)
         self.G = np.ascontiguousarray(stepper.free_from_contacts, dtype=float)
         self.d_free, self.load_response = np.zeros(n), np.zeros(n)
@@ -154,7 +188,7 @@ class CompiledTrack:
         self.prev_x, self.prev_F, self.prev_element = np.zeros(m), np.zeros(m), np.zeros(m, dtype=np.int_)
         self.load_dofs, self.load_values = np.zeros(4 * m, dtype=np.int_), np.zeros(4 * m)
         self._system = system  # keeps the stepper's arrays alive
-        arrays = (self.shape, self.table, self.gain_rows, self.G, self.Y, self.d_free, self.load_response, self.x,
+        arrays = (self.shape, self.table, self.gain_rows, self.support, self.G, self.Y, self.d_free, self.load_response, self.x,
                   self.element, self.N, self.free, self.compliance, self.prev_x, self.prev_F, self.prev_element,
                   self.load_dofs, self.load_values)
         self.struct = _Track(system.struct, _address(self.coef),
