@@ -220,3 +220,44 @@ def test_kernels_refuse_arrays_that_do_not_fit():
         lib.track_response(model._track.struct, np.zeros(4), np.zeros(12), True)
     with pytest.raises(TypeError, match="advance takes 4 arguments"):
         lib.advance(G, Y, d)
+
+
+def test_numerical_support_keeps_every_entry_above_its_part_of_the_peak():
+    """The support of a row is the smallest range holding every entry above ``part`` of its
+    largest magnitude; for the track's K_eff⁻¹ rows what lies outside sums to < 1e-20 of the
+    row's peak times the row length (far below round-off)."""
+    decay = 10.0 ** -np.abs(np.arange(40) - 12.0)  # a row peaking at 12, 1e-k at distance k
+    rows = np.stack([decay, -decay[::-1]])
+    support = kernels.numerical_support(rows, 1e-5)
+    assert support.tolist() == [[8, 17], [23, 32]]  # |i − 12| < 5 and its mirror
+    model = SlabTrack(100.0 + CAR_OFFSETS)
+    model.static(np.full(4, P0))
+    model.stepper(DT)
+    g = model._gain_rows
+    span = kernels.numerical_support(g, kernels.SUPPORT)
+    outside = np.ones_like(g, dtype=bool)
+    for r, (lo, hi) in enumerate(span):
+        outside[r, lo:hi] = False
+    assert np.max(np.abs(g) * outside) <= kernels.SUPPORT * np.max(np.abs(g))
+    assert np.mean(span[:, 1] - span[:, 0]) < 0.3 * g.shape[1]  # what pays: a fraction of the window
+
+
+@needs_compiled
+def test_compiled_product_visits_sparse_diagonals_entry_by_entry():
+    """Diagonals with few entries (under a quarter full) go through the entry list, the others
+    are streamed; both give A·z of a sparse direct product, to round-off."""
+    rng = np.random.default_rng(5)
+    n = 50
+    M, C, K = _matrices(n)
+    sparse_diagonal = sp.diags([np.where(rng.uniform(size=n - 4) < 0.15, 1.0, 0.0)], [4], shape=(n, n))
+    M = M + 0.5 * (sparse_diagonal + sparse_diagonal.T)  # diagonal 4 of M: a few entries (K, C: none)
+    dt = 1e-3
+    stepper = NewmarkStepper(M, C, K, dt, kernels="compiled")
+    system = stepper.compiled
+    assert system.struct.n_sparse > 0
+    Y = rng.normal(size=3 * n)
+    d = system.free_increment(stepper.coef, Y)
+    u, v, a = Y[:n], Y[n:2 * n], Y[2 * n:]
+    rhs = -K @ u + M @ (stepper.a2 * v + a) + C @ v
+    exact = spla.spsolve((K + stepper.a0 * M + stepper.a1 * C).tocsc(), rhs)
+    assert np.max(np.abs(d - exact)) <= 1e-12 * np.max(np.abs(exact))
