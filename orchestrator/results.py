@@ -167,6 +167,7 @@ def summary(scenario, steps: int, wall_time: float, stats: RunningStats, static_
 
 PSD_FRACTION = 6  # PSDs in the plots: 1/6-octave smoothing (statistics.fractional_octave_psd)
 
+PLOT_BINS = 1500  # line plots: the min and max of each of this many runs of points (envelope)
 SERIES = {
     # file name: (dataset, wheelset column or None, quantity, unit, factor SI → unit)
     "wheel_rail_force": ("force", 0, "wheel–rail force, wheelset 1", "kN", 1e-3),
@@ -202,6 +203,24 @@ def marks(scenario: dict, band_m) -> dict:
         spacing = float(scenario.get("track_parameters", {}).get("fastener_spacing", TrackParams().fastener_spacing))
         out[f"fastener passing v/{spacing:g} m = {speed / spacing:.4g} Hz"] = speed / spacing
     return out
+
+
+def envelope(x: np.ndarray, y: np.ndarray, bins: int = PLOT_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) thinned for a line plot: in each of ``bins`` equal runs of points the smallest and
+    the largest y, in their order (a plot ~1000 pixels wide shows the same envelope, every peak
+    included, as of all points; Agg draws 2·bins points instead of 100,000 or more)."""
+    n = y.size
+    if n <= 4 * bins:
+        return x, y
+    size = -(-n // bins)
+    padded = np.full(size * bins, np.nan)
+    padded[:n] = y
+    blocks = padded.reshape(bins, size)
+    usable = ~np.all(np.isnan(blocks), axis=1)
+    start = np.arange(bins)[usable] * size
+    blocks = blocks[usable]
+    keep = np.unique(np.concatenate([start + np.nanargmin(blocks, axis=1), start + np.nanargmax(blocks, axis=1)]))
+    return x[keep], y[keep]
 
 
 def figures(folder: Path) -> dict:
@@ -240,7 +259,9 @@ def figures(folder: Path) -> dict:
         if not np.isfinite(values).any():
             continue
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5))
-        ax1.plot(x, values, lw=0.6)
+        # fixed margins (tight_layout would draw each figure once more to measure it)
+        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.95, hspace=0.32)
+        ax1.plot(*envelope(x, values), lw=0.6)
         if preliminary_m > 0:
             x0 = scenario["x_start_m"]
             ax1.axvspan(x0, x0 + preliminary_m, color="grey", alpha=0.15,
@@ -262,7 +283,6 @@ def figures(folder: Path) -> dict:
         ax2.set_xlabel("frequency [Hz]")
         ax2.set_ylabel(f"PSD of {quantity.split(',')[0]} [{_squared(unit)}/Hz]")
         ax2.grid(alpha=0.3, which="both")
-        fig.tight_layout()
         out[name] = fig
     return out
 

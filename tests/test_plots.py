@@ -94,3 +94,26 @@ def test_default_statistics_start_leaves_the_car_body_transient_out_or_half_a_sh
     assert s.statistics_start_m == pytest.approx(expected, rel=1e-12)
     assert Scenario(distance_m=distance, statistics_from_m=0.0).statistics_start_m == 0.0
     assert Scenario(duration_s=2.0, speed_m_s=0.0).statistics_start_m == 0.0  # nothing moves
+
+
+def test_envelope_keeps_every_runs_extremes_in_order():
+    """The thinned line holds the smallest and largest value of each run of points (so every
+    peak a plot can show), in the original order, and passes short or NaN-ended series."""
+    from orchestrator.results import envelope
+
+    rng = np.random.default_rng(2)
+    x = np.arange(100_003.0)
+    y = rng.normal(size=x.size)
+    y[77_777] = 9.0  # a single-step peak
+    y[-5:] = np.nan  # an unfinished record
+    xe, ye = envelope(x, y, bins=500)
+    assert xe.size <= 1000 and np.all(np.diff(xe) > 0)
+    assert np.array_equal(ye, y[xe.astype(int)])
+    size = -(-x.size // 500)
+    for b in range(0, 500, 37):
+        run = y[b * size:(b + 1) * size]
+        inside = ye[(xe >= b * size) & (xe < (b + 1) * size)]
+        assert np.nanmax(inside) == np.nanmax(run) and np.nanmin(inside) == np.nanmin(run)
+    assert 9.0 in ye
+    short = np.arange(10.0)
+    assert envelope(short, short, bins=500)[1] is short
