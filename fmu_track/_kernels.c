@@ -565,30 +565,30 @@ static int track_args(const char *name, PyObject *const *args, int count, long o
     return -1;
 }
 
-/* track_predict(track, x) */
-static PyObject *py_track_predict(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* fn(track, values) for one array of m doubles */
+static PyObject *track_call(const char *name, PyObject *const *args, Py_ssize_t nargs,
+                            void (*fn)(track_t *, const double *))
 {
     Py_buffer b[2];
     int used[2];
     track_t *t;
-    if (check_args("track_predict", nargs, 2) < 0 || track_args("track_predict", args, 2, 0, b, used, &t) < 0)
+    if (check_args(name, nargs, 2) < 0 || track_args(name, args, 2, 0, b, used, &t) < 0)
         return NULL;
-    track_predict_c(t, b[1].buf);
+    fn(t, b[1].buf);
     release(b, used, 2);
     Py_RETURN_NONE;
+}
+
+/* track_predict(track, x) */
+static PyObject *py_track_predict(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    return track_call("track_predict", args, nargs, track_predict_c);
 }
 
 /* track_commit(track, F) */
 static PyObject *py_track_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    Py_buffer b[2];
-    int used[2];
-    track_t *t;
-    if (check_args("track_commit", nargs, 2) < 0 || track_args("track_commit", args, 2, 0, b, used, &t) < 0)
-        return NULL;
-    track_commit_c(t, b[1].buf);
-    release(b, used, 2);
-    Py_RETURN_NONE;
+    return track_call("track_commit", args, nargs, track_commit_c);
 }
 
 /* track_response(track, F, out, layers): out = rail z, vz, az, then (layers) slab z, CSL z */
