@@ -25,7 +25,10 @@ from pathlib import Path
 from .interrupts import Interrupted, install_signal_handlers, interrupt_requested
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line. ``command`` (the first argument) imports only the module of that
+    command: ``vtim run`` (each case of a study is one) and ``vtim build`` import none of
+    :data:`EXTRA_COMMANDS`; anything else (``--help``, a typo) gets them all."""
     parser = argparse.ArgumentParser(
         prog="vtim",
         description="Vehicle–slab track interaction as an FMI 2.0 co-simulation (Xu, Chen & Zhai 2017).",
@@ -58,7 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                             "(track-contact.fmu, for FMI masters without vtim's coupling)")
     run.set_defaults(handler=_run)
     build.set_defaults(handler=_build)
-    for module in EXTRA_COMMANDS:
+    chosen = [command] if command in EXTRA_COMMANDS else [] if command in ("run", "build") else EXTRA_COMMANDS
+    for module in chosen:
         importlib.import_module(f"orchestrator.{module}").register(sub)
     return parser
 
@@ -151,12 +155,13 @@ def _build(args) -> int:
 
 
 def main(argv=None) -> None:
-    command = (sys.argv[1:] if argv is None else list(argv))[:1]
-    if command == ["run"]:  # first: a signal during the imports below is handled too (study and
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = argv[0] if argv else None
+    if command == "run":  # first: a signal during the imports below is handled too (study and
         install_signal_handlers()  # tipm keep Python's KeyboardInterrupt, which they turn into exit 130)
     warnings.showwarning = _warning
     try:
-        args = _parser().parse_args(argv)
+        args = _parser(command).parse_args(argv)
         status = args.handler(args)
     except BaseException as exc:
         status = _report(exc)
