@@ -6,6 +6,7 @@ input (one line; nothing written), 130 when interrupted (finished cases are kept
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 
@@ -29,20 +30,29 @@ def register(subparsers):
 def main(args) -> int:
     from .engine import open_client
     from .runner import check_out, run_study
-    from .spec import StudyError, load
+    from .spec import StudyError, check, load
 
     if args.workers is not None and args.scheduler:
         raise StudyError("--workers and --scheduler exclude each other: the cluster at --scheduler has its own workers")
     if args.workers is not None and args.workers < 1:
         raise StudyError(f"--workers = {args.workers} is not allowed: must be a whole number >= 1")
-    study = load(args.study)
+    study = load(args.study, check_cases=False)
     out = Path(args.out) if args.out else Path("studies") / study.name
     check_out(out, args.resume)
-    print(f"study {study.name}: {len(study.cases)} cases ({len(study.keys)} swept keys, "
-          f"{len(study.seeds) if study.seeds else 1} seeds each) into {out}/", flush=True)
-    with open_client(args.workers, args.scheduler, say=lambda m: print(m, flush=True)) as client:
+    timing = {"start_s": _since_process_start()}  # interpreter, imports, arguments, reading the study
+
+    def check_cases():  # while the cluster starts; a bad case stops it again, and nothing is written
+        began = time.perf_counter()
+        check(study)
+        timing["check_s"] = time.perf_counter() - began
+
+    began = time.perf_counter()
+    with open_client(args.workers, args.scheduler, say=lambda m: print(m, flush=True), meanwhile=check_cases) as client:
+        timing["cluster_start_s"] = time.perf_counter() - began  # and the check, at the same time
+        print(f"study {study.name}: {len(study.cases)} cases ({len(study.keys)} swept keys, "
+              f"{len(study.seeds) if study.seeds else 1} seeds each) into {out}/", flush=True)
         try:
-            record = run_study(study, out, client, progress=not args.no_progress)
+            record = run_study(study, out, client, progress=not args.no_progress, timing=timing)
         except KeyboardInterrupt:
             print(f"vtim study: interrupted; finished cases are in {out}/cases; continue with --resume",
                   file=sys.stderr)
@@ -54,3 +64,10 @@ def main(args) -> int:
         if case["status"] != "ok":
             print(f"  {case['case']} failed: {case['error']}")
     return 1 if failed else 0
+
+
+def _since_process_start() -> float:
+    """Seconds since this process started (interpreter start-up, imports, argument parsing)."""
+    import psutil  # a dependency of distributed
+
+    return time.time() - psutil.Process().create_time()

@@ -33,13 +33,14 @@ import hashlib
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
+
+from . import forkserver
 
 
 class EngineError(ValueError):
@@ -142,21 +143,7 @@ def make_task(case: Case) -> CaseTask:
 
 # --------------------------------------------------------------------------- on the worker
 
-_CHILD = "from orchestrator.study.engine import _child_main; _child_main()"
-
-
-def _child_main() -> None:
-    """Entry point of a case process: die with the worker that started it, then ``vtim run``."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        if os.getppid() != int(os.environ.get("VTIM_CASE_PARENT", os.getppid())):
-            os._exit(137)  # the worker died before the guard was set
-    from ..cli import main
-
-    main(["run", CASE_SCENARIO, "--out", "run", "--no-progress"])
+_RUN = ["run", CASE_SCENARIO, "--out", "run", "--no-progress"]
 
 
 def _worker_name() -> str:
@@ -169,7 +156,8 @@ def _worker_name() -> str:
 
 
 def run_case(task: CaseTask) -> CaseResult:
-    """Run one case in a ``vtim run`` process in a temporary folder; return its files as bytes.
+    """Run one case in a ``vtim run`` process (forked from the worker's warm server,
+    :mod:`.forkserver`) in a temporary folder; return its files as bytes.
 
     The folder is the worker's, and is removed before returning. A failed run is a result
     (``status = "failed"``, ``error`` = the last stderr line), not an exception."""
@@ -180,13 +168,9 @@ def run_case(task: CaseTask) -> CaseResult:
             (folder / "inputs").mkdir()
             for name, data in task.inputs.items():
                 (folder / "inputs" / name).write_bytes(data)
-        env = {**os.environ, "VTIM_CASE_PARENT": str(os.getpid())}
         started = time.perf_counter()
-        with open(folder / CASE_LOG, "w") as log:
-            proc = subprocess.Popen([sys.executable, "-c", _CHILD], cwd=folder, env=env,
-                                    stdout=subprocess.DEVNULL, stderr=log)
-            _, status, usage = os.wait4(proc.pid, 0)
-        proc.returncode = os.waitstatus_to_exitcode(status)
+        with forkserver.server() as server:
+            returncode, cpu_s = server.run(str(folder), _RUN, str(folder / CASE_LOG))
         wall = time.perf_counter() - started
         log_text = (folder / CASE_LOG).read_text(errors="replace")
         files = {CASE_LOG: log_text.encode()}
@@ -194,10 +178,10 @@ def run_case(task: CaseTask) -> CaseResult:
         if run.is_dir():
             files.update({p.relative_to(run).as_posix(): p.read_bytes() for p in sorted(run.rglob("*"))
                           if p.is_file()})
-        ok = proc.returncode == 0 and (run / "summary.json").is_file()
-        error = "" if ok else _error_line(log_text, proc.returncode)
-        return CaseResult(task.id, task.digest, "ok" if ok else "failed", error, proc.returncode, wall,
-                          usage.ru_utime + usage.ru_stime, _worker_name(), files=files)
+        ok = returncode == 0 and (run / "summary.json").is_file()
+        error = "" if ok else _error_line(log_text, returncode)
+        return CaseResult(task.id, task.digest, "ok" if ok else "failed", error, returncode, wall, cpu_s,
+                          _worker_name(), files=files)
 
 
 def _error_line(log: str, returncode: int) -> str:
@@ -211,34 +195,53 @@ def _error_line(log: str, returncode: int) -> str:
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None,
-                say: Callable[[str], None] = print) -> Iterator:
+                say: Callable[[str], None] = print, *, meanwhile: Callable[[], None] | None = None) -> Iterator:
     """A ``distributed.Client``: on ``scheduler`` (an address such as ``tcp://host:8786``) or on a
     LocalCluster of ``workers`` processes (default: the machine's cores), one case at a time
-    each. Prints the dashboard address once. The local cluster stops when the block ends."""
+    each. Prints the dashboard address once. The local cluster stops when the block ends.
+
+    ``meanwhile``: a function run in a thread while the cluster starts (``vtim study`` checks
+    its cases) and its workers start their case servers (:func:`forkserver.warm_up`); its
+    exception is raised before anything is printed (and before an unreachable scheduler is
+    reported: bad input first), after the cluster is stopped again."""
     import logging
+    import warnings
+    from concurrent.futures import ThreadPoolExecutor
 
     from distributed import Client, LocalCluster
 
-    if scheduler:
-        try:
-            client = Client(scheduler)  # waits distributed.comm.timeouts.connect (default 30 s)
-        except (OSError, TimeoutError) as exc:
-            raise EngineError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there ({exc})") from None
-        cluster = None
-    else:
-        n = workers or os.cpu_count() or 1
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise EngineError(f"--workers = {workers!r} is not allowed: must be a whole number >= 1")
-        with _sigint_ignored():  # inherited by the cluster's processes: Ctrl-C reaches only this one
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   silence_logs=logging.ERROR, dashboard_address=":8787")
-        client = Client(cluster)
+    n = workers or os.cpu_count() or 1
+    if not scheduler and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise EngineError(f"--workers = {workers!r} is not allowed: must be a whole number >= 1")
+    pending = None
+    if meanwhile is not None:
+        pool = ThreadPoolExecutor(1, thread_name_prefix="vtim-meanwhile")
+        pending = pool.submit(meanwhile)
+        pool.shutdown(wait=False)
+    client = cluster = None
     try:
+        if scheduler:
+            try:
+                client = Client(scheduler)  # waits distributed.comm.timeouts.connect (default 30 s)
+            except (OSError, TimeoutError) as exc:
+                if pending is not None:
+                    pending.result()
+                raise EngineError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there ({exc})") from None
+        else:
+            with _sigint_ignored(), warnings.catch_warnings():  # Ctrl-C reaches only this process
+                warnings.filterwarnings("ignore", message="Port .* is already in use")  # the address is printed
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       silence_logs=logging.ERROR, dashboard_address=":8787")
+            client = Client(cluster)
+        client.run(forkserver.warm_up, on_error="ignore")  # starts them: a few ms; a worker without one starts it later
+        if pending is not None:
+            pending.result()
         say(f"dask: {'scheduler ' + scheduler if scheduler else f'local cluster of {len(cluster.workers)} workers'}; "
             f"dashboard {client.dashboard_link}")
         yield client
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
 

@@ -23,14 +23,17 @@ def check_out(out: Path, resume: bool) -> None:
         raise StudyError(f"--resume: {out} does not exist, so there is nothing to resume; run without --resume")
 
 
-def run_study(study, out: Path, client, *, progress: bool = True, say=print) -> dict:
+def run_study(study, out: Path, client, *, progress: bool = True, say=print, timing: dict | None = None) -> dict:
     """Run every case of ``study`` not already complete in ``out/cases`` on ``client``, then write
-    ``out/table.csv``, ``out/study.json`` and ``out/plots/``; return the study record."""
+    ``out/table.csv``, ``out/study.json`` and ``out/plots/``; return the study record. ``timing``:
+    the seconds of what came before (``vtim study``'s start, cluster start, check), recorded
+    in study.json with the cases' and the results' own."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     ran = []
     results = run_cases(study.cases, out / "cases", client, progress=progress, on_done=lambda r: ran.append(r.id))
+    timing = {**(timing or {}), "cases_s": time.perf_counter() - started}
     skipped = sum(r.skipped for r in results)
     if skipped:
         say(f"study: {skipped} of {len(results)} cases were complete already (same content hash) and were skipped")
@@ -38,8 +41,10 @@ def run_study(study, out: Path, client, *, progress: bool = True, say=print) -> 
     metrics = list(study.metrics) if study.metrics else table.default_metrics(summaries.values())
     columns, rows = table.rows(study, results, summaries, metrics)
     table.write_csv(out / "table.csv", columns, rows)
-    record = table.study_record(study, results, metrics, ran=ran, elapsed_s=time.perf_counter() - started,
-                                engine=str(client.scheduler.address), summaries=summaries)
-    table.write_json(out / STUDY_RECORD, record)
     plot_study(study, summaries, metrics, out / "plots")
+    record = table.study_record(study, results, metrics, ran=ran, engine=str(client.scheduler.address),
+                                summaries=summaries, timing=timing)
+    record["elapsed_s"] = time.perf_counter() - started  # cases, table, plots
+    timing["results_s"] = record["elapsed_s"] - timing["cases_s"]  # table, plots, this record
+    table.write_json(out / STUDY_RECORD, record)
     return record

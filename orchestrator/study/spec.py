@@ -58,8 +58,10 @@ class Study:
     cases: tuple          # of engine.Case
 
 
-def load(path: str | Path) -> Study:
-    """Read, expand and check a study file (every case, before anything runs)."""
+def load(path: str | Path, *, check_cases: bool = True) -> Study:
+    """Read, expand and check a study file (every case, before anything runs). With
+    ``check_cases=False`` the cases are not yet checked as scenarios: call :func:`check`
+    (``vtim study`` does, while its cluster starts)."""
     path = Path(path)
     data = _read_toml(path, "study file")
     where = str(path)
@@ -96,8 +98,10 @@ def load(path: str | Path) -> Study:
     if not _has(base, "output.statistics_from_m") and "output.statistics_from_m" not in axes:
         base.setdefault("output", {})["statistics_from_m"] = DEFAULT_STATISTICS_FROM_M
     cases = _cases(base, axes, mode, seeds, where)
-    check(cases, where)
-    return Study(name, where, data, tuple(axes), mode, seeds, tuple(metrics) if metrics else None, tuple(cases))
+    study = Study(name, where, data, tuple(axes), mode, seeds, tuple(metrics) if metrics else None, tuple(cases))
+    if check_cases:
+        check(study)
+    return study
 
 
 def _base(section: dict, path: Path) -> dict:
@@ -241,16 +245,18 @@ def _cases(base: dict, axes: dict, mode: str, seeds, where: str) -> list[Case]:
     return cases
 
 
-def check(cases, where: str) -> None:
+def check(study: Study) -> None:
     """Each case must be a valid scenario (``scenario.from_dict``) whose FMU parameters exist
-    with the right type; the first bad one raises StudyError naming the case."""
+    with the right type; the first bad one raises StudyError naming the case. An FMU's model
+    description is read once per study (per FMU and build options), not once per case."""
     from ..coupling import InterfaceError
     from ..fmu_build import BuildError
     from ..run import track_options
     from ..scenario import ScenarioError, from_dict
 
     described = {}
-    for case in cases:
+    where = study.source
+    for case in study.cases:
         label = f"{where}: case {case.id}" + (f" ({_describe(case)})" if case.values or case.seed is not None else "")
         try:
             scenario = from_dict(case.scenario, source=label)

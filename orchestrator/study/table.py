@@ -121,8 +121,9 @@ def versions() -> dict:
     return found
 
 
-def study_record(study, results, metrics, *, ran, elapsed_s: float, engine: str, summaries: dict) -> dict:
-    """The study as run: its file, cases (with content hashes and outcome), versions, commit."""
+def study_record(study, results, metrics, *, ran, engine: str, summaries: dict, timing: dict | None = None) -> dict:
+    """The study as run: its file, cases (with content hashes and outcome), versions, commit;
+    ``timing``: seconds per phase of ``vtim study`` (benchmarks/study.py prints them)."""
     from ..validate import _git_commit
 
     return {
@@ -134,7 +135,7 @@ def study_record(study, results, metrics, *, ran, elapsed_s: float, engine: str,
         "ran": list(ran), "skipped": [r.id for r in results if r.skipped],
         "failed": [r.id for r in results if not r.ok],
         "statistics": point_statistics(study, summaries, metrics) if study.seeds else None,
-        "elapsed_s": elapsed_s, "engine": engine, "versions": versions(), "commit": _git_commit(),
+        "timing": timing or {}, "engine": engine, "versions": versions(), "commit": _git_commit(),
         "argv": sys.argv[1:],
     }
 
