@@ -45,14 +45,41 @@ def varying_metrics(summaries: dict, metrics) -> list[str]:
     return out
 
 
+PANEL_IN = (4.6, 3.4)  # a panel's width and height (in)
+MARGINS_IN = {"left": 0.8, "right": 0.2, "bottom": 0.55, "top": 0.95, "wspace": 0.8, "hspace": 0.85}
+"""Fixed margins (in) around and between the panels, room for tick labels, axis labels, the
+panel titles and, at the top, the figure's title and legend. Fixed rather than
+``tight_layout``, which draws every figure once more to measure it (a third of the time)."""
+
+
 def _panels(n: int):
     plt = _plt()
     cols = min(3, n)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.4 * rows), squeeze=False)
+    (w, h), m = PANEL_IN, MARGINS_IN
+    width, height = w * cols, h * rows
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False)
+    inner_w = width - m["left"] - m["right"] - (cols - 1) * m["wspace"]
+    inner_h = height - m["bottom"] - m["top"] - (rows - 1) * m["hspace"]
+    fig.subplots_adjust(left=m["left"] / width, right=1 - m["right"] / width, bottom=m["bottom"] / height,
+                        top=1 - m["top"] / height, wspace=m["wspace"] / (inner_w / cols),
+                        hspace=m["hspace"] / (inner_h / rows))
     for ax in axes.ravel()[n:]:
         ax.set_axis_off()
     return plt, fig, axes.ravel()
+
+
+def _finish(fig, plt, title: str, axes, path: Path) -> Path:
+    """The figure's title, one legend for all panels (if its lines have labels), and the file."""
+    fig.suptitle(title, fontsize=10, y=1 - 0.12 / fig.get_figheight(), va="top")
+    handles, labels = axes[0].get_legend_handles_labels()
+    if labels:
+        fig.legend(handles, labels, loc="upper center", ncols=max(1, min(len(labels), int(fig.get_figwidth() // 3))),
+                   fontsize=8, frameon=False,
+                   bbox_to_anchor=(0.5, 1 - 0.38 / fig.get_figheight()))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def _positions(values: list):
@@ -104,14 +131,8 @@ def _against(study, summaries, metrics, key, second, path: Path) -> Path:
         if labels:
             ax.set_xticks(pos, labels)
         ax.grid(alpha=0.3)
-        if second:
-            ax.legend(fontsize=7)
     band = " (mean, 5–95 % band)" if any(len(ids) > 1 for ids in sweep_points(study).values()) else ""
-    fig.suptitle(f"{study.name}: metrics against {key}{band}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _finish(fig, plt, f"{study.name}: metrics against {key}{band}", axes, path)
 
 
 def _exceedance(study, summaries, metrics, path: Path) -> Path:
@@ -130,10 +151,7 @@ def _exceedance(study, summaries, metrics, path: Path) -> Path:
         ax.set_ylabel("P(metric > x)")
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-        if len(points) <= 8:
-            ax.legend(fontsize=7)
-    fig.suptitle(f"{study.name}: exceedance probability over {len(study.seeds)} seeds", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    if len(points) > 8:  # too many curves to name
+        for line in axes[0].get_lines():
+            line.set_label("_")
+    return _finish(fig, plt, f"{study.name}: exceedance probability over {len(study.seeds)} seeds", axes, path)
