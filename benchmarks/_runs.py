@@ -6,30 +6,18 @@ import os
 import subprocess
 import sys
 import tempfile
-import tomllib
 from pathlib import Path
 
 import h5py
 import numpy as np
-
-
-def toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    return repr(value)
+import tomli_w
 
 
 def write_scenario(path: Path, sections: dict) -> Path:
-    text = "".join(f"[{name}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in body.items()) + "\n"
-                   for name, body in sections.items())
-    tomllib.loads(text)  # fail here, not in the child, if the writer is wrong
-    path.write_text(text)
+    """Write scenario sections as TOML. Only the sections given, not ``Scenario.to_dict()``'s
+    complete scenario: ``vtim_run(code=...)`` runs older source trees, which may not know every
+    key of today's scenario."""
+    path.write_text(tomli_w.dumps(sections))
     return path
 
 

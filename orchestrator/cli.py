@@ -119,11 +119,16 @@ def _run(args) -> int:
 def _late_signal(folder: Path) -> int:
     """0, or 128 + the signal when a SIGINT/SIGTERM came after the last step and an FMU call
     (freeing the FMUs) swallowed it: the run is complete, and one line says so."""
+    return _swallowed_signal(f"after the last step: {folder}/results.h5 is complete") or 0
+
+
+def _swallowed_signal(when: str) -> int | None:
+    """128 + the signal, with the line ``vtim: interrupted (SIGINT) <when>``, if a SIGINT/SIGTERM
+    was requested that an FMU call swallowed (or turned into its own error); else None."""
     signum = interrupt_requested()
     if signum is None:
-        return 0
-    print(f"vtim: interrupted ({signal.Signals(signum).name}) after the last step: {folder}/results.h5 is "
-          "complete", file=sys.stderr)
+        return None
+    print(f"vtim: interrupted ({signal.Signals(signum).name}) {when}", file=sys.stderr)
     return 128 + signum
 
 
@@ -183,11 +188,9 @@ def _report(exc: BaseException) -> int:
         return exc.status
     if isinstance(exc, SystemExit):  # argparse: usage errors (2) and --help (0)
         return exc.code if isinstance(exc.code, int) else 1
-    signum = interrupt_requested()
-    if signum is not None:  # a signal that an FMU call turned into its own error
-        print(f"vtim: interrupted ({signal.Signals(signum).name}) while the FMUs were being set up; "
-              "nothing written", file=sys.stderr)
-        return 128 + signum
+    status = _swallowed_signal("while the FMUs were being set up; nothing written")
+    if status is not None:
+        return status
     if isinstance(exc, KeyboardInterrupt):
         print("vtim: interrupted (SIGINT)", file=sys.stderr)
         return 130

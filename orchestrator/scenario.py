@@ -76,6 +76,27 @@ class Scenario:
             raise ScenarioError(f"output.statistics_from_m = {m!r} m is not allowed: must be shorter than the "
                                 f"{covered:g} m the run covers, or 0")
 
+    def to_dict(self) -> dict:
+        """The scenario as TOML sections, the inverse of :func:`from_dict`:
+        ``from_dict(s.to_dict()) == s`` (write it with ``tomli_w.dumps``). Every key is written but
+        unset ones (None) and empty tables; ``run.speed_m_s`` (exact) rather than ``speed_kmh``;
+        with ``run.duration_s`` no ``distance_m`` (the two exclude each other)."""
+        sections = {}
+        for section, keys in _SECTIONS.items():
+            if keys is None:  # [irregularity]: its keys depend on its type
+                sections[section] = dict(self.irregularity)
+                continue
+            body = {}
+            for key, (name, _) in keys.items():
+                value = getattr(self, name)
+                if key == "speed_kmh" or value is None or value == {} or (
+                        key == "distance_m" and self.duration_s is not None):
+                    continue
+                body[key] = dict(value) if isinstance(value, dict) else value
+            if body:
+                sections[section] = body
+        return sections
+
     def hertz(self) -> Hertz:
         """The wheel–rail contact law of ``[contact]``."""
         return Hertz(self.wheel_radius_m, law=self.contact_law, rail_head_radius=self.rail_head_radius_m)

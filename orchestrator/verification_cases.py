@@ -408,34 +408,9 @@ def run_scenario(scenario, folder: Path) -> dict:
 
 def scenario_toml(scenario) -> str:
     """The scenario as a TOML file for ``vtim run`` (README "Scenario reference")."""
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (int, float)):
-            return repr(float(v)) if isinstance(v, float) else str(v)
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
-        raise TypeError(f"cannot write {v!r} to TOML")
+    import tomli_w
 
-    run = {"speed_m_s": scenario.speed_m_s, "distance_m": scenario.distance_m, "dt_s": scenario.dt_s,
-           "x_start_m": scenario.x_start_m, "coupling": scenario.coupling, "mode": scenario.mode,
-           "extrapolate": scenario.extrapolate}
-    if scenario.duration_s is not None:
-        run["duration_s"] = scenario.duration_s
-    sections = {
-        "vehicle": {"model": scenario.vehicle, "parameters": scenario.vehicle_parameters, "build": scenario.vehicle_build},
-        "track": {"fmu": scenario.track, "parameters": scenario.track_parameters},
-        "run": run,
-        "irregularity": scenario.irregularity,
-        "output": {"every": scenario.output_every, "plots": scenario.plots},
-        "contact": {"wheel_radius_m": scenario.wheel_radius_m},
-    }
-    return "".join(f"[{name}]\n" + "".join(f"{k} = {value(v)}\n" for k, v in body.items()) + "\n"
-                   for name, body in sections.items())
+    return tomli_w.dumps(scenario.to_dict())
 
 
 def run_scenarios_in_parallel(jobs: list, timeout: float | None = None) -> list[dict]:

@@ -153,8 +153,9 @@ def run_tipm(record: irr.IrregularityProfile, out: Path, config: TipmConfig = Ti
             irr.write_profile(profile, ppath)
             scenario = dataclasses.replace(
                 base, speed_m_s=speed, distance_m=float(distance), duration_s=None, dt_s=dt, x_start_m=x_start,
-                irregularity={"type": "file", "path": str(ppath), "r_unit": "mm"}, output_every=1, plots=False)
-            case = Case(name, _sections(scenario))
+                irregularity={"type": "file", "path": str(ppath), "r_unit": "mm"}, output_every=1, plots=False,
+                statistics_from_m=0.0)  # the TIPM cuts its own lead-in (report.py)
+            case = Case(name, scenario.to_dict())
             try:
                 from_dict(case.scenario, source=name)  # validate before anything runs
             except ScenarioError as exc:
@@ -231,18 +232,3 @@ def run_tipm(record: irr.IrregularityProfile, out: Path, config: TipmConfig = Ti
     (out / "tipm.json").write_text(json.dumps(report, indent=2))
     plot_irregularity(segments, dist, drawn, out / "tipm_irregularity.png", target=target)
     return analyse(out)
-
-
-def _sections(s) -> dict:
-    """A scenario's TOML sections (what ``orchestrator.scenario.from_dict`` reads back into it),
-    with the run fields the TIPM sets; ``statistics_from_m`` stays 0 (the TIPM cuts its own lead-in)."""
-    return {
-        "vehicle": {"model": s.vehicle, "parameters": s.vehicle_parameters, "build": s.vehicle_build},
-        "track": {"fmu": s.track, "parameters": s.track_parameters},
-        "run": {"speed_m_s": s.speed_m_s, "distance_m": s.distance_m, "dt_s": s.dt_s, "x_start_m": s.x_start_m,
-                "coupling": s.coupling, "extrapolate": s.extrapolate, "mode": s.mode,
-                **({} if s.duration_s is None else {"duration_s": s.duration_s})},
-        "irregularity": s.irregularity,
-        "output": {"every": s.output_every, "plots": s.plots},
-        "contact": {"wheel_radius_m": s.wheel_radius_m},
-    }
