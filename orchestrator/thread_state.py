@@ -9,6 +9,12 @@ one extra ``PyGILState_Ensure`` per thread and never releases it, so the thread 
 the calls (``Release`` then only hands the GIL back). Harmless in a Python thread, where the
 state exists anyway.
 
+It is called on every ``doStep``, not once per FMU instance, because the calling thread is only
+known at the call: libcosim's thread pool hands each FMU's step to whichever worker thread is
+free, so one instance is stepped from several threads, and a thread first seen at step n needs
+its state kept from then on. The check that makes it once per thread (a set lookup, about
+0.1–0.3 µs) is <1 % of the cheapest ``doStep`` (tens of µs).
+
 The FMUs carry this file as the private module ``vtim_thread_state`` (never the orchestrator
 package under its name; orchestrator/fmu_build.py).
 """
