@@ -51,30 +51,34 @@ seeds = 2
 TINY = {"run": {"distance_m": 1.0}, "output": {"plots": False}}
 
 
-def vtim(args, code: Path | None = None, **kwargs) -> float:
-    """Wall time of ``vtim ARGS`` in a child process (``code``: that source tree's vtim)."""
+def vtim(args, code: Path | None = None) -> tuple[float, float]:
+    """Wall and CPU time of ``vtim ARGS`` in a child process (``code``: that source tree's vtim)."""
     env = {**os.environ, "PYTHONPATH": str(code)} if code else None
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], check=True, stdout=subprocess.DEVNULL,
-                   env=env, **kwargs)
-    return time.perf_counter() - started
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *args], stdout=subprocess.DEVNULL, env=env)
+    _, status, usage = os.wait4(proc.pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"vtim {' '.join(args)} exited {os.waitstatus_to_exitcode(status)}")
+    return time.perf_counter() - started, usage.ru_utime + usage.ru_stime
 
 
-def start_up(work: Path, code: Path | None, name: str, repeat: int = 3) -> float:
-    """The shortest of ``repeat`` runs of ``vtim run`` over 1 m without plots: its start-up."""
+def start_up(work: Path, code: Path | None, name: str, repeat: int = 3) -> tuple[float, float]:
+    """The shortest wall and CPU times of ``repeat`` runs of ``vtim run`` over 1 m without plots:
+    its start-up (imports, FMUs loaded, the first steps, summary and results written)."""
     import tomli_w
 
     scenario = work / "tiny.toml"
     scenario.write_text(tomli_w.dumps(TINY))
-    return min(vtim(["run", str(scenario), "--out", str(work / f"tiny-{name}-{i}"), "--no-progress"], code)
-               for i in range(repeat))
+    times = [vtim(["run", str(scenario), "--out", str(work / f"tiny-{name}-{i}"), "--no-progress"], code)
+             for i in range(repeat)]
+    return min(w for w, _ in times), min(c for _, c in times)
 
 
 def study(work: Path, path: Path, workers: int, name: str, code: Path | None = None) -> tuple[float, list, dict]:
     """Wall time, table rows and study.json of ``vtim study`` into ``work/name``."""
     from orchestrator.study.table import read_csv
 
-    elapsed = vtim(["study", str(path), "--out", str(work / name), "--workers", str(workers), "--no-progress"], code)
+    elapsed, _ = vtim(["study", str(path), "--out", str(work / name), "--workers", str(workers), "--no-progress"], code)
     return elapsed, read_csv(work / name / "table.csv"), json.loads((work / name / "study.json").read_text())
 
 
@@ -96,12 +100,13 @@ def main(argv=None) -> int:
     cases = spec.load(study_path).cases  # also builds the FMUs, so neither side pays for that
     print(f"{len(cases)} cases x {args.distance:g} m (feedthrough), {args.workers} workers; folder {work}")
 
-    alone, sequential = {}, time.perf_counter()
+    alone, alone_cpu, sequential = {}, {}, time.perf_counter()
     for case in cases:
         scenario = work / "alone" / f"{case.id}.toml"
         scenario.parent.mkdir(exist_ok=True)
         scenario.write_text(tomli_w.dumps(case.scenario))
-        alone[case.id] = vtim(["run", str(scenario), "--out", str(work / "alone" / case.id), "--no-progress"])
+        alone[case.id], alone_cpu[case.id] = vtim(["run", str(scenario), "--out", str(work / "alone" / case.id),
+                                                   "--no-progress"])
     sequential = time.perf_counter() - sequential
     print(f"one after another: {sequential:.1f} s ({sequential / len(alone):.2f} s per case)")
 
@@ -119,24 +124,28 @@ def main(argv=None) -> int:
     print(f"speed-up: {sequential / elapsed:.2f} (goal >= 1.7 on 2 cores)")
     print(f"engine overhead per case: {overhead:.2f} s (goal <= 2 s)")
     t = record["timing"]
-    rest = elapsed - t["start_s"] - t["cluster_start_s"] - t["cases_s"] - t["results_s"]
-    fixed = elapsed - t["cases_s"]
-    print(f"fixed cost of vtim study: {fixed:.1f} s = start-up (interpreter, imports, reading the study) "
-          f"{t['start_s']:.2f} + cluster start {t['cluster_start_s']:.2f} (checking the {len(rows)} cases, "
+    start = t["start_s"] or 0.0
+    rest = elapsed - start - t["cluster_start_s"] - t["cases_s"] - t["results_s"]
+    print(f"fixed cost of vtim study: {elapsed - t['cases_s']:.1f} s = start-up (interpreter, imports, reading "
+          f"the study) {start:.2f} + cluster start {t['cluster_start_s']:.2f} (checking the {len(rows)} cases, "
           f"{t['check_s']:.2f} s, at the same time) + table and plots {t['results_s']:.2f} "
           f"+ cluster stop and exit {rest:.2f}; the cases {t['cases_s']:.1f} s")
+    cpu = {r["case"]: json.loads((work / "study" / "cases" / r["case"] / "case.json").read_text())["cpu_s"]
+           for r in rows}
     print(f"a case's vtim run process in the study took {slowdown:.2f} x its time alone "
-          f"({sum(in_worker.values()) / len(rows):.2f} s against {sum(alone.values()) / len(alone):.2f} s; "
-          "in the study it is forked from a server that has imported vtim)")
+          f"({sum(in_worker.values()) / len(rows):.2f} s against {sum(alone.values()) / len(alone):.2f} s), "
+          f"CPU {sum(cpu.values()) / len(cpu):.2f} s against {sum(alone_cpu.values()) / len(alone_cpu):.2f} s "
+          "(in the study it is forked from a server that has imported vtim)")
     print(f"study metrics equal the sequential runs' bit for bit: {same}")
 
     now = start_up(work, None, "now")
     if args.baseline is None:
-        print(f"vtim run start-up (1 m, no plots, best of 3): {now:.2f} s")
+        print(f"vtim run start-up (1 m, no plots, best of 3): {now[0]:.2f} s, CPU {now[1]:.2f} s")
         return 0
     before = start_up(work, args.baseline, "baseline")
     base_elapsed, base_rows, _ = study(work, study_path, args.workers, "study-baseline", args.baseline)
-    print(f"vtim run start-up (1 m, no plots, best of 3): {now:.2f} s, baseline {before:.2f} s")
+    print(f"vtim run start-up (1 m, no plots, best of 3): {now[0]:.2f} s, CPU {now[1]:.2f} s; "
+          f"baseline {before[0]:.2f} s, CPU {before[1]:.2f} s")
     base_record = json.loads((work / "study-baseline" / "study.json").read_text())
     print(f"baseline vtim study: {base_elapsed:.1f} s (speed-up {sequential / base_elapsed:.2f}), "
           f"its cases {sum(float(r['wall_time_s']) for r in base_rows) / len(base_rows):.2f} s each in the study; "

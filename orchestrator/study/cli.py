@@ -5,6 +5,7 @@ input (one line; nothing written), 130 when interrupted (finished cases are kept
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -66,8 +67,11 @@ def main(args) -> int:
     return 1 if failed else 0
 
 
-def _since_process_start() -> float:
-    """Seconds since this process started (interpreter start-up, imports, argument parsing)."""
-    import psutil  # a dependency of distributed
-
-    return time.time() - psutil.Process().create_time()
+def _since_process_start() -> float | None:
+    """Seconds since this process started (interpreter start-up, imports, arguments): its start
+    time in /proc/self/stat against the boot clock (Linux; elsewhere None)."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])  # field 22, starttime
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError, AttributeError):
+        return None
