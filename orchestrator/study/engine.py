@@ -1,14 +1,15 @@
-"""The study engine: cases run as ``vtim run`` subprocesses inside Dask tasks (README "Studies").
+"""The study engine: cases run as ``vtim run`` processes inside Dask tasks (README "Studies").
 
 One code path for a laptop and a cluster: :func:`open_client` gives a ``dask.distributed``
 client, either on a :class:`~distributed.LocalCluster` of worker processes it starts and stops,
 or on an existing scheduler (``tcp://host:8786``); :func:`run_cases` submits one task per case
 and collects the results as they complete.
 
-* **Isolation.** A task (:func:`run_case`) runs its case in a fresh ``vtim run`` process, because
-  a process that ran pythonfmu FMUs can abort at exit and a failed case must not take the worker
-  with it. The child dies with its worker (Linux ``PR_SET_PDEATHSIG``), so a killed worker leaves
-  no orphan run behind.
+* **Isolation.** A task (:func:`run_case`) runs its case in a ``vtim run`` process of its own,
+  because a process that ran pythonfmu FMUs can abort at exit and a failed case must not take
+  the worker with it. The process is forked from the worker's warm server (:mod:`.forkserver`:
+  vtim imported once per worker thread, never an FMU) and dies with it, and the server with its
+  worker (Linux ``PR_SET_PDEATHSIG``), so a killed worker leaves no orphan run behind.
 * **No shared file system.** The task carries its scenario as TOML text and the content of every
   file the scenario names (an irregularity record, an FMU given by path); it runs in a temporary
   folder on the worker and returns the case folder's files as bytes in its result. The client
