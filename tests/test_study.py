@@ -195,6 +195,38 @@ def test_exceedance_is_the_survival_function_within_the_dkw_bound():
     assert np.max(np.abs(p - np.exp(-x))) < math.sqrt(math.log(2 / 1e-3) / (2 * n)) + 1 / n
 
 
+# ---------------------------------------------------------------- the fork server of a worker
+
+
+def test_the_fork_server_runs_vtim_run_and_a_dead_one_is_replaced(tmp_path):
+    from orchestrator.study import forkserver
+
+    good = study_file(tmp_path, "[run]\ndistance_m = 1\n[output]\nplots = false\nstatistics_from_m = 0\n", "good.toml")
+    bad = study_file(tmp_path, "[run]\ndistance_m = -1\n", "bad.toml")
+    try:
+        with forkserver.server() as first:
+            for name in ("good", "bad"):
+                (tmp_path / name).mkdir()
+                status, cpu = first.run(str(tmp_path / name), ["run", f"../{name}.toml", "--out", "run", "--no-progress"],
+                                        str(tmp_path / name / "log.txt"))
+                assert (status, name == "good") in ((0, True), (2, False)) and cpu > 0
+        assert json.loads((tmp_path / "good" / "run" / "summary.json").read_text())["steps"] == 103  # 1 m at 350 km/h, 0.1 ms
+        log = (tmp_path / "bad" / "log.txt").read_text().strip().splitlines()   # vtim run's own line
+        assert log == ["vtim: error: run.distance_m = -1 is not allowed: must be a number > 0"], log
+        assert not (tmp_path / "bad" / "run").exists()
+        with forkserver.server() as again:                       # the same server, warm
+            assert again is first
+        os.kill(first._proc.pid, signal.SIGKILL)
+        deadline = time.time() + 10
+        while first.alive and time.time() < deadline:
+            time.sleep(0.02)
+        with forkserver.server() as second:                      # a dead server is replaced
+            assert second is not first and second.alive
+    finally:
+        for server in forkserver._IDLE:
+            server.close()
+
+
 # ---------------------------------------------------------------- a local cluster
 
 
