@@ -173,9 +173,9 @@ def main(argv=None) -> None:
     finally:
         for signum in (signal.SIGINT, signal.SIGTERM):  # reported already: let nothing cut the clean-up
             signal.signal(signum, signal.SIG_IGN)
-        from .fmi import remove_extracted
-
-        remove_extracted()
+        fmi = sys.modules.get(f"{__package__}.fmi")
+        if fmi is not None:  # else nothing was unzipped (and fmpy need not be imported to say so)
+            fmi.remove_extracted()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(status)
