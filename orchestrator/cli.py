@@ -25,7 +25,10 @@ from pathlib import Path
 from .interrupts import Interrupted, install_signal_handlers, interrupt_requested
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line. ``command`` (the first argument) imports only the module of that
+    command: ``vtim run`` (each case of a study is one) and ``vtim build`` import none of
+    :data:`EXTRA_COMMANDS`; anything else (``--help``, a typo) gets them all."""
     parser = argparse.ArgumentParser(
         prog="vtim",
         description="Vehicle–slab track interaction as an FMI 2.0 co-simulation (Xu, Chen & Zhai 2017).",
@@ -58,7 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                             "(track-contact.fmu, for FMI masters without vtim's coupling)")
     run.set_defaults(handler=_run)
     build.set_defaults(handler=_build)
-    for module in EXTRA_COMMANDS:
+    chosen = [command] if command in EXTRA_COMMANDS else [] if command in ("run", "build") else EXTRA_COMMANDS
+    for module in chosen:
         importlib.import_module(f"orchestrator.{module}").register(sub)
     return parser
 
@@ -115,11 +119,16 @@ def _run(args) -> int:
 def _late_signal(folder: Path) -> int:
     """0, or 128 + the signal when a SIGINT/SIGTERM came after the last step and an FMU call
     (freeing the FMUs) swallowed it: the run is complete, and one line says so."""
+    return _swallowed_signal(f"after the last step: {folder}/results.h5 is complete") or 0
+
+
+def _swallowed_signal(when: str) -> int | None:
+    """128 + the signal, with the line ``vtim: interrupted (SIGINT) <when>``, if a SIGINT/SIGTERM
+    was requested that an FMU call swallowed (or turned into its own error); else None."""
     signum = interrupt_requested()
     if signum is None:
-        return 0
-    print(f"vtim: interrupted ({signal.Signals(signum).name}) after the last step: {folder}/results.h5 is "
-          "complete", file=sys.stderr)
+        return None
+    print(f"vtim: interrupted ({signal.Signals(signum).name}) {when}", file=sys.stderr)
     return 128 + signum
 
 
@@ -151,21 +160,22 @@ def _build(args) -> int:
 
 
 def main(argv=None) -> None:
-    command = (sys.argv[1:] if argv is None else list(argv))[:1]
-    if command == ["run"]:  # first: a signal during the imports below is handled too (study and
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = argv[0] if argv else None
+    if command == "run":  # first: a signal during the imports below is handled too (study and
         install_signal_handlers()  # tipm keep Python's KeyboardInterrupt, which they turn into exit 130)
     warnings.showwarning = _warning
     try:
-        args = _parser().parse_args(argv)
+        args = _parser(command).parse_args(argv)
         status = args.handler(args)
     except BaseException as exc:
         status = _report(exc)
     finally:
         for signum in (signal.SIGINT, signal.SIGTERM):  # reported already: let nothing cut the clean-up
             signal.signal(signum, signal.SIG_IGN)
-        from .fmi import remove_extracted
-
-        remove_extracted()
+        fmi = sys.modules.get(f"{__package__}.fmi")
+        if fmi is not None:  # else nothing was unzipped (and fmpy need not be imported to say so)
+            fmi.remove_extracted()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(status)
@@ -178,11 +188,9 @@ def _report(exc: BaseException) -> int:
         return exc.status
     if isinstance(exc, SystemExit):  # argparse: usage errors (2) and --help (0)
         return exc.code if isinstance(exc.code, int) else 1
-    signum = interrupt_requested()
-    if signum is not None:  # a signal that an FMU call turned into its own error
-        print(f"vtim: interrupted ({signal.Signals(signum).name}) while the FMUs were being set up; "
-              "nothing written", file=sys.stderr)
-        return 128 + signum
+    status = _swallowed_signal("while the FMUs were being set up; nothing written")
+    if status is not None:
+        return status
     if isinstance(exc, KeyboardInterrupt):
         print("vtim: interrupted (SIGINT)", file=sys.stderr)
         return 130
