@@ -1,0 +1,194 @@
+"""Cost of one coupled step of `vtim run`'s loop, this tree beside a baseline commit in the same
+run (issue 16): µs/step of the co-simulated feedthrough loop (car FMU + track FMU through fmpy)
+and of the monolithic loop, with the results writer, and where a step's time goes.
+
+    python benchmarks/master_step.py [--steps 3000] [--baseline 30559ca] [--every 1 10]
+
+Each measurement is a child process running the loop of :func:`orchestrator.run.run` on the
+default scenario (car, Δt = 0.1 ms, 350 km/h, Chinese ballastless spectrum) for ``--warmup``
+steps, then timing ``--steps`` more, recording every ``--every``-th step. The baseline runs
+from a detached `git worktree` with its compiled kernels built in place and its own FMU cache.
+The breakdown is a second child with timers around the track model's methods (the track
+kernel), the vehicle model's, the contact Newton, the irregularity lookup and the results
+writer (a timer costs ≈ 0.2 µs, so the breakdown's total exceeds the plain µs/step a little);
+"the rest" is the master's own Python, the FMI calls and the FMU adapters. The forces of the
+timed steps are compared between feedthrough and monolithic bit for bit.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CATEGORIES = ("track model", "vehicle model", "contact Newton", "irregularity", "results writer")
+
+
+# -- the child: one loop ---------------------------------------------------------------------------
+def _timers(coupler, writer, totals: dict) -> None:
+    """Wrap the callables of each category with a timer adding to ``totals`` (outermost call only)."""
+    import fmu_track.model as track_model
+    import fmu_vehicle.model as vehicle_model
+    import orchestrator.schemes as schemes
+
+    active = dict.fromkeys(CATEGORIES, False)
+    clock = time.perf_counter
+
+    def timed(category, fn):
+        def wrapper(*args, **kwargs):
+            if active[category]:
+                return fn(*args, **kwargs)
+            active[category] = True
+            start = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                totals[category] += clock() - start
+                active[category] = False
+        return wrapper
+
+    for name in ("predict", "commit_and_predict", "commit", "rail_z", "rail_response", "contact_response"):
+        setattr(track_model.SlabTrack, name, timed("track model", getattr(track_model.SlabTrack, name)))
+    for cls in (vehicle_model.LinearVehicle,):
+        for name in ("predict", "commit", "output_vector", "outputs", "wheelset_z", "wheelset_x"):
+            setattr(cls, name, timed("vehicle model", getattr(cls, name)))
+        prop = cls.compliance
+        cls.compliance = property(timed("vehicle model", prop.fget))
+    schemes.solve_contact = timed("contact Newton", schemes.solve_contact)
+    irregularity = coupler.irregularity
+    irregularity_at = irregularity.at
+    coupler.irregularity = type("Timed", (), {"at": staticmethod(timed("irregularity", irregularity_at))})()
+    writer.add = timed("results writer", writer.add)
+
+
+def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool) -> dict:
+    import numpy as np
+
+    import fmu_track.model  # noqa: F401  (the FMUs share these modules: imported before they start)
+    import fmu_vehicle.model  # noqa: F401
+    from orchestrator import run as run_module
+    from orchestrator.coupling import Coupler, open_pair
+    from orchestrator.results import ResultWriter
+    from orchestrator.scenario import Scenario, check_before_run
+
+    total = warmup + steps
+    scenario = Scenario(coupling=coupling, distance_m=(total + 1) * 1e-4 * 350 / 3.6, plots=False, output_every=every)
+    hertz = scenario.hertz()
+    pair = cores = None
+    if coupling == "monolithic":
+        cores = run_module._monolithic_cores(scenario)
+        x0 = cores[0].wheelset_x(0.0)
+    else:
+        pair = open_pair(run_module.resolve_fmu("car", {}), run_module.resolve_fmu("track", {}),
+                         speed=scenario.vehicle_speed, x_start=scenario.x_start_m, scheme=coupling,
+                         vehicle_parameters={}, track_parameters={})
+        x0 = pair.accessors["veh_step"]()["x"]
+    irregularity = check_before_run(scenario, behind_m=run_module.profile_behind_m(x0), rear_x=float(min(x0)))
+    coupler = Coupler(coupling, hertz, irregularity, scenario.dt_s, pair=pair, cores=cores)
+    folder = Path(tempfile.mkdtemp(prefix="vtim-step-"))
+    writer = ResultWriter(folder / "results.h5", coupler.n, {})
+    totals = dict.fromkeys(CATEGORIES, 0.0)
+    if breakdown:
+        _timers(coupler, writer, totals)
+    forces = np.empty((steps, coupler.n))
+    for k in range(warmup):
+        data = coupler.step(k, record=(k + 1) % every == 0)
+        if data is not None:
+            writer.add(data)
+    for value in totals:
+        totals[value] = 0.0
+    start = time.perf_counter()
+    for k in range(warmup, total):
+        data = coupler.step(k, record=(k + 1) % every == 0)
+        if data is not None:
+            writer.add(data)
+        forces[k - warmup] = coupler.force
+    wall = time.perf_counter() - start
+    writer.close(True)
+    if pair is not None:
+        pair.free()
+    return {"us_per_step": wall / steps * 1e6, "breakdown": {k: v / steps * 1e6 for k, v in totals.items()},
+            "forces": hashlib.sha256(forces.tobytes()).hexdigest(), "module": str(Path(run_module.__file__).parent)}
+
+
+# -- the parent ------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def baseline_tree(commit: str):
+    """A detached `git worktree` of ``commit`` with its C kernels built in place, and an FMU cache."""
+    with tempfile.TemporaryDirectory(prefix="vtim-baseline-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit],
+                       check=True, capture_output=True)
+        try:
+            subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tree, check=True,
+                           capture_output=True)
+            yield tree, Path(tmp) / "fmu-cache"
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+
+
+def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, breakdown: bool) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    if cache is not None:
+        env["VTIM_CACHE"] = str(cache)
+    proc = subprocess.run([sys.executable, __file__, "--child", coupling, "--steps", str(args.steps),
+                           "--warmup", str(args.warmup), "--every", str(every)] + (["--breakdown"] if breakdown else []),
+                          cwd=tree, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{coupling} in {tree} failed ({proc.returncode}): {proc.stderr.strip()[-800:]}")
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    if Path(result["module"]).resolve() != (tree / "orchestrator").resolve():
+        raise RuntimeError(f"the child ran {result['module']}, not {tree}")
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--warmup", type=int, default=300)
+    parser.add_argument("--every", type=int, nargs="+", default=[1, 10], help="record every n-th step")
+    parser.add_argument("--baseline", default="30559ca", help="git commit to run beside this tree")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--breakdown", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown)))
+        sys.stdout.flush()
+        os._exit(0)  # pythonfmu FMUs with numpy can abort at interpreter exit (tests/conftest.py)
+    print(f"one coupled step, default scenario (car, Δt = 0.1 ms), {args.steps} steps after {args.warmup} of "
+          f"warm-up; this tree beside {args.baseline} in the same run (compare only within it)\n")
+    print("| coupling | recorded | code | µs/step | speed-up | forces ft == mono |")
+    print("|---|---|---|---|---|---|", flush=True)
+    with baseline_tree(args.baseline) as (base, base_cache):
+        trees = {"this": (ROOT, None), args.baseline: (base, base_cache)}
+        for every in args.every:
+            runs = {(label, coupling): measure(tree, cache, coupling, args, every, False)
+                    for label, (tree, cache) in trees.items() for coupling in ("feedthrough", "monolithic")}
+            for coupling in ("feedthrough", "monolithic"):
+                for label in trees:
+                    r = runs[label, coupling]
+                    same = runs[label, "feedthrough"]["forces"] == runs[label, "monolithic"]["forces"]
+                    print(f"| {coupling} | every {every} | {label} | {r['us_per_step']:.1f} | "
+                          f"{runs[args.baseline, coupling]['us_per_step'] / r['us_per_step']:.2f} | "
+                          f"{'bit-identical' if same else 'DIFFER'} |", flush=True)
+        print("\nwhere a step goes (µs/step, timers around each part, every step recorded)\n")
+        print("| coupling | code | " + " | ".join(CATEGORIES) + " | the rest (master, FMI, adapters) | total |")
+        print("|---|---|" + "---|" * (len(CATEGORIES) + 2), flush=True)
+        for coupling in ("feedthrough", "monolithic"):
+            for label, (tree, cache) in trees.items():
+                r = measure(tree, cache, coupling, args, 1, True)
+                parts = r["breakdown"]
+                rest = r["us_per_step"] - sum(parts.values())
+                print(f"| {coupling} | {label} | " + " | ".join(f"{parts[c]:.1f}" for c in CATEGORIES)
+                      + f" | {rest:.1f} | {r['us_per_step']:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
