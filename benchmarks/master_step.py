@@ -5,7 +5,8 @@ and of the monolithic loop, with the results writer, and where a step's time goe
     python benchmarks/master_step.py [--steps 3000] [--baseline 30559ca] [--every 1 10]
 
 Each measurement is a child process running the loop of :func:`orchestrator.run.run` on the
-default scenario (car, Δt = 0.1 ms, 350 km/h, Chinese ballastless spectrum) for ``--warmup``
+default scenario (car, Δt = 0.1 ms, 350 km/h, Chinese ballastless spectrum; from x = 50 m, where
+the four wheelsets are on the rail's first generated block, as over nearly all of a long run) for ``--warmup``
 steps, then timing ``--steps`` more, recording every ``--every``-th step. The baseline runs
 from a detached `git worktree` with its compiled kernels built in place and its own FMU cache.
 The breakdown is a second child with timers around the track model's methods (the track
@@ -28,6 +29,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+CHUNK = 250  # steps timed together; the fastest chunk is reported beside the mean
 CATEGORIES = ("track model", "vehicle model", "contact Newton", "irregularity", "results writer")
 
 
@@ -36,7 +38,8 @@ def _timers(coupler, writer, totals: dict) -> None:
     """Wrap the callables of each category with a timer adding to ``totals`` (outermost call only)."""
     import fmu_track.model as track_model
     import fmu_vehicle.model as vehicle_model
-    import orchestrator.schemes as schemes
+    import orchestrator.coupling as coupling_module
+    import orchestrator.schemes as schemes_module
 
     active = dict.fromkeys(CATEGORIES, False)
     clock = time.perf_counter
@@ -61,14 +64,16 @@ def _timers(coupler, writer, totals: dict) -> None:
             setattr(cls, name, timed("vehicle model", getattr(cls, name)))
         prop = cls.compliance
         cls.compliance = property(timed("vehicle model", prop.fget))
-    schemes.solve_contact = timed("contact Newton", schemes.solve_contact)
+    for module in (coupling_module, schemes_module):  # where the step calls it (the baseline: schemes)
+        if hasattr(module, "solve_contact"):
+            module.solve_contact = timed("contact Newton", module.solve_contact)
     irregularity = coupler.irregularity
     irregularity_at = irregularity.at
     coupler.irregularity = type("Timed", (), {"at": staticmethod(timed("irregularity", irregularity_at))})()
     writer.add = timed("results writer", writer.add)
 
 
-def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool) -> dict:
+def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, profile: bool = False) -> dict:
     import numpy as np
 
     import fmu_track.model  # noqa: F401  (the FMUs share these modules: imported before they start)
@@ -79,7 +84,9 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool) -
     from orchestrator.scenario import Scenario, check_before_run
 
     total = warmup + steps
-    scenario = Scenario(coupling=coupling, distance_m=(total + 1) * 1e-4 * 350 / 3.6, plots=False, output_every=every)
+    # from x = 50 m: all four wheelsets on the rail's first block, as over nearly all of a long run
+    scenario = Scenario(coupling=coupling, distance_m=(total + 1) * 1e-4 * 350 / 3.6, plots=False, output_every=every,
+                        x_start_m=50.0)
     hertz = scenario.hertz()
     pair = cores = None
     if coupling == "monolithic":
@@ -104,17 +111,33 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool) -
             writer.add(data)
     for value in totals:
         totals[value] = 0.0
-    start = time.perf_counter()
+    profiler = None
+    if profile:
+        import cProfile
+
+        profiler = cProfile.Profile()
+        profiler.enable()
+    chunks = []  # wall time at the start of each chunk of CHUNK steps: the fastest chunk tells the cost
+    start, cpu = time.perf_counter(), time.process_time()  # CPU time: what a loaded machine disturbs least
     for k in range(warmup, total):
+        if (k - warmup) % CHUNK == 0:
+            chunks.append(time.perf_counter())
         data = coupler.step(k, record=(k + 1) % every == 0)
         if data is not None:
             writer.add(data)
         forces[k - warmup] = coupler.force
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    full = np.diff(chunks + [start + wall])[: steps // CHUNK]
+    if profiler is not None:
+        import pstats
+
+        profiler.disable()
+        pstats.Stats(profiler, stream=sys.stderr).sort_stats("tottime").print_stats(45)
     writer.close(True)
     if pair is not None:
         pair.free()
-    return {"us_per_step": wall / steps * 1e6, "breakdown": {k: v / steps * 1e6 for k, v in totals.items()},
+    return {"us_per_step": wall / steps * 1e6, "best_us_per_step": float(full.min()) / CHUNK * 1e6,
+            "cpu_us_per_step": cpu / steps * 1e6, "breakdown": {k: v / steps * 1e6 for k, v in totals.items()},
             "forces": hashlib.sha256(forces.tobytes()).hexdigest(), "module": str(Path(run_module.__file__).parent)}
 
 
@@ -157,15 +180,17 @@ def main() -> None:
     parser.add_argument("--baseline", default="30559ca", help="git commit to run beside this tree")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--breakdown", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--profile", action="store_true",
+                        help="with --child: print cProfile's top functions of the timed loop to stderr")
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown)))
+        print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown, args.profile)))
         sys.stdout.flush()
         os._exit(0)  # pythonfmu FMUs with numpy can abort at interpreter exit (tests/conftest.py)
     print(f"one coupled step, default scenario (car, Δt = 0.1 ms), {args.steps} steps after {args.warmup} of "
           f"warm-up; this tree beside {args.baseline} in the same run (compare only within it)\n")
-    print("| coupling | recorded | code | µs/step | speed-up | forces ft == mono |")
-    print("|---|---|---|---|---|---|", flush=True)
+    print("| coupling | recorded | code | µs/step | speed-up | forces ft == mono | forces == baseline's |")
+    print("|---|---|---|---|---|---|---|", flush=True)
     with baseline_tree(args.baseline) as (base, base_cache):
         trees = {"this": (ROOT, None), args.baseline: (base, base_cache)}
         for every in args.every:
@@ -177,7 +202,9 @@ def main() -> None:
                     same = runs[label, "feedthrough"]["forces"] == runs[label, "monolithic"]["forces"]
                     print(f"| {coupling} | every {every} | {label} | {r['us_per_step']:.1f} | "
                           f"{runs[args.baseline, coupling]['us_per_step'] / r['us_per_step']:.2f} | "
-                          f"{'bit-identical' if same else 'DIFFER'} |", flush=True)
+                          f"{'bit-identical' if same else 'DIFFER'} | "
+                          f"{'bit-identical' if r['forces'] == runs[args.baseline, coupling]['forces'] else 'differ'} |",
+                          flush=True)
         print("\nwhere a step goes (µs/step, timers around each part, every step recorded)\n")
         print("| coupling | code | " + " | ".join(CATEGORIES) + " | the rest (master, FMI, adapters) | total |")
         print("|---|---|" + "---|" * (len(CATEGORIES) + 2), flush=True)

@@ -102,8 +102,21 @@ def _identity(n: int) -> np.ndarray:
     return eye
 
 
+def contact_kernels() -> str:
+    """The contact Newton's path by default: the track's choice (:func:`fmu_track.kernels.choose`,
+    ``$VTIM_KERNELS``), numpy where the compiled kernels were not built. A master resolves it
+    once per run, not every step."""
+    return _choose_kernels() if _kernels is not None else "numpy"
+
+
+def contact_work(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Work arrays of the compiled Newton for ``n`` wheelsets (``solve_contact(work=…)``):
+    a caller that solves every step makes them once (each its own: they are overwritten)."""
+    return np.empty(n), np.empty(n * (n + 3))
+
+
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
-                  start=None, kernels: str | None = None) -> tuple[np.ndarray, int]:
+                  start=None, kernels: str | None = None, work=None) -> tuple[np.ndarray, int]:
     """Solve F = Hertz(δ(F)) with δ affine in F: δ(F) = gap_at_guess + coupling·(F − guess).
 
     ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair).
@@ -117,7 +130,8 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     iteration that would only confirm convergence.
 
     ``kernels``: ``compiled`` (fmu_track/_kernels.c, the same iteration in one call), ``numpy``,
-    or None for the track's choice (:func:`fmu_track.kernels.choose`).
+    or None for the track's choice (:func:`fmu_track.kernels.choose`); ``work``: the compiled
+    Newton's work arrays (:func:`contact_work`), else made for the call.
     """
     guess = np.asarray(guess, dtype=float)
     F = np.array(guess if start is None else start, dtype=float)
@@ -126,11 +140,11 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     scale = hertz.coefficient
     offset = gap_at_guess - coupling.dot(guess)  # δ(F) = offset + coupling·F
     if kernels is None:
-        kernels = _choose_kernels() if _kernels is not None else "numpy"
+        kernels = contact_kernels()
     if kernels == "compiled":  # the same iteration in C (Gaussian elimination as dgesv's)
-        step = np.empty(F.size)
+        step, scratch = contact_work(F.size) if work is None else work
         iterations = _kernels.contact_newton(scale, offset, np.ascontiguousarray(coupling, dtype=float), F, limit,
-                                             force_scale, max_iter, step, np.empty(F.size * (F.size + 3)))
+                                             force_scale, max_iter, step, scratch)
         if iterations == -2:
             raise ContactNotConverged("contact Jacobian is singular")
         if iterations < 0:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact import Hertz
+from .contact import Hertz, solve_contact
 from .fmi import FmuInstance
 
 
@@ -161,17 +161,33 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
 
 
 class Reader:
-    """One vectorised getReal of several named blocks, split into arrays on return."""
+    """One vectorised getReal of several named blocks. Calling the reader returns fresh arrays
+    per block; the hot loop instead calls :meth:`read`, which refreshes ``values`` in place,
+    and uses the block views ``view[name]`` into it (nothing allocated)."""
 
     def __init__(self, inst: FmuInstance, blocks: dict[str, list[str]]):
         self.blocks = {name: names for name, names in blocks.items() if names}
-        self._get = inst.real_getter([name for names in self.blocks.values() for name in names])
-        bounds = np.cumsum([0] + [len(names) for names in self.blocks.values()])
+        self.read, self.values = inst.real_reader([name for names in self.blocks.values() for name in names])
+        bounds = np.cumsum([0] + [len(names) for names in self.blocks.values()]).tolist()
         self._slices = {name: slice(bounds[i], bounds[i + 1]) for i, name in enumerate(self.blocks)}
+        self.view = {name: self.values[sl] for name, sl in self._slices.items()}
 
     def __call__(self) -> dict[str, np.ndarray]:
-        values = self._get()
+        self.read()
+        values = self.values.copy()
         return {name: values[sl] for name, sl in self._slices.items()}
+
+
+class Writer:
+    """One vectorised setReal of fixed variables: ``writer(values)``, or, in the hot loop,
+    fill ``writer.values`` (views of it) and call ``writer.write()``."""
+
+    def __init__(self, inst: FmuInstance, names: list[str]):
+        self.write, self.values = inst.real_writer(names)
+
+    def __call__(self, values) -> None:
+        self.values[:] = values
+        self.write()
 
 
 def _present(inst: FmuInstance, names: list[str]) -> list[str]:
@@ -192,10 +208,10 @@ def _accessors(pair: FmuPair) -> dict:
                               "carbody_az": _present(v, ["carbody.az"]), "carbody_z": _present(v, ["carbody.z"])}),
         "trk_rec": Reader(t, {"z": wheelset_names("contact", n, "z"),
                               **{f: _present(t, wheelset_names("contact", n, f)) for f in ("vz", "az", "slab_z", "csl_z")}}),
-        "veh_f": v.real_setter(wheelset_names("wheelset", n, "force")),
-        "trk_x": t.real_setter(wheelset_names("contact", pair.n_track, "x")),
-        "trk_f": t.real_setter(wheelset_names("contact", n, "force")),
-        "trk_fx": t.real_setter(wheelset_names("contact", n, "force") + wheelset_names("contact", pair.n_track, "x")),
+        "veh_f": Writer(v, wheelset_names("wheelset", n, "force")),
+        "trk_x": Writer(t, wheelset_names("contact", pair.n_track, "x")),
+        "trk_f": Writer(t, wheelset_names("contact", n, "force")),
+        "trk_fx": Writer(t, wheelset_names("contact", n, "force") + wheelset_names("contact", pair.n_track, "x")),
     }
 
 
@@ -208,8 +224,10 @@ class Coupler:
     def __init__(self, scheme: str, hertz: Hertz, irregularity, dt: float, *, pair: FmuPair | None = None,
                  cores=None, extrapolate: bool = False, tol: float = 1e-9, max_iter: int = 30,
                  irregularity_speed: float = 0.0):
+        from .contact import contact_kernels, contact_work
         from .schemes import scheme_class
 
+        self.kernels = contact_kernels()  # the contact Newton's path, resolved once ($VTIM_KERNELS)
         self.scheme, self.hertz, self.irregularity, self.dt = scheme, hertz, irregularity, dt
         self.pair, self.cores = pair, cores
         self.extrapolate, self.tol, self.max_iter = extrapolate, tol, max_iter
@@ -219,6 +237,7 @@ class Coupler:
         self._scheme = scheme_class(scheme)(self)
         loads, x0, rail0, wheel0 = self._scheme.start()
         self.n = len(loads)
+        self.contact_work = contact_work(self.n)
         self.static_loads = loads
         self.force = loads.copy()
         self.force_before = loads.copy()
@@ -227,10 +246,14 @@ class Coupler:
         self.offset = hertz.compression(loads) + rail0 + self.r(x0) - wheel0
         self.total_iterations = 0
         self.recording = True  # whether the step being made will be recorded
+        self._nan = np.full(self.n, np.nan)  # what results hold for outputs an FMU lacks
+        self._nan.flags.writeable = False
 
     def r(self, x):
         """Rail irregularity under wheel positions ``x`` at the end of the current step."""
-        return self.irregularity.at(x + self.irregularity_speed * self.t_end)
+        if self.irregularity_speed:
+            x = x + self.irregularity_speed * self.t_end
+        return self.irregularity.at(x)
 
     def gap(self, wheel_z, rail_z, r):
         """Hertz compression δ = z_wheel + offset − z_rail − r."""
@@ -243,6 +266,13 @@ class Coupler:
         start = 2.0 * self.force - self.force_before
         np.maximum(start, 0.0, out=start)
         return start
+
+    def solve(self, gap: np.ndarray, coupling: np.ndarray) -> tuple[np.ndarray, int]:
+        """(end-of-step forces, Newton iterations) for the gap δ at the current forces and
+        the coupling ∂δ/∂F (:func:`~orchestrator.contact.solve_contact`, from the
+        extrapolated forces)."""
+        return solve_contact(self.hertz, gap, coupling, self.force, self.tol, self.max_iter,
+                             self.extrapolated_force(), self.kernels, self.contact_work)
 
     def held_force(self) -> np.ndarray:
         """The force the explicit schemes hold over a step."""
@@ -262,7 +292,7 @@ class Coupler:
 
     def record(self, x: np.ndarray, r: np.ndarray, iterations: int) -> StepData:
         """What the results keep of the step just made (read after the forces were set)."""
-        nan = np.full(self.n, np.nan)
+        nan = self._nan
         wheel_z, rail, car_az, car_z = self._scheme.outputs()
         return StepData(self.t_end, x, self.force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
                         rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z, iterations)

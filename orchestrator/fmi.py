@@ -10,8 +10,10 @@ What it adds to :class:`fmpy.fmi2.FMU2Slave`:
 * each FMU file is unzipped once per process and its library never unloaded: fmpy's
   ``freeInstance()`` also unloads the library, and loading a pythonfmu library again
   corrupts the interpreter, so :meth:`FmuInstance.free` calls only ``fmi2FreeInstance``;
-* vectorised getters and setters bound to fixed value references with preallocated
-  ctypes buffers (:meth:`FmuInstance.real_getter`), a few microseconds per call.
+* vectorised reads and writes bound to fixed value references with preallocated buffers
+  (:meth:`FmuInstance.real_reader`, :meth:`FmuInstance.real_writer`), and doStep, called
+  through bare function pointers of the FMU's library with every argument prebuilt (no
+  ctypes argtypes to convert through: 0.5–0.8 µs a call less, issue 16).
 """
 from __future__ import annotations
 
@@ -129,9 +131,11 @@ class FmuInstance:
         )
         self._call("instantiate", callbacks=self._callbacks, loggingOn=True)
         self._component = self._fmu.component
-        self._do_step = self._fmu._functions["fmi2DoStep"]
-        self._get_real = self._fmu._functions["fmi2GetReal"]
-        self._set_real = self._fmu._functions["fmi2SetReal"]
+        self._c_component = ctypes.c_void_p(self._component)
+        self._get_real, self._set_real = self._bare("fmi2GetReal"), self._bare("fmi2SetReal")
+        self._do_step = self._bare("fmi2DoStep")
+        self._step_start, self._step_size = ctypes.c_double(), ctypes.c_double()
+        self._step_args = (self._c_component, self._step_start, self._step_size, 1)
         self.can_handle_state = bool(md.coSimulation.canGetAndSetFMUstate)
         self.fatal = False  # after fmi2Fatal, FMI allows no further call on the instance
 
@@ -212,35 +216,62 @@ class FmuInstance:
         except Exception as exc:
             raise self._fail(f"reading {name}", getattr(exc, "status", None)) from exc
 
-    def real_getter(self, names: list[str]):
-        """A function returning the current values of ``names`` as a new numpy array."""
+    def _bare(self, function: str):
+        """``function`` of the FMU's library as a bare pointer: no argtypes, so every argument
+        is passed as a prebuilt ctypes object (fmpy's own pointer keeps its argtypes)."""
+        bare = self._fmu.dll[function]  # item access makes a new pointer; attribute access would share fmpy's
+        bare.restype = ctypes.c_int
+        return bare
+
+    def real_reader(self, names: list[str]):
+        """``(read, values)``: ``read()`` puts the current values of ``names`` into the array
+        ``values`` (owned by the reader, overwritten by each read), one fmi2GetReal."""
         n = len(names)
         refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
-        out = np.zeros(n)
-        buf = out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        component, get_real = self._component, self._get_real
+        buffer = (ctypes.c_double * n)()
+        values = np.frombuffer(buffer, dtype=np.float64)  # the FMU writes straight into it
+        args, get_real = (self._c_component, refs, ctypes.c_size_t(n), buffer), self._get_real
 
-        def get() -> np.ndarray:
-            status = get_real(component, refs, n, buf)
+        def read() -> None:
+            status = get_real(*args)
             if status > fmi2Warning:
                 raise self._fail(f"fmi2GetReal of {names[0]}…", status)
-            return out.copy()
+
+        return read, values
+
+    def real_writer(self, names: list[str]):
+        """``(write, values)``: ``write()`` sets ``names`` to what the array ``values`` holds,
+        one fmi2SetReal (fill ``values`` first)."""
+        n = len(names)
+        refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
+        buffer = (ctypes.c_double * n)()
+        values = np.frombuffer(buffer, dtype=np.float64)  # numpy writes straight into the ctypes buffer
+        args, set_real = (self._c_component, refs, ctypes.c_size_t(n), buffer), self._set_real
+
+        def write() -> None:
+            status = set_real(*args)
+            if status > fmi2Warning:
+                raise self._fail(f"fmi2SetReal of {names[0]}…", status)
+
+        return write, values
+
+    def real_getter(self, names: list[str]):
+        """A function returning the current values of ``names`` as a new numpy array."""
+        read, values = self.real_reader(names)
+
+        def get() -> np.ndarray:
+            read()
+            return values.copy()
 
         return get
 
     def real_setter(self, names: list[str]):
         """A function that sets ``names`` from a sequence of floats."""
-        n = len(names)
-        refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
-        buf = (ctypes.c_double * n)()
-        view = np.frombuffer(buf, dtype=np.float64)  # numpy writes straight into the ctypes buffer
-        component, set_real = self._component, self._set_real
+        write, view = self.real_writer(names)
 
         def set_(values) -> None:
             view[:] = values
-            status = set_real(component, refs, n, buf)
-            if status > fmi2Warning:
-                raise self._fail(f"fmi2SetReal of {names[0]}…", status)
+            write()
 
         return set_
 
@@ -257,7 +288,8 @@ class FmuInstance:
 
     def do_step(self, t: float, h: float) -> bool:
         """One communication step; False if the FMU rejected it (fmi2Discard)."""
-        status = self._do_step(self._component, ctypes.c_double(t), ctypes.c_double(h), 1)
+        self._step_start.value, self._step_size.value = t, h
+        status = self._do_step(*self._step_args)
         if status == fmi2Discard:
             return False
         if status > fmi2Warning:

@@ -21,6 +21,11 @@ from typing import Callable, Protocol
 
 import numpy as np
 import scipy.fft
+
+try:  # np.interp's compiled core, without its Python wrapper's checks (≈ 0.5 µs a call; real data only)
+    from numpy._core.multiarray import interp as _interp
+except ImportError:  # numpy < 2
+    from numpy.core.multiarray import interp as _interp
 import scipy.interpolate
 import scipy.ndimage
 
@@ -1029,11 +1034,11 @@ class _BlockComponent:
                 flat = out.reshape(-1)
                 for j, v in enumerate(values):
                     bx, br = self.block_samples(math.floor(v / self.dx) // self.block)
-                    flat[j] = np.interp(v, bx, br)
+                    flat[j] = _interp(v, bx, br)
                 return out
             bx, br = self.block_samples(first)
             last = self._last = (bx[0], bx[-1], bx, br)
-        return np.interp(xq, last[2], last[3])
+        return _interp(xq, last[2], last[3])
 
 
 class BlockProfile:
@@ -1075,10 +1080,11 @@ class BlockProfile:
         xq = np.asarray(x, dtype=float)
         values = xq.ravel().tolist()
         lo, hi = min(values), max(values)
-        if not (math.isfinite(lo) and math.isfinite(hi)):
+        if not math.isfinite(sum(values)):  # (min and max alone pass a NaN that is not first)
             raise OutOfRangeError("track position x contains NaN or inf")
-        out = self.components[0].at(xq, values, lo, hi)
-        for component in self.components[1:]:
+        first, *others = self.components
+        out = first.at(xq, values, lo, hi)
+        for component in others:
             out = out + component.at(xq, values, lo, hi)
         return float(out) if out.ndim == 0 else out
 

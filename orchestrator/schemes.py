@@ -27,7 +27,6 @@ from typing import ClassVar
 
 import numpy as np
 
-from .contact import solve_contact
 from .coupling import CouplingError, InterfaceError, matrix_names
 from .fmi import FmuInstance
 
@@ -129,20 +128,42 @@ class Feedthrough(Scheme):
     direct_feedthrough = True
     needs_compliance = True
 
+    def __init__(self, coupler):
+        super().__init__(coupler)
+        pair = coupler.pair
+        n, a = pair.n, pair.accessors
+        # The step's few FMI calls, each with its arguments and buffers prebuilt: the reads
+        # land in fixed arrays (views below), the writes go from fixed arrays.
+        self._vehicle, self._track = a["veh_step"], a["trk_step"]
+        self._wheel_z, self._wheel_x = self._vehicle.view["z"], self._vehicle.view["x"]
+        self._rail_z = self._track.view["z"]
+        self._wheel_C, self._rail_C = self._vehicle.view["C"].reshape(n, n), self._track.view["C"].reshape(n, n)
+        self._fx = a["trk_fx"]  # [forces (n); contact x (n_track)]
+        self._fx_force, self._fx_x, self._fx_spare = (self._fx.values[:n], self._fx.values[n:2 * n],
+                                                      self._fx.values[2 * n:])
+        self._set_vehicle_forces, self._set_track_forces = a["veh_f"], a["trk_f"]
+
     def step(self, t):
         # The last step's end forces reach the track with the new positions, in one FMI call
         # (INTERFACE.md: set after that step, before the next); on a recorded step they were
         # also set at once, so that the outputs recorded include them.
         c = self.coupler
-        veh, trk = self._step_both(t, track_forces=c.force)
-        n, x = c.n, veh["x"]
+        pair = c.pair
+        self._do_step(pair.vehicle, t)
+        self._vehicle.read()
+        x = self._wheel_x.copy()
+        self._fx_force[:] = c.force
+        self._fx_x[:] = x
+        if self._fx_spare.size:  # spare contacts ride with the rearmost wheelset (FmuPair.contact_x)
+            self._fx_spare[:] = min(x.tolist())
+        self._fx.write()
+        self._do_step(pair.track, t)
+        self._track.read()
         r = c.r(x)
-        coupling = veh["C"].reshape(n, n) - trk["C"].reshape(n, n)
-        force, iterations = solve_contact(c.hertz, c.gap(veh["z"], trk["z"], r), coupling,
-                                          c.force, c.tol, c.max_iter, c.extrapolated_force())
-        c.pair.accessors["veh_f"](force)
+        force, iterations = c.solve(c.gap(self._wheel_z, self._rail_z, r), self._wheel_C - self._rail_C)
+        self._set_vehicle_forces(force)
         if c.recording:
-            c.pair.accessors["trk_f"](force)
+            self._set_track_forces(force)
         c.force_before, c.force = c.force, force
         return x, r, iterations
 
@@ -239,6 +260,8 @@ class Monolithic(Scheme):
 
     def start(self):
         vehicle, track = self.coupler.cores
+        names = vehicle.output_names  # the car body's outputs in output_vector, if the vehicle has them
+        self._car = [names.index(name) if name in names else None for name in ("carbody.az", "carbody.z")]
         loads = np.asarray(vehicle.static_loads, dtype=float)
         track.static(loads)
         self._last = None
@@ -254,10 +277,9 @@ class Monolithic(Scheme):
         r = c.r(x)
         guess = c.force
         gap = c.gap(vehicle.wheelset_z(guess), track.rail_z(guess), r)
-        force, iterations = solve_contact(c.hertz, gap, vehicle.compliance - track.compliance, guess,
-                                          c.tol, c.max_iter, c.extrapolated_force())
+        force, iterations = c.solve(gap, vehicle.compliance - track.compliance)
         if c.recording:  # read while the step is pending, as the FMUs' outputs are
-            self._last = (track.contact_response(force), vehicle.outputs(force), vehicle.wheelset_z(force))
+            self._last = (track.contact_response(force), vehicle.output_vector(force), vehicle.wheelset_z(force))
         vehicle.commit(force)
         track.commit(force)
         c.force_before, c.force = c.force, force
@@ -271,8 +293,9 @@ class Monolithic(Scheme):
             model.set_state(saved)
 
     def outputs(self):
-        rail, car, wheel_z = self._last
-        return wheel_z, rail, car.get("carbody.az", np.nan), car.get("carbody.z", np.nan)
+        rail, values, wheel_z = self._last
+        car_az, car_z = (np.nan if j is None else values.item(j) for j in self._car)
+        return wheel_z, rail, car_az, car_z
 
 
 REGISTRY: dict[str, type[Scheme]] = {cls.name: cls for cls in (Feedthrough, Rollback, Jacobi, GaussSeidel, Monolithic)}
