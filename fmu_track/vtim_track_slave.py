@@ -35,6 +35,12 @@ OUTPUTS = ("z", "vz", "az", "slab_z", "csl_z")  # per contact
 RAIL_Z, RAIL, ALL = 1, 2, 3  # how much of the output table a read needs: rail z; rail z, vz, az; all
 
 
+def _run(indices: list[int]) -> slice | None:
+    """The slice that ``indices`` are, if they are consecutive and ascending, else None."""
+    first = indices[0]
+    return slice(first, first + len(indices)) if indices == list(range(first, first + len(indices))) else None
+
+
 class VtimTrack(Fmi2Slave):
     author = "vtim developers"
     description = "Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017)"
@@ -198,7 +204,8 @@ class VtimTrack(Fmi2Slave):
         if plan is None:
             return super().set_real(vrs, values)
         groups, outputs_change = plan
-        values = np.asarray(values, dtype=float)
+        if not isinstance(groups[0][2], slice):
+            values = np.asarray(values, dtype=float)
         for array, positions, block in groups:
             getattr(self, array)[positions] = values[block]
         if outputs_change:
@@ -215,7 +222,10 @@ class VtimTrack(Fmi2Slave):
             groups.setdefault(array, ([], []))
             groups[array][0].append(index)
             groups[array][1].append(i)
-        return ([(array, np.array(indices), np.array(block)) for array, (indices, block) in groups.items()],
+        # runs of consecutive entries (the master's writes) go as slices, with no array made of the values
+        runs = all(_run(indices) and _run(block) for indices, block in groups.values())
+        return ([(array, _run(indices), _run(block)) if runs else (array, np.array(indices), np.array(block))
+                 for array, (indices, block) in groups.items()],
                 any(array in self.OUTPUTS_DEPEND_ON for array in groups))
 
     def _error(self, message: str) -> None:

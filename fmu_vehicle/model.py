@@ -78,6 +78,8 @@ def force_problem(F, n: int) -> str | None:
 
 def _checked_forces(F, n: int) -> np.ndarray:
     F = np.asarray(F, dtype=float)
+    if F.shape == (n,) and math.isfinite(sum(F.tolist())):  # the stepping's fast path
+        return F
     problem = force_problem(F, n)
     if problem:
         raise ValueError(problem)
@@ -145,7 +147,7 @@ class LinearVehicle:
         self._build_output_map(named_dofs)
         self.t = 0.0
         self.Y = np.zeros(3 * self.n_dof)
-        self._pending = None  # (dt, Y_free, output base vector) of a predicted step
+        self._pending = None  # (dt, Y_free, output base vector, step operators) of a predicted step
         self._ops: dict[float, dict] = {}
 
     @property
@@ -216,28 +218,31 @@ class LinearVehicle:
         return self.x_start - self.offsets + self.speed * t
 
     def predict(self, dt: float) -> None:
-        ops = self._operators(dt)
+        ops = self._ops.get(dt) or self._operators(dt)
         dt = ops["dt"]
-        Y = ops["A"].dot(self.Y) + ops["b"]  # (ndarray.dot: half the call cost of @ on arrays this small)
-        self._pending = (dt, Y, ops["const"] + (self.t + dt) * self._x_rate + self._Q.dot(Y))
+        Y = ops["A"].dot(self.Y)  # (ndarray.dot: half the call cost of @ on arrays this small)
+        Y += ops["b"]
+        base = self._Q.dot(Y)
+        base += ops["const"] + (self.t + dt) * self._x_rate
+        self._pending = (dt, Y, base, ops)
 
     @property
     def compliance(self) -> np.ndarray:
         if self._pending is None:
             return np.zeros((self.n_wheelsets, self.n_wheelsets))
-        return self._ops[self._pending[0]]["compliance"].copy()
+        return self._pending[3]["compliance"].copy()
 
     def _state_at_end(self, F) -> np.ndarray:
         if self._pending is None:
             return self.Y.copy()
-        dt, Y, _ = self._pending
-        return Y + self._ops[dt]["D"].dot(np.asarray(F, dtype=float))
+        _, Y, _, ops = self._pending
+        return Y + ops["D"].dot(np.asarray(F, dtype=float))
 
     def wheelset_z(self, F) -> np.ndarray:
         if self._pending is None:
             return self.S @ self.u
-        dt, Y, _ = self._pending
-        return self.S.dot(Y[: self.n_dof]) + self._ops[dt]["compliance"].dot(np.asarray(F, dtype=float))
+        _, Y, _, ops = self._pending
+        return self.S.dot(Y[: self.n_dof]) + ops["compliance"].dot(np.asarray(F, dtype=float))
 
     def wheelset_vz(self, F) -> np.ndarray:
         return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]
@@ -245,8 +250,8 @@ class LinearVehicle:
     def output_vector(self, F) -> np.ndarray:
         if self._pending is None:
             return self._const + self.t * self._x_rate + self._Q @ self.Y
-        dt, _, base = self._pending
-        return base + self._ops[dt]["gain"].dot(np.asarray(F, dtype=float))
+        _, _, base, ops = self._pending
+        return base + ops["gain"].dot(np.asarray(F, dtype=float))
 
     def outputs(self, F) -> dict[str, float]:
         return dict(zip(self.output_names, self.output_vector(F).tolist()))

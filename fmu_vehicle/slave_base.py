@@ -108,9 +108,10 @@ class VehicleSlave(Fmi2Slave):
         return self._output_values()[j]
 
     def _output_values(self) -> np.ndarray:
-        if self._values is None:
-            self._values = self._model.output_vector(self._forces)
-        return self._values
+        values = self._values
+        if values is None:
+            values = self._values = self._model.output_vector(self._forces)
+        return values
 
     def get_real(self, vrs):
         """One vectorised read of the outputs asked for (the master's hot path; pythonfmu would
@@ -137,10 +138,11 @@ class VehicleSlave(Fmi2Slave):
         """One vectorised write when every variable is a force input (the master's hot path;
         pythonfmu would call one setter per variable)."""
         key = tuple(vrs)
-        if key not in self._write_plans:  # None: not all of them are forces
-            positions = [self._force_position.get(vr) for vr in vrs]
-            self._write_plans[key] = None if None in positions else np.array(positions)
-        positions = self._write_plans[key]
+        positions = self._write_plans.get(key, False)
+        if positions is False:  # a new set of variables: None unless all of them are forces
+            found = [self._force_position.get(vr) for vr in vrs]
+            positions = self._write_plans[key] = (None if None in found else slice(None)
+                                                  if found == list(range(len(self._forces))) else np.array(found))
         if positions is None:
             return super().set_real(vrs, values)
         self._forces[positions] = values

@@ -604,3 +604,12 @@ def test_record_of_a_band_limited_profile_reproduces_it():
     err = np.max(np.abs(record.at(xq) - fine.at(xq)))
     assert err < 1e-4 * np.std(fine.r)
     assert np.max(np.abs(np.interp(xq, record.x, record.r) - fine.at(xq))) > 30 * err
+
+
+def test_block_rail_refuses_a_position_that_is_not_finite_wherever_it_is():
+    """NaN or inf in any place of x is refused (min and max alone miss a NaN after the first)."""
+    rail = irr.BlockProfile("china-ballastless", seed=1)
+    for x in ([10.0, np.nan], [np.nan, 10.0], [10.0, 5.0, np.inf], [-np.inf, 10.0]):
+        with pytest.raises(OutOfRangeError, match="NaN or inf"):
+            rail.at(np.array(x))
+    np.testing.assert_array_equal(rail.at(np.array([10.0, 5.0])), [rail.at(10.0), rail.at(5.0)])

@@ -264,3 +264,20 @@ def test_undamped_coupled_system_conserves_energy_to_second_order():
     order = np.polyfit(np.log(steps), np.log(drift), 1)[0]
     assert 1.8 < order < 2.2
     assert drift[-1] < 1e-5
+
+
+def test_co_simulation_records_exactly_what_the_monolithic_reference_records(tmp_path):
+    """The feedthrough master and the monolithic scheme step the same cores with the same
+    arithmetic, so every recorded quantity agrees bit for bit (issue 16): over 3 m from
+    x = 18.5 m, where the rearmost wheelset crosses from one generated block of the rail into
+    the next (both ways of reading the irregularity)."""
+    runs = {}
+    for coupling in ("feedthrough", "monolithic"):
+        run(Scenario(distance_m=3.0, x_start_m=18.5, coupling=coupling, plots=False), tmp_path / coupling,
+            progress=False)
+        with h5py.File(tmp_path / coupling / "results.h5") as f:
+            runs[coupling] = {name: f[name][:] for name in f}
+    assert runs["feedthrough"].keys() == runs["monolithic"].keys()
+    for name, values in runs["feedthrough"].items():
+        np.testing.assert_array_equal(values, runs["monolithic"][name], err_msg=name)
+    assert np.ptp(runs["feedthrough"]["force"]) > 1e3  # the irregularity moves the forces
