@@ -182,6 +182,7 @@ class VtimTrackContact(VtimTrack):
         self.force = loads.copy()
         self.force_before = loads.copy()
         self.x_before = x[:n].copy()
+        self._kernels, self._contact_work = contact_law.contact_kernels(), contact_law.contact_work(n)  # once, not per step
         self._write_table(rail, r)
         self._started = True
 
@@ -230,7 +231,8 @@ class VtimTrackContact(VtimTrack):
         guess = self.force
         gap = wheel_end + self._offset - model.rail_z(guess)[:n] - r[:n]
         coupling = C_w - model.compliance[:n, :n]
-        force_n, _ = contact_law.solve_contact(self.hertz, gap, coupling, guess[:n])
+        force_n, _ = contact_law.solve_contact(self.hertz, gap, coupling, guess[:n], kernels=self._kernels,
+                                               work=self._contact_work)
         force = np.zeros(self.n_contacts)
         force[:n] = force_n
         model.commit(force)

@@ -16,11 +16,13 @@ import ctypes
 import threading
 
 _KEPT: set[int] = set()
+_ident = threading.get_ident  # (bound once: the call is on every doStep)
 
 
 def keep_thread_state() -> None:
-    """Make the calling thread's Python thread state permanent (once per thread)."""
-    ident = threading.get_ident()
+    """Make the calling thread's Python thread state permanent (once per thread; afterwards
+    a set look-up, ≈ 0.1 µs)."""
+    ident = _ident()
     if ident not in _KEPT:
         _KEPT.add(ident)
         ctypes.pythonapi.PyGILState_Ensure()
