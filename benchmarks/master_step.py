@@ -2,18 +2,22 @@
 run (issue 16): µs/step of the co-simulated feedthrough loop (car FMU + track FMU through fmpy)
 and of the monolithic loop, with the results writer, and where a step's time goes.
 
-    python benchmarks/master_step.py [--steps 3000] [--baseline 30559ca] [--every 1 10]
+    python benchmarks/master_step.py [--steps 3000] [--baseline 30559ca] [--every 1 10] [--instructions 1000]
 
 Each measurement is a child process running the loop of :func:`orchestrator.run.run` on the
 default scenario (car, Δt = 0.1 ms, 350 km/h, Chinese ballastless spectrum; from x = 50 m, where
-the four wheelsets are on the rail's first generated block, as over nearly all of a long run) for ``--warmup``
-steps, then timing ``--steps`` more, recording every ``--every``-th step. The baseline runs
-from a detached `git worktree` with its compiled kernels built in place and its own FMU cache.
-The breakdown is a second child with timers around the track model's methods (the track
-kernel), the vehicle model's, the contact Newton, the irregularity lookup and the results
-writer (a timer costs ≈ 0.2 µs, so the breakdown's total exceeds the plain µs/step a little);
-"the rest" is the master's own Python, the FMI calls and the FMU adapters. The forces of the
-timed steps are compared between feedthrough and monolithic bit for bit.
+the four wheelsets are on the rail's first generated block, as over nearly all of a long run)
+for ``--warmup`` steps, then timing ``--steps`` more, recording every ``--every``-th step. The
+baseline runs from a detached `git worktree` with its compiled kernels built in place and its
+own FMU cache. Reported: the mean wall time per step, that of the fastest chunk of 250 steps and
+the CPU time per step (on a shared machine the fastest chunk is the least disturbed figure);
+whether the timed steps' forces agree bit for bit between feedthrough and monolithic, and with
+the baseline's. The breakdown is a second child with timers around the track model's methods
+(the track kernel), the vehicle model's, the contact Newton, the irregularity lookup and the
+results writer (a timer costs ≈ 0.2 µs); "the rest" is the master's own Python, the FMI calls
+and the FMU adapters. ``--instructions N`` also counts the instructions per step under valgrind
+(cachegrind, by the difference of a run of 100 and of 100 + N steps): a figure a busy machine
+does not disturb.
 """
 from __future__ import annotations
 
@@ -143,33 +147,45 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
 
 # -- the parent ------------------------------------------------------------------------------------
 @contextlib.contextmanager
-def baseline_tree(commit: str):
-    """A detached `git worktree` of ``commit`` with its C kernels built in place, and an FMU cache."""
-    with tempfile.TemporaryDirectory(prefix="vtim-baseline-") as tmp:
-        tree = Path(tmp) / "tree"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit],
-                       check=True, capture_output=True)
-        try:
+def built_baseline(commit: str):
+    """run_distance's `git worktree` of ``commit``, with its C kernels built in place (if it has
+    any), and its FMU cache."""
+    from run_distance import baseline_tree
+
+    with baseline_tree(commit) as (tree, env):
+        setup = tree / "setup.py"
+        if setup.exists() and "ext_modules" in setup.read_text():
             subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tree, check=True,
                            capture_output=True)
-            yield tree, Path(tmp) / "fmu-cache"
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+        yield tree, Path(env["VTIM_CACHE"])
 
 
-def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, breakdown: bool) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, breakdown: bool = False,
+            steps: int | None = None, valgrind: bool = False) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1"}
     if cache is not None:
         env["VTIM_CACHE"] = str(cache)
-    proc = subprocess.run([sys.executable, __file__, "--child", coupling, "--steps", str(args.steps),
-                           "--warmup", str(args.warmup), "--every", str(every)] + (["--breakdown"] if breakdown else []),
-                          cwd=tree, env=env, capture_output=True, text=True)
+    prefix = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"] if valgrind else []
+    proc = subprocess.run(prefix + [sys.executable, __file__, "--child", coupling, "--steps", str(steps or args.steps),
+                                    "--warmup", str(args.warmup), "--every", str(every)]
+                          + (["--breakdown"] if breakdown else []), cwd=tree, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{coupling} in {tree} failed ({proc.returncode}): {proc.stderr.strip()[-800:]}")
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     if Path(result["module"]).resolve() != (tree / "orchestrator").resolve():
         raise RuntimeError(f"the child ran {result['module']}, not {tree}")
+    if valgrind:  # "==pid== I   refs:      1,234,567"
+        line = next(line for line in proc.stderr.splitlines() if "I   refs" in line or "I refs" in line)
+        result["instructions"] = int(line.split(":")[-1].replace(",", ""))
     return result
+
+
+def instructions_per_step(tree: Path, cache: Path | None, coupling: str, args, every: int) -> float:
+    """Instructions executed per step (valgrind's count, the same on a busy or an idle machine):
+    the difference of two runs of 100 and 100 + ``--instructions`` steps, start-up cancelled."""
+    short = measure(tree, cache, coupling, args, every, steps=100, valgrind=True)["instructions"]
+    long = measure(tree, cache, coupling, args, every, steps=100 + args.instructions, valgrind=True)["instructions"]
+    return (long - short) / args.instructions
 
 
 def main() -> None:
@@ -182,29 +198,33 @@ def main() -> None:
     parser.add_argument("--breakdown", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--profile", action="store_true",
                         help="with --child: print cProfile's top functions of the timed loop to stderr")
+    parser.add_argument("--instructions", type=int, default=0, metavar="STEPS",
+                        help="also count instructions per step under valgrind over this many steps (slow: "
+                             "minutes per run; exact on a shared machine)")
     args = parser.parse_args()
     if args.child:
         print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown, args.profile)))
         sys.stdout.flush()
         os._exit(0)  # pythonfmu FMUs with numpy can abort at interpreter exit (tests/conftest.py)
     print(f"one coupled step, default scenario (car, Δt = 0.1 ms), {args.steps} steps after {args.warmup} of "
-          f"warm-up; this tree beside {args.baseline} in the same run (compare only within it)\n")
-    print("| coupling | recorded | code | µs/step | speed-up | forces ft == mono | forces == baseline's |")
-    print("|---|---|---|---|---|---|---|", flush=True)
-    with baseline_tree(args.baseline) as (base, base_cache):
+          f"warm-up; this tree beside {args.baseline} in the same run (compare only within it). Mean, fastest "
+          f"chunk of {CHUNK} steps and CPU time per step; speed-up of the fastest chunk\n")
+    print("| coupling | recorded | code | µs/step | fastest chunk | CPU µs/step | speed-up | forces ft == mono "
+          "| forces == baseline's |")
+    print("|---|---|---|---|---|---|---|---|---|", flush=True)
+    with built_baseline(args.baseline) as (base, base_cache):
         trees = {"this": (ROOT, None), args.baseline: (base, base_cache)}
         for every in args.every:
-            runs = {(label, coupling): measure(tree, cache, coupling, args, every, False)
+            runs = {(label, coupling): measure(tree, cache, coupling, args, every)
                     for label, (tree, cache) in trees.items() for coupling in ("feedthrough", "monolithic")}
             for coupling in ("feedthrough", "monolithic"):
                 for label in trees:
-                    r = runs[label, coupling]
+                    r, b = runs[label, coupling], runs[args.baseline, coupling]
                     same = runs[label, "feedthrough"]["forces"] == runs[label, "monolithic"]["forces"]
-                    print(f"| {coupling} | every {every} | {label} | {r['us_per_step']:.1f} | "
-                          f"{runs[args.baseline, coupling]['us_per_step'] / r['us_per_step']:.2f} | "
+                    print(f"| {coupling} | every {every} | {label} | {r['us_per_step']:.1f} | {r['best_us_per_step']:.1f} | "
+                          f"{r['cpu_us_per_step']:.1f} | {b['best_us_per_step'] / r['best_us_per_step']:.2f} | "
                           f"{'bit-identical' if same else 'DIFFER'} | "
-                          f"{'bit-identical' if r['forces'] == runs[args.baseline, coupling]['forces'] else 'differ'} |",
-                          flush=True)
+                          f"{'bit-identical' if r['forces'] == b['forces'] else 'differ'} |", flush=True)
         print("\nwhere a step goes (µs/step, timers around each part, every step recorded)\n")
         print("| coupling | code | " + " | ".join(CATEGORIES) + " | the rest (master, FMI, adapters) | total |")
         print("|---|---|" + "---|" * (len(CATEGORIES) + 2), flush=True)
@@ -215,6 +235,15 @@ def main() -> None:
                 rest = r["us_per_step"] - sum(parts.values())
                 print(f"| {coupling} | {label} | " + " | ".join(f"{parts[c]:.1f}" for c in CATEGORIES)
                       + f" | {rest:.1f} | {r['us_per_step']:.1f} |", flush=True)
+        if args.instructions:
+            print(f"\ninstructions per step (valgrind, {args.instructions} steps)\n")
+            print("| coupling | recorded | this | " + args.baseline + " | ratio |")
+            print("|---|---|---|---|---|", flush=True)
+            for every in args.every:
+                for coupling in ("feedthrough", "monolithic"):
+                    counts = [instructions_per_step(tree, cache, coupling, args, every) for tree, cache in trees.values()]
+                    print(f"| {coupling} | every {every} | {counts[0]:,.0f} | {counts[1]:,.0f} | "
+                          f"{counts[1] / counts[0]:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

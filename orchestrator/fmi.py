@@ -226,34 +226,28 @@ class FmuInstance:
     def real_reader(self, names: list[str]):
         """``(read, values)``: ``read()`` puts the current values of ``names`` into the array
         ``values`` (owned by the reader, overwritten by each read), one fmi2GetReal."""
-        n = len(names)
-        refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
-        buffer = (ctypes.c_double * n)()
-        values = np.frombuffer(buffer, dtype=np.float64)  # the FMU writes straight into it
-        args, get_real = (self._c_component, refs, ctypes.c_size_t(n), buffer), self._get_real
-
-        def read() -> None:
-            status = get_real(*args)
-            if status > fmi2Warning:
-                raise self._fail(f"fmi2GetReal of {names[0]}…", status)
-
-        return read, values
+        return self._bound_call(self._get_real, "fmi2GetReal", names)
 
     def real_writer(self, names: list[str]):
         """``(write, values)``: ``write()`` sets ``names`` to what the array ``values`` holds,
         one fmi2SetReal (fill ``values`` first)."""
+        return self._bound_call(self._set_real, "fmi2SetReal", names)
+
+    def _bound_call(self, function, label: str, names: list[str]):
+        """fmi2GetReal or fmi2SetReal bound to ``names`` and to a buffer that numpy sees as
+        ``values`` (the FMU reads or writes it in place): (call, values)."""
         n = len(names)
         refs = (ctypes.c_uint * n)(*[self.vr(name) for name in names])
         buffer = (ctypes.c_double * n)()
-        values = np.frombuffer(buffer, dtype=np.float64)  # numpy writes straight into the ctypes buffer
-        args, set_real = (self._c_component, refs, ctypes.c_size_t(n), buffer), self._set_real
+        values = np.frombuffer(buffer, dtype=np.float64)
+        args = (self._c_component, refs, ctypes.c_size_t(n), buffer)
 
-        def write() -> None:
-            status = set_real(*args)
+        def call() -> None:
+            status = function(*args)
             if status > fmi2Warning:
-                raise self._fail(f"fmi2SetReal of {names[0]}…", status)
+                raise self._fail(f"{label} of {names[0]}…", status)
 
-        return write, values
+        return call, values
 
     def real_getter(self, names: list[str]):
         """A function returning the current values of ``names`` as a new numpy array."""
