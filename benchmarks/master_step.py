@@ -2,7 +2,7 @@
 run (issue 16): µs/step of the co-simulated feedthrough loop (car FMU + track FMU through fmpy)
 and of the monolithic loop, with the results writer, and where a step's time goes.
 
-    python benchmarks/master_step.py [--steps 3000] [--baseline 30559ca] [--every 1 10] [--instructions 1000]
+    python benchmarks/master_step.py [--steps 3000] [--baseline 30559ca] [--every 1 10] [--instructions 500]
 
 Each measurement is a child process running the loop of :func:`orchestrator.run.run` on the
 default scenario (car, Δt = 0.1 ms, 350 km/h, Chinese ballastless spectrum; from x = 50 m, where
@@ -16,8 +16,8 @@ the baseline's. The breakdown is a second child with timers around the track mod
 (the track kernel), the vehicle model's, the contact Newton, the irregularity lookup and the
 results writer (a timer costs ≈ 0.2 µs); "the rest" is the master's own Python, the FMI calls
 and the FMU adapters. ``--instructions N`` also counts the instructions per step under valgrind
-(cachegrind, by the difference of a run of 100 and of 100 + N steps): a figure a busy machine
-does not disturb.
+(cachegrind, by the difference of a run of 100 and of 100 + N steps, N ≤ 500 with the default
+warm-up): a figure a busy machine does not disturb.
 """
 from __future__ import annotations
 
@@ -182,7 +182,12 @@ def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, bre
 
 def instructions_per_step(tree: Path, cache: Path | None, coupling: str, args, every: int) -> float:
     """Instructions executed per step (valgrind's count, the same on a busy or an idle machine):
-    the difference of two runs of 100 and 100 + ``--instructions`` steps, start-up cancelled."""
+    the difference of two runs of 100 and 100 + ``--instructions`` steps, start-up cancelled. Both
+    runs stay below step 1000, where the track makes its periodic full step (fmu_track/model.py,
+    commit), so that the difference holds ordinary steps only."""
+    if args.warmup + 100 + args.instructions >= 1000:
+        raise SystemExit(f"--instructions {args.instructions} with --warmup {args.warmup}: the runs must stay "
+                         f"below step 1000 (at most {899 - args.warmup})")
     short = measure(tree, cache, coupling, args, every, steps=100, valgrind=True)["instructions"]
     long = measure(tree, cache, coupling, args, every, steps=100 + args.instructions, valgrind=True)["instructions"]
     return (long - short) / args.instructions
