@@ -24,12 +24,24 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import math
+import os
 
 import numpy as np
 from scipy.linalg import block_diag
 
 from .newmark import Newmark, same_step
 from .parameters import CarParams, Motion, MovingLoadParams, TrainParams
+
+try:  # the compiled step (fmu_vehicle/_kernels.c, built by pip install .); absent where not built
+    from . import _kernels
+except ImportError:
+    _kernels = None
+
+
+def compiled_affine():
+    """_kernels.c's ``affine`` (out = M x + c + s r), or None for the numpy path: where it was not
+    built, or with ``VTIM_KERNELS=numpy`` (the variable the track reads, fmu_track/kernels.py)."""
+    return _kernels.affine if _kernels is not None and os.environ.get("VTIM_KERNELS") != "numpy" else None
 
 
 @runtime_checkable
@@ -147,6 +159,7 @@ class LinearVehicle:
         self._build_output_map(named_dofs)
         self.t = 0.0
         self.Y = np.zeros(3 * self.n_dof)
+        self._affine = compiled_affine()
         self._pending = None  # (dt, Y_free, output base vector, step operators) of a predicted step
         self._ops: dict[float, dict] = {}
 
@@ -209,8 +222,10 @@ class LinearVehicle:
             compliance = self.S @ D[: self.n_dof]
             const = self._const.copy()
             const[self._comp_pos] = compliance.ravel()
-            ops = self._ops[dt] = {"dt": dt, "A": A, "b": B @ self._f_static, "D": D, "compliance": compliance,
-                                   "const": const, "gain": self._Q @ D}
+            ops = self._ops[dt] = {name: np.ascontiguousarray(value) for name, value in (
+                ("A", A), ("b", B @ self._f_static), ("D", D), ("compliance", compliance), ("const", const),
+                ("gain", self._Q @ D))}
+            ops["dt"] = dt
         return ops
 
     # -- protocol -----------------------------------------------------------------------------
@@ -220,10 +235,15 @@ class LinearVehicle:
     def predict(self, dt: float) -> None:
         ops = self._ops.get(dt) or self._operators(dt)
         dt = ops["dt"]
-        Y = ops["A"].dot(self.Y)  # (ndarray.dot: half the call cost of @ on arrays this small)
-        Y += ops["b"]
-        base = self._Q.dot(Y)
-        base += ops["const"] + (self.t + dt) * self._x_rate
+        if self._affine is not None:  # the same sums, one call each
+            Y, base = np.empty(self.Y.size), np.empty(self._Q.shape[0])
+            self._affine(ops["A"], self.Y, ops["b"], 0.0, None, Y)
+            self._affine(self._Q, Y, ops["const"], self.t + dt, self._x_rate, base)
+        else:
+            Y = ops["A"].dot(self.Y)  # (ndarray.dot: half the call cost of @ on arrays this small)
+            Y += ops["b"]
+            base = self._Q.dot(Y)
+            base += ops["const"] + (self.t + dt) * self._x_rate
         self._pending = (dt, Y, base, ops)
 
     @property
@@ -236,6 +256,10 @@ class LinearVehicle:
         if self._pending is None:
             return self.Y.copy()
         _, Y, _, ops = self._pending
+        if self._affine is not None:
+            out = np.empty(Y.size)
+            self._affine(ops["D"], np.ascontiguousarray(F, dtype=float), Y, 0.0, None, out)
+            return out
         return Y + ops["D"].dot(np.asarray(F, dtype=float))
 
     def wheelset_z(self, F) -> np.ndarray:
@@ -251,6 +275,10 @@ class LinearVehicle:
         if self._pending is None:
             return self._const + self.t * self._x_rate + self._Q @ self.Y
         _, _, base, ops = self._pending
+        if self._affine is not None:
+            out = np.empty(base.size)
+            self._affine(ops["gain"], np.ascontiguousarray(F, dtype=float), base, 0.0, None, out)
+            return out
         return base + ops["gain"].dot(np.asarray(F, dtype=float))
 
     def outputs(self, F) -> dict[str, float]:

@@ -261,3 +261,51 @@ def test_compiled_product_visits_sparse_diagonals_entry_by_entry():
     rhs = -K @ u + M @ (stepper.a2 * v + a) + C @ v
     exact = spla.spsolve((K + stepper.a0 * M + stepper.a1 * C).tocsc(), rhs)
     assert np.max(np.abs(d - exact)) <= 1e-12 * np.max(np.abs(exact))
+
+
+def _car_run(kernel: str, monkeypatch, steps: int = 400):
+    """The car's own stepping (predict, outputs, commit) under varying wheel forces."""
+    from fmu_vehicle.model import Car
+
+    monkeypatch.setenv(kernels.KERNELS_ENV, kernel)
+    car = Car()
+    assert (car._affine is None) == (kernel == "numpy")
+    outputs = []
+    for k in range(steps):
+        F = car.static_loads * (1 + 0.3 * np.sin(0.07 * k + np.arange(4)))
+        car.predict(DT)
+        outputs.append(car.output_vector(F))
+        car.commit(F)
+    return car, np.array(outputs)
+
+
+def test_compiled_vehicle_step_agrees_with_numpy_to_round_off(monkeypatch):
+    """fmu_vehicle/_kernels.c's affine map against numpy's products: the same formulas summed
+    in another order, so round-off apart (achieved ≈ 1e-15 of the peak)."""
+    from fmu_vehicle import model
+
+    if model._kernels is None:
+        pytest.skip("fmu_vehicle._kernels not built (no C compiler)")
+    plain, out_plain = _car_run("numpy", monkeypatch)
+    compiled, out_compiled = _car_run("compiled", monkeypatch)
+    assert np.max(np.abs(compiled.Y - plain.Y)) <= 1e-12 * np.max(np.abs(plain.Y))
+    assert np.max(np.abs(out_compiled - out_plain)) <= 1e-12 * np.max(np.abs(out_plain))
+    M, x, c, r = np.arange(6.0).reshape(2, 3), np.array([1.0, -1.0, 2.0]), np.array([0.5, 1.5]), np.array([1.0, 2.0])
+    out = np.empty(2)
+    model._kernels.affine(M, x, c, 3.0, r, out)
+    assert out.tolist() == (M @ x + c + 3.0 * r).tolist()  # exact in binary
+    with pytest.raises(ValueError, match="affine: buffer sizes"):
+        model._kernels.affine(M, x, c, 0.0, None, np.empty(3))
+
+
+def test_built_vehicle_fmu_carries_its_own_compiled_step(build):
+    """The vehicle FMU bundles fmu_vehicle's library (and nothing of fmu_track)."""
+    import zipfile
+
+    from fmu_vehicle import model
+
+    if model._kernels is None:
+        pytest.skip("fmu_vehicle._kernels not built (no C compiler)")
+    names = zipfile.ZipFile(build("car")).namelist()
+    assert any(n.startswith("resources/fmu_vehicle/_kernels") and n.endswith(".so") for n in names)
+    assert not any("fmu_track" in n for n in names)
