@@ -150,8 +150,9 @@ class LinearVehicle:
 
     def __init__(self, M, C, K, S, static_loads, offsets, motion: Motion, named_dofs):
         self._newmark = Newmark(M, C, K)
-        self.S = np.asarray(S, dtype=float)
+        self.S = np.ascontiguousarray(S, dtype=float)
         self.n_wheelsets, self.n_dof = self.S.shape
+        self._no_offset = np.zeros(self.n_wheelsets)
         self.static_loads = np.asarray(static_loads, dtype=float)
         self.offsets = np.asarray(offsets, dtype=float)
         self.speed, self.x_start = motion.speed, motion.x_start
@@ -266,6 +267,11 @@ class LinearVehicle:
         if self._pending is None:
             return self.S @ self.u
         _, Y, _, ops = self._pending
+        if self._affine is not None:  # S Y + (compliance F), as the numpy line below sums it
+            part, out = np.empty(self.n_wheelsets), np.empty(self.n_wheelsets)
+            self._affine(ops["compliance"], np.ascontiguousarray(F, dtype=float), self._no_offset, 0.0, None, part)
+            self._affine(self.S, Y[: self.n_dof], part, 0.0, None, out)
+            return out
         return self.S.dot(Y[: self.n_dof]) + ops["compliance"].dot(np.asarray(F, dtype=float))
 
     def wheelset_vz(self, F) -> np.ndarray:
