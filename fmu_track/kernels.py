@@ -149,10 +149,13 @@ def numerical_support(rows: np.ndarray, part: float) -> np.ndarray:
     Δt = 0.1 ms a rail row of the default track is above 1e-20 of its peak over ~260 of its
     1604 entries. What is left out is below 1e-20 of the largest term of a sum, far below its
     round-off (1.1e-16)."""
-    big = np.abs(rows) > part * np.max(np.abs(rows), axis=1, keepdims=True)
-    first = np.argmax(big, axis=1)
-    last = rows.shape[1] - np.argmax(big[:, ::-1], axis=1)
-    return np.ascontiguousarray(np.stack([first, last], axis=1), dtype=np.int_)
+    support = np.empty((rows.shape[0], 2), dtype=np.int_)
+    for start in range(0, rows.shape[0], 64):  # (in blocks of rows: no temporary of the whole table)
+        block = np.abs(rows[start:start + 64])
+        big = block > part * np.max(block, axis=1, keepdims=True)
+        support[start:start + 64, 0] = np.argmax(big, axis=1)
+        support[start:start + 64, 1] = rows.shape[1] - np.argmax(big[:, ::-1], axis=1)
+    return support
 
 
 class CompiledTrack:

@@ -258,9 +258,9 @@ class SlabTrack:
             self._stepper = (NewmarkStepper(M, C, K, dt, self.kernels) if self.mesh.newmark
                              else GeneralizedAlphaStepper(M, C, K, dt, self.mesh.rho_infinity, self.kernels))
             self._load_response = None
-            unit = np.zeros((self.n_dof, self.rail_dofs.size))
+            unit = np.zeros((self.n_dof, self.rail_dofs.size), order="F")  # solved in place: one n × n_rail table
             unit[self.rail_dofs, np.arange(self.rail_dofs.size)] = 1.0
-            self._gain_rows = np.ascontiguousarray(self._stepper.solver.solve(unit).T)
+            self._gain_rows = np.ascontiguousarray(self._stepper.solver.solve(unit, overwrite=True).T)
             self._gains = None
             if self._stepper.compiled is not None:
                 forces, at = self._committed_load()

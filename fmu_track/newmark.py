@@ -54,8 +54,9 @@ class BandedSolver:
         self.kd = bandwidth(A)
         self.factor = cholesky_banded(A, self.kd)
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        x, info = lapack.dpbtrs(self.factor, b, lower=0)
+    def solve(self, b: np.ndarray, overwrite: bool = False) -> np.ndarray:
+        """x = A⁻¹ b; with ``overwrite`` in b's memory where b is a Fortran-ordered float array."""
+        x, info = lapack.dpbtrs(self.factor, b, lower=0, overwrite_b=int(overwrite))
         if info != 0:
             raise np.linalg.LinAlgError(f"dpbtrs failed (info = {info})")
         return x
