@@ -40,10 +40,21 @@ import numpy as np
 from _runs import forces, vtim_run, workdir, write_scenario
 
 
+def _rss_mb(pid: int) -> float | None:
+    """The resident set of process ``pid`` now (MB, VmRSS of /proc/PID/status), None once it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    line = next((line for line in text.splitlines() if line.startswith("VmRSS:")), None)
+    return int(line.split()[1]) / 1024 if line else None
+
+
 def long_run(distance: float, tmp, stepping_s: float, whole: bool) -> dict:
     """A default-scenario run of ``distance`` m, recorded every 100th step: time to the first
-    step, steps made, µs per step and peak RSS (the run stopped by SIGINT after ``stepping_s``
-    of stepping unless ``whole``)."""
+    step, steps made, µs per step, peak RSS (ru_maxrss from wait4) and the RSS sampled every
+    second from the first step on (so that a run stopped by SIGINT after ``stepping_s`` of
+    stepping, unless ``whole``, shows whether its memory was still growing)."""
     name = f"long-{distance:g}"
     scenario = write_scenario(tmp / f"{name}.toml", {"run": {"distance_m": distance},
                                                      "output": {"plots": False, "every": 100}})
@@ -51,24 +62,48 @@ def long_run(distance: float, tmp, stepping_s: float, whole: bool) -> dict:
     started = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out),
                              "--no-progress", "--checkpoint-every", "0"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # The child is reaped only here, by wait4 (never by Popen.poll or send_signal, which would
+    # leave wait4 nothing to wait for when the run ends before the signal).
+    ended = None
     while not (out / "results.h5").exists():
-        if proc.poll() is not None:
-            raise RuntimeError(f"{name} failed: {proc.stderr.read().decode()[-500:]}")
+        ended = os.wait4(proc.pid, os.WNOHANG)
+        if ended[0]:
+            raise RuntimeError(f"{name} failed before its first step (exit {os.waitstatus_to_exitcode(ended[1])})")
         time.sleep(0.01)
     first = time.perf_counter() - started
-    if not whole:
-        time.sleep(stepping_s)
-        proc.send_signal(signal.SIGINT)
-    _, status, usage = os.wait4(proc.pid, 0)
+    rss = []  # (seconds since the first step, MB)
+    signalled = False
+    while True:
+        ended = os.wait4(proc.pid, os.WNOHANG)
+        if ended[0]:
+            break
+        now = time.perf_counter() - started - first
+        if not whole and not signalled and now >= stepping_s:
+            os.kill(proc.pid, signal.SIGINT)  # the child is not reaped yet: its pid is still its own
+            signalled = True
+        sample = _rss_mb(proc.pid)
+        if sample is not None:
+            rss.append((now, sample))
+        time.sleep(0.05 if not rss or now < 2.0 else 1.0)
+    _, status, usage = ended
+    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped: Popen must not wait for it again
     wall = time.perf_counter() - started - first
     with h5py.File(out / "results.h5") as f:
         steps = int(f.attrs["note"].split("after step ")[1].split()[0]) if "note" in f.attrs else None
-        rows = f["t"].shape[0]
     if steps is None:  # the run completed
         steps = json.loads((out / "summary.json").read_text())["steps"]
     return {"first_s": first, "steps": steps, "us_per_step": wall / steps * 1e6, "rss_mb": usage.ru_maxrss / 1024,
-            "status": os.waitstatus_to_exitcode(status)}
+            "status": proc.returncode, "rss_samples": rss}
+
+
+def rss_growth(samples) -> tuple[float, float]:
+    """(RSS at 10 % of the stepping time, at its end) in MB, from :func:`long_run`'s samples."""
+    if not samples:
+        return float("nan"), float("nan")
+    end = samples[-1][0]
+    early = next(mb for t, mb in samples if t >= 0.1 * end)
+    return early, max(mb for t, mb in samples[-5:])
 
 
 def irregularity_setup(distance: float, whole_sample: bool) -> tuple[float, float]:
@@ -111,15 +146,17 @@ def long_runs(distances, stepping_s: float, whole: bool) -> None:
     tmp = workdir()
     print(f"\n`vtim run`, default scenario (feedthrough, Δt = 0.1 ms), output every 100th step, "
           + ("run whole" if whole else f"stopped by SIGINT after {stepping_s:g} s of stepping") + "\n")
-    print("| distance | time to first step (s) | steps made | µs/step | peak RSS (MB) | RSS / 1 km run |")
-    print("|---|---|---|---|---|---|", flush=True)
+    print("| distance | exit | time to first step (s) | steps made | µs/step | RSS at 10 % of the stepping (MB) "
+          "| RSS at its end (MB) | peak RSS (MB) | peak RSS / first run's |")
+    print("|---|---|---|---|---|---|---|---|---|", flush=True)
     long_run(10.0, tmp, 0.0, True)  # warm-up: imports and the FMU cache read once from disk
     base = None
     for distance in distances:
         r = long_run(distance, tmp, stepping_s, whole)
         base = base or r["rss_mb"]
-        print(f"| {distance / 1e3:g} km | {r['first_s']:.2f} | {r['steps']:,} | {r['us_per_step']:.0f} | "
-              f"{r['rss_mb']:.0f} | {r['rss_mb'] / base:.3f} |", flush=True)
+        early, late = rss_growth(r["rss_samples"])
+        print(f"| {distance / 1e3:g} km | {r['status']} | {r['first_s']:.2f} | {r['steps']:,} | {r['us_per_step']:.0f} | "
+              f"{early:.1f} | {late:.1f} | {r['rss_mb']:.1f} | {r['rss_mb'] / base:.3f} |", flush=True)
     print("\nIrregularity set-up in process (make the rail, read it at the start): blocks vs one sample of the run\n")
     print("| distance | blocks: s | blocks: peak MB | whole sample: s | whole sample: peak MB "
           "| blocks walked over the distance: s | its peak MB |")

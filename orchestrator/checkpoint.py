@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 FILE = "checkpoint.npz"
-VERSION = 1
+VERSION = 2  # 2: the writer's buffered rows as arrays per quantity (1: a list of StepData)
 DEFAULT_INTERVAL_S = 60.0
 
 
@@ -109,10 +109,9 @@ def _copy(value):
 
 def _allowed() -> dict[str, type]:
     """The classes a checkpoint may hold, by name: what the writer's state is made of."""
-    from .coupling import StepData
     from .results import RunningStats
 
-    return {cls.__name__: cls for cls in (StepData, RunningStats)}
+    return {cls.__name__: cls for cls in (RunningStats,)}
 
 
 def encode(value) -> bytes:

@@ -19,21 +19,29 @@ SCALARS = {"t": "s", "carbody_az": "m/s²", "carbody_z": "m", "iterations": "-"}
 
 
 class ResultWriter:
-    """Buffers :class:`StepData` rows and appends them to resizable HDF5 datasets."""
+    """Copies :class:`StepData` rows into a fixed buffer of ``chunk`` rows per quantity and
+    appends it to resizable HDF5 datasets when full: what the writer holds (the buffer, the
+    file's chunk cache, :class:`RunningStats`) has one size for a run of any length."""
 
     def __init__(self, path: Path, n: int, attrs: dict, chunk: int = 2048, statistics_from_s: float = 0.0,
                  resume: dict | None = None):
         self.path, self.n, self.chunk = Path(path), n, chunk
-        self.buffer: list[StepData] = []
+        # Filled with NaN now, so that its memory is resident from the start: a short run
+        # holds as much as a long one.
+        self.buffer = {name: np.full((chunk, n) if name in RECORD_FIELDS else (chunk,), np.nan)
+                       for name in {**RECORD_FIELDS, **SCALARS}}
+        self.buffered = 0
         self.rows = 0
         self.stats = RunningStats(statistics_from_s)
         if resume is not None:  # a checkpoint's position (:meth:`state`): cut the file back to it
             self.file = h5py.File(self.path, "r+", rdcc_nbytes=64 * 1024)
-            self.sets = {name: self.file[name] for name in {**RECORD_FIELDS, **SCALARS}}
+            self.sets = {name: self.file[name] for name in self.buffer}
             self.rows = resume["rows"]
             for ds in self.sets.values():
                 ds.resize(self.rows, axis=0)
-            self.buffer = list(resume["buffer"])
+            self.buffered = len(resume["buffer"]["t"])
+            for name, values in resume["buffer"].items():
+                self.buffer[name][:self.buffered] = values
             self.stats = resume["stats"]
             self.file.attrs["complete"] = False
             self.file.attrs.pop("note", None)
@@ -59,26 +67,29 @@ class ResultWriter:
         import copy
 
         self.file.flush()
-        return {"rows": self.rows, "buffer": list(self.buffer), "stats": copy.deepcopy(self.stats)}
+        return {"rows": self.rows, "buffer": {name: values[:self.buffered].copy() for name, values in self.buffer.items()},
+                "stats": copy.deepcopy(self.stats)}
 
     def add(self, data: StepData) -> None:
-        self.buffer.append(data)
-        if len(self.buffer) >= self.chunk:
+        i = self.buffered
+        for name, values in self.buffer.items():
+            values[i] = getattr(data, name)
+        self.buffered = i + 1
+        if self.buffered == self.chunk:
             self.flush()
 
     def flush(self) -> None:
-        if not self.buffer:
+        m = self.buffered
+        if not m:
             return
-        block = {name: np.array([getattr(d, name) for d in self.buffer], dtype=float)
-                 for name in {**RECORD_FIELDS, **SCALARS}}
-        m = len(self.buffer)
+        block = {name: values[:m] for name, values in self.buffer.items()}
         for name, values in block.items():
             ds = self.sets[name]
             ds.resize(self.rows + m, axis=0)
             ds[self.rows:] = values
         self.rows += m
         self.stats.update(block)
-        self.buffer.clear()
+        self.buffered = 0
         self.file.flush()
 
     def close(self, complete: bool, note: str = "") -> None:
