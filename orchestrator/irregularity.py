@@ -980,43 +980,66 @@ def _shaping_filter(spec: Psd, band: tuple[float, float], dx: float) -> np.ndarr
 class _BlockComponent:
     """One spectrum of a :class:`BlockProfile`: unit white noise w_i at x_i = i·dx, drawn per
     block of ``noise_block`` samples from ``default_rng([seed, k, b])`` (b folded to ≥ 0),
-    filtered by :func:`_shaping_filter` (overlap-save, scipy.signal.fftconvolve) in blocks of
-    ``block`` samples (half a noise block)."""
+    filtered by :func:`_shaping_filter` (M taps) in blocks of ``block`` = 2M samples, each by
+    overlap-save with FFTs of 2M points (two segments of M + 1 outputs).
+
+    Memory: every array a block needs (the noise, the FFT segment and its spectrum, the kept
+    blocks' x and r) is made, and made resident, here and refilled in place (numpy.fft and
+    Generator ``out=``), so that making a block far along allocates nothing large. Allocating
+    it afresh (scipy.signal.fftconvolve, ≈ 8 MB of temporaries for M = 65,536) left the
+    allocator holding ≈ 13 MB more from the first block made after the start on.
+    """
 
     def __init__(self, spec: Psd, band, dx: float, seed: int, k: int, cached: int):
         self.spec, self.band, self.dx, self.seed, self.k, self.cached = spec, band, dx, seed, k, cached
         self.filter = _shaping_filter(spec, band, dx)
-        self.noise_block = 4 * self.filter.size  # the noise's seeding unit (defines the rail)
-        self.block = 2 * self.filter.size  # the unit generated and kept (small: a small transient)
-        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        m = self.filter.size
+        self.noise_block = 4 * m  # the noise's seeding unit (defines the rail)
+        self.block = 2 * m  # the unit generated and kept (small: a small transient)
+        self._spectrum = np.fft.rfft(self.filter, 2 * m)  # H on the 2M-point FFT grid
+        self._draw = np.full(self.noise_block, np.nan)  # one seeding unit of noise
+        self._segment = np.full(2 * m, np.nan)  # the noise one overlap-save segment reads
+        self._product = np.full(m + 1, np.nan, dtype=complex)
+        self._filtered = np.full(2 * m, np.nan)
+        self._index = np.arange(self.block + 1)
+        self._free = [(np.full(self.block + 1, np.nan), np.full(self.block + 1, np.nan)) for _ in range(cached)]
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # block → its (x, r) slot, oldest first
         self._last = None  # (x_lo, x_hi, x, r) of the block used last: the fast path of at()
 
-    def _noise(self, start: int, count: int) -> np.ndarray:
-        """White noise w_i, i = start … start + count − 1."""
-        out = np.empty(count)
-        size = self.noise_block
+    def _noise(self, start: int, out: np.ndarray) -> np.ndarray:
+        """White noise w_i, i = start … start + out.size − 1, written into ``out``."""
+        size, count = self.noise_block, out.size
         first, last = start // size, (start + count - 1) // size
         for b in range(first, last + 1):
             key = 2 * b if b >= 0 else -2 * b - 1  # ℤ → ℕ for the seed sequence
-            w = np.random.default_rng([self.seed, self.k, key]).standard_normal(size)
+            w = np.random.default_rng([self.seed, self.k, key]).standard_normal(out=self._draw)
             lo, hi = max(start, b * size), min(start + count, (b + 1) * size)
             out[lo - start:hi - start] = w[lo - b * size:hi - b * size]
         return out
 
     def block_samples(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """(x, r) of block b: samples i = b·B … (b+1)·B (B + 1 of them, the last shared with
-        the next block, so that any x inside is interpolated within one block)."""
-        import scipy.signal
-
+        the next block, so that any x inside is interpolated within one block). r_j =
+        Σ_m h_m w_{j+c−m}, c = M − 1 − M//2 (h centred)."""
         if b in self._cache:
             return self._cache[b]
-        h = self.filter
+        if not self._free:  # the oldest block's slot is reused
+            self._free.append(self._cache.pop(next(iter(self._cache))))
+        x, r = self._free.pop()
+        if self._last is not None and self._last[3] is r:
+            self._last = None
+        m = self.filter.size
         start, count = b * self.block, self.block + 1
-        noise = self._noise(start - (h.size - 1 - h.size // 2), count + h.size - 1)
-        r = scipy.signal.fftconvolve(noise, h, mode="valid")
-        x = (start + np.arange(count)) * self.dx
-        if len(self._cache) >= self.cached:
-            self._cache.pop(next(iter(self._cache)))
+        first_noise = start - (m - 1 - m // 2)
+        for j0 in range(0, count, m + 1):  # overlap-save: M + 1 outputs per 2M-point segment
+            n_out = min(m + 1, count - j0)
+            self._noise(first_noise + j0, self._segment)
+            np.fft.rfft(self._segment, out=self._product)
+            self._product *= self._spectrum
+            np.fft.irfft(self._product, n=2 * m, out=self._filtered)
+            r[j0:j0 + n_out] = self._filtered[m - 1:m - 1 + n_out]
+        np.add(self._index, start, out=x)
+        x *= self.dx
         self._cache[b] = (x, r)
         return x, r
 
