@@ -16,9 +16,11 @@ wall time scaled to D metres (the cyclic window makes the cost per step constant
 
     python benchmarks/run_distance.py --long-only [--long 1000 100000 1000000] [--stepping 20] [--whole]
 
-Each run is its own `vtim run` process, so peak memory (ru_maxrss, from wait4) is per run.
-Time to the first step: from starting the process to results.h5 appearing (the writer opens it
-right before the first step), so it includes Python's start-up and the FMUs' set-up.
+Each run is its own `vtim run` process, so peak memory (ru_maxrss, from wait4) is per run; its
+RSS is also sampled every second from the first step (/proc/PID/status), so a run stopped by
+SIGINT shows whether its memory still grew. Time to the first step: from starting the process
+to results.h5 appearing (the writer opens it right before the first step), so it includes
+Python's start-up and the FMUs' set-up.
 """
 from __future__ import annotations
 
