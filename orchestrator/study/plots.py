@@ -27,7 +27,7 @@ def _label(key: str, value) -> str:
     return f"{key.rsplit('.', 1)[-1]} = {value:g}" if isinstance(value, float) else f"{key.rsplit('.', 1)[-1]} = {value!r}"
 
 
-def _plt():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,7 +53,7 @@ panel titles and, at the top, the figure's title and legend. Fixed rather than
 
 
 def _panels(n: int):
-    plt = _plt()
+    plt = pyplot()
     cols = min(3, n)
     rows = math.ceil(n / cols)
     (w, h), m = PANEL_IN, MARGINS_IN

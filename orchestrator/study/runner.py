@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import json
+import threading
 import time
 from pathlib import Path
 
 from . import table
 from .engine import run_cases
-from .plots import plot_study
+from .plots import pyplot, plot_study
 
 STUDY_RECORD = "study.json"
 
@@ -32,6 +33,9 @@ def run_study(study, out: Path, client, *, progress: bool = True, say=print, tim
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     ran = []
+    # matplotlib imported while the cases run (this process only waits for them then): the
+    # plots at the end do not pay it
+    threading.Thread(target=pyplot, name="vtim-import-matplotlib", daemon=True).start()
     results = run_cases(study.cases, out / "cases", client, progress=progress, on_done=lambda r: ran.append(r.id))
     timing = {**(timing or {}), "cases_s": time.perf_counter() - started}
     skipped = sum(r.skipped for r in results)
