@@ -257,22 +257,21 @@ class LinearVehicle:
         if self._pending is None:
             return self.Y.copy()
         _, Y, _, ops = self._pending
-        if self._affine is not None:
-            out = np.empty(Y.size)
-            self._affine(ops["D"], np.ascontiguousarray(F, dtype=float), Y, 0.0, None, out)
-            return out
-        return Y + ops["D"].dot(np.asarray(F, dtype=float))
+        return self._plus(Y, ops["D"], F)
+
+    def _plus(self, c: np.ndarray, M: np.ndarray, x) -> np.ndarray:
+        """c + M x: one call of the compiled affine map, or numpy's product and sum."""
+        if self._affine is None:
+            return c + M.dot(np.asarray(x, dtype=float))
+        out = np.empty(c.size)
+        self._affine(M, np.ascontiguousarray(x, dtype=float), c, 0.0, None, out)
+        return out
 
     def wheelset_z(self, F) -> np.ndarray:
         if self._pending is None:
             return self.S @ self.u
         _, Y, _, ops = self._pending
-        if self._affine is not None:  # S Y + (compliance F), as the numpy line below sums it
-            part, out = np.empty(self.n_wheelsets), np.empty(self.n_wheelsets)
-            self._affine(ops["compliance"], np.ascontiguousarray(F, dtype=float), self._no_offset, 0.0, None, part)
-            self._affine(self.S, Y[: self.n_dof], part, 0.0, None, out)
-            return out
-        return self.S.dot(Y[: self.n_dof]) + ops["compliance"].dot(np.asarray(F, dtype=float))
+        return self._plus(self._plus(self._no_offset, ops["compliance"], F), self.S, Y[: self.n_dof])  # S Y + C F
 
     def wheelset_vz(self, F) -> np.ndarray:
         return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]
@@ -281,11 +280,7 @@ class LinearVehicle:
         if self._pending is None:
             return self._const + self.t * self._x_rate + self._Q @ self.Y
         _, _, base, ops = self._pending
-        if self._affine is not None:
-            out = np.empty(base.size)
-            self._affine(ops["gain"], np.ascontiguousarray(F, dtype=float), base, 0.0, None, out)
-            return out
-        return base + ops["gain"].dot(np.asarray(F, dtype=float))
+        return self._plus(base, ops["gain"], F)
 
     def outputs(self, F) -> dict[str, float]:
         return dict(zip(self.output_names, self.output_vector(F).tolist()))
