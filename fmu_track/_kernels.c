@@ -25,6 +25,8 @@
 #include <math.h>
 #include <string.h>
 
+typedef Py_ssize_t index_t; /* sizes and DOF indices: numpy's intp on every platform (C long is 32 bits on Windows) */
+
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 #define STREAMING __attribute__((target_clones("avx2", "default")))
 #else
@@ -32,12 +34,12 @@
 #endif
 
 typedef struct {
-    long n;               /* size of the system */
-    long kd;              /* half-bandwidth of the factor and of every history matrix */
+    index_t n;               /* size of the system */
+    index_t kd;              /* half-bandwidth of the factor and of every history matrix */
     const double *band;   /* 3 x (kd + 1) x n: band[(m (kd + 1) + k) n + i] = A_m[i, i + k], A = K, M, C */
-    const long *dense;    /* kd + 1: bit m set where diagonal k of A_m is streamed from band */
-    long n_sparse;        /* entries of the other diagonals (those with few nonzeros) */
-    const long *sparse_at;      /* 2 x n_sparse: row i, diagonal k */
+    const index_t *dense;    /* kd + 1: bit m set where diagonal k of A_m is streamed from band */
+    index_t n_sparse;        /* entries of the other diagonals (those with few nonzeros) */
+    const index_t *sparse_at;      /* 2 x n_sparse: row i, diagonal k */
     const double *sparse_value; /* n_sparse x 3: A_m[i, i + k] for K, M, C (0 where streamed) */
     const double *cols;   /* n x kd: cols[j kd + i] = U[j - kd + i, j] (0 above the matrix) */
     const double *rows;   /* n x kd: rows[j kd + k] = U[j, j + 1 + k] (0 past its end) */
@@ -50,14 +52,14 @@ typedef struct {
 /* U^T y = b (forward, row j of U^T is column j of U) then U x = y (backward, rows of U), in
  * place; KD is the half-bandwidth, a constant where the caller inlines it. The oldest terms go
  * to four partial sums, the two newest last. */
-static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, const long KD, double *restrict x)
+static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, const index_t KD, double *restrict x)
 {
-    const long n = s->n;
+    const index_t n = s->n;
     const double *restrict cols = s->cols, *restrict rows = s->rows, *restrict rd = s->rdiag;
-    long j = 0;
+    index_t j = 0;
     for (; j < n && j < KD; ++j) { /* the first rows: fewer terms */
         double acc = x[j];
-        for (long i = KD - j; i < KD; ++i)
+        for (index_t i = KD - j; i < KD; ++i)
             acc -= cols[j * KD + i] * x[j - KD + i];
         x[j] = acc * rd[j];
     }
@@ -65,7 +67,7 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
         const double *c = cols + j * KD, *xx = x + j - KD;
         double a[4] = {0.0, 0.0, 0.0, 0.0};
 #pragma GCC unroll 16
-        for (long i = 0; i < KD - 2; ++i)
+        for (index_t i = 0; i < KD - 2; ++i)
             a[i & 3] += c[i] * xx[i];
         double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
         if (KD >= 2)
@@ -75,7 +77,7 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
     j = n - 1;
     for (; j >= 0 && j >= n - KD; --j) { /* the last rows: fewer terms */
         double acc = x[j];
-        for (long k = 0; j + 1 + k < n; ++k)
+        for (index_t k = 0; j + 1 + k < n; ++k)
             acc -= rows[j * KD + k] * x[j + 1 + k];
         x[j] = acc * rd[j];
     }
@@ -83,7 +85,7 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
         const double *r = rows + j * KD, *xx = x + j + 1;
         double a[4] = {0.0, 0.0, 0.0, 0.0};
 #pragma GCC unroll 16
-        for (long k = KD - 1; k >= 2; --k)
+        for (index_t k = KD - 1; k >= 2; --k)
             a[k & 3] += r[k] * xx[k];
         double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
         if (KD >= 2)
@@ -108,11 +110,11 @@ static void banded_solve(const stepper_t *s, double *x)
 
 /* out += sum_t A_t z_t over diagonal k (and its mirror) of T terms (a constant where inlined),
  * b[t][i] = A_t[i, i + k]: one pass over out adds the upper and the lower part */
-static inline __attribute__((always_inline)) void diagonal_t(long n, long k, const double *const *b,
+static inline __attribute__((always_inline)) void diagonal_t(index_t n, index_t k, const double *const *b,
                                                              const double *const *z, const int T, double *restrict out)
 {
     if (k == 0) {
-        for (long i = 0; i < n; ++i) {
+        for (index_t i = 0; i < n; ++i) {
             double acc = 0.0;
             for (int t = 0; t < T; ++t)
                 acc += b[t][i] * z[t][i];
@@ -120,13 +122,13 @@ static inline __attribute__((always_inline)) void diagonal_t(long n, long k, con
         }
         return;
     }
-    for (long i = 0; i < k && i < n - k; ++i) { /* upper part only */
+    for (index_t i = 0; i < k && i < n - k; ++i) { /* upper part only */
         double acc = 0.0;
         for (int t = 0; t < T; ++t)
             acc += b[t][i] * z[t][i + k];
         out[i] += acc;
     }
-    for (long i = k; i < n - k; ++i) { /* both */
+    for (index_t i = k; i < n - k; ++i) { /* both */
         double up = 0.0, low = 0.0;
         for (int t = 0; t < T; ++t) {
             up += b[t][i] * z[t][i + k];
@@ -134,7 +136,7 @@ static inline __attribute__((always_inline)) void diagonal_t(long n, long k, con
         }
         out[i] += up + low;
     }
-    for (long i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
+    for (index_t i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
         double acc = 0.0;
         for (int t = 0; t < T; ++t)
             acc += b[t][i - k] * z[t][i - k];
@@ -146,9 +148,9 @@ static inline __attribute__((always_inline)) void diagonal_t(long n, long k, con
  * the few entries of the others */
 STREAMING static void symmetric_products(const stepper_t *s, const double *z, const int *used, double *restrict out)
 {
-    const long n = s->n, kd = s->kd;
+    const index_t n = s->n, kd = s->kd;
     memset(out, 0, n * sizeof(double));
-    for (long k = 0; k <= kd && k < n; ++k) {
+    for (index_t k = 0; k <= kd && k < n; ++k) {
         const double *b[3], *zz[3];
         int t = 0;
         for (int m = 0; m < 3; ++m)
@@ -167,8 +169,8 @@ STREAMING static void symmetric_products(const stepper_t *s, const double *z, co
         if (!used[m])
             continue;
         const double *zm = z + m * n;
-        for (long p = 0; p < s->n_sparse; ++p) {
-            const long i = s->sparse_at[p], k = s->sparse_at[s->n_sparse + p];
+        for (index_t p = 0; p < s->n_sparse; ++p) {
+            const index_t i = s->sparse_at[p], k = s->sparse_at[s->n_sparse + p];
             const double v = s->sparse_value[3 * p + m];
             out[i] += v * zm[i + k];
             if (k)
@@ -180,36 +182,36 @@ STREAMING static void symmetric_products(const stepper_t *s, const double *z, co
 /* d = K_eff^-1 (sum_m A_m (c_u u + c_v v + c_a a) + r f_n) - sub, coef[3 m + (0, 1, 2)] = the
  * c_u, c_v, c_a of A_m (K, M, C); a term with no coefficient is skipped; f_n = values at dofs */
 STREAMING static void free_increment_c(const stepper_t *s, const double *coef, const double *Y, double *restrict out,
-                                       long n_load, const long *load_dofs, const double *load_values, double r,
+                                       index_t n_load, const index_t *load_dofs, const double *load_values, double r,
                                        const double *sub)
 {
-    const long n = s->n;
+    const index_t n = s->n;
     const double *u = Y, *v = Y + n, *a = Y + 2 * n;
     int used[3];
-    for (long m = 0; m < 3; ++m) {
+    for (index_t m = 0; m < 3; ++m) {
         const double cu = coef[3 * m], cv = coef[3 * m + 1], ca = coef[3 * m + 2];
         double *restrict z = s->work + m * n;
         used[m] = cu != 0.0 || cv != 0.0 || ca != 0.0;
         if (used[m])
-            for (long i = 0; i < n; ++i)
+            for (index_t i = 0; i < n; ++i)
                 z[i] = cu * u[i] + cv * v[i] + ca * a[i];
     }
     symmetric_products(s, s->work, used, out);
-    for (long k = 0; k < n_load; ++k)
+    for (index_t k = 0; k < n_load; ++k)
         out[load_dofs[k]] += r * load_values[k];
     banded_solve(s, out);
     if (sub)
-        for (long i = 0; i < n; ++i)
+        for (index_t i = 0; i < n; ++i)
             out[i] -= sub[i];
 }
 
 /* out = [u + d, G1 (v, a, d), G2 (v, a, d)] (out may be Y itself) */
-STREAMING static void advance_c(long n, const double *G, const double *Y, const double *d, double *out)
+STREAMING static void advance_c(index_t n, const double *G, const double *Y, const double *d, double *out)
 {
     const double *u = Y, *v = Y + n, *a = Y + 2 * n;
     double *u1 = out, *v1 = out + n, *a1 = out + 2 * n;
     const double g5 = G[5], g6 = G[6], g7 = G[7], g9 = G[9], g10 = G[10], g11 = G[11];
-    for (long i = 0; i < n; ++i) {
+    for (index_t i = 0; i < n; ++i) {
         const double vi = v[i], ai = a[i], di = d[i];
         u1[i] = u[i] + di;
         v1[i] = g5 * vi + g6 * ai + g7 * di;
@@ -223,44 +225,44 @@ typedef struct {
     stepper_t s;
     const double *coef;             /* 3 x 3: the step's history coefficients (K, M, C rows) */
     const double *coef_equilibrium; /* Newmark's equilibrium form (NULL for generalised-alpha) */
-    long use_equilibrium;           /* 1: the committed state is in equilibrium, load_response holds K_eff^-1 f */
-    long m;                         /* contacts */
-    long n_elements;
+    index_t use_equilibrium;           /* 1: the committed state is in equilibrium, load_response holds K_eff^-1 f */
+    index_t m;                         /* contacts */
+    index_t n_elements;
     double x0;                      /* window origin (track coordinate of its first node) */
     double per_element;             /* 1 / element length */
     double r;                       /* factor of the previous load (generalised-alpha), 0 for Newmark */
     const double *shape;            /* 4 x 4: N_p = sum_q xi^q shape[4 q + p] (Hermite) */
-    const long *table;              /* n_elements x 16: rail rows of gain_rows, rail, slab, CSL DOFs */
+    const index_t *table;              /* n_elements x 16: rail rows of gain_rows, rail, slab, CSL DOFs */
     const double *gain_rows;        /* n_rail x n: the rows of K_eff^-1 at the rail DOFs */
-    const long *support;            /* n_rail x 2: where each row is above 1e-20 of its largest entry */
+    const index_t *support;            /* n_rail x 2: where each row is above 1e-20 of its largest entry */
     const double *G;                /* 3 x 4 update of (u, v, a) from (u0, v0, a0, d) */
     double *Y;                      /* 3 n: the committed state [u, v, a] */
     double *d_free;                 /* n: the pending step's increment for zero end-of-step load */
     double *load_response;          /* n: K_eff^-1 sum_j F_j S_j^T of the last commit */
     double *x;                      /* m: the pending step's contact positions */
-    long *element;                  /* m: their elements */
+    index_t *element;                  /* m: their elements */
     double *N;                      /* 4 m: their shape functions */
     double *free_;                  /* 3 m: free rail z, vz, az at the contacts */
     double *compliance;             /* m x m: dz_j / dF_k */
     double *prev_x, *prev_F;        /* m each: the committed forces and where they act */
-    long *prev_element;             /* m scratch: their elements now */
-    long *load_dofs;                /* 4 m scratch: the DOFs of the previous load */
+    index_t *prev_element;             /* m scratch: their elements now */
+    index_t *load_dofs;                /* 4 m scratch: the DOFs of the previous load */
     double *load_values;            /* 4 m scratch: its values */
 } track_t;
 
 /* elements and Hermite shape functions at positions x (checked by the caller to lie in the window) */
-static void locate(const track_t *t, const double *x, long *element, double *N)
+static void locate(const track_t *t, const double *x, index_t *element, double *N)
 {
-    for (long j = 0; j < t->m; ++j) {
+    for (index_t j = 0; j < t->m; ++j) {
         const double scaled = (x[j] - t->x0) * t->per_element;
-        long e = (long)scaled;
+        index_t e = (index_t)scaled;
         if (e > t->n_elements - 1)
             e = t->n_elements - 1;
         if (e < 0)
             e = 0;
         const double xi = scaled - (double)e, p[4] = {1.0, xi, xi * xi, xi * xi * xi};
         element[j] = e;
-        for (long q = 0; q < 4; ++q)
+        for (index_t q = 0; q < 4; ++q)
             N[4 * j + q] = p[0] * t->shape[q] + p[1] * t->shape[4 + q] + p[2] * t->shape[8 + q] + p[3] * t->shape[12 + q];
     }
 }
@@ -268,16 +270,16 @@ static void locate(const track_t *t, const double *x, long *element, double *N)
 /* the free increment of the step to positions x, the free rail response and the compliance */
 static void track_predict_c(track_t *t, const double *x)
 {
-    const long m = t->m, n = t->s.n;
+    const index_t m = t->m, n = t->s.n;
     memcpy(t->x, x, m * sizeof(double));
     locate(t, t->x, t->element, t->N);
     if (t->coef_equilibrium && t->use_equilibrium) { /* Newmark from equilibrium: subtract K_eff^-1 f_n */
         free_increment_c(&t->s, t->coef_equilibrium, t->Y, t->d_free, 0, NULL, NULL, 0.0, t->load_response);
     } else if (t->r != 0.0) { /* generalised-alpha: the load at the start of the step, where it acts now */
         locate(t, t->prev_x, t->prev_element, t->load_values);
-        for (long j = 0; j < m; ++j) {
-            const long *row = t->table + 16 * t->prev_element[j];
-            for (long p = 0; p < 4; ++p) {
+        for (index_t j = 0; j < m; ++j) {
+            const index_t *row = t->table + 16 * t->prev_element[j];
+            for (index_t p = 0; p < 4; ++p) {
                 t->load_values[4 * j + p] *= t->prev_F[j];
                 t->load_dofs[4 * j + p] = row[4 + p];
             }
@@ -287,26 +289,26 @@ static void track_predict_c(track_t *t, const double *x)
         free_increment_c(&t->s, t->coef, t->Y, t->d_free, 0, NULL, NULL, 0.0, NULL);
     }
     const double *Y = t->Y, *d = t->d_free, *G = t->G, *N = t->N, *K = t->gain_rows;
-    for (long j = 0; j < m; ++j) {
-        const long *row = t->table + 16 * t->element[j];
+    for (index_t j = 0; j < m; ++j) {
+        const index_t *row = t->table + 16 * t->element[j];
         double at[4] = {0.0, 0.0, 0.0, 0.0};
-        for (long p = 0; p < 4; ++p) {
+        for (index_t p = 0; p < 4; ++p) {
             const double w = N[4 * j + p];
-            const long dof = row[4 + p];
+            const index_t dof = row[4 + p];
             at[0] += w * Y[dof];
             at[1] += w * Y[n + dof];
             at[2] += w * Y[2 * n + dof];
             at[3] += w * d[dof];
         }
-        for (long r = 0; r < 3; ++r)
+        for (index_t r = 0; r < 3; ++r)
             t->free_[r * m + j] = G[4 * r] * at[0] + G[4 * r + 1] * at[1] + G[4 * r + 2] * at[2] + G[4 * r + 3] * at[3];
     }
-    for (long j = 0; j < m; ++j) { /* N_j . K_eff^-1 . N_k over the rail DOFs */
-        const long *rj = t->table + 16 * t->element[j];
-        for (long k = 0; k < m; ++k) {
-            const long *rk = t->table + 16 * t->element[k];
+    for (index_t j = 0; j < m; ++j) { /* N_j . K_eff^-1 . N_k over the rail DOFs */
+        const index_t *rj = t->table + 16 * t->element[j];
+        for (index_t k = 0; k < m; ++k) {
+            const index_t *rk = t->table + 16 * t->element[k];
             double acc = 0.0;
-            for (long p = 0; p < 4; ++p) {
+            for (index_t p = 0; p < 4; ++p) {
                 const double *g = K + rj[p] * n;
                 acc += N[4 * j + p] * (g[rk[4]] * N[4 * k] + g[rk[5]] * N[4 * k + 1] + g[rk[6]] * N[4 * k + 2] +
                                        g[rk[7]] * N[4 * k + 3]);
@@ -320,27 +322,27 @@ static void track_predict_c(track_t *t, const double *x)
  * beyond it), four rows per pass; Y += the step for d = d_free + lr; the load recorded */
 STREAMING static void track_commit_c(track_t *t, const double *F)
 {
-    const long m = t->m, n = t->s.n;
+    const index_t m = t->m, n = t->s.n;
     double *restrict lr = t->load_response;
-    long lo = n, hi = 0;
-    for (long j = 0; j < m; ++j)
-        for (long p = 0; p < 4; ++p) {
-            const long *range = t->support + 2 * t->table[16 * t->element[j] + p];
+    index_t lo = n, hi = 0;
+    for (index_t j = 0; j < m; ++j)
+        for (index_t p = 0; p < 4; ++p) {
+            const index_t *range = t->support + 2 * t->table[16 * t->element[j] + p];
             lo = range[0] < lo ? range[0] : lo;
             hi = range[1] > hi ? range[1] : hi;
         }
     memset(lr, 0, n * sizeof(double));
-    for (long j = 0; j < m; ++j) {
-        const long *row = t->table + 16 * t->element[j];
+    for (index_t j = 0; j < m; ++j) {
+        const index_t *row = t->table + 16 * t->element[j];
         const double *restrict g0 = t->gain_rows + row[0] * n, *restrict g1 = t->gain_rows + row[1] * n,
                      *restrict g2 = t->gain_rows + row[2] * n, *restrict g3 = t->gain_rows + row[3] * n;
         const double c0 = F[j] * t->N[4 * j], c1 = F[j] * t->N[4 * j + 1], c2 = F[j] * t->N[4 * j + 2],
                      c3 = F[j] * t->N[4 * j + 3];
-        for (long i = lo; i < hi; ++i)
+        for (index_t i = lo; i < hi; ++i)
             lr[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
     }
     double *restrict d = t->s.work; /* (scratch until the next predict) */
-    for (long i = 0; i < n; ++i)
+    for (index_t i = 0; i < n; ++i)
         d[i] = t->d_free[i] + lr[i];
     advance_c(n, t->G, t->Y, d, t->Y);
     memcpy(t->prev_x, t->x, m * sizeof(double));
@@ -351,25 +353,25 @@ STREAMING static void track_commit_c(track_t *t, const double *F)
  * pending step for forces F: the free response plus the scheme's dY/dd times the compliance F */
 static void track_response_c(const track_t *t, const double *F, int layers, double *out)
 {
-    const long m = t->m, n = t->s.n;
-    for (long j = 0; j < m; ++j) {
+    const index_t m = t->m, n = t->s.n;
+    for (index_t j = 0; j < m; ++j) {
         double cf = 0.0;
-        for (long k = 0; k < m; ++k)
+        for (index_t k = 0; k < m; ++k)
             cf += t->compliance[j * m + k] * F[k];
-        for (long r = 0; r < 3; ++r)
+        for (index_t r = 0; r < 3; ++r)
             out[r * m + j] = t->free_[r * m + j] + t->G[4 * r + 3] * cf;
     }
     if (!layers)
         return;
-    for (long layer = 0; layer < 2; ++layer)
-        for (long j = 0; j < m; ++j) {
-            const long *dofs = t->table + 16 * t->element[j] + 8 + 4 * layer;
+    for (index_t layer = 0; layer < 2; ++layer)
+        for (index_t j = 0; j < m; ++j) {
+            const index_t *dofs = t->table + 16 * t->element[j] + 8 + 4 * layer;
             double acc = 0.0;
-            for (long p = 0; p < 4; ++p) {
+            for (index_t p = 0; p < 4; ++p) {
                 double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF */
-                for (long k = 0; k < m; ++k) {
-                    const long *rk = t->table + 16 * t->element[k];
-                    for (long q = 0; q < 4; ++q)
+                for (index_t k = 0; k < m; ++k) {
+                    const index_t *rk = t->table + 16 * t->element[k];
+                    for (index_t q = 0; q < 4; ++q)
                         lr += F[k] * t->N[4 * k + q] * t->gain_rows[rk[q] * n + dofs[p]];
                 }
                 acc += t->N[4 * j + p] * (t->Y[dofs[p]] + (t->d_free[dofs[p]] + lr));
@@ -383,34 +385,34 @@ static void track_response_c(const track_t *t, const double *F, int layers, doub
  * solved by Gaussian elimination with partial pivoting (as LAPACK dgesv). Returns the
  * iterations, -1 if not converged in max_iter, -2 for a singular Jacobian; step holds the last
  * update. work: n (n + 3) doubles. */
-static long contact_newton_c(long n, double c, const double *offset, const double *coupling, double *F,
-                             double limit, double force_scale, long max_iter, double *step, double *work)
+static index_t contact_newton_c(index_t n, double c, const double *offset, const double *coupling, double *F,
+                             double limit, double force_scale, index_t max_iter, double *step, double *work)
 {
     double *J = work, *root = work + n * n, *delta = root + n, *change = delta + n;
-    for (long it = 1; it <= max_iter; ++it) {
-        for (long i = 0; i < n; ++i) {
+    for (index_t it = 1; it <= max_iter; ++it) {
+        for (index_t i = 0; i < n; ++i) {
             double d = offset[i];
             const double *row = coupling + i * n;
             double acc = 0.0;
-            for (long k = 0; k < n; ++k)
+            for (index_t k = 0; k < n; ++k)
                 acc += row[k] * F[k];
             d = acc + d;
             d = d > 0.0 ? d : 0.0;
             delta[i] = d;
             root[i] = sqrt(d) * c;
             step[i] = F[i] - d * root[i]; /* residual, solved in place */
-            for (long k = 0; k < n; ++k)
+            for (index_t k = 0; k < n; ++k)
                 J[i * n + k] = root[i] * (-1.5 * row[k]) + (i == k ? 1.0 : 0.0);
         }
-        for (long k = 0; k < n; ++k) { /* LU with partial pivoting, applied to the residual */
-            long p = k;
-            for (long i = k + 1; i < n; ++i)
+        for (index_t k = 0; k < n; ++k) { /* LU with partial pivoting, applied to the residual */
+            index_t p = k;
+            for (index_t i = k + 1; i < n; ++i)
                 if (fabs(J[i * n + k]) > fabs(J[p * n + k]))
                     p = i;
             if (J[p * n + k] == 0.0)
                 return -2;
             if (p != k) {
-                for (long m = 0; m < n; ++m) {
+                for (index_t m = 0; m < n; ++m) {
                     const double t = J[k * n + m];
                     J[k * n + m] = J[p * n + m];
                     J[p * n + m] = t;
@@ -420,21 +422,21 @@ static long contact_newton_c(long n, double c, const double *offset, const doubl
                 step[p] = t;
             }
             const double rp = 1.0 / J[k * n + k];
-            for (long i = k + 1; i < n; ++i) {
+            for (index_t i = k + 1; i < n; ++i) {
                 const double l = J[i * n + k] * rp;
-                for (long m = k + 1; m < n; ++m)
+                for (index_t m = k + 1; m < n; ++m)
                     J[i * n + m] -= l * J[k * n + m];
                 step[i] -= l * step[k];
             }
         }
-        for (long k = n - 1; k >= 0; --k) {
+        for (index_t k = n - 1; k >= 0; --k) {
             double acc = step[k];
-            for (long m = k + 1; m < n; ++m)
+            for (index_t m = k + 1; m < n; ++m)
                 acc -= J[k * n + m] * step[m];
             step[k] = acc / J[k * n + k];
         }
         double size = 0.0, least_root = INFINITY;
-        for (long i = 0; i < n; ++i) {
+        for (index_t i = 0; i < n; ++i) {
             F[i] -= step[i];
             size += step[i] * step[i];
             least_root = root[i] < least_root ? root[i] : least_root;
@@ -443,9 +445,9 @@ static long contact_newton_c(long n, double c, const double *offset, const doubl
             return it;
         if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
             double left = 0.0;
-            for (long i = 0; i < n; ++i) {
+            for (index_t i = 0; i < n; ++i) {
                 double ch = 0.0;
-                for (long k = 0; k < n; ++k)
+                for (index_t k = 0; k < n; ++k)
                     ch += coupling[i * n + k] * step[k];
                 change[i] = 0.375 * c * c * (ch * ch / root[i]);
                 left += change[i] * change[i];
@@ -514,12 +516,12 @@ static PyObject *py_free_increment(PyObject *self, PyObject *const *args, Py_ssi
     if ((r == -1.0 && PyErr_Occurred()) || acquire(args, 7, which, writable, optional, b, used) < 0)
         return NULL;
     const stepper_t *s = b[0].buf;
-    const long n_load = used[4] ? (long)(b[4].len / (Py_ssize_t)sizeof(long)) : 0;
+    const index_t n_load = used[4] ? (index_t)(b[4].len / (Py_ssize_t)sizeof(index_t)) : 0;
     int ok = b[0].len == (Py_ssize_t)sizeof(stepper_t) && b[1].len == 9 * D && b[2].len == 3 * s->n * D &&
              b[3].len == s->n * D && used[4] == used[5] && (!used[5] || b[5].len == n_load * D) &&
              (!used[6] || b[6].len == s->n * D);
-    for (long k = 0; ok && k < n_load; ++k)
-        ok = ((const long *)b[4].buf)[k] >= 0 && ((const long *)b[4].buf)[k] < s->n;
+    for (index_t k = 0; ok && k < n_load; ++k)
+        ok = ((const index_t *)b[4].buf)[k] >= 0 && ((const index_t *)b[4].buf)[k] < s->n;
     if (ok)
         free_increment_c(s, b[1].buf, b[2].buf, b[3].buf, n_load, used[4] ? b[4].buf : NULL,
                          used[5] ? b[5].buf : NULL, r, used[6] ? b[6].buf : NULL);
@@ -540,7 +542,7 @@ static PyObject *py_advance(PyObject *self, PyObject *const *args, Py_ssize_t na
     const Py_ssize_t n = b[2].len / D;
     const int ok = b[0].len == 12 * D && b[1].len == 3 * n * D && b[3].len == b[1].len;
     if (ok)
-        advance_c((long)n, b[0].buf, b[1].buf, b[2].buf, b[3].buf);
+        advance_c((index_t)n, b[0].buf, b[1].buf, b[2].buf, b[3].buf);
     release(b, used, 4);
     if (!ok)
         return size_error("advance");
@@ -550,7 +552,7 @@ static PyObject *py_advance(PyObject *self, PyObject *const *args, Py_ssize_t na
 /* The track structure and `count` - 1 arrays of m doubles (x or F, then an output of
  * out_per_contact doubles per contact); the structure itself is trusted (fmu_track/kernels.py
  * builds it). 0, or -1 with the exception set and nothing held. */
-static int track_args(const char *name, PyObject *const *args, int count, long out_per_contact, Py_buffer *b,
+static int track_args(const char *name, PyObject *const *args, int count, index_t out_per_contact, Py_buffer *b,
                       int *used, track_t **t)
 {
     static const int which[3] = {0, 1, 2}, writable[3] = {0, 0, 1};
@@ -616,17 +618,17 @@ static PyObject *py_contact_newton(PyObject *self, PyObject *const *args, Py_ssi
     if (check_args("contact_newton", nargs, 9) < 0)
         return NULL;
     const double c = PyFloat_AsDouble(args[0]), limit = PyFloat_AsDouble(args[4]), scale = PyFloat_AsDouble(args[5]);
-    const long max_iter = PyLong_AsLong(args[6]);
+    const index_t max_iter = PyLong_AsSsize_t(args[6]);
     if (PyErr_Occurred() || acquire(args, 5, which, writable, NULL, b, used) < 0)
         return NULL;
     const Py_ssize_t n = b[0].len / D;
     const int ok = b[1].len == n * n * D && b[2].len == n * D && b[3].len == n * D && b[4].len == n * (n + 3) * D;
-    const long result = ok ? contact_newton_c((long)n, c, b[0].buf, b[1].buf, b[2].buf, limit, scale, max_iter,
+    const index_t result = ok ? contact_newton_c((index_t)n, c, b[0].buf, b[1].buf, b[2].buf, limit, scale, max_iter,
                                               b[3].buf, b[4].buf) : 0;
     release(b, used, 5);
     if (!ok)
         return size_error("contact_newton");
-    return PyLong_FromLong(result);
+    return PyLong_FromSsize_t(result);
 }
 
 static PyMethodDef methods[] = {

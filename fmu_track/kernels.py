@@ -28,7 +28,7 @@ CHOICES = ("auto", "compiled", "numpy")
 log = logging.getLogger(__name__)
 
 
-_ptr, _long, _double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+_ptr, _long, _double = ctypes.c_void_p, ctypes.c_ssize_t, ctypes.c_double  # index_t of _kernels.c: numpy intp
 
 
 class _Stepper(ctypes.Structure):
@@ -104,10 +104,10 @@ class CompiledSystem:
         band = np.stack([upper_diagonals(A, kd) for A in matrices])  # (3, kd + 1, n)
         filled = np.count_nonzero(band, axis=2)  # (3, kd + 1)
         streamed = (filled > self.DENSE_DIAGONAL * n) | (np.arange(kd + 1) == 0)
-        dense = (streamed * (1 << np.arange(3))[:, None]).sum(axis=0).astype(np.int_)
+        dense = (streamed * (1 << np.arange(3))[:, None]).sum(axis=0).astype(np.intp)
         sparse = band * ~streamed[:, :, None]  # the entries visited one by one
         k, i = np.nonzero(sparse.any(axis=0))
-        sparse_at = np.ascontiguousarray(np.stack([i, k]), dtype=np.int_)
+        sparse_at = np.ascontiguousarray(np.stack([i, k]), dtype=np.intp)
         sparse_value = np.ascontiguousarray(sparse[:, k, i].T)
         band = band * streamed[:, :, None]
         cols = np.ascontiguousarray(factor[:kd].T)  # cols[j, i] = U[j − kd + i, j]
@@ -125,7 +125,7 @@ class CompiledSystem:
                        values: np.ndarray | None = None, r: float = 0.0, subtract: np.ndarray | None = None) -> np.ndarray:
         out = np.empty(self.n)
         if dofs is not None:
-            dofs = np.ascontiguousarray(dofs, dtype=np.int_)
+            dofs = np.ascontiguousarray(dofs, dtype=np.intp)
             values = np.ascontiguousarray(values, dtype=float)
         _lib.free_increment(self.struct, coef, Y, out, dofs, values, r, subtract)
         return out
@@ -149,7 +149,7 @@ def numerical_support(rows: np.ndarray, part: float) -> np.ndarray:
     Δt = 0.1 ms a rail row of the default track is above 1e-20 of its peak over ~260 of its
     1604 entries. What is left out is below 1e-20 of the largest term of a sum, far below its
     round-off (1.1e-16)."""
-    support = np.empty((rows.shape[0], 2), dtype=np.int_)
+    support = np.empty((rows.shape[0], 2), dtype=np.intp)
     for start in range(0, rows.shape[0], 64):  # (in blocks of rows: no temporary of the whole table)
         block = np.abs(rows[start:start + 64])
         big = block > part * np.max(block, axis=1, keepdims=True)
@@ -180,16 +180,16 @@ class CompiledTrack:
         self.coef = np.ascontiguousarray(stepper.coef, dtype=float)
         equilibrium = getattr(stepper, "coef_equilibrium", None)
         self.coef_equilibrium = None if equilibrium is None else np.ascontiguousarray(equilibrium, dtype=float)
-        self.table = np.ascontiguousarray(table, dtype=np.int_)
+        self.table = np.ascontiguousarray(table, dtype=np.intp)
         self.gain_rows = np.ascontiguousarray(gain_rows, dtype=float)
         self.support = numerical_support(self.gain_rows, SUPPORT)
         self.shape = np.ascontiguousarray(shape, dtype=float)
         self.G = np.ascontiguousarray(stepper.free_from_contacts, dtype=float)
         self.d_free, self.load_response = np.zeros(n), np.zeros(n)
-        self.x, self.element, self.N = np.zeros(m), np.zeros(m, dtype=np.int_), np.zeros((m, 4))
+        self.x, self.element, self.N = np.zeros(m), np.zeros(m, dtype=np.intp), np.zeros((m, 4))
         self.free, self.compliance = np.zeros((3, m)), np.zeros((m, m))
-        self.prev_x, self.prev_F, self.prev_element = np.zeros(m), np.zeros(m), np.zeros(m, dtype=np.int_)
-        self.load_dofs, self.load_values = np.zeros(4 * m, dtype=np.int_), np.zeros(4 * m)
+        self.prev_x, self.prev_F, self.prev_element = np.zeros(m), np.zeros(m), np.zeros(m, dtype=np.intp)
+        self.load_dofs, self.load_values = np.zeros(4 * m, dtype=np.intp), np.zeros(4 * m)
         self._system = system  # keeps the stepper's arrays alive
         arrays = (self.shape, self.table, self.gain_rows, self.support, self.G, self.Y, self.d_free, self.load_response, self.x,
                   self.element, self.N, self.free, self.compliance, self.prev_x, self.prev_F, self.prev_element,
