@@ -307,7 +307,7 @@ class SlabTrack:
         track = self._track
         if track is not None:  # the compiled step: geometry, free increment and response in one call
             track.struct.use_equilibrium = self._load_response is not None
-            track.predict(np.ascontiguousarray(x))
+            track.predict(x)
             self._geo = None
             self._pending = True
             self._increment = (None, None, None)
@@ -372,7 +372,7 @@ class SlabTrack:
         forces = _finite_array("contact force", forces, self._m)
         self._require_pending()
         if self._track is not None:  # the load response, the update and the committed load in one call
-            self._track.commit(_contiguous(forces, self._m))
+            self._track.commit(forces)
             load_response = self._track.load_response
         else:
             self.Y[:] = self._stepper.advance(self.Y, self._end_increment(forces))
@@ -409,7 +409,6 @@ class SlabTrack:
             return out
         forces = np.asarray(forces, dtype=float)
         if self._track is not None:
-            self._require_pending()
             layers = self._layered and layers
             rows = self._track.response(_contiguous(forces, self._m), layers)
             return dict(zip(("z", "vz", "az", "slab_z", "csl_z") if layers else ("z", "vz", "az"), rows))
@@ -489,9 +488,9 @@ def _contiguous(values: np.ndarray, length: int) -> np.ndarray:
 
 
 def _finite_array(name: str, values, length: int | None = None) -> np.ndarray:
-    """``values`` as a 1-D float array of ``length`` finite numbers, or a ValueError naming the
-    first bad entry."""
-    array = np.asarray(values, dtype=float)
+    """``values`` as a contiguous 1-D float array (what the compiled step reads) of ``length``
+    finite numbers, or a ValueError naming the first bad entry."""
+    array = np.ascontiguousarray(values, dtype=float)
     if array.ndim == 1 and (length is None or array.size == length) and math.isfinite(sum(array.tolist())):
         return array  # the stepping's fast path (a Python sum of a few floats beats numpy's)
     if array.ndim == 0:
