@@ -28,13 +28,13 @@ CHOICES = ("auto", "compiled", "numpy")
 log = logging.getLogger(__name__)
 
 
-_ptr, _long, _double = ctypes.c_void_p, ctypes.c_ssize_t, ctypes.c_double  # index_t of _kernels.c: numpy intp
+_ptr, _index, _double = ctypes.c_void_p, ctypes.c_ssize_t, ctypes.c_double  # index_t of _kernels.c: numpy intp
 
 
 class _Stepper(ctypes.Structure):
     """``stepper_t`` of _kernels.c (a ctypes structure only for its layout and buffer)."""
 
-    _fields_ = [("n", _long), ("kd", _long), ("band", _ptr), ("dense", _ptr), ("n_sparse", _long),
+    _fields_ = [("n", _index), ("kd", _index), ("band", _ptr), ("dense", _ptr), ("n_sparse", _index),
                 ("sparse_at", _ptr), ("sparse_value", _ptr), ("cols", _ptr), ("rows", _ptr), ("rdiag", _ptr),
                 ("work", _ptr)]
 
@@ -42,8 +42,8 @@ class _Stepper(ctypes.Structure):
 class _Track(ctypes.Structure):
     """``track_t`` of _kernels.c."""
 
-    _fields_ = [("s", _Stepper), ("coef", _ptr), ("coef_equilibrium", _ptr), ("use_equilibrium", _long),
-                ("m", _long), ("n_elements", _long), ("x0", _double), ("per_element", _double), ("r", _double),
+    _fields_ = [("s", _Stepper), ("coef", _ptr), ("coef_equilibrium", _ptr), ("use_equilibrium", _index),
+                ("m", _index), ("n_elements", _index), ("x0", _double), ("per_element", _double), ("r", _double),
                 ("shape", _ptr), ("table", _ptr), ("gain_rows", _ptr), ("support", _ptr), ("G", _ptr), ("Y", _ptr), ("d_free", _ptr),
                 ("load_response", _ptr), ("x", _ptr), ("element", _ptr), ("N", _ptr), ("free_", _ptr),
                 ("compliance", _ptr), ("prev_x", _ptr), ("prev_F", _ptr), ("prev_element", _ptr),

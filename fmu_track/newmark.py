@@ -33,10 +33,12 @@ def bandwidth(A: sp.spmatrix) -> int:
 
 
 def upper_band(A: sp.spmatrix, kd: int) -> np.ndarray:
-    """LAPACK upper band storage: ab[kd + i − j, j] = A[i, j] for i ≤ j."""
-    coo = sp.triu(A).tocoo()
-    ab = np.zeros((kd + 1, A.shape[0]))
-    np.add.at(ab, (kd + coo.row - coo.col, coo.col), coo.data)
+    """LAPACK upper band storage: ab[kd + i − j, j] = A[i, j] for i ≤ j, i.e. diagonal k of
+    :func:`kernels.upper_diagonals` shifted to end at the last column."""
+    diagonals = _kernels.upper_diagonals(A, kd)
+    ab = np.zeros_like(diagonals)
+    for k in range(kd + 1):
+        ab[kd - k, k:] = diagonals[k, : A.shape[0] - k]
     return ab
 
 
