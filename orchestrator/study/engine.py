@@ -129,7 +129,7 @@ def case_hash(case: Case) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def make_task(case: Case) -> CaseTask:
+def make_task(case: Case, digest: str) -> CaseTask:
     """The self-contained task of a case: scenario TOML with named files moved to inputs/."""
     import tomli_w
 
@@ -139,7 +139,7 @@ def make_task(case: Case) -> CaseTask:
         name = f"{section}-{key}-{path.name}"
         inputs[name] = path.read_bytes()
         scenario[section][key] = f"inputs/{name}"
-    return CaseTask(case.id, case_hash(case), tomli_w.dumps(scenario), inputs)
+    return CaseTask(case.id, digest, tomli_w.dumps(scenario), inputs)
 
 
 # --------------------------------------------------------------------------- on the worker
@@ -314,16 +314,16 @@ def run_cases(cases: Sequence[Case], dest: Path, client, *, progress: bool = Tru
     dest.mkdir(parents=True, exist_ok=True)
     results: dict[str, CaseResult] = {}
     todo = []
+    digests = {case.id: case_hash(case) for case in cases}  # (each reads the files the case names)
     for case in cases:
-        digest = case_hash(case)
-        done = complete(dest / case.id, digest)
+        done = complete(dest / case.id, digests[case.id])
         if done is not None:
             results[case.id] = done
         else:
             todo.append(case)
     by_key, futures = {}, []
     for case in todo:
-        future = client.submit(run_case, make_task(case), key=f"vtim-{case.id}-{os.urandom(4).hex()}", pure=False)
+        future = client.submit(run_case, make_task(case, digests[case.id]), key=f"vtim-{case.id}-{os.urandom(4).hex()}", pure=False)
         by_key[future.key] = case
         futures.append(future)
     bar = tqdm(total=len(todo), disable=not progress or not todo, unit="case", desc="study", mininterval=0.2,
@@ -335,7 +335,7 @@ def run_cases(cases: Sequence[Case], dest: Path, client, *, progress: bool = Tru
             try:
                 result = future.result()
             except Exception as exc:  # the task could not run: e.g. KilledWorker after repeated worker loss
-                result = CaseResult(case.id, case_hash(case), "failed", f"{type(exc).__name__}: {exc}")
+                result = CaseResult(case.id, digests[case.id], "failed", f"{type(exc).__name__}: {exc}")
             future.release()
             write_case(dest, case, result)
             results[case.id] = result
