@@ -71,10 +71,16 @@ class FmuPair:
     accessors: dict = field(default_factory=dict)
     scheme: str | None = None  # the coupling scheme the pair was checked for
 
-    def contact_x(self, x: np.ndarray) -> np.ndarray:
+    def contact_x(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Track contact positions for wheelset positions ``x``: spare contacts (a track with
-        more contacts than the vehicle has wheelsets) ride with the rearmost wheelset, unloaded."""
+        more contacts than the vehicle has wheelsets) ride with the rearmost wheelset, unloaded.
+        ``out`` (n_track): written in place and returned (a step's prebuilt write buffer)."""
         pad = self.n_track - self.n
+        if out is not None:
+            out[: self.n] = x
+            if pad:
+                out[self.n:] = min(x.tolist())
+            return out
         return x if pad == 0 else np.concatenate([x, np.full(pad, min(x.tolist()))])
 
     def free(self) -> None:

@@ -139,8 +139,7 @@ class Feedthrough(Scheme):
         self._rail_z = self._track.view["z"]
         self._wheel_C, self._rail_C = self._vehicle.view["C"].reshape(n, n), self._track.view["C"].reshape(n, n)
         self._fx = a["trk_fx"]  # [forces (n); contact x (n_track)]
-        self._fx_force, self._fx_x, self._fx_spare = (self._fx.values[:n], self._fx.values[n:2 * n],
-                                                      self._fx.values[2 * n:])
+        self._fx_force, self._fx_x = self._fx.values[:n], self._fx.values[n:]
         self._set_vehicle_forces, self._set_track_forces = a["veh_f"], a["trk_f"]
 
     def step(self, t):
@@ -153,9 +152,7 @@ class Feedthrough(Scheme):
         self._vehicle.read()
         x = self._wheel_x.copy()
         self._fx_force[:] = c.force
-        self._fx_x[:] = x
-        if self._fx_spare.size:  # spare contacts ride with the rearmost wheelset (FmuPair.contact_x)
-            self._fx_spare[:] = min(x.tolist())
+        pair.contact_x(x, out=self._fx_x)
         self._fx.write()
         self._do_step(pair.track, t)
         self._track.read()
