@@ -384,7 +384,7 @@ class IrregularityProfile:
         k·q/dx ± n with a relative amplitude ≤ (dx/(q λ_min))² ≈ 1e-3. Otherwise (and for a
         non-uniform record) the samples themselves.
         """
-        q = math.ceil(POINTS_PER_WAVELENGTH * self.dx / self.shortest_wavelength - 1e-9)
+        q = refinement(self.dx, self.shortest_wavelength)
         if q <= 1 or not self.is_uniform:
             return self.x.base, self.r.base  # writeable: no copy in np.interp (see _readonly)
         return band_limited(self.x, self.r, q)
@@ -542,6 +542,12 @@ def generate_profile(spec: str | Psd, length: float, dx: float, *, seed: int,
         source=f"generate_profile({spec.name!r}, method={method!r}{extra})")
 
 
+def refinement(dx: float, shortest_wavelength: float) -> int:
+    """The smallest whole factor q for which dx/q gives :data:`POINTS_PER_WAVELENGTH` points per
+    ``shortest_wavelength`` (1 where dx already does)."""
+    return math.ceil(POINTS_PER_WAVELENGTH * dx / shortest_wavelength - 1e-9)
+
+
 def _default_dx(band: tuple[float, float]) -> float:
     """Sample spacing (m) of a generated profile whose shortest wavelength is band[0]:
     10 points per shortest wavelength, at most 0.05 m."""
@@ -587,7 +593,7 @@ def generate_components(specs, length: float, *, seed: int, bands=None,
     spacings = [_positive("dx", dx) if dx is not None else _default_dx(band) for band in bands]
     fine = min(spacings)
     if dense:
-        fine /= math.ceil(POINTS_PER_WAVELENGTH * fine / min(b[0] for b in bands) - 1e-9)
+        fine /= refinement(fine, min(b[0] for b in bands))
     parts = []
     for k, (spec, band, own) in enumerate(zip(specs, bands, spacings)):
         q = max(1, int(round(own / fine)))
@@ -1123,4 +1129,4 @@ def _dense_dx(band: tuple[float, float]) -> float:
     :data:`POINTS_PER_WAVELENGTH` points per shortest wavelength (linear interpolation exact
     to ≈ 1e-3)."""
     own = _default_dx(band)
-    return own / math.ceil(POINTS_PER_WAVELENGTH * own / band[0] - 1e-9)
+    return own / refinement(own, band[0])
