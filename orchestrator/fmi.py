@@ -44,14 +44,22 @@ _BY_ENVIRONMENT: dict[int, "FmuInstance"] = {}  # component environment -> its i
 
 _KINDS = {"Real": ("a number", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)),
           "Integer": ("a whole number", lambda v: isinstance(v, int) and not isinstance(v, bool)),
-          "Boolean": ("true or false", lambda v: isinstance(v, bool))}
+          "Boolean": ("true or false", lambda v: isinstance(v, bool)),
+          "String": ("a string", lambda v: isinstance(v, str))}
 
 
 def wrong_type(fmi_type: str, value) -> str:
-    """What is wrong with ``value`` for a variable of ``fmi_type`` (Real, Integer, Boolean):
+    """What is wrong with ``value`` for a variable of ``fmi_type`` (Real, Integer, Boolean, String):
     "must be a number", …; "" if nothing (booleans are not numbers, numbers not booleans)."""
     allowed, fits = _KINDS.get(fmi_type, ("", lambda v: True))
     return "" if fits(value) else f"must be {allowed}"
+
+
+def not_settable(prefix: str, name: str, value, what: str, settable: list[str]) -> str:
+    """The refusal of setting a name that is not a parameter: ``<prefix>.parameters.<name> =
+    value is not allowed: <what>; its parameters: …`` (the first 12 of ``settable``)."""
+    return (f"{prefix}.parameters.{name} = {value!r} is not allowed: {what}; its parameters: "
+            f"{', '.join(settable[:12])}{' …' if len(settable) > 12 else ''}")
 
 
 class FmuError(RuntimeError):
@@ -193,8 +201,7 @@ class FmuInstance:
             settable = sorted(v.name for v in self.variables.values() if v.causality == "parameter")
             what = (f"{self.path.name} has no variable {name!r}" if var is None else
                     f"{name} is a {var.causality} of {self.path.name}, not a parameter")
-            raise FmuError(f"{self.name}.parameters.{name} = {value!r} is not allowed: {what}; its parameters: "
-                           f"{', '.join(settable[:12])}{' …' if len(settable) > 12 else ''}")
+            raise FmuError(not_settable(self.name, name, value, what, settable))
         wrong = wrong_type(var.type, value)
         if wrong:
             raise FmuError(f"{self.name}.parameters.{name} = {value!r} is not allowed: {wrong} "

@@ -16,7 +16,7 @@ from tqdm import tqdm
 from . import checkpoint
 from .interrupts import Interrupted, Signals as _Signals
 from .coupling import Coupler, make_in_process_slave, open_pair
-from .fmi import wrong_type
+from .fmi import not_settable, wrong_type
 from .fmu_build import SHIPPED, ensure_built
 from .results import ResultWriter, excitation_attrs, plot, summary
 from .scenario import Scenario, ScenarioError, check_before_run, describe
@@ -113,8 +113,7 @@ def _set_parameters(variables: dict, section: str, parameters: dict) -> None:
         var = variables.get(name)
         if var is None or var.causality.name != "parameter":
             what = "no such parameter" if var is None else f"{name} is a {var.causality.name}, not a parameter"
-            raise ScenarioError(f"{section}.parameters.{name} = {value!r} is not allowed: {what}; "
-                                f"its parameters: {', '.join(settable[:12])}{' …' if len(settable) > 12 else ''}")
+            raise ScenarioError(not_settable(section, name, value, what, settable))
         wrong = wrong_type(type(var).__name__, value)
         if wrong:
             raise ScenarioError(f"{section}.parameters.{name} = {value!r} is not allowed: {wrong}")

@@ -292,11 +292,8 @@ def _fmu_parameters(scenario, side: str) -> dict:
     return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
 
 
-_TYPES = {"Real": ((int, float), "a number"), "Integer": ((int,), "a whole number"), "Boolean": ((bool,), "true or false"),
-          "String": ((str,), "a string")}
-
-
 def _check_parameters(side: str, given: dict, known: dict) -> None:
+    from ..fmi import wrong_type
     from ..scenario import ScenarioError
 
     for name, value in given.items():
@@ -304,6 +301,6 @@ def _check_parameters(side: str, given: dict, known: dict) -> None:
             close = difflib.get_close_matches(name, known, n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else f"; see the {side} FMU's parameters"
             raise ScenarioError(f"{side}.parameters.{name} is not a parameter of the {side} FMU{hint}")
-        types, what = _TYPES.get(known[name], ((object,), "any value"))
-        if isinstance(value, bool) != (known[name] == "Boolean") or not isinstance(value, types):
-            raise ScenarioError(f"{side}.parameters.{name} = {value!r} is not allowed: must be {what}")
+        wrong = wrong_type(known[name], value)
+        if wrong:
+            raise ScenarioError(f"{side}.parameters.{name} = {value!r} is not allowed: {wrong}")
