@@ -31,7 +31,8 @@ def _read(folder):
     return data, complete, json.loads((folder / "summary.json").read_text())
 
 
-@pytest.mark.parametrize("coupling, distance", [("feedthrough", "120"), ("rollback", "40"), ("monolithic", "120")])
+# distances: runs long enough (> 2 s of stepping with the compiled kernels) to be killed past a checkpoint
+@pytest.mark.parametrize("coupling, distance", [("feedthrough", "300"), ("rollback", "40"), ("monolithic", "400")])
 def test_killed_run_resumed_gives_the_uninterrupted_results_bit_for_bit(coupling, distance, tmp_path, build):
     build("car"), build("track")
     common = ("--distance", distance, "--coupling", coupling, "--checkpoint-every", "0.3")
