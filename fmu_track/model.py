@@ -29,6 +29,10 @@ from .newmark import BandedSolver, GeneralizedAlphaStepper, NewmarkStepper, same
 from .parameters import MeshParams, ParameterError, TrackParams, WindowParams
 
 
+FULL_STEP_EVERY = 1000
+"""Newmark steps from equilibrium between two full steps (:meth:`SlabTrack.commit`)."""
+
+
 class ContactOutsideWindow(ValueError):
     """A contact point lies outside the current track window."""
 
@@ -205,6 +209,13 @@ class SlabTrack:
         self.shifts += 1
         self._load_response = None  # the shifted state is not in equilibrium at the window ends
 
+    @property
+    def shift_limit(self) -> float:
+        """How far past the window's start the rearmost contact shifts the window, L + N (inf
+        for a fixed window)."""
+        w = self.window
+        return w.buffer_length + w.cycle_length - 1e-9 if w.cyclic else math.inf
+
     def _plan_window(self, x: np.ndarray) -> bool:
         """Whether this step shifts the window by N (the rearmost contact is L + N past its
         start); refuses, without changing anything, positions the step cannot take: outside
@@ -212,11 +223,11 @@ class SlabTrack:
         w = self.window
         values = x.tolist()
         x_min, x_max = min(values), max(values)
-        limit = w.buffer_length + w.cycle_length - 1e-9
-        shift = w.cyclic and x_min - self.x0 >= limit
+        limit = self.shift_limit
+        shift = x_min - self.x0 >= limit
         lo = self.x0 + (w.cycle_length if shift else 0.0)
         hi = lo + self.fem.length
-        if x_min < lo or x_max > hi or (w.cyclic and x_min - lo >= limit):
+        if x_min < lo or x_max > hi or x_min - lo >= limit:
             j = int(np.argmin(x)) if x_min < lo else int(np.argmax(x))
             raise ContactOutsideWindow(
                 f"contact[{j + 1}].x = {float(x[j])} m is outside the track window [{lo}, {hi}] m "
@@ -383,7 +394,7 @@ class SlabTrack:
         # The new state is in equilibrium under these forces (see NewmarkStepper); a full
         # step now and then keeps round-off from accumulating in that assumption.
         self._steps_in_equilibrium += 1
-        self._load_response = load_response if self._steps_in_equilibrium % 1000 else None
+        self._load_response = load_response if self._steps_in_equilibrium % FULL_STEP_EVERY else None
 
     def step(self, x, forces, dt: float) -> None:
         """One monolithic step with prescribed end-of-step ``forces`` at ``x``."""

@@ -112,7 +112,7 @@ def contact_kernels() -> str:
 def contact_work(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Work arrays of the compiled Newton for ``n`` wheelsets (``solve_contact(work=…)``):
     a caller that solves every step makes them once (each its own: they are overwritten)."""
-    return np.empty(n), np.empty(n * (n + 3))
+    return np.empty(n), np.empty(n * (n + 4))
 
 
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
@@ -129,28 +129,29 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     (Newton's local convergence, e.g. Kelley 1995, §5.1). The second test saves the
     iteration that would only confirm convergence.
 
-    ``kernels``: ``compiled`` (fmu_track/_kernels.c, the same iteration in one call), ``numpy``,
+    ``kernels``: ``compiled`` (fmu_track/track_core.h, the same iteration in one call), ``numpy``,
     or None for the track's choice (:func:`fmu_track.kernels.choose`); ``work``: the compiled
     Newton's work arrays (:func:`contact_work`), else made for the call.
     """
-    guess = np.asarray(guess, dtype=float)
+    guess = np.ascontiguousarray(guess, dtype=float)
     F = np.array(guess if start is None else start, dtype=float)
-    force_scale = max(float(F.dot(F)), 1.0)  # (ndarray.dot: half the call cost of @ on arrays this small)
-    limit = tol * tol * force_scale
-    scale = hertz.coefficient
-    offset = gap_at_guess - coupling.dot(guess)  # δ(F) = offset + coupling·F
     if kernels is None:
         kernels = contact_kernels()
-    if kernels == "compiled":  # the same iteration in C (Gaussian elimination as dgesv's)
+    if kernels == "compiled":  # the whole solve in C (Gaussian elimination as dgesv's), its sums in order
         step, scratch = contact_work(F.size) if work is None else work
-        iterations = _kernels.contact_newton(scale, offset, np.ascontiguousarray(coupling, dtype=float), F, limit,
-                                             force_scale, max_iter, step, scratch)
+        iterations = _kernels.contact_solve(hertz.coefficient, np.ascontiguousarray(gap_at_guess, dtype=float),
+                                            np.ascontiguousarray(coupling, dtype=float), guess, F, tol, max_iter,
+                                            step, scratch)
         if iterations == -2:
             raise ContactNotConverged("contact Jacobian is singular")
         if iterations < 0:
             raise ContactNotConverged(f"contact Newton did not converge in {max_iter} iterations "
                                       f"(last update {np.abs(step).max():.3g} N)")
         return F, iterations
+    force_scale = max(float(F.dot(F)), 1.0)  # (ndarray.dot: half the call cost of @ on arrays this small)
+    limit = tol * tol * force_scale
+    scale = hertz.coefficient
+    offset = gap_at_guess - coupling.dot(guess)  # δ(F) = offset + coupling·F
     eye = _identity(F.size)
     jacobian_part = -1.5 * coupling  # J = I + diag(c√δ)·(−1.5 coupling)
     for iteration in range(1, max_iter + 1):

@@ -255,10 +255,11 @@ class Coupler:
         self._nan = np.full(self.n, np.nan)  # what results hold for outputs an FMU lacks
         self._nan.flags.writeable = False
 
-    def r(self, x):
-        """Rail irregularity under wheel positions ``x`` at the end of the current step."""
+    def r(self, x, t_end=None):
+        """Rail irregularity under wheel positions ``x`` at the end of the current step (or at
+        times ``t_end``, broadcast against x)."""
         if self.irregularity_speed:
-            x = x + self.irregularity_speed * self.t_end
+            x = x + self.irregularity_speed * (self.t_end if t_end is None else t_end)
         return self.irregularity.at(x)
 
     def gap(self, wheel_z, rail_z, r):
@@ -295,6 +296,11 @@ class Coupler:
             return self.record(x, r, iterations) if record else None
         except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
             raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
+
+    def advance(self, k: int, count: int, record: bool = True) -> StepData | None:
+        """Steps k … k + count − 1 (from t_k to t_{k+count}); what the results need of the last
+        if ``record``. The same as :meth:`step` count times (monolithic: in one compiled call)."""
+        return self._scheme.advance(k, count, record)
 
     def record(self, x: np.ndarray, r: np.ndarray, iterations: int) -> StepData:
         """What the results keep of the step just made (read after the forces were set)."""

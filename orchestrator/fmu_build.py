@@ -166,7 +166,7 @@ def source_digest(name: str, options: dict[str, int]) -> str:
     """Hash of everything an FMU is built from: its package's sources and build options."""
     shipped = SHIPPED[name]
     digest = hashlib.sha256(json.dumps([name, sorted(options.items())]).encode())
-    for path in sorted(p for p in shipped.package_dir.rglob("*") if p.suffix in (".py", ".c")):  # .c: compiled kernels
+    for path in sorted(p for p in shipped.package_dir.rglob("*") if p.suffix in (".py", ".c", ".h")):  # .c, .h: compiled kernels
         digest.update(path.relative_to(shipped.package_dir).as_posix().encode())
         digest.update(path.read_bytes())
     for bundled, path in sorted(shipped.module_paths().items()):

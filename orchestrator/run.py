@@ -21,6 +21,10 @@ from .fmu_build import SHIPPED, ensure_built
 from .results import ResultWriter, excitation_attrs, plot, summary
 from .scenario import Scenario, ScenarioError, check_before_run, describe
 
+STRETCH = 500
+"""Most steps made in one :meth:`Coupler.advance` (a stretch ends at each recorded step): a
+signal or a due checkpoint waits at most that long (≈ 20–40 ms)."""
+
 
 def resolve_fmu(name: str, options: dict) -> Path:
     """A built-in FMU name (built or taken from the cache) or a path to an FMU file."""
@@ -186,25 +190,27 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     bar = tqdm(total=steps, initial=first, disable=not progress, unit="step", mininterval=0.5,
                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}] {postfix}")
     started = time.perf_counter()
-    k = done = first
+    done = shown = first
     every = scenario.output_every
     _Signals.stepping = True
     try:
-        for k in range(first, steps):
-            data = coupler.step(k, record=(k + 1) % every == 0 or k + 1 == steps)
+        while done < steps:  # stretches up to the next recorded step, at most STRETCH steps
+            count = min(every - done % every, steps - done, STRETCH)
+            data = coupler.advance(done, count, record=(done + count) % every == 0 or done + count == steps)
             if data is not None:
                 writer.add(data)
-            done = k + 1
+            done += count
             if _Signals.requested:
                 break
             if saver.due():
                 saver.save(done, coupler, writer)
-            if done % 2000 == 0:
-                bar.update(2000)
+            if done - shown >= 2000:
+                bar.update(done - shown)
+                shown = done
                 bar.set_postfix_str(f"{done * scenario.dt_s * scenario.speed_m_s:.0f} m at "
                                     f"{scenario.speed_m_s * 3.6:.0f} km/h")
         wall = time.perf_counter() - started
-        bar.update(steps - bar.n)
+        bar.update(steps - shown)
     except BaseException as exc:
         _Signals.stepping = False
         bar.close()

@@ -68,6 +68,13 @@ class Scheme:
         """Advance from t to t + Δt; (x, r, contact iterations) at the end of the step."""
         raise NotImplementedError
 
+    def advance(self, k: int, count: int, record: bool):
+        """Steps k … k + count − 1 (:meth:`Coupler.advance`): one :meth:`Coupler.step` each."""
+        c = self.coupler
+        for j in range(k, k + count - 1):
+            c.step(j, False)
+        return c.step(k + count - 1, record)
+
     def state(self) -> dict:
         """What :meth:`restore` needs to go on bit for bit after a checkpoint (between steps):
         both FMUs' states, serialised (fmi2SerializeFMUstate)."""
@@ -262,7 +269,57 @@ class Monolithic(Scheme):
         loads = np.asarray(vehicle.static_loads, dtype=float)
         track.static(loads)
         self._last = None
+        self._loop = False  # the compiled loop (orchestrator/monolithic.py), made at the first advance
+        self._ahead = (0, np.empty((0, 0)), None)  # (first step, X, R) made ahead for it
         return loads, vehicle.wheelset_x(0.0), track.contact_response()["z"], vehicle.wheelset_z(loads)
+
+    AHEAD = 1000  # steps whose wheel positions and irregularity are made at once for the loop
+
+    def _positions(self, k: int, count: int):
+        """(k, X, R): the wheelset positions of steps k … k + count − 1 at their ends, as
+        :meth:`step` has them, and the irregularity under them; None if the irregularity fails."""
+        c = self.coupler
+        dt, steps = c.dt, np.arange(k, k + count)
+        X = np.ascontiguousarray(c.cores[0].wheelset_x((steps * dt + dt)[:, None]))
+        try:
+            return k, X, np.ascontiguousarray(c.r(X, ((steps + 1) * dt)[:, None]), dtype=float)
+        except Exception:
+            return None
+
+    def advance(self, k, count, record):
+        """The steps in the compiled loop where it runs these cores (bit for bit as :meth:`step`);
+        those it leaves (a window shift, an error to name) and any other cores' by :meth:`step`."""
+        c = self.coupler
+        if self._loop is False:
+            from .monolithic import compiled_loop
+
+            self._loop = compiled_loop(c)
+        if self._loop is None:
+            return super().advance(k, count, record)
+        ahead = self._ahead
+        if not (ahead[0] <= k and k + count <= ahead[0] + len(ahead[1])):
+            ahead = self._ahead = self._positions(k, max(count, self.AHEAD))
+            if ahead is None and count < self.AHEAD:
+                ahead = self._ahead = self._positions(k, count)
+            if ahead is None:  # (an irregularity that fails somewhere: step by step, the error says where)
+                self._ahead = (0, np.empty((0, 0)), None)
+                return super().advance(k, count, record)
+        X, R = ahead[1][k - ahead[0]:k - ahead[0] + count], ahead[2][k - ahead[0]:k - ahead[0] + count]
+        j = 0
+        while j < count:
+            j += self._loop.steps(X[j:], R[j:], record)
+            if j < count:  # a step the loop leaves to Python
+                data = c.step(k + j, record and j == count - 1)
+                j += 1
+                if j == count:
+                    return data
+        c.t_end = (k + count) * c.dt
+        if not record:
+            return None
+        loop = self._loop
+        names = ("z", "vz", "az", "slab_z", "csl_z")[: 5 if loop.struct.layers else 3]
+        self._last = (dict(zip(names, loop.rail.copy())), loop.vehicle_out.copy(), loop.wheel_z.copy())
+        return c.record(X[-1], R[-1], loop.struct.last_iterations)
 
     def step(self, t):
         c = self.coupler

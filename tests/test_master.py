@@ -195,15 +195,17 @@ def test_track_with_too_few_contacts_is_refused(build):
 
 
 class FailingIrregularity:
-    """A perfect rail that fails after ``calls`` evaluations, like a record that ends early."""
+    """A perfect rail that ends ``length`` m ahead of the foremost wheel of the first call,
+    like a record that ends early."""
 
-    def __init__(self, calls):
-        self.calls = calls
+    def __init__(self, length):
+        self.length, self.end = length, None
 
     def at(self, x):
-        self.calls -= 1
-        if self.calls < 0:
-            raise ValueError("irregularity record ends at x = 12.0 m")
+        if self.end is None:
+            self.end = float(np.max(x)) + self.length
+        if np.max(x) > self.end:
+            raise ValueError(f"irregularity record ends at x = {self.end} m")
         return np.zeros_like(x)
 
 
@@ -212,7 +214,7 @@ def test_interrupted_run_leaves_a_readable_file_marked_incomplete(tmp_path):
 
     scenario = Scenario(distance_m=5.0, coupling="monolithic", plots=False, output_every=10)
     with pytest.raises(CouplingError, match=r"step \d+ .*record ends"):
-        run(scenario, tmp_path / "run", progress=False, irregularity=FailingIrregularity(300))
+        run(scenario, tmp_path / "run", progress=False, irregularity=FailingIrregularity(3.0))
     with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
         assert not f.attrs["complete"]
         assert "record ends" in f.attrs["note"]

@@ -1,0 +1,486 @@
+/* Compiled stepping kernels of the slab track (see fmu_track/kernels.py and docs/model.md,
+ * "Compiled stepping kernels"), plain C on plain arrays: included by fmu_track/_kernels.c (their
+ * Python bindings) and by orchestrator/_monolithic.c (the compiled monolithic loop), so that
+ * both run the same code and give the same bits.
+ *
+ *   free_increment: d = K_eff^-1 (B Y + r f_n) - s   (the history product B Y = sum_m A_m
+ *                   (c_u u + c_v v + c_a a) over the symmetric banded K, M, C, an optional
+ *                   scatter of the previous loads, one banded Cholesky solve, an optional
+ *                   subtraction), eqs. 18-20 of the paper and Chung & Hulbert (1993);
+ *   advance:        Y1 = G [u0; v0; a0; d] with the scheme's 3 x 4 update matrix G;
+ *   track_predict, track_commit, track_response: one whole step of the track on its moving
+ *                   window (fmu_track/model.py SlabTrack): the contacts' elements and Hermite
+ *                   shape functions, the free increment, the free rail response and the
+ *                   compliance at the contacts; the load response K_eff^-1 sum_j F_j S_j^T and
+ *                   the update; the rail and layer response for given end-of-step forces;
+ *   contact_solve:  the Hertz contact Newton of orchestrator/contact.py solve_contact.
+ *
+ * The banded solve is LAPACK dpbtrs's (A = U^T U, U upper banded) with the factor kept twice,
+ * by columns and by rows, so that both substitutions are dot products over contiguous memory;
+ * for the common half-bandwidths the loops are unrolled (constant trip counts) and the sums
+ * split so that only the latest unknowns are on the critical path. Each A_m is kept as its
+ * kd + 1 upper diagonals; one pass per diagonal adds its upper and lower parts. The loops that
+ * stream over the window are compiled twice (AVX2 and baseline x86-64, chosen at load time);
+ * floating-point contraction is off, so both give the same bits.
+ */
+#ifndef VTIM_TRACK_CORE_H
+#define VTIM_TRACK_CORE_H
+#include <Python.h> /* Py_ssize_t */
+
+#include <math.h>
+#include <string.h>
+
+typedef Py_ssize_t index_t; /* sizes and DOF indices: numpy's intp on every platform (C long is 32 bits on Windows) */
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define STREAMING __attribute__((target_clones("avx2", "default")))
+#else
+#define STREAMING
+#endif
+
+typedef struct {
+    index_t n;               /* size of the system */
+    index_t kd;              /* half-bandwidth of the factor and of every history matrix */
+    const double *band;   /* 3 x (kd + 1) x n: band[(m (kd + 1) + k) n + i] = A_m[i, i + k], A = K, M, C */
+    const index_t *dense;    /* kd + 1: bit m set where diagonal k of A_m is streamed from band */
+    index_t n_sparse;        /* entries of the other diagonals (those with few nonzeros) */
+    const index_t *sparse_at;      /* 2 x n_sparse: row i, diagonal k */
+    const double *sparse_value; /* n_sparse x 3: A_m[i, i + k] for K, M, C (0 where streamed) */
+    const double *cols;   /* n x kd: cols[j kd + i] = U[j - kd + i, j] (0 above the matrix) */
+    const double *rows;   /* n x kd: rows[j kd + k] = U[j, j + 1 + k] (0 past its end) */
+    const double *rdiag;  /* 1 / U[j, j] */
+    double *work;         /* 3 n doubles of scratch */
+} stepper_t;
+
+/* -- banded Cholesky solve ------------------------------------------------------------------ */
+
+/* U^T y = b (forward, row j of U^T is column j of U) then U x = y (backward, rows of U), in
+ * place; KD is the half-bandwidth, a constant where the caller inlines it. The oldest terms go
+ * to four partial sums, the two newest last. */
+static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, const index_t KD, double *restrict x)
+{
+    const index_t n = s->n;
+    const double *restrict cols = s->cols, *restrict rows = s->rows, *restrict rd = s->rdiag;
+    index_t j = 0;
+    for (; j < n && j < KD; ++j) { /* the first rows: fewer terms */
+        double acc = x[j];
+        for (index_t i = KD - j; i < KD; ++i)
+            acc -= cols[j * KD + i] * x[j - KD + i];
+        x[j] = acc * rd[j];
+    }
+    for (; j < n; ++j) {
+        const double *c = cols + j * KD, *xx = x + j - KD;
+        double a[4] = {0.0, 0.0, 0.0, 0.0};
+#pragma GCC unroll 16
+        for (index_t i = 0; i < KD - 2; ++i)
+            a[i & 3] += c[i] * xx[i];
+        double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
+        if (KD >= 2)
+            acc -= c[KD - 2] * xx[KD - 2];
+        x[j] = (acc - c[KD - 1] * xx[KD - 1]) * rd[j];
+    }
+    j = n - 1;
+    for (; j >= 0 && j >= n - KD; --j) { /* the last rows: fewer terms */
+        double acc = x[j];
+        for (index_t k = 0; j + 1 + k < n; ++k)
+            acc -= rows[j * KD + k] * x[j + 1 + k];
+        x[j] = acc * rd[j];
+    }
+    for (; j >= 0; --j) {
+        const double *r = rows + j * KD, *xx = x + j + 1;
+        double a[4] = {0.0, 0.0, 0.0, 0.0};
+#pragma GCC unroll 16
+        for (index_t k = KD - 1; k >= 2; --k)
+            a[k & 3] += r[k] * xx[k];
+        double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
+        if (KD >= 2)
+            acc -= r[1] * xx[1];
+        x[j] = (acc - r[0] * xx[0]) * rd[j];
+    }
+}
+
+static void banded_solve(const stepper_t *s, double *x)
+{
+    switch (s->kd) { /* the half-bandwidths of the track variants, unrolled; any other generic */
+    case 11: solve_kd(s, 11, x); break;
+    case 9: solve_kd(s, 9, x); break;
+    case 7: solve_kd(s, 7, x); break;
+    case 5: solve_kd(s, 5, x); break;
+    case 3: solve_kd(s, 3, x); break;
+    default: solve_kd(s, s->kd, x); break;
+    }
+}
+
+/* -- history product ------------------------------------------------------------------------ */
+
+/* out += sum_t A_t z_t over diagonal k (and its mirror) of T terms (a constant where inlined),
+ * b[t][i] = A_t[i, i + k]: one pass over out adds the upper and the lower part */
+static inline __attribute__((always_inline)) void diagonal_t(index_t n, index_t k, const double *const *b,
+                                                             const double *const *z, const int T, double *restrict out)
+{
+    if (k == 0) {
+        for (index_t i = 0; i < n; ++i) {
+            double acc = 0.0;
+            for (int t = 0; t < T; ++t)
+                acc += b[t][i] * z[t][i];
+            out[i] += acc;
+        }
+        return;
+    }
+    for (index_t i = 0; i < k && i < n - k; ++i) { /* upper part only */
+        double acc = 0.0;
+        for (int t = 0; t < T; ++t)
+            acc += b[t][i] * z[t][i + k];
+        out[i] += acc;
+    }
+    for (index_t i = k; i < n - k; ++i) { /* both */
+        double up = 0.0, low = 0.0;
+        for (int t = 0; t < T; ++t) {
+            up += b[t][i] * z[t][i + k];
+            low += b[t][i - k] * z[t][i - k];
+        }
+        out[i] += up + low;
+    }
+    for (index_t i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
+        double acc = 0.0;
+        for (int t = 0; t < T; ++t)
+            acc += b[t][i - k] * z[t][i - k];
+        out[i] += acc;
+    }
+}
+
+/* out = sum of A_m z_m over the terms m with used[m] (of K, M, C): the streamed diagonals, then
+ * the few entries of the others */
+STREAMING static void symmetric_products(const stepper_t *s, const double *z, const int *used, double *restrict out)
+{
+    const index_t n = s->n, kd = s->kd;
+    memset(out, 0, n * sizeof(double));
+    for (index_t k = 0; k <= kd && k < n; ++k) {
+        const double *b[3], *zz[3];
+        int t = 0;
+        for (int m = 0; m < 3; ++m)
+            if (used[m] && (s->dense[k] >> m & 1)) {
+                b[t] = s->band + (m * (kd + 1) + k) * n;
+                zz[t++] = z + m * n;
+            }
+        if (t == 3)
+            diagonal_t(n, k, b, zz, 3, out);
+        else if (t == 2)
+            diagonal_t(n, k, b, zz, 2, out);
+        else if (t == 1)
+            diagonal_t(n, k, b, zz, 1, out);
+    }
+    for (int m = 0; m < 3; ++m) {
+        if (!used[m])
+            continue;
+        const double *zm = z + m * n;
+        for (index_t p = 0; p < s->n_sparse; ++p) {
+            const index_t i = s->sparse_at[p], k = s->sparse_at[s->n_sparse + p];
+            const double v = s->sparse_value[3 * p + m];
+            out[i] += v * zm[i + k];
+            if (k)
+                out[i + k] += v * zm[i];
+        }
+    }
+}
+
+/* d = K_eff^-1 (sum_m A_m (c_u u + c_v v + c_a a) + r f_n) - sub, coef[3 m + (0, 1, 2)] = the
+ * c_u, c_v, c_a of A_m (K, M, C); a term with no coefficient is skipped; f_n = values at dofs */
+STREAMING static void free_increment_c(const stepper_t *s, const double *coef, const double *Y, double *restrict out,
+                                       index_t n_load, const index_t *load_dofs, const double *load_values, double r,
+                                       const double *sub)
+{
+    const index_t n = s->n;
+    const double *u = Y, *v = Y + n, *a = Y + 2 * n;
+    int used[3];
+    for (index_t m = 0; m < 3; ++m) {
+        const double cu = coef[3 * m], cv = coef[3 * m + 1], ca = coef[3 * m + 2];
+        double *restrict z = s->work + m * n;
+        used[m] = cu != 0.0 || cv != 0.0 || ca != 0.0;
+        if (used[m])
+            for (index_t i = 0; i < n; ++i)
+                z[i] = cu * u[i] + cv * v[i] + ca * a[i];
+    }
+    symmetric_products(s, s->work, used, out);
+    for (index_t k = 0; k < n_load; ++k)
+        out[load_dofs[k]] += r * load_values[k];
+    banded_solve(s, out);
+    if (sub)
+        for (index_t i = 0; i < n; ++i)
+            out[i] -= sub[i];
+}
+
+/* out = [u + d, G1 (v, a, d), G2 (v, a, d)] (out may be Y itself) */
+STREAMING static void advance_c(index_t n, const double *G, const double *Y, const double *d, double *out)
+{
+    const double *u = Y, *v = Y + n, *a = Y + 2 * n;
+    double *u1 = out, *v1 = out + n, *a1 = out + 2 * n;
+    const double g5 = G[5], g6 = G[6], g7 = G[7], g9 = G[9], g10 = G[10], g11 = G[11];
+    for (index_t i = 0; i < n; ++i) {
+        const double vi = v[i], ai = a[i], di = d[i];
+        u1[i] = u[i] + di;
+        v1[i] = g5 * vi + g6 * ai + g7 * di;
+        a1[i] = g9 * vi + g10 * ai + g11 * di;
+    }
+}
+
+/* -- the track on its window ---------------------------------------------------------------- */
+
+typedef struct {
+    stepper_t s;
+    const double *coef;             /* 3 x 3: the step's history coefficients (K, M, C rows) */
+    const double *coef_equilibrium; /* Newmark's equilibrium form (NULL for generalised-alpha) */
+    index_t use_equilibrium;           /* 1: the committed state is in equilibrium, load_response holds K_eff^-1 f */
+    index_t m;                         /* contacts */
+    index_t n_elements;
+    double x0;                      /* window origin (track coordinate of its first node) */
+    double per_element;             /* 1 / element length */
+    double r;                       /* factor of the previous load (generalised-alpha), 0 for Newmark */
+    const double *shape;            /* 4 x 4: N_p = sum_q xi^q shape[4 q + p] (Hermite) */
+    const index_t *table;              /* n_elements x 16: rail rows of gain_rows, rail, slab, CSL DOFs */
+    const double *gain_rows;        /* n_rail x n: the rows of K_eff^-1 at the rail DOFs */
+    const index_t *support;            /* n_rail x 2: where each row is above 1e-20 of its largest entry */
+    const double *G;                /* 3 x 4 update of (u, v, a) from (u0, v0, a0, d) */
+    double *Y;                      /* 3 n: the committed state [u, v, a] */
+    double *d_free;                 /* n: the pending step's increment for zero end-of-step load */
+    double *load_response;          /* n: K_eff^-1 sum_j F_j S_j^T of the last commit */
+    double *x;                      /* m: the pending step's contact positions */
+    index_t *element;                  /* m: their elements */
+    double *N;                      /* 4 m: their shape functions */
+    double *free_;                  /* 3 m: free rail z, vz, az at the contacts */
+    double *compliance;             /* m x m: dz_j / dF_k */
+    double *prev_x, *prev_F;        /* m each: the committed forces and where they act */
+    index_t *prev_element;             /* m scratch: their elements now */
+    index_t *load_dofs;                /* 4 m scratch: the DOFs of the previous load */
+    double *load_values;            /* 4 m scratch: its values */
+} track_t;
+
+/* elements and Hermite shape functions at positions x (checked by the caller to lie in the window) */
+static void locate(const track_t *t, const double *x, index_t *element, double *N)
+{
+    for (index_t j = 0; j < t->m; ++j) {
+        const double scaled = (x[j] - t->x0) * t->per_element;
+        index_t e = (index_t)scaled;
+        if (e > t->n_elements - 1)
+            e = t->n_elements - 1;
+        if (e < 0)
+            e = 0;
+        const double xi = scaled - (double)e, p[4] = {1.0, xi, xi * xi, xi * xi * xi};
+        element[j] = e;
+        for (index_t q = 0; q < 4; ++q)
+            N[4 * j + q] = p[0] * t->shape[q] + p[1] * t->shape[4 + q] + p[2] * t->shape[8 + q] + p[3] * t->shape[12 + q];
+    }
+}
+
+/* the free increment of the step to positions x, the free rail response and the compliance */
+static void track_predict_c(track_t *t, const double *x)
+{
+    const index_t m = t->m, n = t->s.n;
+    memcpy(t->x, x, m * sizeof(double));
+    locate(t, t->x, t->element, t->N);
+    if (t->coef_equilibrium && t->use_equilibrium) { /* Newmark from equilibrium: subtract K_eff^-1 f_n */
+        free_increment_c(&t->s, t->coef_equilibrium, t->Y, t->d_free, 0, NULL, NULL, 0.0, t->load_response);
+    } else if (t->r != 0.0) { /* generalised-alpha: the load at the start of the step, where it acts now */
+        locate(t, t->prev_x, t->prev_element, t->load_values);
+        for (index_t j = 0; j < m; ++j) {
+            const index_t *row = t->table + 16 * t->prev_element[j];
+            for (index_t p = 0; p < 4; ++p) {
+                t->load_values[4 * j + p] *= t->prev_F[j];
+                t->load_dofs[4 * j + p] = row[4 + p];
+            }
+        }
+        free_increment_c(&t->s, t->coef, t->Y, t->d_free, 4 * m, t->load_dofs, t->load_values, t->r, NULL);
+    } else {
+        free_increment_c(&t->s, t->coef, t->Y, t->d_free, 0, NULL, NULL, 0.0, NULL);
+    }
+    const double *Y = t->Y, *d = t->d_free, *G = t->G, *N = t->N, *K = t->gain_rows;
+    for (index_t j = 0; j < m; ++j) {
+        const index_t *row = t->table + 16 * t->element[j];
+        double at[4] = {0.0, 0.0, 0.0, 0.0};
+        for (index_t p = 0; p < 4; ++p) {
+            const double w = N[4 * j + p];
+            const index_t dof = row[4 + p];
+            at[0] += w * Y[dof];
+            at[1] += w * Y[n + dof];
+            at[2] += w * Y[2 * n + dof];
+            at[3] += w * d[dof];
+        }
+        for (index_t r = 0; r < 3; ++r)
+            t->free_[r * m + j] = G[4 * r] * at[0] + G[4 * r + 1] * at[1] + G[4 * r + 2] * at[2] + G[4 * r + 3] * at[3];
+    }
+    for (index_t j = 0; j < m; ++j) { /* N_j . K_eff^-1 . N_k over the rail DOFs */
+        const index_t *rj = t->table + 16 * t->element[j];
+        for (index_t k = 0; k < m; ++k) {
+            const index_t *rk = t->table + 16 * t->element[k];
+            double acc = 0.0;
+            for (index_t p = 0; p < 4; ++p) {
+                const double *g = K + rj[p] * n;
+                acc += N[4 * j + p] * (g[rk[4]] * N[4 * k] + g[rk[5]] * N[4 * k + 1] + g[rk[6]] * N[4 * k + 2] +
+                                       g[rk[7]] * N[4 * k + 3]);
+            }
+            t->compliance[j * m + k] = acc;
+        }
+    }
+}
+
+/* lr (n) = sum_j F_j sum_p N_jp K_eff^-1[rail row jp, :] over the rows' numerical support (zero
+ * beyond it), four rows per pass; Y += the step for d = d_free + lr; the load recorded */
+STREAMING static void track_commit_c(track_t *t, const double *F)
+{
+    const index_t m = t->m, n = t->s.n;
+    double *restrict lr = t->load_response;
+    index_t lo = n, hi = 0;
+    for (index_t j = 0; j < m; ++j)
+        for (index_t p = 0; p < 4; ++p) {
+            const index_t *range = t->support + 2 * t->table[16 * t->element[j] + p];
+            lo = range[0] < lo ? range[0] : lo;
+            hi = range[1] > hi ? range[1] : hi;
+        }
+    memset(lr, 0, n * sizeof(double));
+    for (index_t j = 0; j < m; ++j) {
+        const index_t *row = t->table + 16 * t->element[j];
+        const double *restrict g0 = t->gain_rows + row[0] * n, *restrict g1 = t->gain_rows + row[1] * n,
+                     *restrict g2 = t->gain_rows + row[2] * n, *restrict g3 = t->gain_rows + row[3] * n;
+        const double c0 = F[j] * t->N[4 * j], c1 = F[j] * t->N[4 * j + 1], c2 = F[j] * t->N[4 * j + 2],
+                     c3 = F[j] * t->N[4 * j + 3];
+        for (index_t i = lo; i < hi; ++i)
+            lr[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
+    }
+    double *restrict d = t->s.work; /* (scratch until the next predict) */
+    for (index_t i = 0; i < n; ++i)
+        d[i] = t->d_free[i] + lr[i];
+    advance_c(n, t->G, t->Y, d, t->Y);
+    memcpy(t->prev_x, t->x, m * sizeof(double));
+    memcpy(t->prev_F, F, m * sizeof(double));
+}
+
+/* rail z, vz, az (3 m) and, with layers, slab and CSL z (2 m) at the contacts at the end of the
+ * pending step for forces F: the free response plus the scheme's dY/dd times the compliance F */
+static void track_response_c(const track_t *t, const double *F, int layers, double *out)
+{
+    const index_t m = t->m, n = t->s.n;
+    for (index_t j = 0; j < m; ++j) {
+        double cf = 0.0;
+        for (index_t k = 0; k < m; ++k)
+            cf += t->compliance[j * m + k] * F[k];
+        for (index_t r = 0; r < 3; ++r)
+            out[r * m + j] = t->free_[r * m + j] + t->G[4 * r + 3] * cf;
+    }
+    if (!layers)
+        return;
+    for (index_t layer = 0; layer < 2; ++layer)
+        for (index_t j = 0; j < m; ++j) {
+            const index_t *dofs = t->table + 16 * t->element[j] + 8 + 4 * layer;
+            double acc = 0.0;
+            for (index_t p = 0; p < 4; ++p) {
+                double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF */
+                for (index_t k = 0; k < m; ++k) {
+                    const index_t *rk = t->table + 16 * t->element[k];
+                    for (index_t q = 0; q < 4; ++q)
+                        lr += F[k] * t->N[4 * k + q] * t->gain_rows[rk[q] * n + dofs[p]];
+                }
+                acc += t->N[4 * j + p] * (t->Y[dofs[p]] + (t->d_free[dofs[p]] + lr));
+            }
+            out[(3 + layer) * m + j] = acc;
+        }
+}
+
+/* Hertz contact Newton of orchestrator/contact.py solve_contact (its docstring has the method):
+ * F = c max(delta, 0)^{3/2}, delta = offset + coupling F, Jacobian I - 1.5 c sqrt(delta) coupling,
+ * solved by Gaussian elimination with partial pivoting (as LAPACK dgesv). Returns the
+ * iterations, -1 if not converged in max_iter, -2 for a singular Jacobian; step holds the last
+ * update. work: n (n + 3) doubles. */
+static index_t contact_newton_c(index_t n, double c, const double *offset, const double *coupling, double *F,
+                             double limit, double force_scale, index_t max_iter, double *step, double *work)
+{
+    double *J = work, *root = work + n * n, *delta = root + n, *change = delta + n;
+    for (index_t it = 1; it <= max_iter; ++it) {
+        for (index_t i = 0; i < n; ++i) {
+            double d = offset[i];
+            const double *row = coupling + i * n;
+            double acc = 0.0;
+            for (index_t k = 0; k < n; ++k)
+                acc += row[k] * F[k];
+            d = acc + d;
+            d = d > 0.0 ? d : 0.0;
+            delta[i] = d;
+            root[i] = sqrt(d) * c;
+            step[i] = F[i] - d * root[i]; /* residual, solved in place */
+            for (index_t k = 0; k < n; ++k)
+                J[i * n + k] = root[i] * (-1.5 * row[k]) + (i == k ? 1.0 : 0.0);
+        }
+        for (index_t k = 0; k < n; ++k) { /* LU with partial pivoting, applied to the residual */
+            index_t p = k;
+            for (index_t i = k + 1; i < n; ++i)
+                if (fabs(J[i * n + k]) > fabs(J[p * n + k]))
+                    p = i;
+            if (J[p * n + k] == 0.0)
+                return -2;
+            if (p != k) {
+                for (index_t m = 0; m < n; ++m) {
+                    const double t = J[k * n + m];
+                    J[k * n + m] = J[p * n + m];
+                    J[p * n + m] = t;
+                }
+                const double t = step[k];
+                step[k] = step[p];
+                step[p] = t;
+            }
+            const double rp = 1.0 / J[k * n + k];
+            for (index_t i = k + 1; i < n; ++i) {
+                const double l = J[i * n + k] * rp;
+                for (index_t m = k + 1; m < n; ++m)
+                    J[i * n + m] -= l * J[k * n + m];
+                step[i] -= l * step[k];
+            }
+        }
+        for (index_t k = n - 1; k >= 0; --k) {
+            double acc = step[k];
+            for (index_t m = k + 1; m < n; ++m)
+                acc -= J[k * n + m] * step[m];
+            step[k] = acc / J[k * n + k];
+        }
+        double size = 0.0, least_root = INFINITY;
+        for (index_t i = 0; i < n; ++i) {
+            F[i] -= step[i];
+            size += step[i] * step[i];
+            least_root = root[i] < least_root ? root[i] : least_root;
+        }
+        if (size <= limit)
+            return it;
+        if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
+            double left = 0.0;
+            for (index_t i = 0; i < n; ++i) {
+                double ch = 0.0;
+                for (index_t k = 0; k < n; ++k)
+                    ch += coupling[i * n + k] * step[k];
+                change[i] = 0.375 * c * c * (ch * ch / root[i]);
+                left += change[i] * change[i];
+            }
+            if (left <= 1e-2 * limit)
+                return it;
+        }
+    }
+    return -1;
+}
+
+/* solve_contact's compiled path (orchestrator/contact.py): F (in: the start, out: the forces)
+ * solving F = Hertz(delta(F)), delta(F) = gap + coupling (F - guess), with the force scale
+ * max(F.F, 1) of the start and the limit tol^2 of it; contact_newton_c's result. work: n (n + 4). */
+static index_t contact_solve_c(index_t n, double c, const double *gap, const double *coupling, const double *guess,
+                               double *F, double tol, index_t max_iter, double *step, double *work)
+{
+    double *offset = work + n * (n + 3), scale = 0.0;
+    for (index_t i = 0; i < n; ++i)
+        scale += F[i] * F[i];
+    scale = scale > 1.0 ? scale : 1.0;
+    for (index_t i = 0; i < n; ++i) {
+        double acc = 0.0;
+        for (index_t k = 0; k < n; ++k)
+            acc += coupling[i * n + k] * guess[k];
+        offset[i] = gap[i] - acc;
+    }
+    return contact_newton_c(n, c, offset, coupling, F, tol * tol * scale, scale, max_iter, step, work);
+}
+
+#endif

@@ -1,0 +1,156 @@
+/* The compiled monolithic loop (orchestrator/monolithic.py, issue 16): many steps of the
+ * `monolithic` scheme (orchestrator/schemes.py Monolithic.step) in one call, with the very
+ * functions the track and the vehicle step with (fmu_track/track_core.h, fmu_vehicle/affine.h)
+ * called in the same order on the same numbers, so that the records equal those of the
+ * Python step, and so of co-simulation, bit for bit.
+ *
+ * Per step, for the wheelset positions x and the irregularity r under them (made beforehand in
+ * Python for the whole stretch): the vehicle's free step Y1 = A Y + b, the track's free step to x,
+ * the gap at the last forces (vehicle z - rail z of those forces, with the static offset and r),
+ * the contact Newton from the extrapolated forces (contact_solve_c), and both commits.
+ *
+ * A step that the loop does not make as the Python step would (a shift of the track window due,
+ * positions outside it or not finite, a Newton that fails, forces that are not finite) is left
+ * undone: the call returns the steps made, and the caller makes that step in Python, which
+ * shifts the window or raises the error with its message. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include "affine.h"
+#include "track_core.h"
+
+typedef struct {
+    index_t n;                  /* wheelsets = track contacts */
+    index_t ny, nd, n_out;      /* vehicle state 3 n_dof, n_dof, outputs */
+    const double *A, *b;        /* ny x ny, ny: Y1 = A Y + b */
+    const double *S;            /* n x nd: wheelset DOFs */
+    const double *Cv;           /* n x n: vehicle compliance */
+    const double *Dv;           /* ny x n: Y_end = Y1 + D F */
+    const double *Q, *cst, *x_rate, *gain; /* outputs: Q Y1 + cst + (t + dt) x_rate + gain F */
+    double *Yv;                 /* ny: the vehicle's committed state (updated in place) */
+    double t_vehicle, dt_vehicle; /* the vehicle's time (accumulated as it does) and step */
+    double t_track, dt_track;   /* the track's */
+    double hertz, tol;          /* F = hertz delta^3/2 per wheelset; Newton tolerance */
+    index_t max_iter;
+    double *force, *force_before; /* n each: the last two steps' forces (updated) */
+    const double *offset;       /* n: static offset of the gap */
+    double shift_limit;         /* a step whose rearmost contact is this far past x0 shifts the window (inf: never) */
+    double length;              /* window length */
+    index_t in_equilibrium;     /* Newmark track: steps since a full step; a full one every `equilibrium_every` */
+    index_t equilibrium_every;
+    index_t use_equilibrium;    /* the track's load_response holds K_eff^-1 f of the committed forces */
+    index_t iterations;         /* out: Newton iterations of the steps made */
+    index_t last_iterations;    /* out: of the last step made */
+    index_t layers;             /* record slab and CSL z too */
+    double *rail_out;           /* 5 n: the recorded step's rail z, vz, az, slab z, CSL z */
+    double *vehicle_out;        /* n_out: its vehicle outputs */
+    double *wheel_z;            /* n: its wheelset z */
+    double *work;               /* ny + n_out + 2 n (n + 6) doubles of scratch */
+} loop_t;
+
+/* the vehicle's wheelset z for forces F in the pending state Y1: S Y1 + (Cv F + 0) (wheelset_z) */
+static void wheelset_z(const loop_t *L, const double *Y1, const double *F, double *tmp, double *out)
+{
+    static const double zero[64] = {0.0};
+    affine_c(L->n, L->n, L->Cv, F, zero, 0.0, NULL, tmp);
+    affine_c(L->n, L->nd, L->S, Y1, tmp, 0.0, NULL, out);
+}
+
+/* Steps with positions X and irregularity R (count x n each), the last recorded if `record`;
+ * returns the steps made (fewer than count: the next one is for the caller to make). */
+static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, index_t count, int record)
+{
+    const index_t n = L->n;
+    double *Y1 = L->work, *gap = Y1 + L->ny, *wz = gap + n, *coupling = wz + n, *start = coupling + n * n,
+           *step = start + n, *tmp = step + n, *rail = tmp + n, *newton = rail + 3 * n, *base = newton + n * (n + 4);
+    for (index_t s = 0; s < count; ++s) {
+        const double *x = X + s * n, *r = R + s * n;
+        double x_min = x[0], x_max = x[0], sum = 0.0;
+        for (index_t i = 0; i < n; ++i) {
+            x_min = x[i] < x_min ? x[i] : x_min;
+            x_max = x[i] > x_max ? x[i] : x_max;
+            sum += x[i] + r[i];
+        }
+        if (!isfinite(sum) || x_min - T->x0 >= L->shift_limit || x_min < T->x0 || x_max > T->x0 + L->length)
+            return s; /* a window shift, or an error the Python step names */
+        affine_c(L->ny, L->ny, L->A, L->Yv, L->b, 0.0, NULL, Y1);          /* vehicle.predict */
+        T->use_equilibrium = L->use_equilibrium;
+        track_predict_c(T, x);                                             /* track.predict */
+        wheelset_z(L, Y1, L->force, tmp, wz);
+        track_response_c(T, L->force, 0, rail);                            /* track.rail_z(guess) */
+        for (index_t i = 0; i < n; ++i) {
+            gap[i] = ((wz[i] + L->offset[i]) - rail[i]) - r[i];
+            const double e = 2.0 * L->force[i] - L->force_before[i];      /* extrapolated_force */
+            start[i] = (e >= 0.0 || e != e) ? e : 0.0;
+        }
+        for (index_t i = 0; i < n * n; ++i)
+            coupling[i] = L->Cv[i] - T->compliance[i];
+        const index_t it = contact_solve_c(n, L->hertz, gap, coupling, L->force, start, L->tol, L->max_iter, step,
+                                           newton);
+        double total = 0.0;
+        for (index_t i = 0; i < n; ++i)
+            total += start[i];
+        if (it < 0 || !isfinite(total))
+            return s; /* the Python step raises the Newton's or the forces' error */
+        const double *F = start;
+        if (record && s == count - 1) { /* read while the step is pending, as the FMUs' outputs are */
+            track_response_c(T, F, (int)L->layers, L->rail_out);
+            affine_c(L->n_out, L->ny, L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);
+            affine_c(L->n_out, n, L->gain, F, base, 0.0, NULL, L->vehicle_out); /* output_vector */
+            wheelset_z(L, Y1, F, tmp, L->wheel_z);
+        }
+        affine_c(L->ny, n, L->Dv, F, Y1, 0.0, NULL, L->Yv);                /* vehicle.commit */
+        L->t_vehicle += L->dt_vehicle;
+        track_commit_c(T, F);                                              /* track.commit */
+        L->t_track += L->dt_track;
+        L->in_equilibrium += 1;
+        L->use_equilibrium = L->in_equilibrium % L->equilibrium_every != 0;
+        memcpy(L->force_before, L->force, n * sizeof(double));
+        memcpy(L->force, F, n * sizeof(double));
+        L->iterations += it;
+        L->last_iterations = it;
+    }
+    return count;
+}
+
+/* steps(loop, track, X, R, record) -> steps made; X and R: count x n (the structures are
+ * trusted: orchestrator/monolithic.py and fmu_track/kernels.py build them) */
+static PyObject *py_steps(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 5) {
+        PyErr_Format(PyExc_TypeError, "steps takes 5 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    const int record = PyObject_IsTrue(args[4]);
+    if (record < 0)
+        return NULL;
+    Py_buffer b[4];
+    int k = 0;
+    for (; k < 4; ++k)
+        if (PyObject_GetBuffer(args[k], &b[k], PyBUF_C_CONTIGUOUS | (k < 2 ? PyBUF_WRITABLE : 0)) != 0)
+            break;
+    index_t made = -1;
+    if (k == 4) {
+        loop_t *L = b[0].buf;
+        track_t *T = b[1].buf;
+        const Py_ssize_t D = (Py_ssize_t)sizeof(double), row = L->n * D;
+        if (b[0].len == (Py_ssize_t)sizeof(loop_t) && b[1].len == (Py_ssize_t)sizeof(track_t) && T->m == L->n &&
+            L->n <= 64 && b[2].len % row == 0 && b[3].len == b[2].len)
+            made = steps_c(L, T, b[2].buf, b[3].buf, b[2].len / row, record);
+        else
+            PyErr_SetString(PyExc_ValueError, "steps: buffer sizes do not match");
+    }
+    for (int m = 0; m < k; ++m)
+        PyBuffer_Release(&b[m]);
+    return made < 0 ? NULL : PyLong_FromSsize_t(made);
+}
+
+static PyMethodDef methods[] = {
+    {"steps", (PyCFunction)(void (*)(void))py_steps, METH_FASTCALL,
+     "steps(loop, track, X, R, record): monolithic steps at positions X with irregularity R; the steps made"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_monolithic",
+                                    "The compiled monolithic loop.", -1, methods};
+
+PyMODINIT_FUNC PyInit__monolithic(void) { return PyModule_Create(&module); }
