@@ -210,9 +210,29 @@ STREAMING static void free_increment_c(const stepper_t *s, const double *coef, c
             out[i] -= sub[i];
 }
 
-/* out = [u + d, G1 (v, a, d), G2 (v, a, d)] (out may be Y itself) */
-STREAMING static void advance_c(index_t n, const double *G, const double *Y, const double *d, double *out)
+/* advance_c in place for d (+ lr where given): u, v, a distinct (restrict), so that the loop is
+ * vectorised */
+static inline __attribute__((always_inline)) void advance_in_place(index_t n, const double *G, double *restrict u,
+                                                                   double *restrict v, double *restrict a,
+                                                                   const double *restrict d,
+                                                                   const double *restrict lr)
 {
+    const double g5 = G[5], g6 = G[6], g7 = G[7], g9 = G[9], g10 = G[10], g11 = G[11];
+    for (index_t i = 0; i < n; ++i) {
+        const double vi = v[i], ai = a[i], di = lr ? d[i] + lr[i] : d[i];
+        u[i] += di;
+        v[i] = g5 * vi + g6 * ai + g7 * di;
+        a[i] = g9 * vi + g10 * ai + g11 * di;
+    }
+}
+
+/* out = [u + d, G1 (v, a, d), G2 (v, a, d)] (out may be Y itself) */
+__attribute__((unused)) STREAMING static void advance_c(index_t n, const double *G, const double *Y, const double *d, double *out)
+{
+    if (out == Y) {
+        advance_in_place(n, G, out, out + n, out + 2 * n, d, NULL);
+        return;
+    }
     const double *u = Y, *v = Y + n, *a = Y + 2 * n;
     double *u1 = out, *v1 = out + n, *a1 = out + 2 * n;
     const double g5 = G[5], g6 = G[6], g7 = G[7], g9 = G[9], g10 = G[10], g11 = G[11];
@@ -346,10 +366,7 @@ STREAMING static void track_commit_c(track_t *t, const double *F)
         for (index_t i = lo; i < hi; ++i)
             lr[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
     }
-    double *restrict d = t->s.work; /* (scratch until the next predict) */
-    for (index_t i = 0; i < n; ++i)
-        d[i] = t->d_free[i] + lr[i];
-    advance_c(n, t->G, t->Y, d, t->Y);
+    advance_in_place(n, t->G, t->Y, t->Y + n, t->Y + 2 * n, t->d_free, lr); /* the step for d = d_free + lr */
     memcpy(t->prev_x, t->x, m * sizeof(double));
     memcpy(t->prev_F, F, m * sizeof(double));
 }
