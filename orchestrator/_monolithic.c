@@ -40,11 +40,15 @@ typedef struct {
     index_t equilibrium_every;
     index_t use_equilibrium;    /* the track's load_response holds K_eff^-1 f of the committed forces */
     index_t iterations;         /* out: Newton iterations of the steps made */
-    index_t last_iterations;    /* out: of the last step made */
     index_t layers;             /* record slab and CSL z too */
-    double *rail_out;           /* 5 n: the recorded step's rail z, vz, az, slab z, CSL z */
-    double *vehicle_out;        /* n_out: its vehicle outputs */
-    double *wheel_z;            /* n: its wheelset z */
+    index_t capacity;           /* rows of the record buffers */
+    index_t rows;               /* out: rows recorded by the call */
+    index_t *record_step;       /* capacity: which step of the call each row is */
+    index_t *record_iterations; /* capacity: its Newton iterations */
+    double *record_force;       /* capacity x n: its forces */
+    double *record_rail;        /* capacity x 5 n: its rail z, vz, az, slab z, CSL z (rows of n) */
+    double *record_vehicle;     /* capacity x n_out: its vehicle outputs */
+    double *record_wheel_z;     /* capacity x n: its wheelset z */
     double *work;               /* ny + n_out + 2 n (n + 6) doubles of scratch */
 } loop_t;
 
@@ -56,13 +60,16 @@ static void wheelset_z(const loop_t *L, const double *Y1, const double *F, doubl
     affine_c(L->n, L->nd, L->S, Y1, tmp, 0.0, NULL, out);
 }
 
-/* Steps with positions X and irregularity R (count x n each), the last recorded if `record`;
- * returns the steps made (fewer than count: the next one is for the caller to make). */
-static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, index_t count, int record)
+/* Steps with positions X and irregularity R (count x n each), those with record[s] recorded
+ * (at most `capacity`); returns the steps made (fewer than count: the next one is for the
+ * caller to make). */
+static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, const unsigned char *record,
+                       index_t count)
 {
     const index_t n = L->n;
     double *Y1 = L->work, *gap = Y1 + L->ny, *wz = gap + n, *coupling = wz + n, *start = coupling + n * n,
            *step = start + n, *tmp = step + n, *rail = tmp + n, *newton = rail + 3 * n, *base = newton + n * (n + 4);
+    L->rows = 0;
     for (index_t s = 0; s < count; ++s) {
         const double *x = X + s * n, *r = R + s * n;
         double x_min = x[0], x_max = x[0], sum = 0.0;
@@ -90,14 +97,18 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
         double total = 0.0;
         for (index_t i = 0; i < n; ++i)
             total += start[i];
-        if (it < 0 || !isfinite(total))
+        if (it < 0 || !isfinite(total) || (record[s] && L->rows == L->capacity))
             return s; /* the Python step raises the Newton's or the forces' error */
         const double *F = start;
-        if (record && s == count - 1) { /* read while the step is pending, as the FMUs' outputs are */
-            track_response_c(T, F, (int)L->layers, L->rail_out);
+        if (record[s]) { /* read while the step is pending, as the FMUs' outputs are */
+            const index_t row = L->rows++;
+            L->record_step[row] = s;
+            L->record_iterations[row] = it;
+            memcpy(L->record_force + row * n, F, n * sizeof(double));
+            track_response_c(T, F, (int)L->layers, L->record_rail + row * 5 * n);
             affine_c(L->n_out, L->ny, L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);
-            affine_c(L->n_out, n, L->gain, F, base, 0.0, NULL, L->vehicle_out); /* output_vector */
-            wheelset_z(L, Y1, F, tmp, L->wheel_z);
+            affine_c(L->n_out, n, L->gain, F, base, 0.0, NULL, L->record_vehicle + row * L->n_out); /* output_vector */
+            wheelset_z(L, Y1, F, tmp, L->record_wheel_z + row * n);
         }
         affine_c(L->ny, n, L->Dv, F, Y1, 0.0, NULL, L->Yv);                /* vehicle.commit */
         L->t_vehicle += L->dt_vehicle;
@@ -108,35 +119,31 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
         memcpy(L->force_before, L->force, n * sizeof(double));
         memcpy(L->force, F, n * sizeof(double));
         L->iterations += it;
-        L->last_iterations = it;
     }
     return count;
 }
 
-/* steps(loop, track, X, R, record) -> steps made; X and R: count x n (the structures are
- * trusted: orchestrator/monolithic.py and fmu_track/kernels.py build them) */
+/* steps(loop, track, X, R, record) -> steps made; X and R: count x n, record: count bytes
+ * (the structures are trusted: orchestrator/monolithic.py and fmu_track/kernels.py build them) */
 static PyObject *py_steps(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     if (nargs != 5) {
         PyErr_Format(PyExc_TypeError, "steps takes 5 arguments (%zd given)", nargs);
         return NULL;
     }
-    const int record = PyObject_IsTrue(args[4]);
-    if (record < 0)
-        return NULL;
-    Py_buffer b[4];
+    Py_buffer b[5];
     int k = 0;
-    for (; k < 4; ++k)
+    for (; k < 5; ++k)
         if (PyObject_GetBuffer(args[k], &b[k], PyBUF_C_CONTIGUOUS | (k < 2 ? PyBUF_WRITABLE : 0)) != 0)
             break;
     index_t made = -1;
-    if (k == 4) {
+    if (k == 5) {
         loop_t *L = b[0].buf;
         track_t *T = b[1].buf;
         const Py_ssize_t D = (Py_ssize_t)sizeof(double), row = L->n * D;
         if (b[0].len == (Py_ssize_t)sizeof(loop_t) && b[1].len == (Py_ssize_t)sizeof(track_t) && T->m == L->n &&
-            L->n <= 64 && b[2].len % row == 0 && b[3].len == b[2].len)
-            made = steps_c(L, T, b[2].buf, b[3].buf, b[2].len / row, record);
+            L->n <= 64 && b[2].len % row == 0 && b[3].len == b[2].len && b[4].len * row == b[2].len)
+            made = steps_c(L, T, b[2].buf, b[3].buf, b[4].buf, b[4].len);
         else
             PyErr_SetString(PyExc_ValueError, "steps: buffer sizes do not match");
     }
@@ -147,7 +154,7 @@ static PyObject *py_steps(PyObject *self, PyObject *const *args, Py_ssize_t narg
 
 static PyMethodDef methods[] = {
     {"steps", (PyCFunction)(void (*)(void))py_steps, METH_FASTCALL,
-     "steps(loop, track, X, R, record): monolithic steps at positions X with irregularity R; the steps made"},
+     "steps(loop, track, X, R, record): monolithic steps at positions X with irregularity R, those with record[s] recorded; the steps made"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_monolithic",

@@ -251,6 +251,7 @@ class Coupler:
         # the rail with the static compression δ₀ at t = 0 (MODEL.md §5).
         self.offset = hertz.compression(loads) + rail0 + self.r(x0) - wheel0
         self.total_iterations = 0
+        self.steps_done = 0  # steps made (k + 1 of the last one): where a failed run stopped
         self.recording = True  # whether the step being made will be recorded
         self._nan = np.full(self.n, np.nan)  # what results hold for outputs an FMU lacks
         self._nan.flags.writeable = False
@@ -293,20 +294,24 @@ class Coupler:
         try:
             x, r, iterations = self._scheme.step(t)
             self.total_iterations += iterations
+            self.steps_done = k + 1
             return self.record(x, r, iterations) if record else None
         except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
             raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
 
-    def advance(self, k: int, count: int, record: bool = True) -> StepData | None:
-        """Steps k … k + count − 1 (from t_k to t_{k+count}); what the results need of the last
-        if ``record``. The same as :meth:`step` count times (monolithic: in one compiled call)."""
-        return self._scheme.advance(k, count, record)
+    def advance(self, k: int, count: int, record, sink) -> None:
+        """Steps k … k + count − 1 (from t_k to t_{k+count}); what the results need of those
+        where ``record`` (count booleans) given to ``sink`` as each is made (so a failure
+        later keeps them). The same as :meth:`step` count times (monolithic: in compiled
+        calls, orchestrator/monolithic.py)."""
+        self._scheme.advance(k, count, np.asarray(record, dtype=bool), sink)
 
-    def record(self, x: np.ndarray, r: np.ndarray, iterations: int) -> StepData:
-        """What the results keep of the step just made (read after the forces were set)."""
+    def record(self, x: np.ndarray, r: np.ndarray, iterations: int, force: np.ndarray | None = None) -> StepData:
+        """What the results keep of the step just made (read after the forces were set), or of
+        an earlier one of ``force`` (the scheme's outputs and ``t_end`` set for it)."""
         nan = self._nan
         wheel_z, rail, car_az, car_z = self._scheme.outputs()
-        return StepData(self.t_end, x, self.force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
+        return StepData(self.t_end, x, self.force if force is None else force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
                         rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z, iterations)
 
 

@@ -38,12 +38,16 @@ class _Loop(ctypes.Structure):
                 ("force", _ptr), ("force_before", _ptr), ("offset", _ptr),
                 ("shift_limit", _double), ("length", _double),
                 ("in_equilibrium", _index), ("equilibrium_every", _index), ("use_equilibrium", _index),
-                ("iterations", _index), ("last_iterations", _index), ("layers", _index),
-                ("rail_out", _ptr), ("vehicle_out", _ptr), ("wheel_z", _ptr), ("work", _ptr)]
+                ("iterations", _index), ("layers", _index), ("capacity", _index), ("rows", _index),
+                ("record_step", _ptr), ("record_iterations", _ptr), ("record_force", _ptr), ("record_rail", _ptr),
+                ("record_vehicle", _ptr), ("record_wheel_z", _ptr), ("work", _ptr)]
 
 
 class CompiledLoop:
-    """The loop's structure over a coupler's cores (vehicle, track) and forces."""
+    """The loop's structure over a coupler's cores (vehicle, track) and forces; a call records
+    at most ``CAPACITY`` steps."""
+
+    CAPACITY = 512
 
     def __init__(self, coupler):
         vehicle, track = coupler.cores
@@ -51,8 +55,11 @@ class CompiledLoop:
         ops = vehicle._operators(coupler.dt)
         stepper = track.stepper(coupler.dt)
         n, ny, n_out = vehicle.n_wheelsets, vehicle.Y.size, vehicle._Q.shape[0]
-        self.rail = np.zeros((5, n))
-        self.vehicle_out, self.wheel_z = np.zeros(n_out), np.zeros(n)
+        rows = self.CAPACITY
+        self.record_step, self.record_iterations = np.zeros(rows, dtype=np.intp), np.zeros(rows, dtype=np.intp)
+        self.record_force, self.record_rail = np.zeros((rows, n)), np.zeros((rows, 5, n))
+        self.record_vehicle, self.record_wheel_z = np.zeros((rows, n_out)), np.zeros((rows, n))
+        self.rail_names = ("z", "vz", "az", "slab_z", "csl_z")[: 5 if track._layered else 3]
         self._offset = np.ascontiguousarray(coupler.offset, dtype=float)
         self._work = np.zeros(ny + n_out + 2 * n * (n + 6))
         self._keep = ops  # the operators' arrays stay alive while the structure points at them
@@ -63,12 +70,14 @@ class CompiledLoop:
             None, 0.0, ops["dt"], 0.0, stepper.dt, coupler.hertz.coefficient, coupler.tol, coupler.max_iter,
             None, None, _address(self._offset),
             track.shift_limit, track.fem.length,
-            0, FULL_STEP_EVERY, 0, 0, 0, int(track._layered),
-            *map(_address, (self.rail, self.vehicle_out, self.wheel_z, self._work)))
+            0, FULL_STEP_EVERY, 0, 0, int(track._layered), rows, 0,
+            *map(_address, (self.record_step, self.record_iterations, self.record_force, self.record_rail,
+                            self.record_vehicle, self.record_wheel_z, self._work)))
 
-    def steps(self, X: np.ndarray, R: np.ndarray, record: bool) -> int:
-        """Steps to positions X with irregularity R (count × n), the last recorded if ``record``:
-        the cores' and the coupler's state taken in, and given back; the steps made."""
+    def steps(self, X: np.ndarray, R: np.ndarray, record: np.ndarray) -> int:
+        """Steps to positions X with irregularity R (count × n), those where ``record`` (count
+        bytes) recorded into the ``record_*`` rows (``struct.rows`` of them): the cores' and the
+        coupler's state taken in, and given back; the steps made."""
         c, vehicle, track, s = self.coupler, self.vehicle, self.track, self.struct
         arrays = (vehicle.Y, c.force, c.force_before)
         if len(self._arrays) != 3 or any(a is not b for a, b in zip(arrays, self._arrays)):  # (a Python step or a restore replaced them)

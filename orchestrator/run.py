@@ -22,8 +22,8 @@ from .results import ResultWriter, excitation_attrs, plot, summary
 from .scenario import Scenario, ScenarioError, check_before_run, describe
 
 STRETCH = 500
-"""Most steps made in one :meth:`Coupler.advance` (a stretch ends at each recorded step): a
-signal or a due checkpoint waits at most that long (≈ 20–40 ms)."""
+"""Steps made in one :meth:`Coupler.advance`: a signal or a due checkpoint waits at most that
+long (≈ 15–40 ms)."""
 
 
 def resolve_fmu(name: str, options: dict) -> Path:
@@ -190,15 +190,14 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     bar = tqdm(total=steps, initial=first, disable=not progress, unit="step", mininterval=0.5,
                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}] {postfix}")
     started = time.perf_counter()
-    done = shown = first
+    done = shown = coupler.steps_done = first
     every = scenario.output_every
     _Signals.stepping = True
     try:
-        while done < steps:  # stretches up to the next recorded step, at most STRETCH steps
-            count = min(every - done % every, steps - done, STRETCH)
-            data = coupler.advance(done, count, record=(done + count) % every == 0 or done + count == steps)
-            if data is not None:
-                writer.add(data)
+        while done < steps:  # in stretches of STRETCH steps
+            count = min(steps - done, STRETCH)
+            ends = np.arange(done + 1, done + count + 1)  # the steps' end indices k + 1
+            coupler.advance(done, count, (ends % every == 0) | (ends == steps), writer.add)
             done += count
             if _Signals.requested:
                 break
@@ -214,7 +213,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     except BaseException as exc:
         _Signals.stepping = False
         bar.close()
-        writer.close(False, note=f"stopped at step {done + 1} of {steps}: {' '.join(str(exc).split())}")
+        writer.close(False, note=f"stopped at step {coupler.steps_done + 1} of {steps}: {' '.join(str(exc).split())}")
         if pair:
             pair.free()
         raise

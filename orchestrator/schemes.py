@@ -68,12 +68,13 @@ class Scheme:
         """Advance from t to t + Δt; (x, r, contact iterations) at the end of the step."""
         raise NotImplementedError
 
-    def advance(self, k: int, count: int, record: bool):
+    def advance(self, k: int, count: int, record: np.ndarray, sink) -> None:
         """Steps k … k + count − 1 (:meth:`Coupler.advance`): one :meth:`Coupler.step` each."""
         c = self.coupler
-        for j in range(k, k + count - 1):
-            c.step(j, False)
-        return c.step(k + count - 1, record)
+        for j, rec in enumerate(record.tolist()):
+            data = c.step(k + j, rec)
+            if data is not None:
+                sink(data)
 
     def state(self) -> dict:
         """What :meth:`restore` needs to go on bit for bit after a checkpoint (between steps):
@@ -286,16 +287,18 @@ class Monolithic(Scheme):
         except Exception:
             return None
 
-    def advance(self, k, count, record):
-        """The steps in the compiled loop where it runs these cores (bit for bit as :meth:`step`);
-        those it leaves (a window shift, an error to name) and any other cores' by :meth:`step`."""
+    def advance(self, k, count, record, sink):
+        """The steps in the compiled loop where it runs these cores (bit for bit as :meth:`step`),
+        in calls of at most its capacity; those it leaves (a window shift, an error to name)
+        and any other cores' by :meth:`step`."""
         c = self.coupler
         if self._loop is False:
             from .monolithic import compiled_loop
 
             self._loop = compiled_loop(c)
-        if self._loop is None:
-            return super().advance(k, count, record)
+        loop = self._loop
+        if loop is None:
+            return super().advance(k, count, record, sink)
         ahead = self._ahead
         if not (ahead[0] <= k and k + count <= ahead[0] + len(ahead[1])):
             ahead = self._ahead = self._positions(k, max(count, self.AHEAD))
@@ -303,23 +306,30 @@ class Monolithic(Scheme):
                 ahead = self._ahead = self._positions(k, count)
             if ahead is None:  # (an irregularity that fails somewhere: step by step, the error says where)
                 self._ahead = (0, np.empty((0, 0)), None)
-                return super().advance(k, count, record)
-        X, R = ahead[1][k - ahead[0]:k - ahead[0] + count], ahead[2][k - ahead[0]:k - ahead[0] + count]
+                return super().advance(k, count, record, sink)
+        first = k - ahead[0]
+        X, R = ahead[1][first:first + count], ahead[2][first:first + count]
+        mask = np.ascontiguousarray(record, dtype=np.uint8)
         j = 0
         while j < count:
-            j += self._loop.steps(X[j:], R[j:], record)
-            if j < count:  # a step the loop leaves to Python
-                data = c.step(k + j, record and j == count - 1)
+            end = min(count, j + loop.CAPACITY)
+            made = loop.steps(X[j:end], R[j:end], mask[j:end])
+            recorded = loop.struct.rows  # (copied: the next call writes the same buffers)
+            force, rail, vehicle, wheel_z = (a[:recorded].copy() for a in (
+                loop.record_force, loop.record_rail, loop.record_vehicle, loop.record_wheel_z))
+            for row, (s, iterations) in enumerate(zip(loop.record_step[:recorded].tolist(),
+                                                      loop.record_iterations[:recorded].tolist())):
+                c.t_end = (k + j + s + 1) * c.dt
+                self._last = (dict(zip(loop.rail_names, rail[row])), vehicle[row], wheel_z[row])
+                sink(c.record(X[j + s], R[j + s], iterations, force[row]))
+            j += made
+            c.steps_done = k + j
+            if j < end:  # a step the loop leaves to Python
+                data = c.step(k + j, bool(mask[j]))
+                if data is not None:
+                    sink(data)
                 j += 1
-                if j == count:
-                    return data
         c.t_end = (k + count) * c.dt
-        if not record:
-            return None
-        loop = self._loop
-        names = ("z", "vz", "az", "slab_z", "csl_z")[: 5 if loop.struct.layers else 3]
-        self._last = (dict(zip(names, loop.rail.copy())), loop.vehicle_out.copy(), loop.wheel_z.copy())
-        return c.record(X[-1], R[-1], loop.struct.last_iterations)
 
     def step(self, t):
         c = self.coupler

@@ -1,5 +1,6 @@
 """The co-simulation master against the monolithic reference, the static start, and bad input."""
 import json
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -218,7 +219,9 @@ def test_interrupted_run_leaves_a_readable_file_marked_incomplete(tmp_path):
     with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
         assert not f.attrs["complete"]
         assert "record ends" in f.attrs["note"]
-        assert f["force"].shape[0] > 0  # what was computed before the failure is kept
+        stopped, failed = re.match(r"stopped at step (\d+) of \d+: step (\d+) ", f.attrs["note"]).groups()
+        assert stopped == failed  # the note names the step that failed
+        assert f["force"].shape[0] == (int(failed) - 1) // 10 > 0  # every recorded step before it is kept
     assert not (tmp_path / "run" / "summary.json").exists()
 
 
