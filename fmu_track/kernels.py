@@ -89,8 +89,9 @@ def _address(array: np.ndarray) -> int:
 class CompiledSystem:
     """d = K_eff⁻¹ (B Y + r f_n) − s in one call (_kernels.c ``free_increment``), B Y given as
     Σ_m A_m (c_u u + c_v v + c_a a) over the symmetric banded A_m = K, M, C with a 3 × 3 table
-    of coefficients per call, and the banded Cholesky factor of K_eff (LAPACK upper storage),
-    kept by columns and by rows for the two substitutions.
+    of coefficients per call, and the banded Cholesky factor U of K_eff (LAPACK upper storage)
+    kept by columns and by rows for the two substitutions, each scaled to a unit diagonal
+    (track_core.h ``solve_kd``).
 
     The product streams each A_m's upper diagonals that are more than a quarter full
     (:data:`DENSE_DIAGONAL`) and visits the few entries of the others one by one (the track's
@@ -110,13 +111,13 @@ class CompiledSystem:
         sparse_at = np.ascontiguousarray(np.stack([i, k]), dtype=np.intp)
         sparse_value = np.ascontiguousarray(sparse[:, k, i].T)
         band = band * streamed[:, :, None]
-        cols = np.ascontiguousarray(factor[:kd].T)  # cols[j, i] = U[j − kd + i, j]
-        rows = np.zeros((n, kd))  # rows[j, k] = U[j, j + 1 + k]
-        for k in range(kd):
-            rows[: n - 1 - k, k] = factor[kd - 1 - k, 1 + k:]
-        for j in range(min(kd, n)):  # (entries above the matrix: zero whatever dpbtrf left there)
-            cols[j, : kd - j] = 0.0
-        self._keep = (band, dense, sparse_at, sparse_value, cols, rows, np.ascontiguousarray(1.0 / factor[-1]),
+        diagonal = factor[-1]
+        cols = np.zeros((n, kd))  # cols[j, i] = U[j − kd + i, j] / U[j − kd + i, j − kd + i]
+        rows = np.zeros((n, kd))  # rows[j, k] = U[j, j + 1 + k] / U[j, j]
+        for k in range(kd):  # (entries above or past the matrix stay zero, whatever dpbtrf left there)
+            cols[1 + k:, kd - 1 - k] = factor[kd - 1 - k, 1 + k:] / diagonal[: n - 1 - k]
+            rows[: n - 1 - k, k] = factor[kd - 1 - k, 1 + k:] / diagonal[: n - 1 - k]
+        self._keep = (band, dense, sparse_at, sparse_value, cols, rows, np.ascontiguousarray(1.0 / diagonal ** 2),
                       np.zeros(3 * n))
         a = list(map(_address, self._keep))
         self.struct = _Stepper(n, kd, a[0], a[1], sparse_at.shape[1], *a[2:])

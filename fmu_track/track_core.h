@@ -46,27 +46,30 @@ typedef struct {
     index_t n_sparse;        /* entries of the other diagonals (those with few nonzeros) */
     const index_t *sparse_at;      /* 2 x n_sparse: row i, diagonal k */
     const double *sparse_value; /* n_sparse x 3: A_m[i, i + k] for K, M, C (0 where streamed) */
-    const double *cols;   /* n x kd: cols[j kd + i] = U[j - kd + i, j] (0 above the matrix) */
-    const double *rows;   /* n x kd: rows[j kd + k] = U[j, j + 1 + k] (0 past its end) */
-    const double *rdiag;  /* 1 / U[j, j] */
+    const double *cols;   /* n x kd: cols[j kd + i] = U[j - kd + i, j] / U[j - kd + i, j - kd + i] (0 above the matrix) */
+    const double *rows;   /* n x kd: rows[j kd + k] = U[j, j + 1 + k] / U[j, j] (0 past its end) */
+    const double *rdiag;  /* 1 / U[j, j]^2 */
     double *work;         /* 3 n doubles of scratch */
 } stepper_t;
 
 /* -- banded Cholesky solve ------------------------------------------------------------------ */
 
-/* U^T y = b (forward, row j of U^T is column j of U) then U x = y (backward, rows of U), in
- * place; KD is the half-bandwidth, a constant where the caller inlines it. The oldest terms go
- * to four partial sums, the two newest last. */
+/* U^T y = b then U x = y (A = U^T U) in place, on the factor scaled to a unit diagonal so that
+ * no division or multiplication by a diagonal is on the critical path: forward z_j = b_j -
+ * sum_k (U[k, j] / U[k, k]) z_k (z = diag(U) y), x = z / diag(U)^2 in one independent pass,
+ * backward x_j -= sum_k (U[j, k] / U[j, j]) x_k. KD is the half-bandwidth (a constant where
+ * inlined); the oldest terms go to four partial sums, the two newest last, so that each row
+ * waits on the one before for one multiply and one subtraction only. */
 static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, const index_t KD, double *restrict x)
 {
     const index_t n = s->n;
-    const double *restrict cols = s->cols, *restrict rows = s->rows, *restrict rd = s->rdiag;
+    const double *restrict cols = s->cols, *restrict rows = s->rows, *restrict rd2 = s->rdiag;
     index_t j = 0;
     for (; j < n && j < KD; ++j) { /* the first rows: fewer terms */
         double acc = x[j];
         for (index_t i = KD - j; i < KD; ++i)
             acc -= cols[j * KD + i] * x[j - KD + i];
-        x[j] = acc * rd[j];
+        x[j] = acc;
     }
     for (; j < n; ++j) {
         const double *c = cols + j * KD, *xx = x + j - KD;
@@ -77,14 +80,16 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
         double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
         if (KD >= 2)
             acc -= c[KD - 2] * xx[KD - 2];
-        x[j] = (acc - c[KD - 1] * xx[KD - 1]) * rd[j];
+        x[j] = acc - c[KD - 1] * xx[KD - 1];
     }
+    for (j = 0; j < n; ++j)
+        x[j] *= rd2[j];
     j = n - 1;
     for (; j >= 0 && j >= n - KD; --j) { /* the last rows: fewer terms */
         double acc = x[j];
         for (index_t k = 0; j + 1 + k < n; ++k)
             acc -= rows[j * KD + k] * x[j + 1 + k];
-        x[j] = acc * rd[j];
+        x[j] = acc;
     }
     for (; j >= 0; --j) {
         const double *r = rows + j * KD, *xx = x + j + 1;
@@ -95,21 +100,113 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
         double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
         if (KD >= 2)
             acc -= r[1] * xx[1];
-        x[j] = (acc - r[0] * xx[0]) * rd[j];
+        x[j] = acc - r[0] * xx[0];
     }
 }
 
+/* the half-bandwidths of the track variants, unrolled; any other generic */
+#define SOLVE_CASES(solve)                                                                                           \
+    switch (s->kd) {                                                                                                 \
+    case 11: solve(s, 11, x); break;                                                                                 \
+    case 9: solve(s, 9, x); break;                                                                                   \
+    case 7: solve(s, 7, x); break;                                                                                   \
+    case 5: solve(s, 5, x); break;                                                                                   \
+    case 3: solve(s, 3, x); break;                                                                                   \
+    default: solve(s, s->kd, x); break;                                                                              \
+    }
+
+static void banded_solve_plain(const stepper_t *s, double *x) { SOLVE_CASES(solve_kd) }
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+/* solve_kd with FMA (x86-64 since 2013), column by column: once z_j (x_j) is final, the KD rows
+ * below (above) it take their term z_j U[j, k] / U[j, j] in one fused multiply-add each, and the
+ * KD pending right-hand sides stay in registers (w, indexed modulo KD, so that a block of KD
+ * rows unrolled names them by constants). A row waits on the one before for one FMA and loads
+ * only its KD coefficients. Sums are ordered and rounded otherwise than solve_kd's, so a
+ * machine with FMA gives other bits (at round-off) than one without; every module on one
+ * machine (the FMUs', the monolithic loop) makes the same choice, so co-simulation and
+ * monolithic still agree bit for bit. KD <= 11. */
+static inline __attribute__((always_inline, target("fma"))) void solve_kd_fused(const stepper_t *s, const index_t KD,
+                                                                                double *restrict x)
+{
+    const index_t n = s->n;
+    const double *restrict cols = s->cols, *restrict rows = s->rows, *restrict rd2 = s->rdiag;
+    double w[11];
+    index_t j0 = 0;
+    if (n >= 2 * KD) {
+        for (index_t i = 0; i < KD; ++i) /* forward: w[i] = pending b_(j0 + i) */
+            w[i] = x[i];
+        for (; j0 + 2 * KD <= n; j0 += KD)
+#pragma GCC unroll 16
+            for (index_t r = 0; r < KD; ++r) {
+                const index_t j = j0 + r;
+                const double z = w[r], *c = rows + j * KD;
+                x[j] = z;
+#pragma GCC unroll 16
+                for (index_t k = 0; k < KD - 1; ++k)
+                    w[(r + 1 + k) % KD] = __builtin_fma(-c[k], z, w[(r + 1 + k) % KD]);
+                w[r] = __builtin_fma(-c[KD - 1], z, x[j + KD]); /* b_(j + KD) enters */
+            }
+        for (index_t i = 0; i < KD; ++i)
+            x[j0 + i] = w[i];
+    }
+    for (index_t j = j0; j < n; ++j) /* the last rows, in memory */
+        for (index_t k = 0; k < KD && j + 1 + k < n; ++k)
+            x[j + 1 + k] = __builtin_fma(-rows[j * KD + k], x[j], x[j + 1 + k]);
+    for (index_t j = 0; j < n; ++j)
+        x[j] *= rd2[j];
+    index_t j1 = n - 1;
+    if (n >= 2 * KD) {
+        for (index_t i = 0; i < KD; ++i) /* backward: w[i] = pending y_(j1 - i) */
+            w[i] = x[j1 - i];
+        for (; j1 - 2 * KD + 1 >= 0; j1 -= KD)
+#pragma GCC unroll 16
+            for (index_t r = 0; r < KD; ++r) {
+                const index_t j = j1 - r;
+                const double z = w[r], *c = cols + j * KD;
+                x[j] = z;
+#pragma GCC unroll 16
+                for (index_t i = 1; i < KD; ++i) /* row j - KD + i */
+                    w[(r + KD - i) % KD] = __builtin_fma(-c[i], z, w[(r + KD - i) % KD]);
+                w[r] = __builtin_fma(-c[0], z, x[j - KD]); /* y_(j - KD) enters */
+            }
+        for (index_t i = 0; i < KD; ++i)
+            x[j1 - i] = w[i];
+    }
+    for (index_t j = j1; j >= 0; --j) /* the first rows, in memory */
+        for (index_t i = 0; i < KD; ++i)
+            if (j - KD + i >= 0)
+                x[j - KD + i] = __builtin_fma(-cols[j * KD + i], x[j], x[j - KD + i]);
+}
+
+__attribute__((target("fma"))) static void banded_solve_fused(const stepper_t *s, double *x)
+{
+    if (s->kd > 11) {
+        solve_kd(s, s->kd, x);
+        return;
+    }
+    SOLVE_CASES(solve_kd_fused)
+}
+
+#include <stdlib.h>
+
+/* FMA where the processor has it, unless $VTIM_FMA is "0" (the plain solve's bits, as on a
+ * machine without FMA); decided once per library */
 static void banded_solve(const stepper_t *s, double *x)
 {
-    switch (s->kd) { /* the half-bandwidths of the track variants, unrolled; any other generic */
-    case 11: solve_kd(s, 11, x); break;
-    case 9: solve_kd(s, 9, x); break;
-    case 7: solve_kd(s, 7, x); break;
-    case 5: solve_kd(s, 5, x); break;
-    case 3: solve_kd(s, 3, x); break;
-    default: solve_kd(s, s->kd, x); break;
+    static int fused = -1;
+    if (fused < 0) {
+        const char *choice = getenv("VTIM_FMA");
+        fused = __builtin_cpu_supports("fma") && !(choice && strcmp(choice, "0") == 0);
     }
+    if (fused)
+        banded_solve_fused(s, x);
+    else
+        banded_solve_plain(s, x);
 }
+#else
+static void banded_solve(const stepper_t *s, double *x) { banded_solve_plain(s, x); }
+#endif
 
 /* -- history product ------------------------------------------------------------------------ */
 

@@ -66,6 +66,35 @@ def test_compiled_steps_agree_with_numpy_to_round_off(variant):
         assert np.max(np.abs(getattr(compiled, name) - ref)) <= tol * np.max(np.abs(ref)), name
 
 
+_FMA_CHILD = r"""
+import json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from test_kernels import VARIANTS, _run
+z = {kernel: _run(kernel, *VARIANTS["P-STE, generalised-α"], 300)[1].tolist() for kernel in ("compiled", "numpy")}
+print(json.dumps(z))
+"""
+
+
+@needs_compiled
+def test_banded_solve_with_and_without_fma_agree_with_numpy_to_round_off():
+    """The solve's two builds (fused multiply-adds column by column where the processor has FMA;
+    the plain one, also chosen by VTIM_FMA=0) each agree with numpy's to round-off."""
+    runs = {}
+    for fma in ("0", "1"):
+        done = subprocess.run([sys.executable, "-c", _FMA_CHILD, os.path.dirname(__file__)], capture_output=True,
+                              text=True, env={**os.environ, "VTIM_FMA": fma}, timeout=300)
+        assert done.returncode == 0, done.stderr
+        runs[fma] = {kernel: np.array(z) for kernel, z in json.loads(done.stdout).items()}
+    reference = runs["0"]["numpy"]
+    np.testing.assert_array_equal(runs["1"]["numpy"], reference)  # (numpy's path is not affected)
+    for fma, z in runs.items():
+        assert np.max(np.abs(z["compiled"] - reference)) <= 1e-11 * np.max(np.abs(reference)), fma  # achieved ≈ 1e-13
+    cpu = open("/proc/cpuinfo").read().split() if os.path.exists("/proc/cpuinfo") else []
+    if "fma" in cpu:  # both builds ran: they round differently (≈ 3e-14 of the peak here)
+        assert not np.array_equal(runs["0"]["compiled"], runs["1"]["compiled"])
+
+
 def _matrices(n=60, seed=1):
     """Symmetric positive definite banded M, C, K (half-bandwidth 3) of a random chain."""
     rng = np.random.default_rng(seed)
