@@ -5,9 +5,9 @@ stepping kernels").
 The choice is ``VTIM_KERNELS`` = ``auto`` (default: compiled where built, else numpy with a
 logged note), ``compiled`` (an error where not built) or ``numpy``; a stepper can also be given
 ``kernels=`` directly. Both paths compute the same formulas and agree to round-off (the
-compiled banded solve multiplies by a reciprocal diagonal where LAPACK divides, and sums in
-another order); each is deterministic, so co-simulation and monolithic runs on one path stay
-bit-identical.
+compiled banded solve works on the factor scaled to a unit diagonal, with fused multiply-adds
+where the processor has them (``VTIM_FMA=0``: not), and sums in another order); each is
+deterministic, so co-simulation and monolithic runs on one path stay bit-identical.
 """
 from __future__ import annotations
 

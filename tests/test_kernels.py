@@ -1,8 +1,9 @@
 """Compiled stepping kernels (fmu_track/_kernels.c) against the plain numpy/scipy path and
 against an independent sparse direct solve.
 
-The two paths compute the same formulas in another order (the compiled banded solve multiplies
-by a reciprocal diagonal, the history product sums over symmetric upper bands), so they agree
+The two paths compute the same formulas in another order (the compiled banded solve works on a
+unit-diagonal factor, with FMA where the processor has it; the history product sums over
+symmetric upper bands), so they agree
 to round-off, not bit for bit; each is deterministic (co-simulation == monolithic bit for bit
 is checked per path by tests/test_master.py).
 """
