@@ -52,6 +52,29 @@ typedef struct {
     double *work;         /* 3 n doubles of scratch */
 } stepper_t;
 
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define HAVE_FMA_BUILDS 1
+#include <stdlib.h>
+
+/* Whether the solve and the history product run their FMA builds: where the processor has FMA
+ * (x86-64 since 2013), unless $VTIM_FMA is "0" (the plain builds' bits, as on a machine without
+ * FMA); decided once per library. The FMA builds round otherwise (at round-off), so a machine
+ * with FMA gives other bits than one without; every module on one machine (the FMUs', the
+ * monolithic loop) decides alike, so co-simulation and monolithic still agree bit for bit. */
+static int use_fma(void)
+{
+    static int fused = -1;
+    if (fused < 0) {
+        const char *choice = getenv("VTIM_FMA");
+        fused = __builtin_cpu_supports("fma") && !(choice && strcmp(choice, "0") == 0);
+    }
+    return fused;
+}
+#endif
+
+/* a x + y, in one rounding where `fused` (a constant where inlined, in an FMA build), else two */
+#define MULTIPLY_ADD(fused, a, x, y) ((fused) ? __builtin_fma((a), (x), (y)) : (y) + (a) * (x))
+
 /* -- banded Cholesky solve ------------------------------------------------------------------ */
 
 /* U^T y = b then U x = y (A = U^T U) in place, on the factor scaled to a unit diagonal so that
@@ -117,15 +140,13 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
 
 static void banded_solve_plain(const stepper_t *s, double *x) { SOLVE_CASES(solve_kd) }
 
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-/* solve_kd with FMA (x86-64 since 2013), column by column: once z_j (x_j) is final, the KD rows
+#ifdef HAVE_FMA_BUILDS
+/* solve_kd with FMA, column by column: once z_j (x_j) is final, the KD rows
  * below (above) it take their term z_j U[j, k] / U[j, j] in one fused multiply-add each, and the
  * KD pending right-hand sides stay in registers (w, indexed modulo KD, so that a block of KD
  * rows unrolled names them by constants). A row waits on the one before for one FMA and loads
- * only its KD coefficients. Sums are ordered and rounded otherwise than solve_kd's, so a
- * machine with FMA gives other bits (at round-off) than one without; every module on one
- * machine (the FMUs', the monolithic loop) makes the same choice, so co-simulation and
- * monolithic still agree bit for bit. KD <= 11. */
+ * only its KD coefficients (sums ordered and rounded otherwise than solve_kd's: see use_fma).
+ * KD <= 11. */
 static inline __attribute__((always_inline, target("fma"))) void solve_kd_fused(const stepper_t *s, const index_t KD,
                                                                                 double *restrict x)
 {
@@ -188,18 +209,9 @@ __attribute__((target("fma"))) static void banded_solve_fused(const stepper_t *s
     SOLVE_CASES(solve_kd_fused)
 }
 
-#include <stdlib.h>
-
-/* FMA where the processor has it, unless $VTIM_FMA is "0" (the plain solve's bits, as on a
- * machine without FMA); decided once per library */
 static void banded_solve(const stepper_t *s, double *x)
 {
-    static int fused = -1;
-    if (fused < 0) {
-        const char *choice = getenv("VTIM_FMA");
-        fused = __builtin_cpu_supports("fma") && !(choice && strcmp(choice, "0") == 0);
-    }
-    if (fused)
+    if (use_fma())
         banded_solve_fused(s, x);
     else
         banded_solve_plain(s, x);
@@ -213,13 +225,14 @@ static void banded_solve(const stepper_t *s, double *x) { banded_solve_plain(s, 
 /* out += sum_t A_t z_t over diagonal k (and its mirror) of T terms (a constant where inlined),
  * b[t][i] = A_t[i, i + k]: one pass over out adds the upper and the lower part */
 static inline __attribute__((always_inline)) void diagonal_t(index_t n, index_t k, const double *const *b,
-                                                             const double *const *z, const int T, double *restrict out)
+                                                             const double *const *z, const int T, const int fused,
+                                                             double *restrict out)
 {
     if (k == 0) {
         for (index_t i = 0; i < n; ++i) {
             double acc = 0.0;
             for (int t = 0; t < T; ++t)
-                acc += b[t][i] * z[t][i];
+                acc = MULTIPLY_ADD(fused, b[t][i], z[t][i], acc);
             out[i] += acc;
         }
         return;
@@ -227,28 +240,30 @@ static inline __attribute__((always_inline)) void diagonal_t(index_t n, index_t 
     for (index_t i = 0; i < k && i < n - k; ++i) { /* upper part only */
         double acc = 0.0;
         for (int t = 0; t < T; ++t)
-            acc += b[t][i] * z[t][i + k];
+            acc = MULTIPLY_ADD(fused, b[t][i], z[t][i + k], acc);
         out[i] += acc;
     }
     for (index_t i = k; i < n - k; ++i) { /* both */
         double up = 0.0, low = 0.0;
         for (int t = 0; t < T; ++t) {
-            up += b[t][i] * z[t][i + k];
-            low += b[t][i - k] * z[t][i - k];
+            up = MULTIPLY_ADD(fused, b[t][i], z[t][i + k], up);
+            low = MULTIPLY_ADD(fused, b[t][i - k], z[t][i - k], low);
         }
         out[i] += up + low;
     }
     for (index_t i = n - k > k ? n - k : k; i < n; ++i) { /* lower part only */
         double acc = 0.0;
         for (int t = 0; t < T; ++t)
-            acc += b[t][i - k] * z[t][i - k];
+            acc = MULTIPLY_ADD(fused, b[t][i - k], z[t][i - k], acc);
         out[i] += acc;
     }
 }
 
 /* out = sum of A_m z_m over the terms m with used[m] (of K, M, C): the streamed diagonals, then
  * the few entries of the others */
-STREAMING static void symmetric_products(const stepper_t *s, const double *z, const int *used, double *restrict out)
+static inline __attribute__((always_inline)) void symmetric_products_body(const stepper_t *s, const double *z,
+                                                                          const int *used, const int fused,
+                                                                          double *restrict out)
 {
     const index_t n = s->n, kd = s->kd;
     memset(out, 0, n * sizeof(double));
@@ -261,11 +276,11 @@ STREAMING static void symmetric_products(const stepper_t *s, const double *z, co
                 zz[t++] = z + m * n;
             }
         if (t == 3)
-            diagonal_t(n, k, b, zz, 3, out);
+            diagonal_t(n, k, b, zz, 3, fused, out);
         else if (t == 2)
-            diagonal_t(n, k, b, zz, 2, out);
+            diagonal_t(n, k, b, zz, 2, fused, out);
         else if (t == 1)
-            diagonal_t(n, k, b, zz, 1, out);
+            diagonal_t(n, k, b, zz, 1, fused, out);
     }
     for (int m = 0; m < 3; ++m) {
         if (!used[m])
@@ -280,6 +295,33 @@ STREAMING static void symmetric_products(const stepper_t *s, const double *z, co
         }
     }
 }
+
+STREAMING static void symmetric_products_plain(const stepper_t *s, const double *z, const int *used, double *out)
+{
+    symmetric_products_body(s, z, used, 0, out);
+}
+
+#ifdef HAVE_FMA_BUILDS
+/* (AVX2 with FMA: two multiply-adds per row and term where the plain build takes four operations) */
+__attribute__((target("avx2,fma"))) static void symmetric_products_fused(const stepper_t *s, const double *z,
+                                                                          const int *used, double *out)
+{
+    symmetric_products_body(s, z, used, 1, out);
+}
+
+static void symmetric_products(const stepper_t *s, const double *z, const int *used, double *out)
+{
+    if (use_fma())
+        symmetric_products_fused(s, z, used, out);
+    else
+        symmetric_products_plain(s, z, used, out);
+}
+#else
+static void symmetric_products(const stepper_t *s, const double *z, const int *used, double *out)
+{
+    symmetric_products_plain(s, z, used, out);
+}
+#endif
 
 /* d = K_eff^-1 (sum_m A_m (c_u u + c_v v + c_a a) + r f_n) - sub, coef[3 m + (0, 1, 2)] = the
  * c_u, c_v, c_a of A_m (K, M, C); a term with no coefficient is skipped; f_n = values at dofs */
