@@ -482,22 +482,22 @@ static void track_predict_c(track_t *t, const double *x)
     }
 }
 
-/* lr (n) = sum_j F_j sum_p N_jp K_eff^-1[rail row jp, :] over the rows' numerical support (zero
- * beyond it), four rows per pass; Y += the step for d = d_free + lr; the load recorded */
+/* lr (n) = sum_j F_j sum_p N_jp K_eff^-1[rail row jp, :] over the numerical support of contact
+ * j's four rows (zero beyond it), four rows per pass; Y += the step for d = d_free + lr; the
+ * load recorded */
 STREAMING static void track_commit_c(track_t *t, const double *F)
 {
     const index_t m = t->m, n = t->s.n;
     double *restrict lr = t->load_response;
-    index_t lo = n, hi = 0;
-    for (index_t j = 0; j < m; ++j)
-        for (index_t p = 0; p < 4; ++p) {
-            const index_t *range = t->support + 2 * t->table[16 * t->element[j] + p];
-            lo = range[0] < lo ? range[0] : lo;
-            hi = range[1] > hi ? range[1] : hi;
-        }
     memset(lr, 0, n * sizeof(double));
     for (index_t j = 0; j < m; ++j) {
         const index_t *row = t->table + 16 * t->element[j];
+        index_t lo = n, hi = 0;
+        for (index_t p = 0; p < 4; ++p) {
+            const index_t *range = t->support + 2 * row[p];
+            lo = range[0] < lo ? range[0] : lo;
+            hi = range[1] > hi ? range[1] : hi;
+        }
         const double *restrict g0 = t->gain_rows + row[0] * n, *restrict g1 = t->gain_rows + row[1] * n,
                      *restrict g2 = t->gain_rows + row[2] * n, *restrict g3 = t->gain_rows + row[3] * n;
         const double c0 = F[j] * t->N[4 * j], c1 = F[j] * t->N[4 * j + 1], c2 = F[j] * t->N[4 * j + 2],
