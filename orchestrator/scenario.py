@@ -4,7 +4,9 @@ Unknown keys are errors, so a typo never silently falls back to a default.
 """
 from __future__ import annotations
 
+import functools
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -360,7 +362,7 @@ def make_irregularity(scenario: Scenario, behind_m: float = 50.0, rear_x: float 
                                scenario, "irregularity.length_m")
         if kind == "file":
             _known(spec, {"path", "x_unit", "r_unit"}, kind)
-            profile = irr.read_profile(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
+            profile = _record(spec["path"], x_unit=spec.get("x_unit"), r_unit=spec.get("r_unit"))
             shortest = profile.shortest_wavelength
             if scenario.speed_m_s > 0 and shortest < irr.resolvable_wavelength(scenario.speed_m_s, scenario.dt_s):
                 # a measured record: cut (with a warning) what the step cannot resolve
@@ -388,6 +390,23 @@ def make_irregularity(scenario: Scenario, behind_m: float = 50.0, rear_x: float 
     except irr.IrregularityError as exc:
         raise ScenarioError(f"irregularity: {exc}") from None
     raise ScenarioError(f"irregularity type = {kind!r} is not allowed: choose none, harmonic, dip, file or psd")
+
+
+def _record(path: str, *, x_unit: str | None = None, r_unit: str | None = None) -> irr.IrregularityProfile:
+    """:func:`irregularity.read_profile`, read once per file and units while the file is
+    unchanged (same size, modification time and inode): the checks before a run and the run
+    itself make the irregularity two or three times in one ``vtim run`` (the profile is
+    immutable, so they can share it)."""
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return irr.read_profile(path, x_unit=x_unit, r_unit=r_unit)  # its error names the file
+    return _read_record(str(path), x_unit, r_unit, (stat.st_size, stat.st_mtime_ns, stat.st_ino))
+
+
+@functools.lru_cache(maxsize=4)
+def _read_record(path: str, x_unit, r_unit, stamp) -> irr.IrregularityProfile:
+    return irr.read_profile(path, x_unit=x_unit, r_unit=r_unit)
 
 
 def _resolvable(irregularity, scenario: Scenario, key: str):

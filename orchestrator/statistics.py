@@ -11,8 +11,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-import scipy.signal
-import scipy.stats
+
+# scipy.signal and scipy.stats are imported in the functions that use them: importing this
+# module (the plots do) costs nothing more then (scipy.signal's package: ≈ 24 MB, 0.3–0.5 s).
 
 __all__ = [
     "StatisticsError", "pdf", "welch_psd", "fractional_octave_psd", "spatial_psd", "ensemble_average_psd",
@@ -63,6 +64,8 @@ def welch_psd(signal, fs: float, *, nperseg: int | None = None, window: str = "h
 
     Default ``nperseg``: the largest power of two ≤ len/4; 50 % overlap.
     """
+    import scipy.signal
+
     x = _signal("signal", signal, min_size=2)
     fs = _positive("fs", fs)
     nperseg = _default_nperseg(x.size) if nperseg is None else int(nperseg)
@@ -96,6 +99,8 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
     f_hi = _positive("f_max", f_max) if f_max is not None else fs / 2
     if not f_lo < f_hi:
         raise StatisticsError(f"need f_min < f_max, got {f_lo!r} and {f_hi!r} Hz")
+    import scipy.signal
+
     freq, p = scipy.signal.periodogram(x, fs=fs, window="hann", nfft=pad * x.size, detrend="constant",
                                        scaling="density")
     centres = f_lo * 2.0 ** (np.arange(int(np.floor(np.log2(f_hi / f_lo) * points_per_octave)) + 1) / points_per_octave)
@@ -217,6 +222,8 @@ def sperling_index(acc, fs: float, *, band: tuple[float, float] = (0.5, 40.0)) -
 
 def ks_distance(a, b) -> float:
     """Two-sample Kolmogorov–Smirnov distance sup|F_a − F_b| (scipy.stats.ks_2samp statistic)."""
+    import scipy.stats
+
     return float(scipy.stats.ks_2samp(_signal("a", a), _signal("b", b)).statistic)
 
 

@@ -161,3 +161,103 @@ def test_a_block_made_again_after_its_slot_was_reused_is_bit_identical():
     assert 0 not in c._cache
     assert np.array_equal(profile.at(np.array([x0, x0 - 2.5])), first)
     assert np.array_equal(c.block_samples(0)[1], saved)
+
+
+# ---------------------------------------------------------------- the block rail's memory (issue 16)
+
+
+def _old_filter(spec, band, dx) -> np.ndarray:
+    """The shaping filter as issue 15 made it (a122ecc): tapered by scipy.signal.windows.tukey."""
+    m = 1 << int(np.ceil(np.log2(irr.BLOCK_FILTER_WAVELENGTHS * band[1] / dx)))
+    dn = 1.0 / (m * dx)
+    k = np.arange(m // 2 + 1)
+    lo = np.clip((k - 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
+    hi = np.clip((k + 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
+    gain = np.sqrt(irr._cell_integrals(spec.function, lo, hi) / dn / (2.0 * dx))
+    return np.roll(np.fft.irfft(gain, n=m), m // 2) * scipy.signal.windows.tukey(m, 0.2)
+
+
+def _old_block(c, h: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x, r) of block b as issue 15 computed it: each seeding unit of 4M samples drawn whole,
+    fresh arrays for every FFT, x from an index array."""
+    m = h.size
+    spectrum = np.fft.rfft(h, 2 * m)
+    start, count = b * 2 * m, 2 * m + 1
+    first_noise = start - (m - 1 - m // 2)
+    r = np.empty(count)
+    for j0 in range(0, count, m + 1):
+        s = first_noise + j0
+        units = range(s // (4 * m), (s + 2 * m - 1) // (4 * m) + 1)
+        draws = np.concatenate([np.random.default_rng([c.seed, c.k, 2 * u if u >= 0 else -2 * u - 1])
+                                .standard_normal(4 * m) for u in units])
+        segment = draws[s - units[0] * 4 * m:][:2 * m]
+        filtered = np.fft.irfft(np.fft.rfft(segment) * spectrum, n=2 * m)
+        n_out = min(m + 1, count - j0)
+        r[j0:j0 + n_out] = filtered[m - 1:m - 1 + n_out]
+    return (np.arange(count) + start) * c.dx, r
+
+
+def test_the_lean_blocks_are_the_rail_of_issue_15_bit_for_bit():
+    """The rail's computation with fewer buffers (the noise drawn into the FFT segment, the
+    filter's taper written out, x rewritten in place, two slots) against issue 15's: for the
+    default rail and a two-spectrum one (whose short waves have 41 m blocks), the filter,
+    blocks near and far (also behind x = 0) and the rail read under four wheels across block
+    boundaries are the same floats."""
+    for specs, bands, seed in ((["china-ballastless"], None, 1), (["china-ballastless", "sato-good"], [(2.0, 200.0), (0.1, 2.0)], 4)):
+        profile = irr.BlockProfile(specs, seed=seed, bands=bands)
+        rng = np.random.default_rng(seed)
+        for c in profile.components:
+            h = _old_filter(c.spec, c.band, c.dx)
+            assert np.array_equal(c.filter, h)
+            old = {}
+            for b in (0, 1, -1, 2, 153, -7):
+                old[b] = x_old, r_old = _old_block(c, h, b)
+                x, r = c.block_samples(b)
+                assert np.array_equal(x, x_old) and np.array_equal(r, r_old), (specs, b)
+            # under the wheels of the car: across block boundaries and inside blocks
+            length = c.block * c.dx
+            for x in np.concatenate([length * 3 + rng.uniform(-25.0, 25.0, 40), rng.uniform(-3 * length, 4 * length, 20)]):
+                wheels = x - np.array([0.0, 2.5, 17.5, 20.0])
+                got = c.at(wheels, wheels.tolist(), wheels.min(), wheels.max())
+                blocks = [int(np.floor(v / c.dx)) // c.block for v in wheels]
+                want = [np.interp(v, *(old.get(b) or old.setdefault(b, _old_block(c, h, b)))) for v, b in zip(wheels, blocks)]
+                assert np.array_equal(got, want), x
+
+
+def test_the_taper_is_scipys_tukey_window_bit_for_bit():
+    """irregularity._tukey (written out so that a run need not import scipy.signal) is
+    scipy.signal.windows.tukey to the last bit, for the filter lengths of the shipped spectra
+    and some odd and tiny ones."""
+    for m in (2, 3, 5, 8, 101, 4096, 16384, 65536, 131072, 262144):
+        for alpha in (0.2, 0.5):
+            assert np.array_equal(irr._tukey(m, alpha), scipy.signal.windows.tukey(m, alpha)), (m, alpha)
+
+
+def test_a_block_rail_holds_its_segment_its_spectrum_and_two_blocks_and_a_checked_one_nothing():
+    """The resident size of the default rail after its first lookup, traced (numpy's
+    allocations): the filter (M floats), its spectrum and the FFT product (M + 1 complex
+    each), one segment (2M floats) and two slots of (x, r) of 2M + 1 floats: 7.5 MB for
+    M = 65,536, where issue 15's held 13.5 MB (a 4M noise draw, a separate filtered buffer,
+    an index array and three slots besides). Within 2 % (small Python objects and numpy.fft's
+    work space, 64 kB). A second profile of the same spectrum that is only made (as the
+    scenario's check makes one) holds < 20 kB: the filter is cached, the buffers are made at
+    its first block."""
+    irr._shaping_filter.cache_clear()
+    irr._filter_spectrum.cache_clear()
+    gc.collect()
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        profile = irr.BlockProfile("china-ballastless", seed=1)
+        profile.at(np.array([30.0, 27.5, 12.5, 10.0]))
+        held = tracemalloc.get_traced_memory()[0] - base
+        checked = irr.BlockProfile("china-ballastless", seed=2)
+        only_made = tracemalloc.get_traced_memory()[0] - base - held
+    finally:
+        tracemalloc.stop()
+    m = profile.components[0].filter.size
+    expected = 8 * m + 2 * 16 * (m + 1) + 8 * 2 * m + 2 * 2 * 8 * (2 * m + 1)
+    assert m == 65536 and expected / 2**20 == pytest.approx(7.5, abs=0.01)
+    assert expected <= held < 1.02 * expected, (held, expected)
+    assert only_made < 20 * 1024, only_made
+    assert checked.components[0].filter is profile.components[0].filter

@@ -469,10 +469,11 @@ def test_block_profile_of_two_spectra_is_their_independent_sum_and_constant_in_m
         edge = c.block * c.dx
         step = np.abs(np.diff(both.at(edge + c.dx * np.arange(-3, 4))))
         assert step.max() < 10 * np.median(np.abs(np.diff(both.at(edge + 50 + c.dx * np.arange(-300, 300)))))
-    # far along, the profile holds at most CACHED_BLOCKS blocks: memory independent of distance
+    # far along, the profile holds at most MAX_CACHED_BLOCKS blocks (the 3 km read at once
+    # above spans more than that many of the short waves' blocks): memory independent of distance
     for far in (1e5, 1e6):
         both.at(np.array([far, far - 20.0]))
-    assert all(len(c._cache) <= irr.BlockProfile.CACHED_BLOCKS for c in both.components)
+    assert all(len(c._cache) <= c.slots <= irr.BlockProfile.MAX_CACHED_BLOCKS for c in both.components)
 
 
 # ---------------------------------------------------------------- short waves and sums of spectra
