@@ -238,10 +238,7 @@ def figures(folder: Path) -> dict:
     """Matplotlib figures of the plots (name → Figure), from ``results.h5``: each response versus
     the track position under wheelset 1, and its PSD after the start-up stage over the band
     of interest (from 1/T, T the record kept, to twice the highest marked frequency)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: no GUI backend, no figure manager to close
 
     with h5py.File(folder / "results.h5", "r") as f:
         t = f["t"][:]
@@ -269,7 +266,8 @@ def figures(folder: Path) -> dict:
         values = data[name]
         if not np.isfinite(values).any():
             continue
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5))
+        fig = Figure(figsize=(9, 6.5))
+        ax1, ax2 = fig.subplots(2, 1)
         # fixed margins (tight_layout would draw each figure once more to measure it)
         fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.95, hspace=0.32)
         ax1.plot(*envelope(x, values), lw=0.6)
@@ -291,6 +289,7 @@ def figures(folder: Path) -> dict:
                     ax2.axvline(value, color="k", ls=style, lw=0.8, label=label)
             ax2.set_xlim(*band_hz)
             ax2.legend(loc="lower left", fontsize=7)
+            _plain_log_labels(ax2)
         ax2.set_xlabel("frequency [Hz]")
         ax2.set_ylabel(f"PSD of {quantity.split(',')[0]} [{_squared(unit)}/Hz]")
         ax2.grid(alpha=0.3, which="both")
@@ -298,14 +297,26 @@ def figures(folder: Path) -> dict:
     return out
 
 
+def _plain_log_labels(ax) -> None:
+    """Log-axis tick labels as plain numbers (1e-05, 0.1, 10), not mathtext (10⁻⁵): the
+    mathtext parser costs the three figures of a run ≈ 0.2–0.4 s to build and parse."""
+    from matplotlib.ticker import LogFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(LogFormatter())
+        axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
+
+
+PNG_COMPRESSION = 1
+"""zlib level of the PNG files (Pillow's default 6): ≈ 15 % larger files, written in a third
+of the time (≈ 0.1 s of the three figures)."""
+
+
 def plot(folder: Path) -> list[Path]:
     """Write :func:`figures` as PNG files into ``folder``."""
-    import matplotlib.pyplot as plt
-
     written = []
     for name, fig in figures(folder).items():
         path = folder / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        fig.savefig(path, dpi=110, pil_kwargs={"compress_level": PNG_COMPRESSION})
         written.append(path)
     return written

@@ -12,11 +12,11 @@ from typing import Sequence
 
 import numpy as np
 
-# scipy.signal and scipy.stats are imported in the functions that use them: importing this
-# module (the plots do) costs nothing more then (scipy.signal's package: ≈ 24 MB, 0.3–0.5 s).
+# scipy.signal and scipy.stats are imported in the functions that use them: the plots use this
+# module without them (scipy.signal's package import costs ≈ 24 MB and 0.3–0.5 s).
 
 __all__ = [
-    "StatisticsError", "pdf", "welch_psd", "fractional_octave_psd", "spatial_psd", "ensemble_average_psd",
+    "StatisticsError", "pdf", "welch_psd", "hann_periodogram", "fractional_octave_psd", "spatial_psd", "ensemble_average_psd",
     "percentiles", "extremes", "wheel_load_reduction", "sperling_weighting", "sperling_index",
     "ks_distance", "RatioStats", "psd_ratio_band",
 ]
@@ -99,10 +99,7 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
     f_hi = _positive("f_max", f_max) if f_max is not None else fs / 2
     if not f_lo < f_hi:
         raise StatisticsError(f"need f_min < f_max, got {f_lo!r} and {f_hi!r} Hz")
-    import scipy.signal
-
-    freq, p = scipy.signal.periodogram(x, fs=fs, window="hann", nfft=pad * x.size, detrend="constant",
-                                       scaling="density")
+    freq, p = hann_periodogram(x, fs, pad * x.size)
     centres = f_lo * 2.0 ** (np.arange(int(np.floor(np.log2(f_hi / f_lo) * points_per_octave)) + 1) / points_per_octave)
     half = 2.0 ** (0.5 / fraction)
     cumulative = np.concatenate([[0.0], np.cumsum(p)])
@@ -115,6 +112,21 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
     mean = (cumulative[hi] - cumulative[lo]) / (hi - lo)
     lines = centres * (half - 1.0 / half) * duration
     return centres, mean, lines
+
+
+def hann_periodogram(x: np.ndarray, fs: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided periodogram (unit²/Hz) of the mean-removed record x under a periodic Hann
+    window, zero-padded to ``nfft`` ≥ len(x): (f, P), P = c·|FFT((x − x̄)·w)|²/(fs Σw²), c = 2
+    but at 0 and Nyquist. What ``scipy.signal.periodogram(x, fs, window="hann", nfft=nfft,
+    detrend="constant", scaling="density")`` returns (to round-off; tests/test_statistics.py),
+    in numpy alone: scipy.signal's package import would cost every ``vtim run`` that plots
+    0.3–0.5 s and ≈ 24 MB."""
+    n = x.size
+    window = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)
+    spectrum = np.fft.rfft((x - x.mean()) * window, n=nfft)
+    p = (spectrum.real**2 + spectrum.imag**2) / (fs * np.sum(window**2))
+    p[1:nfft // 2 + nfft % 2] *= 2.0  # the lines below Nyquist count their negative frequencies too
+    return np.fft.rfftfreq(nfft, d=1.0 / fs), p
 
 
 def spatial_psd(profile_r, dx: float, *, nperseg: int | None = None, window: str = "hann",

@@ -76,6 +76,21 @@ def test_fractional_octave_psd_keeps_a_sinusoid_power_and_resolves_it_to_its_ban
     assert abs(f[np.argmax(p)] - freq) <= max(freq * (2 ** (1 / 12) - 1), 1 / 3.0)
 
 
+@pytest.mark.parametrize("n, pad", [(1000, 4), (999, 4), (1001, 3), (64, 1)])
+def test_hann_periodogram_is_scipys(n, pad):
+    """The numpy periodogram of the plots against scipy.signal.periodogram (Hann, constant
+    detrend, density) for even and odd records and FFT lengths: the same lines, values equal
+    to 1e-12 of the largest (round-off of two FFT codes and two window formulas)."""
+    import scipy.signal
+
+    x = np.random.default_rng(n).standard_normal(n) + 3.0 + np.sin(np.arange(n) * 0.3)
+    f, p = st.hann_periodogram(x, 250.0, pad * n)
+    f_ref, p_ref = scipy.signal.periodogram(x, fs=250.0, window="hann", nfft=pad * n, detrend="constant",
+                                            scaling="density")
+    np.testing.assert_array_equal(f, f_ref)
+    np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-12 * p_ref.max())
+
+
 def test_fractional_octave_psd_checks_its_inputs():
     with pytest.raises(StatisticsError, match=r"`fraction` must be a whole number >= 1"):
         st.fractional_octave_psd(np.ones(100), 10.0, fraction=0)
