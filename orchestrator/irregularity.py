@@ -20,14 +20,14 @@ from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
-import scipy.fft
 
 try:  # np.interp's compiled core, without its Python wrapper's checks (≈ 0.5 µs a call; real data only)
     from numpy._core.multiarray import interp as _interp
 except ImportError:  # numpy < 2
     from numpy.core.multiarray import interp as _interp
-# scipy.interpolate and scipy.ndimage (synthetic_record) and scipy.signal (band_limited) are
-# imported where they are used: a run needs none of them (≈ 0.15 s and ≈ 10 MB resident).
+# scipy.fft (whole-profile generation, lowpass), scipy.interpolate and scipy.ndimage
+# (synthetic_record) and scipy.signal (band_limited) are imported where they are used: a run on
+# a PSD rail needs none of them (≈ 0.2 s and ≈ 14 MB resident).
 
 __all__ = [
     "IrregularityError", "ProfileFormatError", "OutOfRangeError", "UnresolvableBandError",
@@ -449,6 +449,8 @@ def interpolate(profile: IrregularityProfile, x) -> np.ndarray | float:
 
 def _band_lines(spec: Psd, band, length: float, dx: float, n_points: int):
     """Frequency lines k/(M dx), their cell powers P_k = ∫_cell∩band G dn and the FFT size M."""
+    import scipy.fft
+
     lam_min, lam_max = band
     n_lo, n_hi = 1.0 / lam_max, 1.0 / lam_min
     m = scipy.fft.next_fast_len(n_points, real=True)
@@ -526,6 +528,8 @@ def generate_profile(spec: str | Psd, length: float, dx: float, *, seed: int,
     x = np.arange(n_out) * (dx / q)
 
     if method == "ifft":
+        import scipy.fft
+
         coef = np.zeros(m * q // 2 + 1, dtype=complex)
         coef[k] = 0.5 * m * q * amp * np.exp(1j * phase)
         r = scipy.fft.irfft(coef, n=m * q)[:n_out]
@@ -859,6 +863,8 @@ def lowpass(profile: IrregularityProfile, lambda_min: float) -> IrregularityProf
         raise IrregularityError(
             f"`lambda_min`={lambda_min:g} m removes the whole band {profile.band[0]:g}-"
             f"{profile.band[1]:g} m of the profile")
+    import scipy.fft
+
     n = profile.r.size
     ext = _mirrored(profile.r)
     spec = scipy.fft.rfft(ext)
@@ -1004,7 +1010,7 @@ def _shaping_filter(spec: Psd, band: tuple[float, float], dx: float) -> np.ndarr
     lo = np.clip((k - 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
     hi = np.clip((k + 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
     gain = np.sqrt(_cell_integrals(spec.function, lo, hi) / dn / (2.0 * dx))
-    h = np.roll(scipy.fft.irfft(gain, n=m), m // 2)
+    h = np.roll(np.fft.irfft(gain, n=m), m // 2)  # (scipy.fft.irfft's floats, bit for bit: the same pocketfft)
     h *= _tukey(m, 0.2)
     h.setflags(write=False)
     return h

@@ -9,6 +9,7 @@ import tracemalloc
 import h5py
 import numpy as np
 import pytest
+import scipy.fft
 import scipy.signal
 
 from orchestrator import irregularity as irr
@@ -174,7 +175,7 @@ def _old_filter(spec, band, dx) -> np.ndarray:
     lo = np.clip((k - 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
     hi = np.clip((k + 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
     gain = np.sqrt(irr._cell_integrals(spec.function, lo, hi) / dn / (2.0 * dx))
-    return np.roll(np.fft.irfft(gain, n=m), m // 2) * scipy.signal.windows.tukey(m, 0.2)
+    return np.roll(scipy.fft.irfft(gain, n=m), m // 2) * scipy.signal.windows.tukey(m, 0.2)
 
 
 def _old_block(c, h: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -222,6 +223,14 @@ def test_the_lean_blocks_are_the_rail_of_issue_15_bit_for_bit():
                 blocks = [int(np.floor(v / c.dx)) // c.block for v in wheels]
                 want = [np.interp(v, *(old.get(b) or old.setdefault(b, _old_block(c, h, b)))) for v, b in zip(wheels, blocks)]
                 assert np.array_equal(got, want), x
+
+
+def test_the_shaping_filters_of_every_shipped_spectrum_are_issue_15s_bit_for_bit():
+    """Every registered spectrum's default rail component: the filter (numpy's irfft and the
+    written-out taper now, scipy's then) is the same floats, for M from 32,768 to 262,144."""
+    for name in irr.PSDS:
+        c = irr.BlockProfile(name, seed=0).components[0]
+        assert np.array_equal(c.filter, _old_filter(c.spec, c.band, c.dx)), name
 
 
 def test_the_taper_is_scipys_tukey_window_bit_for_bit():
