@@ -27,7 +27,7 @@ except ImportError:  # numpy < 2
     from numpy.core.multiarray import interp as _interp
 # scipy.fft (whole-profile generation, lowpass), scipy.interpolate and scipy.ndimage
 # (synthetic_record) and scipy.signal (band_limited) are imported where they are used: a run on
-# a PSD rail needs none of them (≈ 0.2 s and ≈ 14 MB resident).
+# a PSD rail needs none of them (≈ 0.2 s and ≈ 21 MB resident).
 
 __all__ = [
     "IrregularityError", "ProfileFormatError", "OutOfRangeError", "UnresolvableBandError",
@@ -1032,9 +1032,9 @@ class _BlockComponent:
     filtered by :func:`_shaping_filter` (M taps) in blocks of ``block`` = 2M samples, each by
     overlap-save with FFTs of 2M points (two segments of M + 1 outputs).
 
-    Memory (M = 65,536: ≈ 6 MB): one FFT segment (2M floats), its spectrum (M + 1 complex)
-    and the kept blocks' (x, r) of 2M + 1 floats each; the filter and its spectrum are shared
-    (cached). They are made, and made resident, at the first block (a profile that is only
+    Memory (M = 65,536: 6 MB, and 1.5 MB of filter and its spectrum, cached and shared): one
+    FFT segment (2M floats), its spectrum (M + 1 complex) and the kept blocks' (x, r) of
+    2M + 1 floats each. They are made, and made resident, at the first block (a profile that is only
     checked costs nothing), then refilled in place (numpy.fft and Generator ``out=``), so that
     making a block far along allocates nothing large: allocating afresh
     (scipy.signal.fftconvolve, ≈ 8 MB of temporaries) left the allocator holding ≈ 13 MB more
