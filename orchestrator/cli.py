@@ -172,13 +172,22 @@ def main(argv=None) -> None:
         status = _report(exc)
     finally:
         for signum in (signal.SIGINT, signal.SIGTERM):  # reported already: let nothing cut the clean-up
-            signal.signal(signum, signal.SIG_IGN)
+            signal.signal(signum, _remember if command == "run" else signal.SIG_IGN)
         fmi = sys.modules.get(f"{__package__}.fmi")
         if fmi is not None:  # else nothing was unzipped (and fmpy need not be imported to say so)
             fmi.remove_extracted()
+    if command == "run" and status == 0:  # a signal during the clean-up of a complete run
+        status = _swallowed_signal("after the last step, while exiting: the run is complete") or 0
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(status)
+
+
+def _remember(signum, frame) -> None:
+    """SIGINT/SIGTERM during the clean-up before the exit: noted (for the exit status), not raised."""
+    from .interrupts import Signals
+
+    Signals.requested = signum
 
 
 def _report(exc: BaseException) -> int:

@@ -125,3 +125,43 @@ def test_default_run_folders_are_unique_within_a_second():
 
     stamps = {run_stamp() for _ in range(200)}
     assert len(stamps) == 200
+
+
+# `vtim run` (monolithic, 5 m) whose clean-up before the exit waits: it writes `cleaning` and
+# sleeps, so that the test's signal lands there for sure.
+SLOW_EXIT = r"""
+import sys, time
+from pathlib import Path
+from orchestrator import cli, fmi
+remove = fmi.remove_extracted
+def slow():
+    Path(sys.argv[-1]).write_text("")
+    time.sleep(1.0)
+    remove()
+fmi.remove_extracted = slow
+cli.main(sys.argv[1:-1])
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_clean_up_before_the_exit_is_not_lost(signum, tmp_path):
+    """Signals are not acted on while vtim removes what it unzipped (nothing may cut that), but one
+    that comes then still gives 128 + signal and the line saying the run is complete: a caller
+    that sent it learns it came after the end, instead of seeing a plain exit 0."""
+    (tmp_path / "s.toml").write_text('[run]\ndistance_m = 5.0\ncoupling = "monolithic"\n[output]\nplots = false\n')
+    marker = tmp_path / "cleaning"
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_EXIT, "run", str(tmp_path / "s.toml"), "--out",
+                             str(tmp_path / "run"), "--no-progress", str(marker)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert marker.exists(), proc.communicate()[1]
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    lines = err.strip().splitlines()
+    name = signal.Signals(signum).name
+    assert proc.returncode == 128 + signum and len(lines) == 1, err
+    assert f"interrupted ({name}) after the last step, while exiting: the run is complete" in lines[0]
+    with h5py.File(tmp_path / "run" / "results.h5") as f:
+        assert f.attrs["complete"]
