@@ -251,6 +251,7 @@ def test_a_block_rail_holds_its_segment_its_spectrum_and_two_blocks_and_a_checke
     work space, 64 kB). A second profile of the same spectrum that is only made (as the
     scenario's check makes one) holds < 20 kB: the filter is cached, the buffers are made at
     its first block."""
+    irr.BlockProfile("sato-good", seed=0).at(np.array([1.0]))  # what a first use imports (numpy.fft, …)
     irr._shaping_filter.cache_clear()
     irr._filter_spectrum.cache_clear()
     gc.collect()
