@@ -27,8 +27,8 @@ import threading
 
 # What a ``vtim run`` imports before its first step, and later for its plots and statistics
 # (never pythonfmu: a pythonfmu FMU brings its own copy, which must be the one it runs with)
-PRELOAD = ("orchestrator.cli", "orchestrator.run", "orchestrator.statistics", "scipy.signal", "fmu_track.model",
-           "fmu_vehicle.model", "matplotlib.pyplot")
+PRELOAD = ("orchestrator.cli", "orchestrator.run", "orchestrator.statistics", "fmu_track.model",
+           "fmu_vehicle.model", "matplotlib.figure", "matplotlib.ticker")
 _SERVE = "from orchestrator.study.forkserver import serve; serve()"
 
 
@@ -54,9 +54,6 @@ def die_with_parent(parent: int) -> None:
 def serve() -> None:
     """The server's main: preload, then fork one case per request line until stdin closes."""
     die_with_parent(int(os.environ["VTIM_FORKSERVER_PARENT"]))
-    import matplotlib
-
-    matplotlib.use("Agg")  # what results.plot chooses
     for name in PRELOAD:
         importlib.import_module(name)
     for line in sys.stdin:
