@@ -41,6 +41,13 @@ def _run(indices: list[int]) -> slice | None:
     return slice(first, first + len(indices)) if indices == list(range(first, first + len(indices))) else None
 
 
+def _taker(indices: list[int]):
+    """What picks ``indices`` out of an array: their slice if they run in order (a view,
+    the cheapest read), else an index array."""
+    run = _run(indices) if indices else None
+    return run if run is not None else np.array(indices, dtype=np.intp)
+
+
 class VtimTrack(Fmi2Slave):
     author = "vtim developers"
     description = "Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017)"
@@ -133,9 +140,12 @@ class VtimTrack(Fmi2Slave):
                 self._table[:3 * n] = model.rail_response(self.forces).ravel()
             else:
                 response = model.contact_response(self.forces, layers=True)
-                for i, name in enumerate(OUTPUTS):
-                    if name in response:
-                        self._table[i * n:(i + 1) * n] = response[name]
+                if tuple(response) == OUTPUTS[:len(response)]:  # (the model's order: one copy into the table)
+                    np.concatenate(tuple(response.values()), out=self._table[:len(response) * n])
+                else:
+                    for i, name in enumerate(OUTPUTS):
+                        if name in response:
+                            self._table[i * n:(i + 1) * n] = response[name]
                 level = ALL
             self._table_level = level
         return self._table
@@ -149,18 +159,20 @@ class VtimTrack(Fmi2Slave):
     def get_real(self, vrs):
         """One vectorised read of the outputs asked for, whatever else is asked with them
         (vtim's master asks for outputs only; libcosim's observer for every variable, parameters
-        included): the output table is computed once, as far as the outputs need, inputs are
-        gathered from their arrays, and only parameters go through their getters (pythonfmu
-        would call one getter per variable)."""
+        included): the output table is computed once, as far as the outputs need, and read as
+        one slice where the outputs run in the table's order; inputs are gathered from their
+        arrays, and only parameters go through their getters (pythonfmu would call one getter
+        per variable)."""
         key = tuple(vrs)
         plan = self._read_plans.get(key)
         if plan is None:
             plan = self._read_plans[key] = self._read_plan(vrs)
-        level, where, positions, inputs, others, getters = plan
-        if not inputs and not getters:
-            return self._outputs(level)[positions].tolist()
+        level, take, mixed = plan
+        if mixed is None:  # outputs only: the master's reads
+            return self._outputs(level)[take].tolist()
+        where, inputs, others, getters = mixed
         values = np.empty(len(key))
-        values[where] = self._outputs(level)[positions]
+        values[where] = self._outputs(level)[take]
         for array, into, indices in inputs:
             values[into] = getattr(self, array)[indices]
         if getters:
@@ -168,13 +180,16 @@ class VtimTrack(Fmi2Slave):
         return values.tolist()
 
     def _read_plan(self, vrs):
-        """(table level the outputs need, where the outputs go in the answer, their table
-        positions, [(input array, where its entries go, their indices)], where the other
-        variables go, their getters)."""
+        """(table level the outputs need, what picks them out of the table, None if nothing
+        else is asked for, else (where the outputs go in the answer, [(input array, where its
+        entries go, their indices)], where the other variables go, their getters))."""
         positions = [self._output_position.get(vr) for vr in vrs]
         where = [i for i, p in enumerate(positions) if p is not None]
         level = max((self._level_of(positions[i]) for i in where), default=0)
+        take = _taker([positions[i] for i in where])
         rest = [i for i, p in enumerate(positions) if p is None]
+        if not rest:
+            return level, take, None
         inputs = {}
         for i in rest:
             if vrs[i] in self._input_position:
@@ -183,9 +198,9 @@ class VtimTrack(Fmi2Slave):
                 inputs[array][0].append(i)
                 inputs[array][1].append(index)
         others = [i for i in rest if vrs[i] not in self._input_position]
-        return (level, np.array(where, dtype=np.intp), np.array([positions[i] for i in where], dtype=np.intp),
-                [(array, np.array(into), np.array(indices)) for array, (into, indices) in inputs.items()],
-                np.array(others, dtype=np.intp), [self.vars[vrs[i]].getter for i in others])
+        return level, take, (np.array(where, dtype=np.intp),
+                             [(array, np.array(into), np.array(indices)) for array, (into, indices) in inputs.items()],
+                             np.array(others, dtype=np.intp), [self.vars[vrs[i]].getter for i in others])
 
     def _level_of(self, position: int) -> int:
         """How far the output table must be current to read ``position`` of it."""

@@ -115,24 +115,38 @@ class VehicleSlave(Fmi2Slave):
 
     def get_real(self, vrs):
         """One vectorised read of the outputs asked for (the master's hot path; pythonfmu would
-        call one getter per variable); variables that are not outputs (a master such as
-        libcosim's observer reads every one) go through their getters."""
+        call one getter per variable), one slice where they run in the output vector's order;
+        variables that are not outputs (a master such as libcosim's observer reads every one)
+        go through their getters."""
         key = tuple(vrs)
         plan = self._read_plans.get(key)
         if plan is None:
-            positions = [self._output_position.get(vr) for vr in vrs]
-            where = [i for i, p in enumerate(positions) if p is not None]
-            others = [i for i, p in enumerate(positions) if p is None]
-            plan = self._read_plans[key] = (np.array(where, dtype=np.intp),
-                                            np.array([positions[i] for i in where], dtype=np.intp),
-                                            np.array(others, dtype=np.intp), [self.vars[vrs[i]].getter for i in others])
-        where, positions, others, getters = plan
-        if not getters:
-            return self._output_values()[positions].tolist()
-        values = np.empty(len(key))
-        values[where] = self._output_values()[positions]
-        values[others] = [getter() for getter in getters]
-        return values.tolist()
+            plan = self._read_plans[key] = self._read_plan(vrs)
+        take, others = plan
+        values = self._values
+        if values is None:
+            values = self._values = self._model.output_vector(self._forces)
+        if others is None:
+            return values[take].tolist()
+        where, at, getters = others
+        out = np.empty(len(key))
+        out[where] = values[take]
+        out[at] = [getter() for getter in getters]
+        return out.tolist()
+
+    def _read_plan(self, vrs):
+        """(what picks the outputs asked for out of the output vector, None if nothing else is
+        asked for, else (where the outputs go in the answer, where the others go, their getters))."""
+        positions = [self._output_position.get(vr) for vr in vrs]
+        where = [i for i, p in enumerate(positions) if p is not None]
+        picked = [positions[i] for i in where]
+        run = picked and picked == list(range(picked[0], picked[0] + len(picked)))
+        take = slice(picked[0], picked[0] + len(picked)) if run else np.array(picked, dtype=np.intp)
+        others = [i for i, p in enumerate(positions) if p is None]
+        if not others:
+            return take, None
+        return take, (np.array(where, dtype=np.intp), np.array(others, dtype=np.intp),
+                      [self.vars[vrs[i]].getter for i in others])
 
     def set_real(self, vrs, values):
         """One vectorised write when every variable is a force input (the master's hot path;
@@ -162,7 +176,7 @@ class VehicleSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         keep_thread_state()  # a C++ master's worker thread: keep its Python state between calls
-        if not (math.isfinite(step_size) and step_size > 0.0):
+        if not 0.0 < step_size < math.inf:  # (NaN fails both)
             self.log(f"doStep at t = {current_time!r} s: step size {step_size!r} s is not allowed; "
                      "it must be finite and > 0", Fmi2Status.error)
             return False

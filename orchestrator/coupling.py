@@ -23,9 +23,11 @@ class InterfaceError(ValueError):
     """An FMU lacks what the coupling needs."""
 
 
-@dataclass
+@dataclass(slots=True)
 class StepData:
-    """What one communication point gives the results writer (arrays per wheelset)."""
+    """What one communication point gives the results writer (arrays per wheelset). The
+    FMU outputs (wheel_z, the rail's and the car body's) may be views of the master's read
+    buffers, valid until the next step: :meth:`ResultWriter.add` copies them at once."""
 
     t: float
     x: np.ndarray
@@ -169,7 +171,8 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
 class Reader:
     """One vectorised getReal of several named blocks. Calling the reader returns fresh arrays
     per block; the hot loop instead calls :meth:`read`, which refreshes ``values`` in place,
-    and uses the block views ``view[name]`` into it (nothing allocated)."""
+    and uses the block views ``view[name]`` into it (nothing allocated); :meth:`fresh` does
+    both: it reads and returns ``view`` (valid until the next read)."""
 
     def __init__(self, inst: FmuInstance, blocks: dict[str, list[str]]):
         self.blocks = {name: names for name, names in blocks.items() if names}
@@ -182,6 +185,11 @@ class Reader:
         self.read()
         values = self.values.copy()
         return {name: values[sl] for name, sl in self._slices.items()}
+
+    def fresh(self) -> dict[str, np.ndarray]:
+        """Read, and return the block views (overwritten by the next read: copy what is kept)."""
+        self.read()
+        return self.view
 
 
 class Writer:
@@ -297,11 +305,13 @@ class Coupler:
             raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
 
     def record(self, x: np.ndarray, r: np.ndarray, iterations: int) -> StepData:
-        """What the results keep of the step just made (read after the forces were set)."""
+        """What the results keep of the step just made (read after the forces were set; the
+        outputs as the scheme's views, see :class:`StepData`)."""
         nan = self._nan
         wheel_z, rail, car_az, car_z = self._scheme.outputs()
-        return StepData(self.t_end, x, self.force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
-                        rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z, iterations)
+        get = rail.get
+        return StepData(self.t_end, x, self.force, wheel_z, rail["z"], get("vz", nan), get("az", nan),
+                        get("slab_z", nan), get("csl_z", nan), r, car_az, car_z, iterations)
 
 
 def make_in_process_slave(cls, parameters: dict, build_options: dict | None = None):

@@ -33,6 +33,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2Discard,
     fmi2Fatal,
+    fmi2OK,
     fmi2Warning,
 )
 from fmpy import calloc, free
@@ -290,7 +291,23 @@ class FmuInstance:
     def do_step(self, t: float, h: float) -> bool:
         """One communication step; False if the FMU rejected it (fmi2Discard)."""
         self._step_start.value, self._step_size.value = t, h
-        status = self._do_step(*self._step_args)
+        return self._stepped(self._do_step(*self._step_args), t)
+
+    def stepper(self, h: float):
+        """``step(t)``: :meth:`do_step` from ``t`` over the fixed size ``h``, with its arguments
+        prebuilt (the master's hot loop): True, or False if the FMU rejected the step."""
+        start, function = ctypes.c_double(), self._do_step
+        args = (self._c_component, start, ctypes.c_double(h), 1)
+
+        def step(t: float) -> bool:
+            start.value = t
+            status = function(*args)
+            return True if status == fmi2OK else self._stepped(status, t)
+
+        return step
+
+    def _stepped(self, status: int, t: float) -> bool:
+        """What a doStep's ``status`` means: True (done), False (fmi2Discard) or an FmuError."""
         if status == fmi2Discard:
             return False
         if status > fmi2Warning:

@@ -80,17 +80,23 @@ class Scheme:
             inst.restore_serialized(data)
 
     def outputs(self) -> tuple[np.ndarray, dict, float, float]:
-        """(wheel z, rail outputs by name, car-body az, car-body z) of the step just made."""
-        pair = self.coupler.pair
-        veh, rail = pair.accessors["veh_rec"](), pair.accessors["trk_rec"]()
-        car_az = float(veh["carbody_az"][0]) if "carbody_az" in veh else np.nan
-        car_z = float(veh["carbody_z"][0]) if "carbody_z" in veh else np.nan
+        """(wheel z, rail outputs by name, car-body az, car-body z) of the step just made: the
+        two recording reads, their arrays views of the readers' buffers (valid until the next
+        step; the results writer copies them)."""
+        a = self.coupler.pair.accessors
+        veh, rail = a["veh_rec"].fresh(), a["trk_rec"].fresh()
+        car_az = veh["carbody_az"].item() if "carbody_az" in veh else np.nan
+        car_z = veh["carbody_z"].item() if "carbody_z" in veh else np.nan
         return veh["z"], rail, car_az, car_z
 
     # FMU helpers -----------------------------------------------------------------------------------
     def _do_step(self, inst: FmuInstance, t: float) -> None:
         if not inst.do_step(t, self.coupler.dt):
-            raise CouplingError(f"{inst.name} rejected the step: {' | '.join(str(r) for r in inst.errors()[-1:])}")
+            self._rejected(inst)
+
+    @staticmethod
+    def _rejected(inst: FmuInstance):
+        raise CouplingError(f"{inst.name} rejected the step: {' | '.join(str(r) for r in inst.errors()[-1:])}")
 
     def _step_both(self, t: float, track_forces: np.ndarray | None = None):
         """Step the vehicle, move the contacts to its wheelsets (and set ``track_forces`` on
@@ -134,33 +140,36 @@ class Feedthrough(Scheme):
         n, a = pair.n, pair.accessors
         # The step's few FMI calls, each with its arguments and buffers prebuilt: the reads
         # land in fixed arrays (views below), the writes go from fixed arrays.
-        self._vehicle, self._track = a["veh_step"], a["trk_step"]
-        self._wheel_z, self._wheel_x = self._vehicle.view["z"], self._vehicle.view["x"]
-        self._rail_z = self._track.view["z"]
-        self._wheel_C, self._rail_C = self._vehicle.view["C"].reshape(n, n), self._track.view["C"].reshape(n, n)
-        self._fx = a["trk_fx"]  # [forces (n); contact x (n_track)]
-        self._fx_force, self._fx_x = self._fx.values[:n], self._fx.values[n:]
-        self._set_vehicle_forces, self._set_track_forces = a["veh_f"], a["trk_f"]
+        self._step_vehicle, self._step_track = pair.vehicle.stepper(coupler.dt), pair.track.stepper(coupler.dt)
+        self._read_vehicle, self._read_track = a["veh_step"].read, a["trk_step"].read
+        view = a["veh_step"].view
+        self._wheel_z, self._wheel_x, self._wheel_C = view["z"], view["x"], view["C"].reshape(n, n)
+        self._rail_z, self._rail_C = a["trk_step"].view["z"], a["trk_step"].view["C"].reshape(n, n)
+        fx = a["trk_fx"]  # [forces (n); contact x (n_track)]
+        self._write_fx, self._fx_force, self._fx_x = fx.write, fx.values[:n], fx.values[n:]
+        self._contact_x = pair.contact_x
+        self._vehicle_forces, self._track_forces = a["veh_f"], a["trk_f"]
 
     def step(self, t):
         # The last step's end forces reach the track with the new positions, in one FMI call
         # (INTERFACE.md: set after that step, before the next); on a recorded step they were
         # also set at once, so that the outputs recorded include them.
         c = self.coupler
-        pair = c.pair
-        self._do_step(pair.vehicle, t)
-        self._vehicle.read()
+        if not self._step_vehicle(t):
+            self._rejected(c.pair.vehicle)
+        self._read_vehicle()
         x = self._wheel_x.copy()
         self._fx_force[:] = c.force
-        pair.contact_x(x, out=self._fx_x)
-        self._fx.write()
-        self._do_step(pair.track, t)
-        self._track.read()
+        self._contact_x(x, out=self._fx_x)
+        self._write_fx()
+        if not self._step_track(t):
+            self._rejected(c.pair.track)
+        self._read_track()
         r = c.r(x)
         force, iterations = c.solve(c.gap(self._wheel_z, self._rail_z, r), self._wheel_C - self._rail_C)
-        self._set_vehicle_forces(force)
+        self._vehicle_forces(force)
         if c.recording:
-            self._set_track_forces(force)
+            self._track_forces(force)
         c.force_before, c.force = c.force, force
         return x, r, iterations
 
