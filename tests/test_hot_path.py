@@ -70,3 +70,41 @@ def test_vehicle_writes_and_reads_equal_one_variable_at_a_time():
                 runs.append(car.get_real([vr[name] for name in names]))
     third = len(runs) // 3
     assert runs[:third] == runs[third:2 * third] == runs[2 * third:]
+
+
+def test_track_reads_in_table_order_shuffled_and_mixed_equal_one_getter_per_variable():
+    """After a step and forces set after it, the master's reads (the rail z and compliance;
+    the recorded z, vz, az, slab and CSL z: one slice of the output table), the same
+    variables shuffled (an index array) and a read mixing outputs, inputs and a parameter
+    (libcosim's observer) give what the variables' own getters give, bit for bit."""
+    track, vr = _started_track()
+    track.do_step(0.0, DT)
+    track.set_real([vr[f"contact[{j + 1}].force"] for j in range(4)], [7.2e4, 7.0e4, 6.8e4, 7.1e4])
+    recorded = [f"contact[{j + 1}].{o}" for o in ("z", "vz", "az", "slab_z", "csl_z") for j in range(4)]
+    hot = [f"contact[{j + 1}].z" for j in range(4)] + [f"contact[{j + 1}].compliance[{k + 1}]"
+                                                        for j in range(4) for k in range(4)]
+    mixed = ["contact[2].csl_z", "contact[3].x", "rail_E", "contact[1].compliance[2]", "contact[4].force"]
+    rng = np.random.default_rng(3)
+    for names in (recorded, hot, mixed):
+        for order in (np.arange(len(names)), rng.permutation(len(names))):
+            asked = [names[i] for i in order]
+            expected = [track.vars[vr[name]].getter() for name in asked]  # one getter per variable
+            track._table_level = 0  # the reads below start from a stale table, as after a force change
+            assert track.get_real([vr[name] for name in asked]) == expected, asked
+    assert isinstance(track._read_plans[tuple(vr[name] for name in recorded)][1], slice)  # the slice path ran
+
+
+def test_vehicle_reads_in_output_order_equal_one_getter_per_variable():
+    """A read of outputs that run in the output vector's order (one slice), the same shuffled
+    and one with a parameter among them equal the getters, bit for bit."""
+    car = VtimCar(instance_name="hot-path-reads")
+    vr = _references(car)
+    car.exit_initialization_mode()
+    car.do_step(0.0, DT)
+    car.set_real([vr[f"wheelset[{i + 1}].force"] for i in range(4)], [7.2e4, 6.9e4, 7.05e4, 6.95e4])
+    in_order = [name for name in car._model.output_names if name.startswith("wheelset[2].")]
+    for names in (in_order, in_order[::-1], in_order[:3] + ["k_s"] + in_order[3:]):
+        expected = [car.vars[vr[name]].getter() for name in names]
+        car._values = None
+        assert car.get_real([vr[name] for name in names]) == expected, names
+    assert isinstance(car._read_plans[tuple(vr[name] for name in in_order)][0], slice)

@@ -142,6 +142,27 @@ def test_nan_force_is_discarded_and_named_in_the_log(build):
     np.testing.assert_array_equal(z(), retried)
 
 
+def test_prebuilt_stepper_steps_and_refuses_as_do_step(build):
+    """FmuInstance.stepper (the master's hot loop) makes the same steps as do_step, bit for
+    bit, and reports a refused step (a NaN force: fmi2Discard) as False, as do_step does."""
+    runs = []
+    for prebuilt in (False, True):
+        inst = _instance(build, "car")
+        step = inst.stepper(1e-4)
+        z = inst.real_getter(["wheelset[1].z", "wheelset[4].vz", "carbody.az"])
+        history = []
+        for k in range(4):
+            assert (step(k * 1e-4) if prebuilt else inst.do_step(k * 1e-4, 1e-4)) is True
+            inst.real_setter([f"wheelset[{i + 1}].force" for i in range(4)])(_forces(4, k))
+            history.append(z())
+        runs.append(np.array(history))
+        inst.set_value("wheelset[2].force", float("nan"))
+        assert (step(4e-4) if prebuilt else inst.do_step(4e-4, 1e-4)) is False
+        assert any(r.status == 3 and "wheelset[2].force = nan" in r.message for r in inst.log)
+        inst.free()
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
 def test_build_refuses_zero_cars(build):
     from orchestrator.fmu_build import BuildError
 
