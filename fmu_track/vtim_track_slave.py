@@ -213,9 +213,9 @@ class VtimTrack(Fmi2Slave):
         """Vectorised writes when every variable is an input, in any order (the master's hot
         path; pythonfmu would call one setter per variable)."""
         key = tuple(vrs)
-        if key not in self._write_plans:
-            self._write_plans[key] = self._write_plan(vrs)
-        plan = self._write_plans[key]
+        plan = self._write_plans.get(key, False)
+        if plan is False:  # a new set of variables: None unless all of them are inputs
+            plan = self._write_plans[key] = self._write_plan(vrs)
         if plan is None:
             return super().set_real(vrs, values)
         groups, outputs_change = plan
