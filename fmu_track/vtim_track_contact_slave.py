@@ -50,10 +50,12 @@ PER_WHEELSET = ("wheels",)  # Hertz fields fixed by the model (two wheels per wh
 class VtimTrackContact(VtimTrack):
     description = ("Slab track (cyclic calculation method) with Hertz wheel-rail contact, rail irregularity "
                    "and static offset inside, for generic fixed-step FMI masters (Xu, Chen & Zhai 2017)")
-    OUTPUTS_DEPEND_ON = ()  # outputs are computed in doStep, not on reads
 
     def __init__(self, n_contacts: int = 4, **kwargs):
         super().__init__(n_contacts=n_contacts, **kwargs)
+
+    def _stales_outputs(self, array, indices):
+        return False  # outputs are computed in doStep, not on reads
 
     def _register_interface(self) -> None:
         n = self.n_contacts

@@ -51,7 +51,6 @@ def _taker(indices: list[int]):
 class VtimTrack(Fmi2Slave):
     author = "vtim developers"
     description = "Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017)"
-    OUTPUTS_DEPEND_ON = ("forces",)  # input arrays whose change makes the output table stale
 
     def __init__(self, n_contacts: int = 4, **kwargs):
         super().__init__(**kwargs)
@@ -62,8 +61,9 @@ class VtimTrack(Fmi2Slave):
         """The contact inputs and outputs of INTERFACE.md, "Track FMU"."""
         n = self.n_contacts
         self.direct_feedthrough = True
-        self.x = np.zeros(n)
-        self.forces = np.zeros(n)
+        # [forces; x] in one array, so that the master's write of both is one slice of it
+        self.inputs = np.zeros(2 * n)
+        self.forces, self.x = self.inputs[:n], self.inputs[n:]
         self.pending = False
         self.dt = 0.0
         # All outputs as one vector, [z, vz, az, slab_z, csl_z] per contact then the compliance;
@@ -75,8 +75,8 @@ class VtimTrack(Fmi2Slave):
                                nested=False)
         for j in range(n):
             c = f"contact[{j + 1}]"
-            for name, array, setter in (("x", "x", self._set_x), ("force", "forces", self._set_force)):
-                self._register_input(f"{c}.{name}", array, j, setter=lambda v, j=j, setter=setter: setter(j, v))
+            for name, index, setter in (("x", n + j, self._set_x), ("force", j, self._set_force)):
+                self._register_input(f"{c}.{name}", "inputs", index, setter=lambda v, j=j, setter=setter: setter(j, v))
             for i, out in enumerate(OUTPUTS):
                 self._register_output(f"{c}.{out}", i * n + j)
             for k in range(n):
@@ -241,7 +241,12 @@ class VtimTrack(Fmi2Slave):
         runs = all(_run(indices) and _run(block) for indices, block in groups.values())
         return ([(array, _run(indices), _run(block)) if runs else (array, np.array(indices), np.array(block))
                  for array, (indices, block) in groups.items()],
-                any(array in self.OUTPUTS_DEPEND_ON for array in groups))
+                any(self._stales_outputs(array, indices) for array, (indices, _) in groups.items()))
+
+    def _stales_outputs(self, array: str, indices: list[int]) -> bool:
+        """Whether writing ``indices`` of the input array ``array`` makes the output table
+        stale: the forces do (the outputs are affine in them), the positions do not."""
+        return array == "inputs" and min(indices) < self.n_contacts
 
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -314,8 +319,7 @@ class VtimTrack(Fmi2Slave):
     def _set_fmu_state(self, state):
         self.params = dict(state["params"])
         self.direct_feedthrough = bool(state["direct_feedthrough"])
-        self.x = np.array(state["x"], dtype=float)
-        self.forces = np.array(state["forces"], dtype=float)
+        self.x[:], self.forces[:] = state["x"], state["forces"]  # (views of self.inputs)
         self.dt = float(state["dt"])
         self.pending = bool(state["pending"])
         if state["model"] is not None:
