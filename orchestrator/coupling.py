@@ -8,6 +8,7 @@ drives a run step by step with one of the coupling schemes of :mod:`orchestrator
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,11 +24,11 @@ class InterfaceError(ValueError):
     """An FMU lacks what the coupling needs."""
 
 
-@dataclass(slots=True)
-class StepData:
-    """What one communication point gives the results writer (arrays per wheelset). The
-    FMU outputs (wheel_z, the rail's and the car body's) may be views of the master's read
-    buffers, valid until the next step: :meth:`ResultWriter.add` copies them at once."""
+class StepData(NamedTuple):
+    """What one communication point gives the results writer (arrays per wheelset), in the
+    order of the writer's row (:class:`~orchestrator.results.ResultWriter` copies it in one
+    assignment). The FMU outputs (wheel_z, the rail's and the car body's) may be views of the
+    master's read buffers, valid until the next step: the writer copies them at once."""
 
     t: float
     x: np.ndarray
