@@ -306,13 +306,11 @@ class Coupler:
             raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
 
     def record(self, x: np.ndarray, r: np.ndarray, iterations: int) -> StepData:
-        """What the results keep of the step just made (read after the forces were set; the
-        outputs as the scheme's views, see :class:`StepData`)."""
+        """What the results keep of the step just made (read after the forces were set)."""
         nan = self._nan
         wheel_z, rail, car_az, car_z = self._scheme.outputs()
-        get = rail.get
-        return StepData(self.t_end, x, self.force, wheel_z, rail["z"], get("vz", nan), get("az", nan),
-                        get("slab_z", nan), get("csl_z", nan), r, car_az, car_z, iterations)
+        return StepData(self.t_end, x, self.force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
+                        rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z, iterations)
 
 
 def make_in_process_slave(cls, parameters: dict, build_options: dict | None = None):
