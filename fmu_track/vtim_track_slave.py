@@ -41,10 +41,16 @@ def _run(indices: list[int]) -> slice | None:
     return slice(first, first + len(indices)) if indices == list(range(first, first + len(indices))) else None
 
 
+def _taker(indices: list[int]):
+    """What picks ``indices`` out of an array: their slice if they run in order (a view,
+    the cheapest read), else an index array."""
+    run = _run(indices) if indices else None
+    return run if run is not None else np.array(indices, dtype=np.intp)
+
+
 class VtimTrack(Fmi2Slave):
     author = "vtim developers"
     description = "Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017)"
-    OUTPUTS_DEPEND_ON = ("forces",)  # input arrays whose change makes the output table stale
 
     def __init__(self, n_contacts: int = 4, **kwargs):
         super().__init__(**kwargs)
@@ -55,8 +61,9 @@ class VtimTrack(Fmi2Slave):
         """The contact inputs and outputs of INTERFACE.md, "Track FMU"."""
         n = self.n_contacts
         self.direct_feedthrough = True
-        self.x = np.zeros(n)
-        self.forces = np.zeros(n)
+        # [forces; x] in one array, so that the master's write of both is one slice of it
+        self.inputs = np.zeros(2 * n)
+        self.forces, self.x = self.inputs[:n], self.inputs[n:]
         self.pending = False
         self.dt = 0.0
         # All outputs as one vector, [z, vz, az, slab_z, csl_z] per contact then the compliance;
@@ -68,8 +75,8 @@ class VtimTrack(Fmi2Slave):
                                nested=False)
         for j in range(n):
             c = f"contact[{j + 1}]"
-            for name, array, setter in (("x", "x", self._set_x), ("force", "forces", self._set_force)):
-                self._register_input(f"{c}.{name}", array, j, setter=lambda v, j=j, setter=setter: setter(j, v))
+            for name, index, setter in (("x", n + j, self._set_x), ("force", j, self._set_force)):
+                self._register_input(f"{c}.{name}", "inputs", index, setter=lambda v, j=j, setter=setter: setter(j, v))
             for i, out in enumerate(OUTPUTS):
                 self._register_output(f"{c}.{out}", i * n + j)
             for k in range(n):
@@ -133,9 +140,12 @@ class VtimTrack(Fmi2Slave):
                 self._table[:3 * n] = model.rail_response(self.forces).ravel()
             else:
                 response = model.contact_response(self.forces, layers=True)
-                for i, name in enumerate(OUTPUTS):
-                    if name in response:
-                        self._table[i * n:(i + 1) * n] = response[name]
+                if tuple(response) == OUTPUTS[:len(response)]:  # (the model's order: one copy into the table)
+                    np.concatenate(tuple(response.values()), out=self._table[:len(response) * n])
+                else:
+                    for i, name in enumerate(OUTPUTS):
+                        if name in response:
+                            self._table[i * n:(i + 1) * n] = response[name]
                 level = ALL
             self._table_level = level
         return self._table
@@ -149,18 +159,20 @@ class VtimTrack(Fmi2Slave):
     def get_real(self, vrs):
         """One vectorised read of the outputs asked for, whatever else is asked with them
         (vtim's master asks for outputs only; libcosim's observer for every variable, parameters
-        included): the output table is computed once, as far as the outputs need, inputs are
-        gathered from their arrays, and only parameters go through their getters (pythonfmu
-        would call one getter per variable)."""
+        included): the output table is computed once, as far as the outputs need, and read as
+        one slice where the outputs run in the table's order; inputs are gathered from their
+        arrays, and only parameters go through their getters (pythonfmu would call one getter
+        per variable)."""
         key = tuple(vrs)
         plan = self._read_plans.get(key)
         if plan is None:
             plan = self._read_plans[key] = self._read_plan(vrs)
-        level, where, positions, inputs, others, getters = plan
-        if not inputs and not getters:
-            return self._outputs(level)[positions].tolist()
+        level, take, mixed = plan
+        if mixed is None:  # outputs only: the master's reads
+            return self._outputs(level)[take].tolist()
+        where, inputs, others, getters = mixed
         values = np.empty(len(key))
-        values[where] = self._outputs(level)[positions]
+        values[where] = self._outputs(level)[take]
         for array, into, indices in inputs:
             values[into] = getattr(self, array)[indices]
         if getters:
@@ -168,13 +180,16 @@ class VtimTrack(Fmi2Slave):
         return values.tolist()
 
     def _read_plan(self, vrs):
-        """(table level the outputs need, where the outputs go in the answer, their table
-        positions, [(input array, where its entries go, their indices)], where the other
-        variables go, their getters)."""
+        """(table level the outputs need, what picks them out of the table, None if nothing
+        else is asked for, else (where the outputs go in the answer, [(input array, where its
+        entries go, their indices)], where the other variables go, their getters))."""
         positions = [self._output_position.get(vr) for vr in vrs]
         where = [i for i, p in enumerate(positions) if p is not None]
         level = max((self._level_of(positions[i]) for i in where), default=0)
+        take = _taker([positions[i] for i in where])
         rest = [i for i, p in enumerate(positions) if p is None]
+        if not rest:
+            return level, take, None
         inputs = {}
         for i in rest:
             if vrs[i] in self._input_position:
@@ -183,9 +198,9 @@ class VtimTrack(Fmi2Slave):
                 inputs[array][0].append(i)
                 inputs[array][1].append(index)
         others = [i for i in rest if vrs[i] not in self._input_position]
-        return (level, np.array(where, dtype=np.intp), np.array([positions[i] for i in where], dtype=np.intp),
-                [(array, np.array(into), np.array(indices)) for array, (into, indices) in inputs.items()],
-                np.array(others, dtype=np.intp), [self.vars[vrs[i]].getter for i in others])
+        return level, take, (np.array(where, dtype=np.intp),
+                             [(array, np.array(into), np.array(indices)) for array, (into, indices) in inputs.items()],
+                             np.array(others, dtype=np.intp), [self.vars[vrs[i]].getter for i in others])
 
     def _level_of(self, position: int) -> int:
         """How far the output table must be current to read ``position`` of it."""
@@ -198,9 +213,9 @@ class VtimTrack(Fmi2Slave):
         """Vectorised writes when every variable is an input, in any order (the master's hot
         path; pythonfmu would call one setter per variable)."""
         key = tuple(vrs)
-        if key not in self._write_plans:
-            self._write_plans[key] = self._write_plan(vrs)
-        plan = self._write_plans[key]
+        plan = self._write_plans.get(key, False)
+        if plan is False:  # a new set of variables: None unless all of them are inputs
+            plan = self._write_plans[key] = self._write_plan(vrs)
         if plan is None:
             return super().set_real(vrs, values)
         groups, outputs_change = plan
@@ -226,7 +241,12 @@ class VtimTrack(Fmi2Slave):
         runs = all(_run(indices) and _run(block) for indices, block in groups.values())
         return ([(array, _run(indices), _run(block)) if runs else (array, np.array(indices), np.array(block))
                  for array, (indices, block) in groups.items()],
-                any(array in self.OUTPUTS_DEPEND_ON for array in groups))
+                any(self._stales_outputs(array, indices) for array, (indices, _) in groups.items()))
+
+    def _stales_outputs(self, array: str, indices: list[int]) -> bool:
+        """Whether writing ``indices`` of the input array ``array`` makes the output table
+        stale: the forces do (the outputs are affine in them), the positions do not."""
+        return array == "inputs" and min(indices) < self.n_contacts
 
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -299,8 +319,7 @@ class VtimTrack(Fmi2Slave):
     def _set_fmu_state(self, state):
         self.params = dict(state["params"])
         self.direct_feedthrough = bool(state["direct_feedthrough"])
-        self.x = np.array(state["x"], dtype=float)
-        self.forces = np.array(state["forces"], dtype=float)
+        self.x[:], self.forces[:] = state["x"], state["forces"]  # (views of self.inputs)
         self.dt = float(state["dt"])
         self.pending = bool(state["pending"])
         if state["model"] is not None:

@@ -8,6 +8,7 @@ drives a run step by step with one of the coupling schemes of :mod:`orchestrator
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,9 +24,11 @@ class InterfaceError(ValueError):
     """An FMU lacks what the coupling needs."""
 
 
-@dataclass
-class StepData:
-    """What one communication point gives the results writer (arrays per wheelset)."""
+class StepData(NamedTuple):
+    """What one communication point gives the results writer (arrays per wheelset), in the
+    order of the writer's row (:class:`~orchestrator.results.ResultWriter` copies it in one
+    assignment). The FMU outputs (wheel_z, the rail's and the car body's) may be views of the
+    master's read buffers, valid until the next step: the writer copies them at once."""
 
     t: float
     x: np.ndarray
@@ -169,7 +172,8 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
 class Reader:
     """One vectorised getReal of several named blocks. Calling the reader returns fresh arrays
     per block; the hot loop instead calls :meth:`read`, which refreshes ``values`` in place,
-    and uses the block views ``view[name]`` into it (nothing allocated)."""
+    and uses the block views ``view[name]`` into it (nothing allocated); :meth:`fresh` does
+    both: it reads and returns ``view`` (valid until the next read)."""
 
     def __init__(self, inst: FmuInstance, blocks: dict[str, list[str]]):
         self.blocks = {name: names for name, names in blocks.items() if names}
@@ -182,6 +186,11 @@ class Reader:
         self.read()
         values = self.values.copy()
         return {name: values[sl] for name, sl in self._slices.items()}
+
+    def fresh(self) -> dict[str, np.ndarray]:
+        """Read, and return the block views (overwritten by the next read: copy what is kept)."""
+        self.read()
+        return self.view
 
 
 class Writer:
