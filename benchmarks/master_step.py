@@ -7,12 +7,14 @@ and of the monolithic loop, with the results writer, and where a step's time goe
 Each measurement is a child process running the loop of :func:`orchestrator.run.run` on the
 default scenario (car, Δt = 0.1 ms, 350 km/h, Chinese ballastless spectrum; from x = 50 m, where
 the four wheelsets are on the rail's first generated block, as over nearly all of a long run)
-for ``--warmup`` steps, then timing ``--steps`` more, recording every ``--every``-th step. The
+for ``--warmup`` steps, then timing ``--steps`` more, recording every ``--every``-th step, in
+``Coupler.advance`` calls of 250 steps as the run loop makes them (monolithic: the compiled loop;
+a baseline without ``advance``, and the breakdown, step by step). The
 baseline runs from a detached `git worktree` with its compiled kernels built in place and its
 own FMU cache. Reported: the mean wall time per step, that of the fastest chunk of 250 steps and
 the CPU time per step (on a shared machine the fastest chunk is the least disturbed figure);
-whether the timed steps' forces agree bit for bit between feedthrough and monolithic, and with
-the baseline's. The breakdown is a second child with timers around the track model's methods
+whether the recorded steps' forces agree bit for bit between feedthrough and monolithic, and
+with the baseline's. The breakdown is a second child with timers around the track model's methods
 (the track kernel), the vehicle model's, the contact Newton, the irregularity lookup and the
 results writer (a timer costs ≈ 0.2 µs); "the rest" is the master's own Python, the FMI calls
 and the FMU adapters. ``--instructions N`` also counts the instructions per step under valgrind
@@ -108,11 +110,26 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
     totals = dict.fromkeys(CATEGORIES, 0.0)
     if breakdown:
         _timers(coupler, writer, totals)
-    forces = np.empty((steps, coupler.n))
-    for k in range(warmup):
-        data = coupler.step(k, record=(k + 1) % every == 0)
-        if data is not None:
-            writer.add(data)
+    recorded = []  # the recorded steps' forces (their hash: ft == mono, and against the baseline)
+
+    def keep(data):
+        writer.add(data)
+        recorded.append(np.array(data.force))
+
+    def make(first: int, count: int, sink) -> None:
+        """Steps first … first + count − 1 as the run loop makes them: in one Coupler.advance
+        (monolithic: the compiled loop) where this vtim has it, else (older commits, and the
+        breakdown, whose timers see only Python calls) one Coupler.step each."""
+        if hasattr(coupler, "advance") and not breakdown:
+            ends = np.arange(first + 1, first + count + 1)
+            coupler.advance(first, count, ends % every == 0, sink)
+            return
+        for k in range(first, first + count):
+            data = coupler.step(k, record=(k + 1) % every == 0)
+            if data is not None:
+                sink(data)
+
+    make(0, warmup, writer.add)
     for value in totals:
         totals[value] = 0.0
     profiler = None
@@ -123,13 +140,9 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
         profiler.enable()
     chunks = []  # wall time at the start of each chunk of CHUNK steps: the fastest chunk tells the cost
     start, cpu = time.perf_counter(), time.process_time()  # CPU time: what a loaded machine disturbs least
-    for k in range(warmup, total):
-        if (k - warmup) % CHUNK == 0:
-            chunks.append(time.perf_counter())
-        data = coupler.step(k, record=(k + 1) % every == 0)
-        if data is not None:
-            writer.add(data)
-        forces[k - warmup] = coupler.force
+    for k in range(warmup, total, CHUNK):
+        chunks.append(time.perf_counter())
+        make(k, min(CHUNK, total - k), keep)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     full = np.diff(chunks + [start + wall])[: steps // CHUNK]
     if profiler is not None:
@@ -142,7 +155,7 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
         pair.free()
     return {"us_per_step": wall / steps * 1e6, "best_us_per_step": float(full.min()) / CHUNK * 1e6,
             "cpu_us_per_step": cpu / steps * 1e6, "breakdown": {k: v / steps * 1e6 for k, v in totals.items()},
-            "forces": hashlib.sha256(forces.tobytes()).hexdigest(), "module": str(Path(run_module.__file__).parent)}
+            "forces": hashlib.sha256(np.array(recorded).tobytes()).hexdigest(), "module": str(Path(run_module.__file__).parent)}
 
 
 # -- the parent ------------------------------------------------------------------------------------

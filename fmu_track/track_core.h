@@ -103,7 +103,7 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
         double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
         if (KD >= 2)
             acc -= c[KD - 2] * xx[KD - 2];
-        x[j] = acc - c[KD - 1] * xx[KD - 1];
+        x[j] = KD >= 1 ? acc - c[KD - 1] * xx[KD - 1] : acc;
     }
     for (j = 0; j < n; ++j)
         x[j] *= rd2[j];
@@ -123,7 +123,7 @@ static inline __attribute__((always_inline)) void solve_kd(const stepper_t *s, c
         double acc = x[j] - ((a[0] + a[1]) + (a[2] + a[3]));
         if (KD >= 2)
             acc -= r[1] * xx[1];
-        x[j] = acc - r[0] * xx[0];
+        x[j] = KD >= 1 ? acc - r[0] * xx[0] : acc;
     }
 }
 
@@ -146,7 +146,7 @@ static void banded_solve_plain(const stepper_t *s, double *x) { SOLVE_CASES(solv
  * KD pending right-hand sides stay in registers (w, indexed modulo KD, so that a block of KD
  * rows unrolled names them by constants). A row waits on the one before for one FMA and loads
  * only its KD coefficients (sums ordered and rounded otherwise than solve_kd's: see use_fma).
- * KD <= 11. */
+ * 1 <= KD <= 11. */
 static inline __attribute__((always_inline, target("fma"))) void solve_kd_fused(const stepper_t *s, const index_t KD,
                                                                                 double *restrict x)
 {
@@ -202,7 +202,7 @@ static inline __attribute__((always_inline, target("fma"))) void solve_kd_fused(
 
 __attribute__((target("fma"))) static void banded_solve_fused(const stepper_t *s, double *x)
 {
-    if (s->kd > 11) {
+    if (s->kd > 11 || s->kd < 1) { /* (a diagonal system: nothing to fuse) */
         solve_kd(s, s->kd, x);
         return;
     }

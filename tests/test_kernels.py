@@ -96,13 +96,30 @@ def test_banded_solve_with_and_without_fma_agree_with_numpy_to_round_off():
         assert not np.array_equal(runs["0"]["compiled"], runs["1"]["compiled"])
 
 
-def _matrices(n=60, seed=1):
-    """Symmetric positive definite banded M, C, K (half-bandwidth 3) of a random chain."""
+def _matrices(n=60, seed=1, kd=3):
+    """Symmetric positive definite banded M, C, K (half-bandwidth kd) of a random chain."""
     rng = np.random.default_rng(seed)
     def spd(scale):
-        A = sp.diags([rng.uniform(1, 2, n - k) for k in range(1, 4)], [1, 2, 3], shape=(n, n))
-        return (A + A.T + sp.diags(np.full(n, 10.0))) * scale
+        A = (sp.diags([rng.uniform(1, 2, n - k) for k in range(1, kd + 1)], list(range(1, kd + 1)), shape=(n, n))
+             if kd else sp.csr_matrix((n, n)))
+        return (A + A.T + sp.diags(np.full(n, 4.0 * kd + 10.0))) * scale
     return spd(1.0), spd(30.0), spd(1e6)
+
+
+@needs_compiled
+@pytest.mark.parametrize("n, kd", [(1, 0), (5, 3), (21, 11), (22, 11), (40, 11), (45, 9), (13, 5)])
+def test_compiled_banded_solve_of_any_size_agrees_with_a_sparse_direct_solve(n, kd):
+    """Sizes around the FMA build's blocks of kd rows (n < 2 kd: all in memory; else blocks
+    and the rows left over) and a diagonal system (kd = 0), for both integrators."""
+    M, C, K = (A.tolil() for A in _matrices(n, seed=n, kd=kd))
+    rng = np.random.default_rng(3)
+    Y = rng.standard_normal(3 * n)
+    stepper = NewmarkStepper(M.tocsr(), C.tocsr(), K.tocsr(), 1e-3, kernels="compiled")
+    assert stepper.compiled is not None and stepper.compiled.struct.kd == kd
+    K_eff = K + stepper.a0 * M + stepper.a1 * C
+    ref = spla.spsolve(K_eff.tocsc(), sp.hstack([-K, stepper.a2 * M + C, M]) @ Y)
+    d = stepper.free_increment(Y)
+    assert np.max(np.abs(d - ref)) <= 1e-12 * np.max(np.abs(ref))  # achieved ≈ 1e-16
 
 
 @needs_compiled
