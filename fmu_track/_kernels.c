@@ -169,7 +169,7 @@ static PyObject *py_contact_solve(PyObject *self, PyObject *const *args, Py_ssiz
         return NULL;
     const Py_ssize_t n = b[0].len / D;
     const int ok = b[1].len == n * n * D && b[2].len == n * D && b[3].len == n * D && b[4].len == n * D &&
-                   b[5].len == n * (n + 4) * D;
+                   b[5].len >= n * (n + 4) * D;
     const index_t result = ok ? contact_solve_c((index_t)n, c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, tol, max_iter,
                                                 b[4].buf, b[5].buf) : 0;
     release(b, used, 6);
@@ -178,7 +178,35 @@ static PyObject *py_contact_solve(PyObject *self, PyObject *const *args, Py_ssiz
     return PyLong_FromSsize_t(result);
 }
 
+/* contact_step(c, wheel_z, offset, rail_z, r, wheel_C, rail_C, force, force_before, tol, max_iter, F, step, work)
+ * -> iterations */
+static PyObject *py_contact_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const int which[11] = {1, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13}, writable[11] = {0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1};
+    Py_buffer b[11];
+    int used[11];
+    if (check_args("contact_step", nargs, 14) < 0)
+        return NULL;
+    const double c = PyFloat_AsDouble(args[0]), tol = PyFloat_AsDouble(args[9]);
+    const index_t max_iter = PyLong_AsSsize_t(args[10]);
+    if (PyErr_Occurred() || acquire(args, 11, which, writable, NULL, b, used) < 0)
+        return NULL;
+    const Py_ssize_t n = b[0].len / D;
+    int ok = b[10].len >= n * (2 * n + 5) * D;
+    for (int k = 0; k < 10; ++k)
+        ok = ok && b[k].len == (k == 4 || k == 5 ? n * n : n) * D;
+    const index_t result = ok ? contact_step_c((index_t)n, c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[4].buf, b[5].buf,
+                                               b[6].buf, b[7].buf, tol, max_iter, b[8].buf, b[9].buf, b[10].buf) : 0;
+    release(b, used, 11);
+    if (!ok)
+        return size_error("contact_step");
+    return PyLong_FromSsize_t(result);
+}
+
 static PyMethodDef methods[] = {
+    {"contact_step", (PyCFunction)(void (*)(void))py_contact_step, METH_FASTCALL,
+     "contact_step(c, wheel_z, offset, rail_z, r, wheel_C, rail_C, force, force_before, tol, max_iter, F, step, work): "
+     "a step's contact forces F from the heights at the last forces"},
     {"track_predict", (PyCFunction)(void (*)(void))py_track_predict, METH_FASTCALL,
      "track_predict(track, x): the free step to contact positions x, its rail response and compliance"},
     {"track_commit", (PyCFunction)(void (*)(void))py_track_commit, METH_FASTCALL,

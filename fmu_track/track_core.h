@@ -13,7 +13,8 @@
  *                   shape functions, the free increment, the free rail response and the
  *                   compliance at the contacts; the load response K_eff^-1 sum_j F_j S_j^T and
  *                   the update; the rail and layer response for given end-of-step forces;
- *   contact_solve:  the Hertz contact Newton of orchestrator/contact.py solve_contact.
+ *   contact_solve:  the Hertz contact Newton of orchestrator/contact.py solve_contact;
+ *   contact_step:   a step's gap, coupling and start, then contact_solve (Coupler.contact).
  *
  * The banded solve is LAPACK dpbtrs's (A = U^T U, U upper banded) with the factor kept twice,
  * by columns and by rows, so that both substitutions are dot products over contiguous memory;
@@ -637,6 +638,26 @@ static index_t contact_solve_c(index_t n, double c, const double *gap, const dou
         offset[i] = gap[i] - acc;
     }
     return contact_newton_c(n, c, offset, coupling, F, tol * tol * scale, scale, max_iter, step, work);
+}
+
+/* A step's contact (orchestrator/coupling.py Coupler.contact): from the heights at the last
+ * forces, the gap ((z_wheel + offset) - z_rail) - r, the coupling C_wheel - C_rail and the
+ * Newton's start max(2 F - F_before, 0) (as numpy's maximum: NaN kept), then contact_solve_c
+ * into F. work: n (2 n + 5). */
+static index_t contact_step_c(index_t n, double c, const double *wheel_z, const double *offset, const double *rail_z,
+                              const double *r, const double *wheel_C, const double *rail_C, const double *force,
+                              const double *force_before, double tol, index_t max_iter, double *F, double *step,
+                              double *work)
+{
+    double *gap = work, *coupling = gap + n;
+    for (index_t i = 0; i < n; ++i) {
+        gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];
+        const double e = 2.0 * force[i] - force_before[i];
+        F[i] = (e >= 0.0 || e != e) ? e : 0.0;
+    }
+    for (index_t i = 0; i < n * n; ++i)
+        coupling[i] = wheel_C[i] - rail_C[i];
+    return contact_solve_c(n, c, gap, coupling, force, F, tol, max_iter, step, coupling + n * n);
 }
 
 #endif

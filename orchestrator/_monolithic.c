@@ -49,7 +49,7 @@ typedef struct {
     double *record_rail;        /* capacity x 5 n: its rail z, vz, az, slab z, CSL z (rows of n) */
     double *record_vehicle;     /* capacity x n_out: its vehicle outputs */
     double *record_wheel_z;     /* capacity x n: its wheelset z */
-    double *work;               /* ny + n_out + 2 n (n + 6) doubles of scratch */
+    double *work;               /* ny + n_out + 2 n (n + 6) doubles of scratch (7 n + n (2 n + 5)) */
 } loop_t;
 
 /* the vehicle's wheelset z for forces F in the pending state Y1: S Y1 + (Cv F + 0) (wheelset_z) */
@@ -67,8 +67,8 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
                        index_t count)
 {
     const index_t n = L->n;
-    double *Y1 = L->work, *gap = Y1 + L->ny, *wz = gap + n, *coupling = wz + n, *start = coupling + n * n,
-           *step = start + n, *tmp = step + n, *rail = tmp + n, *newton = rail + 3 * n, *base = newton + n * (n + 4);
+    double *Y1 = L->work, *wz = Y1 + L->ny, *start = wz + n, *step = start + n, *tmp = step + n, *rail = tmp + n,
+           *contact = rail + 3 * n, *base = contact + n * (2 * n + 5);
     L->rows = 0;
     for (index_t s = 0; s < count; ++s) {
         const double *x = X + s * n, *r = R + s * n;
@@ -85,15 +85,8 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
         track_predict_c(T, x);                                             /* track.predict */
         wheelset_z(L, Y1, L->force, tmp, wz);
         track_response_c(T, L->force, 0, rail);                            /* track.rail_z(guess) */
-        for (index_t i = 0; i < n; ++i) {
-            gap[i] = ((wz[i] + L->offset[i]) - rail[i]) - r[i];
-            const double e = 2.0 * L->force[i] - L->force_before[i];      /* extrapolated_force */
-            start[i] = (e >= 0.0 || e != e) ? e : 0.0;
-        }
-        for (index_t i = 0; i < n * n; ++i)
-            coupling[i] = L->Cv[i] - T->compliance[i];
-        const index_t it = contact_solve_c(n, L->hertz, gap, coupling, L->force, start, L->tol, L->max_iter, step,
-                                           newton);
+        const index_t it = contact_step_c(n, L->hertz, wz, L->offset, rail, r, L->Cv, T->compliance, L->force,
+                                          L->force_before, L->tol, L->max_iter, start, step, contact); /* Coupler.contact */
         double total = 0.0;
         for (index_t i = 0; i < n; ++i)
             total += start[i];

@@ -110,9 +110,33 @@ def contact_kernels() -> str:
 
 
 def contact_work(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Work arrays of the compiled Newton for ``n`` wheelsets (``solve_contact(work=…)``):
-    a caller that solves every step makes them once (each its own: they are overwritten)."""
-    return np.empty(n), np.empty(n * (n + 4))
+    """Work arrays of the compiled Newton for ``n`` wheelsets (``solve_contact(work=…)``,
+    :func:`contact_step`): a caller that solves every step makes them once (each its own:
+    they are overwritten)."""
+    return np.empty(n), np.empty(n * (2 * n + 5))
+
+
+def _converged(iterations: int, step: np.ndarray, max_iter: int) -> int:
+    """The compiled Newton's iterations, or its failure as :class:`ContactNotConverged`."""
+    if iterations == -2:
+        raise ContactNotConverged("contact Jacobian is singular")
+    if iterations < 0:
+        raise ContactNotConverged(f"contact Newton did not converge in {max_iter} iterations "
+                                  f"(last update {np.abs(step).max():.3g} N)")
+    return iterations
+
+
+def contact_step(hertz: Hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, force, force_before, tol, max_iter,
+                 work) -> tuple[np.ndarray, int]:
+    """A step's contact in one compiled call (track_core.h ``contact_step``): the gap
+    δ = ((z_wheel + offset) − z_rail) − r at the last forces ``force``, the coupling
+    C_wheel − C_rail, and :func:`solve_contact` from max(2 F − F_before, 0); the same numbers
+    as those steps in numpy (each elementwise) with the compiled solve. Contiguous float arrays."""
+    F = np.empty(len(force))
+    step, scratch = work
+    iterations = _kernels.contact_step(hertz.coefficient, wheel_z, offset, rail_z, r, wheel_C, rail_C, force,
+                                       force_before, tol, max_iter, F, step, scratch)
+    return F, _converged(iterations, step, max_iter)
 
 
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
@@ -142,12 +166,7 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
         iterations = _kernels.contact_solve(hertz.coefficient, np.ascontiguousarray(gap_at_guess, dtype=float),
                                             np.ascontiguousarray(coupling, dtype=float), guess, F, tol, max_iter,
                                             step, scratch)
-        if iterations == -2:
-            raise ContactNotConverged("contact Jacobian is singular")
-        if iterations < 0:
-            raise ContactNotConverged(f"contact Newton did not converge in {max_iter} iterations "
-                                      f"(last update {np.abs(step).max():.3g} N)")
-        return F, iterations
+        return F, _converged(iterations, step, max_iter)
     force_scale = max(float(F.dot(F)), 1.0)  # (ndarray.dot: half the call cost of @ on arrays this small)
     limit = tol * tol * force_scale
     scale = hertz.coefficient

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .contact import Hertz, solve_contact
+from .contact import Hertz, contact_step, solve_contact
 from .fmi import FmuInstance
 
 
@@ -290,6 +290,16 @@ class Coupler:
         extrapolated forces)."""
         return solve_contact(self.hertz, gap, coupling, self.force, self.tol, self.max_iter,
                              self.extrapolated_force(), self.kernels, self.contact_work)
+
+    def contact(self, wheel_z, rail_z, r, wheel_C, rail_C) -> tuple[np.ndarray, int]:
+        """(end-of-step forces, Newton iterations) from the wheel and rail heights at the
+        current forces, the irregularity and the two compliances: :meth:`solve` of the gap
+        :meth:`gap` and the coupling C_wheel − C_rail, in one compiled call where built
+        (:func:`~orchestrator.contact.contact_step`, the same numbers)."""
+        if self.kernels == "compiled":
+            return contact_step(self.hertz, wheel_z, self.offset, rail_z, r, wheel_C, rail_C, self.force,
+                                self.force_before, self.tol, self.max_iter, self.contact_work)
+        return self.solve(self.gap(wheel_z, rail_z, r), wheel_C - rail_C)
 
     def held_force(self) -> np.ndarray:
         """The force the explicit schemes hold over a step."""

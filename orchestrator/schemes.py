@@ -174,7 +174,7 @@ class Feedthrough(Scheme):
             self._rejected(c.pair.track)
         self._read_track()
         r = c.r(x)
-        force, iterations = c.solve(c.gap(self._wheel_z, self._rail_z, r), self._wheel_C - self._rail_C)
+        force, iterations = c.contact(self._wheel_z, self._rail_z, r, self._wheel_C, self._rail_C)
         self._vehicle_forces(force)
         if c.recording:
             self._track_forces(force)
@@ -349,8 +349,8 @@ class Monolithic(Scheme):
         track.predict(x, dt)
         r = c.r(x)
         guess = c.force
-        gap = c.gap(vehicle.wheelset_z(guess), track.rail_z(guess), r)
-        force, iterations = c.solve(gap, vehicle.compliance - track.compliance)
+        force, iterations = c.contact(vehicle.wheelset_z(guess), track.rail_z(guess), r, vehicle.compliance,
+                                      track.compliance)
         if c.recording:  # read while the step is pending, as the FMUs' outputs are
             self._last = (track.contact_response(force), vehicle.output_vector(force), vehicle.wheelset_z(force))
         vehicle.commit(force)

@@ -245,6 +245,32 @@ def test_compiled_contact_newton_agrees_with_numpy_and_solves_hertz(lift):
 
 
 @needs_compiled
+def test_compiled_contact_step_is_the_gap_and_the_solve_in_numpy():
+    """contact_step (the gap, the coupling and the extrapolated start in C, then the solve) gives
+    the numbers of those steps in numpy followed by the compiled solve, bit for bit: both the
+    schemes and the monolithic loop rely on it."""
+    from orchestrator.contact import Hertz, contact_step, contact_work, solve_contact
+
+    hertz = Hertz()
+    rng = np.random.default_rng(5)
+    n = 4
+    A = rng.uniform(0.1, 0.3, (n, n)) * 1e-9
+    rail_C = A @ A.T * 1e9 + np.diag(np.full(n, 2e-9))
+    wheel_C = -np.diag(rng.uniform(1e-9, 2e-9, n))
+    force, before = np.full(n, 1.1e5) + rng.uniform(-1e4, 1e4, n), np.full(n, 1.1e5)
+    before[2] = 3e5  # (a negative extrapolated start: clipped to 0)
+    wheel_z, rail_z, r = (rng.uniform(-1e-3, 1e-3, n) for _ in range(3))
+    offset = hertz.compression(force) + rail_z + r - wheel_z + rng.uniform(-2e-5, 2e-5, n)
+    F, iterations = contact_step(hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, force, before, 1e-9, 30,
+                                 contact_work(n))
+    start = np.maximum(2.0 * force - before, 0.0)
+    ref, ref_iterations = solve_contact(hertz, wheel_z + offset - rail_z - r, wheel_C - rail_C, force, 1e-9, 30, start,
+                                        kernels="compiled")
+    np.testing.assert_array_equal(F, ref)
+    assert iterations == ref_iterations and start[2] == 0.0 and F.min() > 0
+
+
+@needs_compiled
 def test_kernels_refuse_arrays_that_do_not_fit():
     """A mis-sized or non-contiguous array is a ValueError, never a read past the end."""
     from fmu_track import _kernels as lib
