@@ -207,9 +207,12 @@ class CompiledTrack:
     def commit(self, F: np.ndarray) -> None:
         _lib.track_commit(self.struct, F)
 
-    def response(self, F: np.ndarray, layers: bool) -> np.ndarray:
+    def response(self, F: np.ndarray, layers: bool, out: np.ndarray | None = None) -> np.ndarray:
         """Rail z, vz, az (and with ``layers`` slab and CSL z) at the contacts for end-of-step
-        forces F, rows of m (a new array)."""
+        forces F, rows of m (a new array; or written into ``out``, flat, and ``out`` returned)."""
+        if out is not None:
+            _lib.track_response(self.struct, F, out, layers)
+            return out
         out = self._all if layers else self._rail
         _lib.track_response(self.struct, F, out, layers)
         return out.reshape(-1, self.x.size).copy()

@@ -201,6 +201,10 @@ class SlabTrack:
         """∂z_j/∂F_k (m/N) of the rail under the contacts for the pending step."""
         return self._track.compliance.copy() if self._track is not None else self._compliance
 
+    def write_compliance(self, out: np.ndarray) -> None:
+        """:attr:`compliance` flattened into ``out`` (contacts², an FMU's output table), no copy between."""
+        out[:] = (self._track.compliance if self._track is not None else self._compliance).ravel()
+
     def _shift(self) -> None:
         self.Y[:] = np.append(self.Y, 0.0)[self._shift_source]
         self.x0 += self.window.cycle_length
@@ -346,14 +350,19 @@ class SlabTrack:
         """Rail displacement under the contacts at the end of the pending step for ``forces``."""
         return self.rail_response(forces)[0]
 
-    def rail_response(self, forces) -> np.ndarray:
+    def rail_response(self, forces, out: np.ndarray | None = None) -> np.ndarray:
         """Rail [z; vz; az] (3 × contacts) under the contacts at the end of the pending step
         for ``forces``: the free response plus the scheme's ∂(u, v, a)/∂d · compliance·F
-        ((1, 2/Δt, 4/Δt²) for Newmark)."""
+        ((1, 2/Δt, 4/Δt²) for Newmark). ``out``: a contiguous array of 3 × contacts written in
+        place and returned (an FMU's output table)."""
         pending = self._require_pending()
         if self._track is not None:
-            return self._track.response(_contiguous(forces, self._m), False)
-        return pending[3] + self._stepper.response_rates * self._compliance.dot(forces)
+            return self._track.response(_contiguous(forces, self._m), False, out)
+        rail = pending[3] + self._stepper.response_rates * self._compliance.dot(forces)
+        if out is None:
+            return rail
+        out[:] = rail.ravel()
+        return out
 
     def _end_increment(self, forces) -> np.ndarray:
         """d = u₁ − u₀ of the pending step for end-of-step contact ``forces``: the free

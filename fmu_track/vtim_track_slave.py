@@ -134,10 +134,9 @@ class VtimTrack(Fmi2Slave):
         needs the rail z alone; slab and CSL need the whole end-of-step state)."""
         if self._table_level < level and self.model is not None:  # (before initialisation: start values)
             n, model = self.n_contacts, self.model
-            if self.pending and level == RAIL_Z:
-                self._table[:n] = model.rail_z(self.forces)
-            elif self.pending and level == RAIL:
-                self._table[:3 * n] = model.rail_response(self.forces).ravel()
+            if self.pending and level <= RAIL:  # (z alone costs what z, vz and az do: all three, in place)
+                model.rail_response(self.forces, out=self._table[:3 * n])
+                level = RAIL
             else:
                 response = model.contact_response(self.forces, layers=True)
                 if tuple(response) == OUTPUTS[:len(response)]:  # (the model's order: one copy into the table)
@@ -153,7 +152,10 @@ class VtimTrack(Fmi2Slave):
     def _set_compliance(self) -> None:
         """Write the compliance of the step now pending (zero if none) into the output table."""
         n = self.n_contacts
-        self._table[len(OUTPUTS) * n:] = self.model.compliance.ravel() if self.pending else 0.0
+        if self.pending:
+            self.model.write_compliance(self._table[len(OUTPUTS) * n:])
+        else:
+            self._table[len(OUTPUTS) * n:] = 0.0
         self._table_level = 0
 
     def get_real(self, vrs):
