@@ -17,7 +17,8 @@ import h5py
 import numpy as np
 import pytest
 
-DISTANCE = "100"  # 10,286 steps: a few seconds of stepping (feedthrough with the FMUs)
+DISTANCE = "300"  # 30,858 steps: a few seconds of stepping (feedthrough with the FMUs, ≈ 65 µs a step)
+EXITING_S = 0.3  # exit 0 this soon after the signal: it came as the process was exiting (see below)
 
 
 def _env(temp: Path) -> dict:
@@ -59,20 +60,26 @@ def test_signal_at_a_random_moment_keeps_every_completed_step(reference, signum,
     # interpreter's own start-up before vtim's code runs, where the default action applies. The
     # reference's time includes first-run costs: a run that ends before its moment tested nothing,
     # so it is made again with a moment drawn within the time it took.
+    # A signal that reaches the process after it has settled its exit status (its last check
+    # and os._exit, with the process's teardown, take tens of ms) cannot be reported: exit 0
+    # within EXITING_S of the signal is such a run, made again; a signal lost earlier (the run
+    # going on to the end) fails below.
     for _ in range(5):
         proc = _vtim("--distance", DISTANCE, "--out", str(tmp_path / "run"), cwd=folder, temp=temp)
         moment = random.uniform(0.5, 0.9 * duration)
         try:
             proc.communicate(timeout=moment)
         except subprocess.TimeoutExpired:
-            break
+            sent = time.monotonic()
+            proc.send_signal(signum)
+            _, err = proc.communicate(timeout=300)
+            if proc.returncode != 0 or time.monotonic() - sent > EXITING_S:
+                break
         assert proc.returncode == 0
         duration = moment
         shutil.rmtree(tmp_path / "run")
     else:
         pytest.fail("every run ended before its signal")
-    proc.send_signal(signum)
-    _, err = proc.communicate(timeout=300)
     lines = err.strip().splitlines()
     name = signal.Signals(signum).name
     assert proc.returncode == 128 + signum and len(lines) == 1 and f"interrupted ({name})" in lines[0], err
