@@ -32,7 +32,7 @@ except ImportError:  # in process, from the source tree
 
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 OUTPUTS = ("z", "vz", "az", "slab_z", "csl_z")  # per contact
-RAIL_Z, RAIL, ALL = 1, 2, 3  # how much of the output table a read needs: rail z; rail z, vz, az; all
+RAIL, ALL = 1, 2  # how much of the output table a read needs: rail z, vz, az (one compiled call makes all three); all
 
 
 def _run(indices: list[int]) -> slice | None:
@@ -90,7 +90,7 @@ class VtimTrack(Fmi2Slave):
         self.n_contacts = int(n_contacts)
         self.params = {f.name: f.default for cls in PARAMETER_CLASSES for f in dataclasses.fields(cls)}
         self.model = None  # SlabTrack, built in exit_initialization_mode
-        self._table_level = 0  # how much of the output table is current: 0 nothing, then RAIL_Z, RAIL or ALL
+        self._table_level = 0  # how much of the output table is current: 0 nothing, then RAIL or ALL
         self._read_plans = {}  # value references asked for -> (table positions, other getters, level)
         self._output_position = {}  # value reference -> position in the output table
         self._input_position = {}  # value reference -> (input array attribute, index in it)
@@ -134,9 +134,8 @@ class VtimTrack(Fmi2Slave):
         needs the rail z alone; slab and CSL need the whole end-of-step state)."""
         if self._table_level < level and self.model is not None:  # (before initialisation: start values)
             n, model = self.n_contacts, self.model
-            if self.pending and level <= RAIL:  # (z alone costs what z, vz and az do: all three, in place)
+            if self.pending and level == RAIL:
                 model.rail_response(self.forces, out=self._table[:3 * n])
-                level = RAIL
             else:
                 response = model.contact_response(self.forces, layers=True)
                 if tuple(response) == OUTPUTS[:len(response)]:  # (the model's order: one copy into the table)
@@ -207,9 +206,7 @@ class VtimTrack(Fmi2Slave):
     def _level_of(self, position: int) -> int:
         """How far the output table must be current to read ``position`` of it."""
         n = self.n_contacts
-        if position < n or position >= len(OUTPUTS) * n:  # rail z, or the compliance
-            return RAIL_Z
-        return RAIL if position < 3 * n else ALL
+        return RAIL if position < 3 * n or position >= len(OUTPUTS) * n else ALL  # rail z, vz, az, or the compliance
 
     def set_real(self, vrs, values):
         """Vectorised writes when every variable is an input, in any order (the master's hot
