@@ -280,7 +280,7 @@ class Monolithic(Scheme):
         track.static(loads)
         self._last = None
         self._loop = False  # the compiled loop (orchestrator/monolithic.py), made at the first advance
-        self._ahead = (0, np.empty((0, 0)), None)  # (first step, X, R) made ahead for it
+        self._ahead = None  # (first step, X, R) made ahead for it
         return loads, vehicle.wheelset_x(0.0), track.contact_response()["z"], vehicle.wheelset_z(loads)
 
     AHEAD = 1000  # steps whose wheel positions and irregularity are made at once for the loop
@@ -296,6 +296,18 @@ class Monolithic(Scheme):
         except Exception:
             return None
 
+    def _stretch(self, k: int, count: int):
+        """(X, R) of steps k … k + count − 1, from positions made :data:`AHEAD` steps at a
+        time (or for these steps alone where that fails); None if the irregularity fails."""
+        ahead = self._ahead
+        if ahead is None or not (ahead[0] <= k and k + count <= ahead[0] + len(ahead[1])):
+            ahead = self._ahead = (self._positions(k, max(count, self.AHEAD))
+                                   or (self._positions(k, count) if count < self.AHEAD else None))
+            if ahead is None:
+                return None
+        first = k - ahead[0]
+        return ahead[1][first:first + count], ahead[2][first:first + count]
+
     def advance(self, k, count, record, sink):
         """The steps in the compiled loop where it runs these cores (bit for bit as :meth:`step`),
         in calls of at most its capacity; those it leaves (a window shift, an error to name)
@@ -308,16 +320,10 @@ class Monolithic(Scheme):
         loop = self._loop
         if loop is None:
             return super().advance(k, count, record, sink)
-        ahead = self._ahead
-        if not (ahead[0] <= k and k + count <= ahead[0] + len(ahead[1])):
-            ahead = self._ahead = self._positions(k, max(count, self.AHEAD))
-            if ahead is None and count < self.AHEAD:
-                ahead = self._ahead = self._positions(k, count)
-            if ahead is None:  # (an irregularity that fails somewhere: step by step, the error says where)
-                self._ahead = (0, np.empty((0, 0)), None)
-                return super().advance(k, count, record, sink)
-        first = k - ahead[0]
-        X, R = ahead[1][first:first + count], ahead[2][first:first + count]
+        stretch = self._stretch(k, count)
+        if stretch is None:  # (an irregularity that fails somewhere: step by step, the error says where)
+            return super().advance(k, count, record, sink)
+        X, R = stretch
         mask = np.ascontiguousarray(record, dtype=np.uint8)
         j = 0
         while j < count:
