@@ -155,17 +155,26 @@ static PyObject *py_track_response(PyObject *self, PyObject *const *args, Py_ssi
     Py_RETURN_NONE;
 }
 
+/* The Newton's scalars of contact_solve and contact_step: the Hertz coefficient args[0], tol
+ * args[at] and max_iter args[at + 1]. 0, or -1 with the exception set. */
+static int newton_scalars(PyObject *const *args, int at, double *c, double *tol, index_t *max_iter)
+{
+    *c = PyFloat_AsDouble(args[0]);
+    *tol = PyFloat_AsDouble(args[at]);
+    *max_iter = PyLong_AsSsize_t(args[at + 1]);
+    return PyErr_Occurred() ? -1 : 0;
+}
+
 /* contact_solve(c, gap, coupling, guess, F, tol, max_iter, step, work) -> iterations */
 static PyObject *py_contact_solve(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const int which[6] = {1, 2, 3, 4, 7, 8}, writable[6] = {0, 0, 0, 1, 1, 1};
     Py_buffer b[6];
     int used[6];
-    if (check_args("contact_solve", nargs, 9) < 0)
-        return NULL;
-    const double c = PyFloat_AsDouble(args[0]), tol = PyFloat_AsDouble(args[5]);
-    const index_t max_iter = PyLong_AsSsize_t(args[6]);
-    if (PyErr_Occurred() || acquire(args, 6, which, writable, NULL, b, used) < 0)
+    double c, tol;
+    index_t max_iter;
+    if (check_args("contact_solve", nargs, 9) < 0 || newton_scalars(args, 5, &c, &tol, &max_iter) < 0 ||
+        acquire(args, 6, which, writable, NULL, b, used) < 0)
         return NULL;
     const Py_ssize_t n = b[0].len / D;
     const int ok = b[1].len == n * n * D && b[2].len == n * D && b[3].len == n * D && b[4].len == n * D &&
@@ -185,11 +194,10 @@ static PyObject *py_contact_step(PyObject *self, PyObject *const *args, Py_ssize
     static const int which[11] = {1, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13}, writable[11] = {0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1};
     Py_buffer b[11];
     int used[11];
-    if (check_args("contact_step", nargs, 14) < 0)
-        return NULL;
-    const double c = PyFloat_AsDouble(args[0]), tol = PyFloat_AsDouble(args[9]);
-    const index_t max_iter = PyLong_AsSsize_t(args[10]);
-    if (PyErr_Occurred() || acquire(args, 11, which, writable, NULL, b, used) < 0)
+    double c, tol;
+    index_t max_iter;
+    if (check_args("contact_step", nargs, 14) < 0 || newton_scalars(args, 9, &c, &tol, &max_iter) < 0 ||
+        acquire(args, 11, which, writable, NULL, b, used) < 0)
         return NULL;
     const Py_ssize_t n = b[0].len / D;
     int ok = b[10].len >= n * (2 * n + 5) * D;
