@@ -23,7 +23,7 @@ from .scenario import Scenario, ScenarioError, check_before_run, describe
 
 STRETCH = 500
 """Steps made in one :meth:`Coupler.advance`: a signal or a due checkpoint waits at most that
-long (≈ 15–40 ms)."""
+long (≈ 15–50 ms)."""
 
 
 def resolve_fmu(name: str, options: dict) -> Path:
