@@ -145,6 +145,8 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
         make(k, min(CHUNK, total - k), keep)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     full = np.diff(chunks + [start + wall])[: steps // CHUNK]
+    if not full.size:  # fewer steps than a chunk (the instruction counts' short runs)
+        full = np.array([wall * CHUNK / steps])
     if profiler is not None:
         import pstats
 
@@ -201,6 +203,7 @@ def instructions_per_step(tree: Path, cache: Path | None, coupling: str, args, e
     if args.warmup + 100 + args.instructions >= 1000:
         raise SystemExit(f"--instructions {args.instructions} with --warmup {args.warmup}: the runs must stay "
                          f"below step 1000 (at most {899 - args.warmup})")
+    measure(tree, cache, coupling, args, every, steps=1)  # builds the tree's FMUs, if not cached: not counted
     short = measure(tree, cache, coupling, args, every, steps=100, valgrind=True)["instructions"]
     long = measure(tree, cache, coupling, args, every, steps=100 + args.instructions, valgrind=True)["instructions"]
     return (long - short) / args.instructions

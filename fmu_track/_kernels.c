@@ -155,6 +155,29 @@ static PyObject *py_track_response(PyObject *self, PyObject *const *args, Py_ssi
     Py_RETURN_NONE;
 }
 
+/* track_step(track, F, x, compliance, shift_limit, length, use_equilibrium) -> whether it
+ * stepped (track_step_c) */
+static PyObject *py_track_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const int which[4] = {0, 1, 2, 3}, writable[4] = {0, 0, 0, 1};
+    Py_buffer b[4];
+    int used[4];
+    if (check_args("track_step", nargs, 7) < 0)
+        return NULL;
+    const double shift_limit = PyFloat_AsDouble(args[4]), length = PyFloat_AsDouble(args[5]);
+    const int use_equilibrium = PyObject_IsTrue(args[6]);
+    if (PyErr_Occurred() || use_equilibrium < 0 || acquire(args, 4, which, writable, NULL, b, used) < 0)
+        return NULL;
+    const track_t *t = b[0].buf;
+    const int ok = b[0].len == (Py_ssize_t)sizeof(track_t) && b[1].len == t->m * D && b[2].len == t->m * D &&
+                   b[3].len == t->m * t->m * D;
+    const int stepped = ok && track_step_c(b[0].buf, b[1].buf, b[2].buf, shift_limit, length, use_equilibrium, b[3].buf);
+    release(b, used, 4);
+    if (!ok)
+        return size_error("track_step");
+    return PyBool_FromLong(stepped);
+}
+
 /* The Newton's scalars of contact_solve and contact_step: the Hertz coefficient args[0], tol
  * args[at] and max_iter args[at + 1]. 0, or -1 with the exception set. */
 static int newton_scalars(PyObject *const *args, int at, double *c, double *tol, index_t *max_iter)
@@ -219,6 +242,9 @@ static PyMethodDef methods[] = {
      "track_predict(track, x): the free step to contact positions x, its rail response and compliance"},
     {"track_commit", (PyCFunction)(void (*)(void))py_track_commit, METH_FASTCALL,
      "track_commit(track, F): accept the pending step for end-of-step contact forces F"},
+    {"track_step", (PyCFunction)(void (*)(void))py_track_step, METH_FASTCALL,
+     "track_step(track, F, x, compliance, shift_limit, length, use_equilibrium): commit with F and predict to x "
+     "in one call where nothing else is due; whether it did"},
     {"track_response", (PyCFunction)(void (*)(void))py_track_response, METH_FASTCALL,
      "track_response(track, F, out, layers): rail z, vz, az (and slab, CSL z) for end-of-step forces F"},
     {"contact_solve", (PyCFunction)(void (*)(void))py_contact_solve, METH_FASTCALL,

@@ -161,7 +161,7 @@ def numerical_support(rows: np.ndarray, part: float) -> np.ndarray:
 
 class CompiledTrack:
     """A whole track step in three calls (_kernels.c ``track_predict``, ``track_commit``,
-    ``track_response``) on arrays held here: the state Y (updated in place), the pending step's
+    ``track_response``; the first two also as one, ``track_step``) on arrays held here: the state Y (updated in place), the pending step's
     contacts (``x``, ``element``, ``N``), free rail response (``free``, 3 × m) and
     ``compliance`` (m × m), and the committed load (``prev_x``, ``prev_F``).
 
@@ -206,6 +206,14 @@ class CompiledTrack:
 
     def commit(self, F: np.ndarray) -> None:
         _lib.track_commit(self.struct, F)
+
+    def step(self, F: np.ndarray, x: np.ndarray, shift_limit: float, length: float, use_equilibrium: bool,
+             compliance: np.ndarray) -> bool:
+        """:meth:`commit` with F, then :meth:`predict` to x (from equilibrium if ``use_equilibrium``)
+        and the compliance copied into ``compliance`` (m²), in one call, where F is finite and
+        x finite, in the window [x0, x0 + length] and less than ``shift_limit`` past x0; else
+        False and nothing done (the model's general path shifts the window or names the error)."""
+        return _lib.track_step(self.struct, F, x, compliance, shift_limit, length, use_equilibrium)
 
     def response(self, F: np.ndarray, layers: bool, out: np.ndarray | None = None) -> np.ndarray:
         """Rail z, vz, az (and with ``layers`` slab and CSL z) at the contacts for end-of-step

@@ -283,6 +283,7 @@ class SlabTrack:
                                                      self._elem_table, self._gain_rows, self._shape_coefficients,
                                                      self._per_element, self.x0)
                 self._track.prev_F[:], self._track.prev_x[:] = forces, at
+                self._plain_window = (self.shift_limit, self.fem.length)  # CompiledTrack.step's bounds
         return self._stepper
 
     def _contact_gains(self, geo: ContactGeometry) -> ContactGains:
@@ -305,14 +306,28 @@ class SlabTrack:
         x = _finite_array("contact x", x, self._m)
         self._predict(x, self._plan_window(x), dt)
 
-    def commit_and_predict(self, forces, x, dt: float) -> None:
+    def commit_and_predict(self, forces, x, dt: float, compliance: np.ndarray | None = None) -> None:
         """:meth:`commit` the pending step with ``forces``, then :meth:`predict` the next one
         to ``x``, refusing bad input before anything changes (a discarded FMU step must leave
-        the state as it was)."""
+        the state as it was). ``compliance`` (contacts², an FMU's output table): written with
+        the new step's :attr:`compliance`.
+
+        A track FMU's every step: on the compiled path, with ``forces`` and ``x`` float arrays
+        (contiguous, of the contacts) and neither a window shift nor a new step size due, one compiled call
+        (``CompiledTrack.step``) does it all."""
+        track = self._track
+        if (compliance is not None and track is not None and self._pending is True and dt == self._stepper.dt
+                and getattr(forces, "dtype", None) is _FLOAT and getattr(x, "dtype", None) is _FLOAT and track.step(forces, x, *self._plain_window, (self._steps_in_equilibrium + 1) % FULL_STEP_EVERY != 0,
+                               compliance)):
+            self._committed(track.load_response)
+            self._pending, self._geo, self._increment = True, None, (None, None, None)  # (as _predict)
+            return
         x = _finite_array("contact x", x, self._m)
         shift = self._plan_window(x)  # the window origin does not change in a commit
         self.commit(forces)
         self._predict(x, shift, dt)
+        if compliance is not None:
+            self.write_compliance(compliance)
 
     def _predict(self, x: np.ndarray, shift: bool, dt: float) -> None:
         """:meth:`predict` for positions already checked, ``shift`` from :meth:`_plan_window`."""
@@ -398,6 +413,11 @@ class SlabTrack:
             self.Y[:] = self._stepper.advance(self.Y, self._end_increment(forces))
             self._forces, self._forces_at = forces.copy(), self._geo
             load_response = self._increment[2]
+        self._committed(load_response)
+
+    def _committed(self, load_response: np.ndarray) -> None:
+        """What a commit leaves besides the state: the time, no step pending, and whether the
+        next step starts from equilibrium."""
         self.t += self._stepper.dt
         self._pending = None
         # The new state is in equilibrium under these forces (see NewmarkStepper); a full
@@ -492,6 +512,9 @@ class SlabTrack:
             load_response = self._track.load_response
         self._load_response = load_response
         self._steps_in_equilibrium = int(state.get("steps_in_equilibrium", 0))
+
+
+_FLOAT = np.dtype(float)  # (numpy's own float64 descriptor, which the arrays it makes share)
 
 
 def _dot(N: np.ndarray, values: np.ndarray) -> np.ndarray:

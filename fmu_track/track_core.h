@@ -511,6 +511,39 @@ STREAMING static void track_commit_c(track_t *t, const double *F)
     memcpy(t->prev_F, F, m * sizeof(double));
 }
 
+/* Whether positions x (m) are finite, inside the window [x0, x0 + length] and leave it where it is
+ * (the rearmost contact less than shift_limit past x0): a step to them needs nothing of the
+ * model's general path (fmu_track/model.py SlabTrack._plan_window, which shifts or refuses). */
+static int track_plain_positions(const track_t *t, const double *x, double shift_limit, double length)
+{
+    double x_min = x[0], x_max = x[0], sum = 0.0;
+    for (index_t j = 0; j < t->m; ++j) {
+        x_min = x[j] < x_min ? x[j] : x_min;
+        x_max = x[j] > x_max ? x[j] : x_max;
+        sum += x[j];
+    }
+    return isfinite(sum) && x_min - t->x0 < shift_limit && x_min >= t->x0 && x_max <= t->x0 + length;
+}
+
+/* A track FMU's doStep with a step pending (SlabTrack.commit_and_predict): commit it with the
+ * forces F, predict the next one to positions x (from equilibrium if use_equilibrium) and copy
+ * its compliance (m x m) into `compliance`. Only for finite F and track_plain_positions(x):
+ * else 0, nothing changed, and the model's general path shifts the window or names the error. */
+__attribute__((unused)) static int track_step_c(track_t *t, const double *F, const double *x, double shift_limit, double length,
+                        index_t use_equilibrium, double *compliance)
+{
+    double sum = 0.0;
+    for (index_t j = 0; j < t->m; ++j)
+        sum += F[j];
+    if (!isfinite(sum) || !track_plain_positions(t, x, shift_limit, length))
+        return 0;
+    track_commit_c(t, F);
+    t->use_equilibrium = use_equilibrium;
+    track_predict_c(t, x);
+    memcpy(compliance, t->compliance, t->m * t->m * sizeof(double));
+    return 1;
+}
+
 /* rail z, vz, az (3 m) and, with layers, slab and CSL z (2 m) at the contacts at the end of the
  * pending step for forces F: the free response plus the scheme's dY/dd times the compliance F */
 static void track_response_c(const track_t *t, const double *F, int layers, double *out)

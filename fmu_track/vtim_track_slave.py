@@ -69,6 +69,7 @@ class VtimTrack(Fmi2Slave):
         # All outputs as one vector, [z, vz, az, slab_z, csl_z] per contact then the compliance;
         # the compliance block is written when it changes, the rest computed when asked for.
         self._table = np.zeros(len(OUTPUTS) * n + n * n)
+        self._rail, self._compliance = self._table[:3 * n], self._table[len(OUTPUTS) * n:]  # (views written in place)
         self.register_variable(Boolean("direct_feedthrough", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
                                        description="outputs after doStep depend on forces set after it"),
@@ -135,7 +136,7 @@ class VtimTrack(Fmi2Slave):
         if self._table_level < level and self.model is not None:  # (before initialisation: start values)
             n, model = self.n_contacts, self.model
             if self.pending and level == RAIL:
-                model.rail_response(self.forces, out=self._table[:3 * n])
+                model.rail_response(self.forces, out=self._rail)
             else:
                 response = model.contact_response(self.forces, layers=True)
                 if tuple(response) == OUTPUTS[:len(response)]:  # (the model's order: one copy into the table)
@@ -150,11 +151,10 @@ class VtimTrack(Fmi2Slave):
 
     def _set_compliance(self) -> None:
         """Write the compliance of the step now pending (zero if none) into the output table."""
-        n = self.n_contacts
         if self.pending:
-            self.model.write_compliance(self._table[len(OUTPUTS) * n:])
+            self.model.write_compliance(self._compliance)
         else:
-            self._table[len(OUTPUTS) * n:] = 0.0
+            self._compliance[:] = 0.0
         self._table_level = 0
 
     def get_real(self, vrs):
@@ -281,20 +281,21 @@ class VtimTrack(Fmi2Slave):
             self._error(f"step at t = {current_time} s rejected: {problem}")
             return False
         try:
-            if self.pending:
-                model.commit_and_predict(self.forces, self.x, step_size)
-                self.pending = False
+            if self.pending:  # (direct feedthrough): the new step's compliance goes into the table with it
+                model.commit_and_predict(self.forces, self.x, step_size, compliance=self._compliance)
             else:
                 model.predict(self.x, step_size)
-            if self.direct_feedthrough:
-                self.pending = True
-            else:
-                model.commit(self.forces)
+                if not self.direct_feedthrough:
+                    model.commit(self.forces)
         except ValueError as exc:
             self._error(f"step at t = {current_time} s rejected: {self._not_finite() or exc}")
             return False
         self.dt = step_size
-        self._set_compliance()
+        if self.pending:
+            self._table_level = 0
+        else:
+            self.pending = self.direct_feedthrough
+            self._set_compliance()
         return True
 
     def _not_finite(self) -> str:

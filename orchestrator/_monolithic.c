@@ -72,13 +72,10 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
     L->rows = 0;
     for (index_t s = 0; s < count; ++s) {
         const double *x = X + s * n, *r = R + s * n;
-        double x_min = x[0], x_max = x[0], sum = 0.0;
-        for (index_t i = 0; i < n; ++i) {
-            x_min = x[i] < x_min ? x[i] : x_min;
-            x_max = x[i] > x_max ? x[i] : x_max;
-            sum += x[i] + r[i];
-        }
-        if (!isfinite(sum) || x_min - T->x0 >= L->shift_limit || x_min < T->x0 || x_max > T->x0 + L->length)
+        double sum = 0.0;
+        for (index_t i = 0; i < n; ++i)
+            sum += r[i];
+        if (!isfinite(sum) || !track_plain_positions(T, x, L->shift_limit, L->length))
             return s; /* a window shift, or an error the Python step names */
         affine_c(L->ny, L->ny, L->A, L->Yv, L->b, 0.0, NULL, Y1);          /* vehicle.predict */
         T->use_equilibrium = L->use_equilibrium;
