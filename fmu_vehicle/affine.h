@@ -12,6 +12,7 @@
 #ifndef VTIM_AFFINE_H
 #define VTIM_AFFINE_H
 #include <Python.h> /* Py_ssize_t */
+#include <math.h>
 
 static void affine_c(Py_ssize_t rows, Py_ssize_t cols, const double *restrict M, const double *restrict x,
                      const double *restrict c, double s, const double *restrict r, double *restrict out)
@@ -23,6 +24,28 @@ static void affine_c(Py_ssize_t rows, Py_ssize_t cols, const double *restrict M,
             acc += row[j] * x[j];
         out[i] = acc + (r ? c[i] + s * r[i] : c[i]);
     }
+}
+
+/* One doStep of a vehicle with a step pending (fmu_vehicle/model.py LinearVehicle.commit_and_predict):
+ * the pending step Y1 committed for end-of-step forces F, Y = Y1 + D F, and the next one
+ * predicted, Y1_next = A Y + b with the outputs' base Q Y1_next + const + t_end x_rate; the same
+ * three affine maps as commit and predict. `ops`: one step size's operators packed as
+ * [A (ny x ny), b (ny), D (ny x n), Q (n_out x ny), const (n_out), x_rate (n_out)]. 0, and
+ * nothing written, if F is not finite (commit then names the bad force). */
+__attribute__((unused)) static int vehicle_step_c(Py_ssize_t ny, Py_ssize_t n, Py_ssize_t n_out, const double *ops,
+                                                  const double *F, const double *Y1, double t_end, double *Y,
+                                                  double *Y1_next, double *base)
+{
+    double sum = 0.0;
+    for (Py_ssize_t i = 0; i < n; ++i)
+        sum += F[i];
+    if (!isfinite(sum))
+        return 0;
+    const double *A = ops, *b = A + ny * ny, *D = b + ny, *Q = D + ny * n, *cst = Q + n_out * ny, *x_rate = cst + n_out;
+    affine_c(ny, n, D, F, Y1, 0.0, NULL, Y);                  /* commit */
+    affine_c(ny, ny, A, Y, b, 0.0, NULL, Y1_next);            /* predict */
+    affine_c(n_out, ny, Q, Y1_next, cst, t_end, x_rate, base);
+    return 1;
 }
 
 #endif

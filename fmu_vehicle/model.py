@@ -55,6 +55,8 @@ class VehicleModel(Protocol):
     ``output_vector(F)`` is ``outputs(F)`` as an array in the order of ``output_names``.
     ``get_state`` returns copies, including the step size of a pending prediction
     (``pending_dt``, or None), which ``set_state`` re-predicts bit-identically.
+    ``commit_and_predict(F, t, dt)`` is ``commit(F)``, the clock set to ``t``, then
+    ``predict(dt)``: a vehicle FMU's doStep with a step pending.
     """
 
     n_wheelsets: int
@@ -65,6 +67,7 @@ class VehicleModel(Protocol):
 
     def wheelset_x(self, t: float) -> np.ndarray: ...
     def predict(self, dt: float) -> None: ...
+    def commit_and_predict(self, F, t: float, dt: float) -> None: ...
     def wheelset_z(self, F) -> np.ndarray: ...
     def wheelset_vz(self, F) -> np.ndarray: ...
     def outputs(self, F) -> dict[str, float]: ...
@@ -72,6 +75,9 @@ class VehicleModel(Protocol):
     def commit(self, F) -> None: ...
     def get_state(self) -> dict: ...
     def set_state(self, state: dict) -> None: ...
+
+
+_FLOAT = np.dtype(float)  # (numpy's own float64 descriptor, which the arrays it makes share)
 
 
 def force_problem(F, n: int) -> str | None:
@@ -161,6 +167,8 @@ class LinearVehicle:
         self.t = 0.0
         self.Y = np.zeros(3 * self.n_dof)
         self._affine = compiled_affine()
+        self._step = _kernels.vehicle_step if self._affine is not None else None  # commit_and_predict in one call
+        self._force_shape = (self.n_wheelsets,)
         self._pending = None  # (dt, Y_free, output base vector, step operators) of a predicted step
         self._ops: dict[float, dict] = {}
 
@@ -227,6 +235,8 @@ class LinearVehicle:
                 ("A", A), ("b", B @ self._f_static), ("D", D), ("compliance", compliance), ("const", const),
                 ("gain", self._Q @ D))}
             ops["dt"] = dt
+            ops["packed"] = np.concatenate([ops[name].ravel() for name in ("A", "b", "D")]
+                                           + [self._Q.ravel(), const, self._x_rate])  # (affine.h vehicle_step_c)
         return ops
 
     # -- protocol -----------------------------------------------------------------------------
@@ -246,6 +256,22 @@ class LinearVehicle:
             base = self._Q.dot(Y)
             base += ops["const"] + (self.t + dt) * self._x_rate
         self._pending = (dt, Y, base, ops)
+
+    def commit_and_predict(self, F, t: float, dt: float) -> None:
+        """:meth:`commit` with ``F``, the clock set to ``t``, then :meth:`predict` over ``dt``: in
+        one compiled call (affine.h ``vehicle_step_c``, the same sums) where built, ``dt`` is
+        the pending step's size and ``F`` a float array of the wheelsets' forces."""
+        pending = self._pending
+        if (self._step is not None and pending is not None and dt == pending[0]
+                and getattr(F, "dtype", None) is _FLOAT and F.shape == self._force_shape):
+            _, Y1, _, ops = pending
+            Y, Y1_next, base = np.empty(Y1.size), np.empty(Y1.size), np.empty(self._Q.shape[0])
+            if self._step(ops["packed"], F, Y1, t + dt, Y, Y1_next, base):
+                self.Y, self.t, self._pending = Y, float(t), (dt, Y1_next, base, ops)
+                return
+        self.commit(F)
+        self.t = float(t)
+        self.predict(dt)
 
     @property
     def compliance(self) -> np.ndarray:
@@ -434,6 +460,11 @@ class MovingLoads:
 
     def outputs(self, F) -> dict[str, float]:
         return dict(zip(self.output_names, self.output_vector(F).tolist()))
+
+    def commit_and_predict(self, F, t: float, dt: float) -> None:
+        self.commit(F)
+        self.t = float(t)
+        self.predict(dt)
 
     def commit(self, F) -> None:
         if self._dt is None:

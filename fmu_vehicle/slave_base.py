@@ -183,20 +183,22 @@ class VehicleSlave(Fmi2Slave):
         model = self._model
         # A refused step changes nothing: commit checks the forces before it changes anything;
         # without feedthrough they are committed after the predict, so they are checked first.
+        # The clock is the master's, not a sum of steps: wheelset positions are then exactly
+        # x_start − offset + v·(t + Δt), as in the monolithic reference (no drift in which step
+        # a CCM window shift falls on).
         problem = None if self._feedthrough else force_problem(self._forces, model.n_wheelsets)
-        if self._pending and not problem:
+        if not problem:
             try:
-                model.commit(self._forces)
+                if self._pending:  # (with feedthrough) commit, clock, predict: one compiled call where built
+                    model.commit_and_predict(self._forces, current_time, step_size)
+                else:
+                    model.t = float(current_time)
+                    model.predict(step_size)
             except ValueError as exc:
                 problem = str(exc)
         if problem:
             self.log(f"doStep at t = {current_time!r} s refused: {problem}", Fmi2Status.error)
             return False
-        # The master's clock, not a sum of steps: wheelset positions are then exactly
-        # x_start − offset + v·(t + Δt), as in the monolithic reference (no drift in which step
-        # a CCM window shift falls on).
-        model.t = float(current_time)
-        model.predict(step_size)
         self._pending = self._feedthrough
         if not self._feedthrough:
             model.commit(self._forces)

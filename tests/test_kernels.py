@@ -382,3 +382,98 @@ def test_built_vehicle_fmu_carries_its_own_compiled_step(build):
     names = zipfile.ZipFile(build("car")).namelist()
     assert any(n.startswith("resources/fmu_vehicle/_kernels") and n.endswith(".so") for n in names)
     assert not any("fmu_track" in n for n in names)
+
+
+def _fmu_like_run(model_cls, fused: bool, forces, xs, dt=DT):
+    """A track stepped as its FMU does (commit_and_predict with the compliance table, fused) or
+    by predict, commit and the compliance read apart: (z, compliance) per step."""
+    model = model_cls()
+    model.static(np.asarray(forces[0], dtype=float))
+    model.predict(xs[0], dt)
+    out, table = [], np.zeros(16)
+    for F, x in zip(forces[1:], xs[1:]):
+        F, x = np.array(F, dtype=float), np.array(x, dtype=float)
+        if fused:
+            model.commit_and_predict(F, x, dt, compliance=table)
+        else:
+            model.commit(F)
+            model.predict(x, dt)
+            model.write_compliance(table)
+        out.append(np.concatenate([model.rail_response(F).ravel(), table]))
+    return model, np.array(out)
+
+
+@needs_compiled
+@pytest.mark.parametrize("variant", ["P-STE, generalised-α", "rigid slab, Newmark"])
+def test_fused_track_step_is_commit_then_predict_bit_for_bit(variant, monkeypatch):
+    """SlabTrack.commit_and_predict(compliance=) (one compiled call, _kernels.c track_step)
+    gives the very bits of commit, predict and write_compliance, over window shifts (which
+    it leaves to the general path) and Newmark's full step every 1000."""
+    fused_steps = []
+    step = kernels.CompiledTrack.step
+    monkeypatch.setattr(kernels.CompiledTrack, "step", lambda *a: fused_steps.append(step(*a)) or fused_steps[-1])
+    track, mesh = VARIANTS[variant]
+    steps = 1100
+    forces = [P0 * (1 + 0.2 * np.sin(0.05 * k + np.arange(4))) for k in range(steps)]
+    xs = [100.0 + CAR_OFFSETS + SPEED * DT * (k + 1) for k in range(steps)]
+    make = lambda: SlabTrack(100.0 + CAR_OFFSETS, track, mesh, WINDOW, kernels="compiled")  # noqa: E731
+    fused, out_fused = _fmu_like_run(make, True, forces, xs)
+    apart, out_apart = _fmu_like_run(make, False, forces, xs)
+    assert fused.shifts >= 1 and fused.shifts == apart.shifts
+    assert fused_steps.count(True) == steps - 1 - fused.shifts  # every step but the shifts in one call
+    assert np.array_equal(out_fused, out_apart) and np.array_equal(fused.Y, apart.Y)
+    assert fused.t == apart.t and fused._steps_in_equilibrium == apart._steps_in_equilibrium == steps - 1
+
+
+@needs_compiled
+def test_fused_track_step_refuses_bad_input_and_changes_nothing():
+    """A non-finite force or position, or one outside the window, goes to the general path,
+    which names it; the state is left as it was."""
+    model = SlabTrack(100.0 + CAR_OFFSETS, kernels="compiled")
+    model.static(np.full(4, P0))
+    x = 100.0 + CAR_OFFSETS + SPEED * DT
+    model.predict(x, DT)
+    Y, table = model.Y.copy(), np.zeros(16)
+    for F, x_bad, match in ((np.array([P0, np.nan, P0, P0]), x, r"contact force\[2\] = nan"),
+                            (np.full(4, P0), x + np.array([0, 0, np.inf, 0]), r"contact x\[3\] = inf"),
+                            (np.full(4, P0), x + np.array([1e4, 0, 0, 0]), r"contact\[1\].x = .* outside the track window")):
+        with pytest.raises(ValueError, match=match):
+            model.commit_and_predict(F, x_bad, DT, compliance=table)
+        assert np.array_equal(model.Y, Y) and model._pending is True
+    assert not table.any()
+
+
+def test_fused_vehicle_step_is_commit_then_predict_bit_for_bit():
+    """LinearVehicle.commit_and_predict (one compiled call, affine.h vehicle_step_c) gives the
+    very bits of commit, the clock set and predict; a non-finite force is refused by commit
+    with its message and changes nothing; another step size takes the general path."""
+    from fmu_vehicle import model as vehicle_model
+    from fmu_vehicle.model import Car, Motion
+
+    if vehicle_model._kernels is None:
+        pytest.skip("fmu_vehicle._kernels not built (no C compiler)")
+    runs, fused_steps = {}, []
+    for fused in (True, False):
+        car = Car(motion=Motion(speed=SPEED, x_start=10.0))
+        step = car._step
+        car._step = lambda *a: fused_steps.append(step(*a)) or fused_steps[-1]
+        car.predict(DT)
+        outputs = []
+        for k in range(300):
+            F = car.static_loads * (1 + 0.1 * np.sin(0.07 * k + np.arange(4)))
+            dt = DT if k != 150 else 2 * DT  # one other step size: the general path
+            if fused:
+                car.commit_and_predict(F, k * DT, dt)
+            else:
+                car.commit(F)
+                car.t = k * DT
+                car.predict(dt)
+            outputs.append(car.output_vector(F))
+        runs[fused] = (car, np.array(outputs))
+    assert fused_steps.count(True) == 298  # all but the two steps next to the other step size
+    assert np.array_equal(runs[True][1], runs[False][1]) and np.array_equal(runs[True][0].Y, runs[False][0].Y)
+    car = runs[True][0]
+    Y = car.Y.copy()
+    with pytest.raises(ValueError, match=r"wheelset\[3\].force = nan"):
+        car.commit_and_predict(np.array([1.0, 1.0, np.nan, 1.0]), 1.0, DT)
+    assert np.array_equal(car.Y, Y)
