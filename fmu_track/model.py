@@ -459,6 +459,22 @@ class SlabTrack:
             out["slab_z"], out["csl_z"] = np.einsum("jp,ijp->ij", self._geo.N, self.Y.take(dofs) + self._end_increment(forces).take(dofs))
         return out
 
+    RESPONSES = ("z", "vz", "az", "slab_z", "csl_z")  # contact_response's names, in the order write_response writes
+
+    def write_response(self, forces, out: np.ndarray) -> np.ndarray:
+        """:meth:`contact_response` for ``forces`` written into ``out`` (5 × contacts, flat, in
+        the order of :data:`RESPONSES`; a rigid slab's slab and CSL rows are left as they are)
+        and returned: an FMU's output table, in one compiled call on the compiled path."""
+        m = self._m
+        if self._track is not None and self._pending is not None:
+            self._track.response(_contiguous(forces, m), self._layered, out if self._layered else out[:3 * m])
+            return out
+        response = self.contact_response(forces)
+        for i, name in enumerate(self.RESPONSES):
+            if name in response:
+                out[i * m:(i + 1) * m] = response[name]
+        return out
+
     def rail_profile(self, x) -> dict[str, np.ndarray]:
         """Committed rail displacement, velocity, acceleration and slope at any ``x`` in the window."""
         geo = self.locate(x)

@@ -31,7 +31,7 @@ except ImportError:  # in process, from the source tree
     from orchestrator.thread_state import keep_thread_state
 
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
-OUTPUTS = ("z", "vz", "az", "slab_z", "csl_z")  # per contact
+OUTPUTS = SlabTrack.RESPONSES  # per contact: z, vz, az, slab_z, csl_z
 RAIL, ALL = 1, 2  # how much of the output table a read needs: rail z, vz, az (one compiled call makes all three); all
 
 
@@ -69,7 +69,9 @@ class VtimTrack(Fmi2Slave):
         # All outputs as one vector, [z, vz, az, slab_z, csl_z] per contact then the compliance;
         # the compliance block is written when it changes, the rest computed when asked for.
         self._table = np.zeros(len(OUTPUTS) * n + n * n)
-        self._rail, self._compliance = self._table[:3 * n], self._table[len(OUTPUTS) * n:]  # (views written in place)
+        # (views written in place: the rail's z, vz, az; all of OUTPUTS; the compliance)
+        self._rail, self._responses, self._compliance = (self._table[:3 * n], self._table[:len(OUTPUTS) * n],
+                                                         self._table[len(OUTPUTS) * n:])
         self.register_variable(Boolean("direct_feedthrough", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
                                        description="outputs after doStep depend on forces set after it"),
@@ -134,17 +136,11 @@ class VtimTrack(Fmi2Slave):
         only after a step or a force change, and only as far as asked: the master's hot path
         needs the rail z alone; slab and CSL need the whole end-of-step state)."""
         if self._table_level < level and self.model is not None:  # (before initialisation: start values)
-            n, model = self.n_contacts, self.model
+            model = self.model
             if self.pending and level == RAIL:
                 model.rail_response(self.forces, out=self._rail)
             else:
-                response = model.contact_response(self.forces, layers=True)
-                if tuple(response) == OUTPUTS[:len(response)]:  # (the model's order: one copy into the table)
-                    np.concatenate(tuple(response.values()), out=self._table[:len(response) * n])
-                else:
-                    for i, name in enumerate(OUTPUTS):
-                        if name in response:
-                            self._table[i * n:(i + 1) * n] = response[name]
+                model.write_response(self.forces, self._responses)
                 level = ALL
             self._table_level = level
         return self._table

@@ -477,3 +477,26 @@ def test_fused_vehicle_step_is_commit_then_predict_bit_for_bit():
     with pytest.raises(ValueError, match=r"wheelset\[3\].force = nan"):
         car.commit_and_predict(np.array([1.0, 1.0, np.nan, 1.0]), 1.0, DT)
     assert np.array_equal(car.Y, Y)
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+@pytest.mark.parametrize("track", [TrackParams(), TrackParams(rigid_slab=True)], ids=["layered", "rigid slab"])
+def test_write_response_is_contact_response_in_table_order(kernel, track):
+    """SlabTrack.write_response (the track FMU's output table) holds contact_response's
+    arrays in the order z, vz, az, slab_z, csl_z, bit for bit, with a step pending and without;
+    a rigid slab (no slab or CSL outputs) leaves those rows as they were."""
+    if kernel == "compiled" and not kernels.available():
+        pytest.skip("fmu_track._kernels not built")
+    model = SlabTrack(100.0 + CAR_OFFSETS, track, kernels=kernel)
+    model.static(np.full(4, P0))
+    F = P0 * np.array([1.1, 0.9, 1.05, 0.95])
+    for pending in (False, True):
+        if pending:
+            model.predict(100.0 + CAR_OFFSETS + SPEED * DT, DT)
+        out = np.full(20, -7.0)
+        assert model.write_response(F, out) is out
+        response = model.contact_response(F)
+        names = [name for name in SlabTrack.RESPONSES if name in response]
+        assert names == list(SlabTrack.RESPONSES[:len(names)]) and len(names) == (3 if track.rigid_slab else 5)
+        assert np.array_equal(out[:4 * len(names)], np.concatenate([response[name] for name in names]))
+        assert (out[4 * len(names):] == -7.0).all()
