@@ -178,6 +178,49 @@ static PyObject *py_track_step(PyObject *self, PyObject *const *args, Py_ssize_t
     return PyBool_FromLong(stepped);
 }
 
+#define MAX_BLOCKS 8
+
+/* interp_sum(x, out, blocks) -> whether it interpolated (interp_sum_c); blocks: a tuple
+ * (xp_1, fp_1, xp_2, fp_2, ...) of at most MAX_BLOCKS pairs of equal-length sample arrays */
+static PyObject *py_interp_sum(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_args("interp_sum", nargs, 3) < 0)
+        return NULL;
+    PyObject *blocks = args[2];
+    if (!PyTuple_Check(blocks) || PyTuple_GET_SIZE(blocks) % 2 || PyTuple_GET_SIZE(blocks) < 2 ||
+        PyTuple_GET_SIZE(blocks) > 2 * MAX_BLOCKS) {
+        PyErr_Format(PyExc_ValueError, "interp_sum: blocks must be a tuple of 1 to %d (xp, fp) pairs", MAX_BLOCKS);
+        return NULL;
+    }
+    const int count = 2 + (int)PyTuple_GET_SIZE(blocks);
+    PyObject *objects[2 + 2 * MAX_BLOCKS];
+    static const int which[2 + 2 * MAX_BLOCKS] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17},
+                     writable[2 + 2 * MAX_BLOCKS] = {0, 1};
+    objects[0] = args[0];
+    objects[1] = args[1];
+    for (int k = 2; k < count; ++k)
+        objects[k] = PyTuple_GET_ITEM(blocks, k - 2);
+    Py_buffer b[2 + 2 * MAX_BLOCKS];
+    int used[2 + 2 * MAX_BLOCKS];
+    if (acquire(objects, count, which, writable, NULL, b, used) < 0)
+        return NULL;
+    const index_t n = b[0].len / D, pairs = (count - 2) / 2;
+    const double *xp[MAX_BLOCKS], *fp[MAX_BLOCKS];
+    index_t len[MAX_BLOCKS];
+    int ok = b[1].len == n * D;
+    for (index_t k = 0; ok && k < pairs; ++k) {
+        xp[k] = b[2 + 2 * k].buf;
+        fp[k] = b[3 + 2 * k].buf;
+        len[k] = b[2 + 2 * k].len / D;
+        ok = len[k] > 0 && b[3 + 2 * k].len == len[k] * D;
+    }
+    const int done = ok && interp_sum_c(n, b[0].buf, pairs, xp, fp, len, b[1].buf);
+    release(b, used, count);
+    if (!ok)
+        return size_error("interp_sum");
+    return PyBool_FromLong(done);
+}
+
 /* The Newton's scalars of contact_solve and contact_step: the Hertz coefficient args[0], tol
  * args[at] and max_iter args[at + 1]. 0, or -1 with the exception set. */
 static int newton_scalars(PyObject *const *args, int at, double *c, double *tol, index_t *max_iter)
@@ -242,6 +285,9 @@ static PyMethodDef methods[] = {
      "track_predict(track, x): the free step to contact positions x, its rail response and compliance"},
     {"track_commit", (PyCFunction)(void (*)(void))py_track_commit, METH_FASTCALL,
      "track_commit(track, F): accept the pending step for end-of-step contact forces F"},
+    {"interp_sum", (PyCFunction)(void (*)(void))py_interp_sum, METH_FASTCALL,
+     "interp_sum(x, out, (xp_1, fp_1, ...)): out = sum of numpy.interp(x, xp_b, fp_b) where every x is inside "
+     "every block; whether it did"},
     {"track_step", (PyCFunction)(void (*)(void))py_track_step, METH_FASTCALL,
      "track_step(track, F, x, compliance, shift_limit, length, use_equilibrium): commit with F and predict to x "
      "in one call where nothing else is due; whether it did"},

@@ -21,6 +21,16 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+def _compiled_interp_sum():
+    """fmu_track/_kernels.c ``interp_sum`` (:meth:`BlockProfile.at`), or None where the kernels were
+    not built or ``VTIM_KERNELS=numpy`` (numpy.interp is then called per component)."""
+    try:
+        from fmu_track import kernels
+    except ImportError:
+        return None
+    return kernels._lib.interp_sum if kernels.available() and kernels.choose() == "compiled" else None
+
+
 try:  # np.interp's compiled core, without its Python wrapper's checks (≈ 0.5 µs a call; real data only)
     from numpy._core.multiarray import interp as _interp
 except ImportError:  # numpy < 2
@@ -1184,6 +1194,8 @@ class BlockProfile:
                                         f"need dx <= {band[0] / 2:g} m")
             self.components.append(_BlockComponent(spec, band, own, int(seed), k, self.CACHED_BLOCKS))
         self.seed = int(seed)
+        self._interp_sum = _compiled_interp_sum() if len(self.components) <= 8 else None  # (its limit: 8 blocks)
+        self._blocks = None  # the components' last blocks (x_1, r_1, x_2, r_2, …): at()'s compiled lookup
         self.dx = min(c.dx for c in self.components)
         self.psd = "+".join(s.name for s in specs)
         self.band = (min(b[0] for b in bands), max(b[1] for b in bands))
@@ -1191,8 +1203,22 @@ class BlockProfile:
                        f"seed={seed})")
 
     def at(self, x) -> np.ndarray | float:
-        """r at track positions x (m), any x: the components' linear interpolations summed."""
+        """r at track positions x (m), any x: the components' linear interpolations summed. A
+        vector of positions inside the blocks used last is one compiled call where built
+        (fmu_track/_kernels.c ``interp_sum``: numpy.interp's very numbers, summed alike)."""
         xq = np.asarray(x, dtype=float)
+        if self._blocks is not None and xq.ndim == 1:
+            out = np.empty(xq.size)
+            if self._interp_sum(xq, out, self._blocks):
+                return out
+        out = self._at(xq)
+        if self._interp_sum is not None:
+            last = [component._last for component in self.components]
+            self._blocks = None if None in last else tuple(a for block in last for a in block[2:])
+        return out
+
+    def _at(self, xq: np.ndarray) -> np.ndarray | float:
+        """:meth:`at` by each component (which makes the blocks needed, and names bad positions)."""
         values = xq.ravel().tolist()
         lo, hi = min(values), max(values)
         if not math.isfinite(sum(values)):  # (min and max alone pass a NaN that is not first)

@@ -614,3 +614,35 @@ def test_block_rail_refuses_a_position_that_is_not_finite_wherever_it_is():
         with pytest.raises(OutOfRangeError, match="NaN or inf"):
             rail.at(np.array(x))
     np.testing.assert_array_equal(rail.at(np.array([10.0, 5.0])), [rail.at(10.0), rail.at(5.0)])
+
+
+def test_block_rail_compiled_lookup_is_numpy_interp_per_component_summed():
+    """BlockProfile.at's compiled lookup (fmu_track/_kernels.c interp_sum) gives the numbers of
+    the general path (numpy.interp in each component's block, summed), bit for bit, for wheels
+    moving along over block boundaries and nodes; it does the common step (all wheels inside
+    the blocks used last) and leaves the rest (wheels on both sides of a block boundary: 20 m
+    of every 330 m) to the general path; refuses NaN the same."""
+    from fmu_track import kernels
+
+    if not kernels.available():
+        pytest.skip("fmu_track._kernels not built")
+    bands = [(2.0, 200.0), (0.1, 2.0)]
+    fast = irr.BlockProfile(["china-ballastless", "sato-good"], seed=4, bands=bands)
+    plain = irr.BlockProfile(["china-ballastless", "sato-good"], seed=4, bands=bands)
+    assert fast._interp_sum is not None
+    plain._interp_sum = None
+    calls = []
+    lookup = fast._interp_sum
+    fast._interp_sum = lambda *a: calls.append(lookup(*a)) or calls[-1]
+    wheels = np.array([0.0, -2.5, -17.5, -20.0])
+    short = fast.components[1]
+    edge = short.block * short.dx  # the short waves' first block boundary, passed on the way
+    steps = np.arange(0.0, edge + 40.0, 0.0272)  # ≈ 350 km/h × 0.28 ms
+    steps = np.concatenate([steps, edge + short.dx * np.arange(-3, 4)])  # wheels on the nodes at the edge
+    for s in steps:
+        x = wheels + 30.0 + s
+        assert np.array_equal(fast.at(x), plain.at(x)), s
+    # every step but those with wheels on both sides of the boundary (a quarter of this path)
+    assert calls.count(True) > 0.75 * steps.size and calls.count(False) >= 1
+    with pytest.raises(OutOfRangeError, match="NaN or inf"):
+        fast.at(np.array([40.0, np.nan, 30.0, 20.0]))
