@@ -66,12 +66,13 @@ class VtimTrack(Fmi2Slave):
         self.forces, self.x = self.inputs[:n], self.inputs[n:]
         self.pending = False
         self.dt = 0.0
-        # All outputs as one vector, [z, vz, az, slab_z, csl_z] per contact then the compliance;
-        # the compliance block is written when it changes, the rest computed when asked for.
-        self._table = np.zeros(len(OUTPUTS) * n + n * n)
-        # (views written in place: the rail's z, vz, az; all of OUTPUTS; the compliance)
-        self._rail, self._responses, self._compliance = (self._table[:3 * n], self._table[:len(OUTPUTS) * n],
-                                                         self._table[len(OUTPUTS) * n:])
+        # All outputs as one vector: the compliance (n × n), then [z, vz, az, slab_z, csl_z] per
+        # contact, so that the master's two reads (compliance and z; z to csl_z) are slices of
+        # it; the compliance block is written when it changes, the rest computed when asked for.
+        self._table = np.zeros(n * n + len(OUTPUTS) * n)
+        # (views written in place: the compliance; the rail's z, vz, az; all of OUTPUTS)
+        self._compliance, self._rail, self._responses = (self._table[:n * n], self._table[n * n:n * n + 3 * n],
+                                                         self._table[n * n:])
         self.register_variable(Boolean("direct_feedthrough", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
                                        description="outputs after doStep depend on forces set after it"),
@@ -81,9 +82,9 @@ class VtimTrack(Fmi2Slave):
             for name, index, setter in (("x", n + j, self._set_x), ("force", j, self._set_force)):
                 self._register_input(f"{c}.{name}", "inputs", index, setter=lambda v, j=j, setter=setter: setter(j, v))
             for i, out in enumerate(OUTPUTS):
-                self._register_output(f"{c}.{out}", i * n + j)
+                self._register_output(f"{c}.{out}", n * n + i * n + j)
             for k in range(n):
-                self._register_output(f"{c}.compliance[{k + 1}]", len(OUTPUTS) * n + j * n + k)
+                self._register_output(f"{c}.compliance[{k + 1}]", j * n + k)
         self.register_variable(Real("window_start", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
                                     start=0.0, getter=lambda: self.model.x0 if self.model else 0.0), nested=False)
 
@@ -202,7 +203,7 @@ class VtimTrack(Fmi2Slave):
     def _level_of(self, position: int) -> int:
         """How far the output table must be current to read ``position`` of it."""
         n = self.n_contacts
-        return RAIL if position < 3 * n or position >= len(OUTPUTS) * n else ALL  # rail z, vz, az, or the compliance
+        return RAIL if position < n * n + 3 * n else ALL  # the compliance, or rail z, vz, az
 
     def set_real(self, vrs, values):
         """Vectorised writes when every variable is an input, in any order (the master's hot

@@ -196,15 +196,18 @@ class LinearVehicle:
         names, rows = [], []  # rows: index into Y = [u; v; a], or None for non-state outputs
         kinds = {"u": 0, "v": nd, "a": 2 * nd}
         ws_dofs = np.argmax(self.S, axis=1)
-        x_pos, load_pos, comp_pos = [], [], []
-        for i in range(n):
-            w = f"wheelset[{i + 1}]"
-            x_pos.append(len(names)); names.append(f"{w}.x"); rows.append(None)
-            for suffix, kind in ((".z", "u"), (".vz", "v"), (".az", "a")):
-                names.append(w + suffix); rows.append(kinds[kind] + ws_dofs[i])
-            load_pos.append(len(names)); names.append(f"{w}.static_load"); rows.append(None)
-            for k in range(n):
-                comp_pos.append(len(names)); names.append(f"{w}.compliance[{k + 1}]"); rows.append(None)
+        wheelsets = [f"wheelset[{i + 1}]" for i in range(n)]
+        # by quantity, wheelsets in order: x, z, the compliance (what the master reads after a
+        # step, one slice of the vector), then vz, az and the static loads
+        x_pos = list(range(n))
+        names += [f"{w}.x" for w in wheelsets]; rows += [None] * n
+        names += [f"{w}.z" for w in wheelsets]; rows += [kinds["u"] + dof for dof in ws_dofs]
+        comp_pos = list(range(len(names), len(names) + n * n))
+        names += [f"{w}.compliance[{k + 1}]" for w in wheelsets for k in range(n)]; rows += [None] * (n * n)
+        for suffix, kind in ((".vz", "v"), (".az", "a")):
+            names += [w + suffix for w in wheelsets]; rows += [kinds[kind] + dof for dof in ws_dofs]
+        load_pos = list(range(len(names), len(names) + n))
+        names += [f"{w}.static_load" for w in wheelsets]; rows += [None] * n
         for name, kind, dof in named_dofs:
             names.append(name); rows.append(kinds[kind] + dof)
         self.output_names = names
@@ -290,7 +293,12 @@ class LinearVehicle:
         if self._affine is None:
             return c + M.dot(np.asarray(x, dtype=float))
         out = np.empty(c.size)
-        self._affine(M, np.ascontiguousarray(x, dtype=float), c, 0.0, None, out)
+        if getattr(x, "dtype", None) is not _FLOAT:  # (a float array is passed as it is, if contiguous)
+            x = np.asarray(x, dtype=float)
+        try:
+            self._affine(M, x, c, 0.0, None, out)
+        except ValueError:  # not contiguous (or not of the size: then raised again)
+            self._affine(M, np.ascontiguousarray(x), c, 0.0, None, out)
         return out
 
     def wheelset_z(self, F) -> np.ndarray:

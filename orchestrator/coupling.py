@@ -217,8 +217,9 @@ def _accessors(pair: FmuPair) -> dict:
     return {
         "veh_step": Reader(v, {"x": wheelset_names("wheelset", n, "x"), "z": wheelset_names("wheelset", n, "z"),
                                "C": matrix_names("wheelset", n) if compliance else []}),
-        "trk_step": Reader(t, {"z": wheelset_names("contact", n, "z"),
-                               "C": matrix_names("contact", n) if compliance else []}),
+        # (the compliance first: vtim's track FMU holds it before z, so that the read is one slice)
+        "trk_step": Reader(t, {"C": matrix_names("contact", n) if compliance else [],
+                               "z": wheelset_names("contact", n, "z")}),
         "veh_rec": Reader(v, {"z": wheelset_names("wheelset", n, "z"),
                               "carbody_az": _present(v, ["carbody.az"]), "carbody_z": _present(v, ["carbody.z"])}),
         "trk_rec": Reader(t, {"z": wheelset_names("contact", n, "z"),

@@ -102,7 +102,9 @@ def test_vehicle_reads_in_output_order_equal_one_getter_per_variable():
     car.exit_initialization_mode()
     car.do_step(0.0, DT)
     car.set_real([vr[f"wheelset[{i + 1}].force"] for i in range(4)], [7.2e4, 6.9e4, 7.05e4, 6.95e4])
-    in_order = [name for name in car._model.output_names if name.startswith("wheelset[2].")]
+    in_order = [name for name in car._model.output_names
+                if name.startswith("wheelset[") and name.endswith((".x", ".z")) or ".compliance[" in name]
+    assert in_order == car._model.output_names[:len(in_order)]  # the master's read after a step: the vector's head
     for names in (in_order, in_order[::-1], in_order[:3] + ["k_s"] + in_order[3:]):
         expected = [car.vars[vr[name]].getter() for name in names]
         car._values = None
