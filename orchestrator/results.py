@@ -243,6 +243,7 @@ def figures(folder: Path) -> dict:
     the track position under wheelset 1, and its PSD after the start-up stage over the band
     of interest (from 1/T, T the record kept, to twice the highest marked frequency)."""
     from matplotlib.figure import Figure  # not pyplot: no GUI backend, no figure manager to close
+    from matplotlib.ticker import NullLocator
 
     with h5py.File(folder / "results.h5", "r") as f:
         t = f["t"][:]
@@ -294,6 +295,8 @@ def figures(folder: Path) -> dict:
             ax2.set_xlim(*band_hz)
             ax2.legend(loc="lower left", fontsize=7)
             _plain_log_labels(ax2)
+            # a PSD spans many decades: minor lines on its y axis are clutter (and ≈ 0.1 s to draw)
+            ax2.yaxis.set_minor_locator(NullLocator())
         ax2.set_xlabel("frequency [Hz]")
         ax2.set_ylabel(f"PSD of {quantity.split(',')[0]} [{_squared(unit)}/Hz]")
         ax2.grid(alpha=0.3, which="both")

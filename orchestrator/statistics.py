@@ -79,8 +79,8 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
                           f_max: float | None = None, points_per_octave: int = 24, pad: int = 4):
     """One-sided PSD (unit²/Hz) smoothed over a constant relative bandwidth: (f, P, lines).
 
-    The Hann-windowed periodogram of the whole (mean-removed) record (zero-padded ``pad``
-    times) is averaged at each centre frequency f over the 1/``fraction``-octave band
+    The Hann-windowed periodogram of the whole (mean-removed) record (zero-padded to at least
+    ``pad`` times its length, to the next length of fast FFT, :func:`fast_length`) is averaged at each centre frequency f over the 1/``fraction``-octave band
     [f·2^(−1/(2·fraction)), f·2^(1/(2·fraction))] (Hz). ``lines`` is the number of independent
     periodogram lines in each band, width × record length T: where it is ≥ 12 (≈ 8
     independent Hann estimates) the average has the variance of a Welch estimate with ≥ 8
@@ -99,7 +99,7 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
     f_hi = _positive("f_max", f_max) if f_max is not None else fs / 2
     if not f_lo < f_hi:
         raise StatisticsError(f"need f_min < f_max, got {f_lo!r} and {f_hi!r} Hz")
-    freq, p = hann_periodogram(x, fs, pad * x.size)
+    freq, p = hann_periodogram(x, fs, fast_length(pad * x.size))
     centres = f_lo * 2.0 ** (np.arange(int(np.floor(np.log2(f_hi / f_lo) * points_per_octave)) + 1) / points_per_octave)
     half = 2.0 ** (0.5 / fraction)
     cumulative = np.concatenate([[0.0], np.cumsum(p)])
@@ -112,6 +112,22 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
     mean = (cumulative[hi] - cumulative[lo]) / (hi - lo)
     lines = centres * (half - 1.0 / half) * duration
     return centres, mean, lines
+
+
+def fast_length(n: int) -> int:
+    """The least 2^a·3^b·5^c ≥ n: ``scipy.fft.next_fast_len(n, real=True)`` (tests/test_statistics.py),
+    without scipy.fft's import (≈ 0.15 s of every ``vtim run`` that plots). A record's
+    length times the padding can have a large prime factor (1 km at 350 km/h: 4 × 90,859 =
+    2² · 43 · 2113), for which the FFT takes 15 times as long."""
+    best, power5 = None, 1
+    while power5 < 2 * n:
+        power35 = power5
+        while power35 < 2 * n:
+            size = power35 * (1 << max(0, (-(-n // power35) - 1).bit_length()))  # the least 2^a with power35·2^a ≥ n
+            best = size if best is None or size < best else best
+            power35 *= 3
+        power5 *= 5
+    return max(best, 1)
 
 
 def hann_periodogram(x: np.ndarray, fs: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:

@@ -197,3 +197,12 @@ def test_bad_signals_are_named():
         st.welch_psd(np.zeros(64), -1.0)
     with pytest.raises(StatisticsError, match=r"`nperseg` must be between 2 and len\(signal\)=64"):
         st.welch_psd(np.zeros(64), 1.0, nperseg=128)
+
+
+def test_fast_length_is_scipy_next_fast_len_for_real_transforms():
+    """statistics.fast_length (the plots' padded periodogram length, without scipy.fft's import)
+    is scipy.fft.next_fast_len(n, real=True): the least 2^a·3^b·5^c ≥ n."""
+    import scipy.fft
+
+    sizes = list(range(1, 3000)) + [4 * 90_859, 363_437, 2**20 - 1, 2**20 + 1, 10**7 + 3]
+    assert [st.fast_length(n) for n in sizes] == [scipy.fft.next_fast_len(n, real=True) for n in sizes]
