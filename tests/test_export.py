@@ -135,8 +135,8 @@ def test_track_get_real_of_every_variable_computes_the_outputs_once():
     slave.exit_initialization_mode()
     assert slave.do_step(0.0, 1e-4)
     calls = []
-    response = slave.model.contact_response
-    slave.model.contact_response = lambda *a, **k: calls.append(1) or response(*a, **k)
+    response = slave.model.write_response  # (the whole table of outputs, in one call)
+    slave.model.write_response = lambda *a, **k: calls.append(1) or response(*a, **k)
     reals = [var for var in slave.vars.values() if type(var).__name__ == "Real"]
     values = slave.get_real([var.value_reference for var in reals])
     assert len(calls) == 1
