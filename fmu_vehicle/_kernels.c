@@ -1,47 +1,66 @@
-/* Python binding of the vehicle's affine map (affine.h, which describes it). */
+/* Python bindings of the vehicle's affine map and step (affine.h, which describes them). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include "affine.h"
 
+#define D ((Py_ssize_t)sizeof(double))
+
+static void release(Py_buffer *b, const int *used, int count)
+{
+    for (int k = 0; k < count; ++k)
+        if (used[k])
+            PyBuffer_Release(&b[k]);
+}
+
+/* The bindings' arguments: nargs checked against `expected`, args[3] as a double into *scalar,
+ * and the contiguous buffers of the other arguments in order (those from `first_out` on
+ * writable; args[optional] may be None, leaving its slot unused). 0, or -1 with the exception
+ * set and nothing held. */
+static int parse(const char *name, PyObject *const *args, Py_ssize_t nargs, Py_ssize_t expected, int first_out,
+                 int optional, double *scalar, Py_buffer *b, int *used)
+{
+    const int count = (int)expected - 1;
+    for (int k = 0; k < count; ++k)
+        used[k] = 0;
+    if (nargs != expected) {
+        PyErr_Format(PyExc_TypeError, "%s takes %zd arguments (%zd given)", name, expected, nargs);
+        return -1;
+    }
+    *scalar = PyFloat_AsDouble(args[3]);
+    if (*scalar == -1.0 && PyErr_Occurred())
+        return -1;
+    for (int k = 0; k < count; ++k) {
+        const int at = k < 3 ? k : k + 1; /* (args[3] is the scalar) */
+        if (at == optional && args[at] == Py_None)
+            continue;
+        if (PyObject_GetBuffer(args[at], &b[k], PyBUF_C_CONTIGUOUS | (at >= first_out ? PyBUF_WRITABLE : 0)) != 0) {
+            release(b, used, count);
+            return -1;
+        }
+        used[k] = 1;
+    }
+    return 0;
+}
+
 /* affine(M, x, c, s, r | None, out) */
 static PyObject *py_affine(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    static const int which[5] = {0, 1, 2, 4, 5}, writable[5] = {0, 0, 0, 0, 1};
     Py_buffer b[5];
-    int used[5] = {0, 0, 0, 0, 0}, k = 0;
-    if (nargs != 6) {
-        PyErr_Format(PyExc_TypeError, "affine takes 6 arguments (%zd given)", nargs);
+    int used[5];
+    double s;
+    if (parse("affine", args, nargs, 6, 5, 4, &s, b, used) < 0)
+        return NULL;
+    const Py_ssize_t rows = b[4].len / D, cols = b[1].len / D;
+    const int ok = b[0].len == rows * cols * D && b[2].len == rows * D && (!used[3] || b[3].len == rows * D) &&
+                   b[4].len % D == 0;
+    if (ok)
+        affine_c(rows, cols, b[0].buf, b[1].buf, b[2].buf, s, used[3] ? b[3].buf : NULL, b[4].buf);
+    release(b, used, 5);
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "affine: buffer sizes do not match");
         return NULL;
     }
-    const double s = PyFloat_AsDouble(args[3]);
-    if (s == -1.0 && PyErr_Occurred())
-        return NULL;
-    for (; k < 5; ++k) {
-        if (k == 3 && args[which[k]] == Py_None)
-            continue;
-        if (PyObject_GetBuffer(args[which[k]], &b[k], PyBUF_C_CONTIGUOUS | (writable[k] ? PyBUF_WRITABLE : 0)) != 0)
-            break;
-        used[k] = 1;
-    }
-    int ok = k == 5;
-    const Py_ssize_t D = (Py_ssize_t)sizeof(double);
-    Py_ssize_t rows = 0, cols = 0;
-    if (ok) {
-        rows = b[4].len / D;
-        cols = b[1].len / D;
-        ok = b[0].len == rows * cols * D && b[2].len == rows * D && (!used[3] || b[3].len == rows * D) &&
-             b[4].len % D == 0;
-        if (ok)
-            affine_c(rows, cols, b[0].buf, b[1].buf, b[2].buf, s, used[3] ? b[3].buf : NULL, b[4].buf);
-        else
-            PyErr_SetString(PyExc_ValueError, "affine: buffer sizes do not match");
-    }
-    for (int m = 0; m < 5; ++m)
-        if (used[m])
-            PyBuffer_Release(&b[m]);
-    if (!ok)
-        return NULL;
     Py_RETURN_NONE;
 }
 
@@ -49,34 +68,21 @@ static PyObject *py_affine(PyObject *self, PyObject *const *args, Py_ssize_t nar
  * Y (ny), F (n) and base (n_out)) */
 static PyObject *py_vehicle_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    static const int which[6] = {0, 1, 2, 4, 5, 6};
     Py_buffer b[6];
-    int k = 0;
-    if (nargs != 7) {
-        PyErr_Format(PyExc_TypeError, "vehicle_step takes 7 arguments (%zd given)", nargs);
+    int used[6];
+    double t_end;
+    if (parse("vehicle_step", args, nargs, 7, 4, -1, &t_end, b, used) < 0)
         return NULL;
-    }
-    const double t_end = PyFloat_AsDouble(args[3]);
-    if (t_end == -1.0 && PyErr_Occurred())
-        return NULL;
-    for (; k < 6; ++k)
-        if (PyObject_GetBuffer(args[which[k]], &b[k], PyBUF_C_CONTIGUOUS | (k >= 3 ? PyBUF_WRITABLE : 0)) != 0)
-            break;
-    const Py_ssize_t D = (Py_ssize_t)sizeof(double);
-    int ok = k == 6, stepped = 0;
-    if (ok) {
-        const Py_ssize_t ny = b[3].len / D, n = b[1].len / D, n_out = b[5].len / D;
-        ok = b[0].len == (ny * ny + ny + ny * n + n_out * ny + 2 * n_out) * D && b[2].len == ny * D &&
-             b[4].len == ny * D;
-        stepped = ok && vehicle_step_c(ny, n, n_out, b[0].buf, b[1].buf, b[2].buf, t_end,
-                                       b[3].buf, b[4].buf, b[5].buf);
-    }
-    for (int m = 0; m < k; ++m)
-        PyBuffer_Release(&b[m]);
-    if (k == 6 && !ok)
+    const Py_ssize_t ny = b[3].len / D, n = b[1].len / D, n_out = b[5].len / D;
+    const int ok = b[0].len == (ny * ny + ny + ny * n + n_out * ny + 2 * n_out) * D && b[2].len == ny * D &&
+                   b[4].len == ny * D;
+    const int stepped = ok && vehicle_step_c(ny, n, n_out, b[0].buf, b[1].buf, b[2].buf, t_end, b[3].buf, b[4].buf,
+                                             b[5].buf);
+    release(b, used, 6);
+    if (!ok) {
         PyErr_SetString(PyExc_ValueError, "vehicle_step: buffer sizes do not match");
-    if (!ok)
         return NULL;
+    }
     return PyBool_FromLong(stepped);
 }
 
