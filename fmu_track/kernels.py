@@ -161,9 +161,10 @@ def numerical_support(rows: np.ndarray, part: float) -> np.ndarray:
 
 class CompiledTrack:
     """A whole track step in three calls (_kernels.c ``track_predict``, ``track_commit``,
-    ``track_response``; the first two also as one, ``track_step``) on arrays held here: the state Y (updated in place), the pending step's
-    contacts (``x``, ``element``, ``N``), free rail response (``free``, 3 × m) and
-    ``compliance`` (m × m), and the committed load (``prev_x``, ``prev_F``).
+    ``track_response``; the first two also as one, ``track_step``) on arrays held here: the
+    state Y (updated in place), the pending step's contacts (``x``, ``element``, ``N``), free
+    rail response (``free``, 3 × m) and ``compliance`` (m × m), and the committed load
+    (``prev_x``, ``prev_F``).
 
     ``table`` has a row per element: the rows of ``gain_rows`` (K_eff⁻¹ at the rail DOFs) of its
     four rail DOFs, then its rail, slab and CSL DOFs; ``shape`` the Hermite coefficients

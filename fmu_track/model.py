@@ -313,12 +313,13 @@ class SlabTrack:
         the new step's :attr:`compliance`.
 
         A track FMU's every step: on the compiled path, with ``forces`` and ``x`` float arrays
-        (contiguous, of the contacts) and neither a window shift nor a new step size due, one compiled call
-        (``CompiledTrack.step``) does it all."""
+        (contiguous, of the contacts) and neither a window shift nor a new step size due, one
+        compiled call (``CompiledTrack.step``) does it all."""
         track = self._track
-        if (compliance is not None and track is not None and self._pending is True and dt == self._stepper.dt
-                and getattr(forces, "dtype", None) is _FLOAT and getattr(x, "dtype", None) is _FLOAT and track.step(forces, x, *self._plain_window, (self._steps_in_equilibrium + 1) % FULL_STEP_EVERY != 0,
-                               compliance)):
+        fused = (compliance is not None and track is not None and self._pending is True and dt == self._stepper.dt
+                 and getattr(forces, "dtype", None) is _FLOAT and getattr(x, "dtype", None) is _FLOAT)
+        from_equilibrium = (self._steps_in_equilibrium + 1) % FULL_STEP_EVERY != 0  # (what _committed will decide)
+        if fused and track.step(forces, x, *self._plain_window, from_equilibrium, compliance):
             self._committed(track.load_response)
             self._pending, self._geo, self._increment = True, None, (None, None, None)  # (as _predict)
             return
