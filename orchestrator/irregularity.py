@@ -21,16 +21,6 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-def _compiled_interp_sum():
-    """fmu_track/_kernels.c ``interp_sum`` (:meth:`BlockProfile.at`), or None where the kernels were
-    not built or ``VTIM_KERNELS=numpy`` (numpy.interp is then called per component)."""
-    try:
-        from fmu_track import kernels
-    except ImportError:
-        return None
-    return kernels._lib.interp_sum if kernels.available() and kernels.choose() == "compiled" else None
-
-
 try:  # np.interp's compiled core, without its Python wrapper's checks (≈ 0.5 µs a call; real data only)
     from numpy._core.multiarray import interp as _interp
 except ImportError:  # numpy < 2
@@ -1162,6 +1152,16 @@ class _BlockComponent:
             bx, br = self.block_samples(int(b))
             out[inside] = _interp(flat[inside], bx, br)
         return out.reshape(xq.shape)
+
+
+def _compiled_interp_sum():
+    """fmu_track/_kernels.c ``interp_sum`` (:meth:`BlockProfile.at`), or None where the kernels were
+    not built or ``VTIM_KERNELS=numpy`` (numpy.interp is then called per component)."""
+    try:
+        from fmu_track import kernels
+    except ImportError:
+        return None
+    return kernels._lib.interp_sum if kernels.available() and kernels.choose() == "compiled" else None
 
 
 class BlockProfile:
