@@ -221,36 +221,55 @@ static PyObject *py_interp_sum(PyObject *self, PyObject *const *args, Py_ssize_t
     return PyBool_FromLong(done);
 }
 
-/* The Newton's scalars of contact_solve and contact_step: the Hertz coefficient args[0], tol
- * args[at] and max_iter args[at + 1]. 0, or -1 with the exception set. */
-static int newton_scalars(PyObject *const *args, int at, double *c, double *tol, index_t *max_iter)
+/* What the two Newton bindings take: their buffers (at most 11), the Hertz coefficient, tol,
+ * max_iter, and the wheelsets n (from the first buffer's length). */
+typedef struct {
+    Py_buffer b[11];
+    int used[11], count;
+    double c, tol;
+    index_t max_iter;
+    Py_ssize_t n;
+} newton_args_t;
+
+/* A Newton binding's arguments: nargs checked against `expected`, the Hertz coefficient args[0],
+ * tol args[at] and max_iter args[at + 1], and the `count` buffers of args[which[k]] (writable
+ * where asked). 0, or -1 with the exception set and nothing held. */
+static int newton_args(const char *name, PyObject *const *args, Py_ssize_t nargs, Py_ssize_t expected, int at,
+                       int count, const int *which, const int *writable, newton_args_t *a)
 {
-    *c = PyFloat_AsDouble(args[0]);
-    *tol = PyFloat_AsDouble(args[at]);
-    *max_iter = PyLong_AsSsize_t(args[at + 1]);
-    return PyErr_Occurred() ? -1 : 0;
+    if (check_args(name, nargs, expected) < 0)
+        return -1;
+    a->c = PyFloat_AsDouble(args[0]);
+    a->tol = PyFloat_AsDouble(args[at]);
+    a->max_iter = PyLong_AsSsize_t(args[at + 1]);
+    if (PyErr_Occurred() || acquire(args, count, which, writable, NULL, a->b, a->used) < 0)
+        return -1;
+    a->count = count;
+    a->n = a->b[0].len / D;
+    return 0;
+}
+
+/* A Newton binding's end: the buffers released, then the iterations, or the size error. */
+static PyObject *newton_result(const char *name, newton_args_t *a, int ok, index_t result)
+{
+    release(a->b, a->used, a->count);
+    return ok ? PyLong_FromSsize_t(result) : size_error(name);
 }
 
 /* contact_solve(c, gap, coupling, guess, F, tol, max_iter, step, work) -> iterations */
 static PyObject *py_contact_solve(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const int which[6] = {1, 2, 3, 4, 7, 8}, writable[6] = {0, 0, 0, 1, 1, 1};
-    Py_buffer b[6];
-    int used[6];
-    double c, tol;
-    index_t max_iter;
-    if (check_args("contact_solve", nargs, 9) < 0 || newton_scalars(args, 5, &c, &tol, &max_iter) < 0 ||
-        acquire(args, 6, which, writable, NULL, b, used) < 0)
+    newton_args_t a;
+    if (newton_args("contact_solve", args, nargs, 9, 5, 6, which, writable, &a) < 0)
         return NULL;
-    const Py_ssize_t n = b[0].len / D;
+    const Py_ssize_t n = a.n;
+    const Py_buffer *b = a.b;
     const int ok = b[1].len == n * n * D && b[2].len == n * D && b[3].len == n * D && b[4].len == n * D &&
                    b[5].len >= n * (n + 4) * D;
-    const index_t result = ok ? contact_solve_c((index_t)n, c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, tol, max_iter,
-                                                b[4].buf, b[5].buf) : 0;
-    release(b, used, 6);
-    if (!ok)
-        return size_error("contact_solve");
-    return PyLong_FromSsize_t(result);
+    const index_t result = ok ? contact_solve_c((index_t)n, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, a.tol,
+                                                a.max_iter, b[4].buf, b[5].buf) : 0;
+    return newton_result("contact_solve", &a, ok, result);
 }
 
 /* contact_step(c, wheel_z, offset, rail_z, r, wheel_C, rail_C, force, force_before, tol, max_iter, F, step, work)
@@ -258,23 +277,18 @@ static PyObject *py_contact_solve(PyObject *self, PyObject *const *args, Py_ssiz
 static PyObject *py_contact_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const int which[11] = {1, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13}, writable[11] = {0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1};
-    Py_buffer b[11];
-    int used[11];
-    double c, tol;
-    index_t max_iter;
-    if (check_args("contact_step", nargs, 14) < 0 || newton_scalars(args, 9, &c, &tol, &max_iter) < 0 ||
-        acquire(args, 11, which, writable, NULL, b, used) < 0)
+    newton_args_t a;
+    if (newton_args("contact_step", args, nargs, 14, 9, 11, which, writable, &a) < 0)
         return NULL;
-    const Py_ssize_t n = b[0].len / D;
+    const Py_ssize_t n = a.n;
+    const Py_buffer *b = a.b;
     int ok = b[10].len >= n * (2 * n + 5) * D;
     for (int k = 0; k < 10; ++k)
         ok = ok && b[k].len == (k == 4 || k == 5 ? n * n : n) * D;
-    const index_t result = ok ? contact_step_c((index_t)n, c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[4].buf, b[5].buf,
-                                               b[6].buf, b[7].buf, tol, max_iter, b[8].buf, b[9].buf, b[10].buf) : 0;
-    release(b, used, 11);
-    if (!ok)
-        return size_error("contact_step");
-    return PyLong_FromSsize_t(result);
+    const index_t result = ok ? contact_step_c((index_t)n, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[4].buf,
+                                               b[5].buf, b[6].buf, b[7].buf, a.tol, a.max_iter, b[8].buf, b[9].buf,
+                                               b[10].buf) : 0;
+    return newton_result("contact_step", &a, ok, result);
 }
 
 static PyMethodDef methods[] = {
