@@ -331,8 +331,9 @@ class Coupler:
         an earlier one of ``force`` (the scheme's outputs and ``t_end`` set for it)."""
         nan = self._nan
         wheel_z, rail, car_az, car_z = self._scheme.outputs()
-        return StepData(self.t_end, x, self.force if force is None else force, wheel_z, rail["z"], rail.get("vz", nan), rail.get("az", nan),
-                        rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z, iterations)
+        return StepData(self.t_end, x, self.force if force is None else force, wheel_z, rail["z"], rail.get("vz", nan),
+                        rail.get("az", nan), rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z,
+                        iterations)
 
 
 def make_in_process_slave(cls, parameters: dict, build_options: dict | None = None):

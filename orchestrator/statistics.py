@@ -80,8 +80,9 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
     """One-sided PSD (unit²/Hz) smoothed over a constant relative bandwidth: (f, P, lines).
 
     The Hann-windowed periodogram of the whole (mean-removed) record (zero-padded to at least
-    ``pad`` times its length, to the next length of fast FFT, :func:`fast_length`) is averaged at each centre frequency f over the 1/``fraction``-octave band
-    [f·2^(−1/(2·fraction)), f·2^(1/(2·fraction))] (Hz). ``lines`` is the number of independent
+    ``pad`` times its length, to the next length of fast FFT, :func:`fast_length`) is averaged
+    at each centre frequency f over the 1/``fraction``-octave band [f·2^(−1/(2·fraction)),
+    f·2^(1/(2·fraction))] (Hz). ``lines`` is the number of independent
     periodogram lines in each band, width × record length T: where it is ≥ 12 (≈ 8
     independent Hann estimates) the average has the variance of a Welch estimate with ≥ 8
     segments, and it is reached at f ≥ 12·fraction/(ln 2·T) (e.g. 1.1 Hz for 1/6 octave over a
@@ -115,19 +116,19 @@ def fractional_octave_psd(signal, fs: float, *, fraction: int = 6, f_min: float 
 
 
 def fast_length(n: int) -> int:
-    """The least 2^a·3^b·5^c ≥ n: ``scipy.fft.next_fast_len(n, real=True)`` (tests/test_statistics.py),
-    without scipy.fft's import (≈ 0.15 s of every ``vtim run`` that plots). A record's
+    """The least 2^a·3^b·5^c ≥ n: ``scipy.fft.next_fast_len(n, real=True)``
+    (tests/test_statistics.py), without scipy.fft's import (≈ 0.15 s of every ``vtim run`` that plots). A record's
     length times the padding can have a large prime factor (1 km at 350 km/h: 4 × 90,859 =
     2² · 43 · 2113), for which the FFT takes 15 times as long."""
-    best, power5 = None, 1
-    while power5 < 2 * n:
+    best = 1 << max(0, n - 1).bit_length()  # the least power of two ≥ n
+    power5 = 1
+    while power5 < best:
         power35 = power5
-        while power35 < 2 * n:
-            size = power35 * (1 << max(0, (-(-n // power35) - 1).bit_length()))  # the least 2^a with power35·2^a ≥ n
-            best = size if best is None or size < best else best
+        while power35 < best:  # power35·2^a ≥ n for the least 2^a ≥ ⌈n / power35⌉
+            best = min(best, power35 << (-(-n // power35) - 1).bit_length())
             power35 *= 3
         power5 *= 5
-    return max(best, 1)
+    return best
 
 
 def hann_periodogram(x: np.ndarray, fs: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
