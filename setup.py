@@ -1,17 +1,18 @@
 """Build configuration beyond pyproject.toml: the compiled stepping kernels of the track and of
-the vehicle, plain C extensions (fmu_track/_kernels.c over track_core.h, fmu_vehicle/_kernels.c
+the vehicle, plain C extensions (fmu_track/_kernels.c over track_core.h, contact_core.h and interp.h, fmu_vehicle/_kernels.c
 over affine.h; one per package, as the two FMUs never bundle each other's package), and the
-compiled monolithic loop (orchestrator/_monolithic.c), which includes both packages' headers so
+compiled monolithic loop (orchestrator/coupling/_monolithic.c), which includes both packages' headers so
 that it runs their very code. All are optional: where no C compiler is found the install still
 succeeds and the models step on their numpy paths (fmu_track/kernels.py says which path the
 track uses), the monolithic scheme in Python."""
 from setuptools import Extension, setup
 
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]
-TRACK, VEHICLE = ["fmu_track/track_core.h"], ["fmu_vehicle/affine.h"]
+TRACK = ["fmu_track/track_core.h", "fmu_track/contact_core.h", "fmu_track/interp.h"]
+VEHICLE = ["fmu_vehicle/affine.h"]
 setup(ext_modules=[Extension("fmu_track._kernels", ["fmu_track/_kernels.c"], depends=TRACK, optional=True,
                              extra_compile_args=FLAGS),
                    Extension("fmu_vehicle._kernels", ["fmu_vehicle/_kernels.c"], depends=VEHICLE, optional=True,
                              extra_compile_args=FLAGS),
-                   Extension("orchestrator._monolithic", ["orchestrator/_monolithic.c"], depends=TRACK + VEHICLE,
+                   Extension("orchestrator.coupling._monolithic", ["orchestrator/coupling/_monolithic.c"], depends=TRACK + VEHICLE,
                              include_dirs=["fmu_track", "fmu_vehicle"], optional=True, extra_compile_args=FLAGS)])

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import irregularity as irr
+from orchestrator import excitation as irr
 
 
 def timed(label, func):

@@ -45,7 +45,7 @@ def _timers(coupler, writer, totals: dict) -> None:
     import fmu_track.model as track_model
     import fmu_vehicle.model as vehicle_model
     import orchestrator.coupling as coupling_module
-    import orchestrator.schemes as schemes_module
+    import orchestrator.coupling.schemes as schemes_module
 
     active = dict.fromkeys(CATEGORIES, False)
     clock = time.perf_counter
@@ -85,8 +85,8 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
     import fmu_track.model  # noqa: F401  (the FMUs share these modules: imported before they start)
     import fmu_vehicle.model  # noqa: F401
     from orchestrator import run as run_module
-    from orchestrator.coupling import Coupler, open_pair
-    from orchestrator.results import ResultWriter
+    from orchestrator.coupling.driver import Coupler, open_pair
+    from orchestrator.results.writer import ResultWriter
     from orchestrator.scenario import Scenario, check_before_run
 
     total = warmup + steps

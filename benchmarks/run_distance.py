@@ -112,7 +112,7 @@ def irregularity_setup(distance: float, whole_sample: bool) -> tuple[float, floa
     """Seconds and peak traced MB to make the default rail for a run of ``distance`` m and read
     it under the wheels at the start: in blocks (now), or as one sample of the whole run (the
     method before issue 15, ``generate_components`` over the run's length)."""
-    from orchestrator import irregularity as irr
+    from orchestrator import excitation as irr
 
     tracemalloc.start()
     t = time.perf_counter()
@@ -130,7 +130,7 @@ def irregularity_setup(distance: float, whole_sample: bool) -> tuple[float, floa
 def irregularity_walk(distance: float) -> tuple[float, float]:
     """Seconds and peak traced MB to read the block rail under four wheels every 10 m over the
     whole ``distance``: every block of the run made once, the memory of at most three kept."""
-    from orchestrator import irregularity as irr
+    from orchestrator import excitation as irr
 
     rail = irr.BlockProfile(["china-ballastless"], seed=1)
     wheels = np.array([0.0, -2.5, -17.5, -20.0])
@@ -183,6 +183,9 @@ def baseline_tree(commit: str):
         tree = Path(tmp) / "tree"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit],
                        check=True, capture_output=True)
+        if (tree / "setup.py").exists():  # its C kernels compiled in place, as an install of it would have them
+            subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace", "-q"], cwd=tree, check=True,
+                           capture_output=True)
         try:
             yield tree, {"VTIM_CACHE": str(Path(tmp) / "fmu-cache")}
         finally:

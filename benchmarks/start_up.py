@@ -31,7 +31,8 @@ import json, os, sys, time
 marks = {"driver": time.perf_counter()}
 def mark(name):
     marks.setdefault(name, time.perf_counter())
-from orchestrator import cli, results, run
+from orchestrator import cli, run
+from orchestrator.results import writer as results
 mark("imports")
 def wrapped(module, name, before=None, after=None):
     inner = getattr(module, name)

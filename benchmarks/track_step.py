@@ -25,8 +25,8 @@ from fmu_track.model import SlabTrack  # noqa: E402
 from fmu_track.kernels import KERNELS_ENV, available  # noqa: E402
 from fmu_track.newmark import bandwidth  # noqa: E402
 from fmu_track.parameters import MeshParams, TrackParams  # noqa: E402
-from orchestrator.fmi import FmuInstance  # noqa: E402
-from orchestrator.fmu_build import build_fmu  # noqa: E402
+from orchestrator.fmus.instance import FmuInstance  # noqa: E402
+from orchestrator.fmus.build import build_fmu  # noqa: E402
 
 DT = 1e-4
 SPEED = 350 / 3.6

@@ -15,8 +15,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fmu_vehicle import Car, Train, TrainParams  # noqa: E402
-from orchestrator.fmi import FmuInstance  # noqa: E402
-from orchestrator.fmu_build import build_fmu  # noqa: E402
+from orchestrator.fmus.instance import FmuInstance  # noqa: E402
+from orchestrator.fmus.build import build_fmu  # noqa: E402
 
 DT = 1e-4
 

@@ -1,8 +1,10 @@
-/* Python bindings of the track kernels (track_core.h, which describes them): contiguous numpy
- * buffers in, nothing allocated. */
+/* Python bindings of the track kernels (track_core.h, contact_core.h and interp.h, which describe
+ * them): contiguous numpy buffers in, nothing allocated. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+#include "contact_core.h"
+#include "interp.h"
 #include "track_core.h"
 
 /* -- Python bindings: contiguous buffers in, nothing allocated ---------------------------- */

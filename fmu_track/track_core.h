@@ -1,6 +1,6 @@
 /* Compiled stepping kernels of the slab track (see fmu_track/kernels.py and docs/model.md,
  * "Compiled stepping kernels"), plain C on plain arrays: included by fmu_track/_kernels.c (their
- * Python bindings) and by orchestrator/_monolithic.c (the compiled monolithic loop), so that
+ * Python bindings) and by orchestrator/coupling/_monolithic.c (the compiled monolithic loop), so that
  * both run the same code and give the same bits.
  *
  *   free_increment: d = K_eff^-1 (B Y + r f_n) - s   (the history product B Y = sum_m A_m
@@ -13,10 +13,9 @@
  *                   shape functions, the free increment, the free rail response and the
  *                   compliance at the contacts; the load response K_eff^-1 sum_j F_j S_j^T and
  *                   the update; the rail and layer response for given end-of-step forces;
- *   contact_solve:  the Hertz contact Newton of orchestrator/contact.py solve_contact;
- *   contact_step:   a step's gap, coupling and start, then contact_solve (Coupler.contact);
- *   interp_sum:     the rail irregularity under the wheels, numpy.interp in sampled blocks, summed
- *                   (orchestrator/irregularity.py BlockProfile.at).
+ *
+ * Beside it, contact_core.h (the Hertz contact Newton) and interp.h (numpy.interp of the rail in
+ * sampled blocks), which use its index_t.
  *
  * The banded solve is LAPACK dpbtrs's (A = U^T U, U upper banded) with the factor kept twice,
  * by columns and by rows, so that both substitutions are dot products over contiguous memory;
@@ -28,12 +27,11 @@
  */
 #ifndef VTIM_TRACK_CORE_H
 #define VTIM_TRACK_CORE_H
-#include <Python.h> /* Py_ssize_t */
-
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
-typedef Py_ssize_t index_t; /* sizes and DOF indices: numpy's intp on every platform (C long is 32 bits on Windows) */
+typedef ptrdiff_t index_t; /* sizes and DOF indices: numpy's intp (and Py_ssize_t) on every platform (C long is 32 bits on Windows) */
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 #define STREAMING __attribute__((target_clones("avx2", "default")))
@@ -575,174 +573,6 @@ static void track_response_c(const track_t *t, const double *F, int layers, doub
             }
             out[(3 + layer) * m + j] = acc;
         }
-}
-
-/* numpy.interp(x, xp, fp) at one x inside [xp[0], xp[len - 1]] (xp increasing), as numpy's
- * arr_interp computes it: the interval j with xp[j] <= x < xp[j + 1] (bisection), fp[j] at a
- * node, else slope (fp[j+1] - fp[j]) / (xp[j+1] - xp[j]) times x - xp[j] plus fp[j] (from the
- * other end if that is NaN). */
-static double interp_one(double x, const double *xp, const double *fp, index_t len)
-{
-    if (x == xp[len - 1])
-        return fp[len - 1];
-    index_t lo = 0, hi = len - 1; /* xp[lo] <= x < xp[hi] */
-    while (hi - lo > 1) {
-        const index_t mid = lo + (hi - lo) / 2;
-        if (xp[mid] <= x)
-            lo = mid;
-        else
-            hi = mid;
-    }
-    if (xp[lo] == x)
-        return fp[lo];
-    const double slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo]);
-    double value = slope * (x - xp[lo]) + fp[lo];
-    if (isnan(value)) {
-        value = slope * (x - xp[lo + 1]) + fp[lo + 1];
-        if (isnan(value) && fp[lo] == fp[lo + 1])
-            value = fp[lo];
-    }
-    return value;
-}
-
-/* out_i = sum over the blocks b (in order) of numpy.interp(x_i, xp_b, fp_b): the sampled rail
- * components under the wheels. 0, and nothing written, if a position is not finite or lies
- * outside a block (the caller's general path makes the blocks or names the error). */
-__attribute__((unused)) static int interp_sum_c(index_t n, const double *x, index_t blocks, const double *const *xp, const double *const *fp,
-                        const index_t *len, double *out)
-{
-    for (index_t i = 0; i < n; ++i) {
-        if (!isfinite(x[i]))
-            return 0;
-        for (index_t b = 0; b < blocks; ++b)
-            if (!(xp[b][0] <= x[i] && x[i] <= xp[b][len[b] - 1]))
-                return 0;
-    }
-    for (index_t i = 0; i < n; ++i) {
-        double sum = interp_one(x[i], xp[0], fp[0], len[0]);
-        for (index_t b = 1; b < blocks; ++b)
-            sum = sum + interp_one(x[i], xp[b], fp[b], len[b]);
-        out[i] = sum;
-    }
-    return 1;
-}
-
-/* Hertz contact Newton of orchestrator/contact.py solve_contact (its docstring has the method):
- * F = c max(delta, 0)^{3/2}, delta = offset + coupling F, Jacobian I - 1.5 c sqrt(delta) coupling,
- * solved by Gaussian elimination with partial pivoting (as LAPACK dgesv). Returns the
- * iterations, -1 if not converged in max_iter, -2 for a singular Jacobian; step holds the last
- * update. work: n (n + 3) doubles. */
-static index_t contact_newton_c(index_t n, double c, const double *offset, const double *coupling, double *F,
-                             double limit, double force_scale, index_t max_iter, double *step, double *work)
-{
-    double *J = work, *root = work + n * n, *delta = root + n, *change = delta + n;
-    for (index_t it = 1; it <= max_iter; ++it) {
-        for (index_t i = 0; i < n; ++i) {
-            double d = offset[i];
-            const double *row = coupling + i * n;
-            double acc = 0.0;
-            for (index_t k = 0; k < n; ++k)
-                acc += row[k] * F[k];
-            d = acc + d;
-            d = d > 0.0 ? d : 0.0;
-            delta[i] = d;
-            root[i] = sqrt(d) * c;
-            step[i] = F[i] - d * root[i]; /* residual, solved in place */
-            for (index_t k = 0; k < n; ++k)
-                J[i * n + k] = root[i] * (-1.5 * row[k]) + (i == k ? 1.0 : 0.0);
-        }
-        for (index_t k = 0; k < n; ++k) { /* LU with partial pivoting, applied to the residual */
-            index_t p = k;
-            for (index_t i = k + 1; i < n; ++i)
-                if (fabs(J[i * n + k]) > fabs(J[p * n + k]))
-                    p = i;
-            if (J[p * n + k] == 0.0)
-                return -2;
-            if (p != k) {
-                for (index_t m = 0; m < n; ++m) {
-                    const double t = J[k * n + m];
-                    J[k * n + m] = J[p * n + m];
-                    J[p * n + m] = t;
-                }
-                const double t = step[k];
-                step[k] = step[p];
-                step[p] = t;
-            }
-            const double rp = 1.0 / J[k * n + k];
-            for (index_t i = k + 1; i < n; ++i) {
-                const double l = J[i * n + k] * rp;
-                for (index_t m = k + 1; m < n; ++m)
-                    J[i * n + m] -= l * J[k * n + m];
-                step[i] -= l * step[k];
-            }
-        }
-        for (index_t k = n - 1; k >= 0; --k) {
-            double acc = step[k];
-            for (index_t m = k + 1; m < n; ++m)
-                acc -= J[k * n + m] * step[m];
-            step[k] = acc / J[k * n + k];
-        }
-        double size = 0.0, least_root = INFINITY;
-        for (index_t i = 0; i < n; ++i) {
-            F[i] -= step[i];
-            size += step[i] * step[i];
-            least_root = root[i] < least_root ? root[i] : least_root;
-        }
-        if (size <= limit)
-            return it;
-        if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
-            double left = 0.0;
-            for (index_t i = 0; i < n; ++i) {
-                double ch = 0.0;
-                for (index_t k = 0; k < n; ++k)
-                    ch += coupling[i * n + k] * step[k];
-                change[i] = 0.375 * c * c * (ch * ch / root[i]);
-                left += change[i] * change[i];
-            }
-            if (left <= 1e-2 * limit)
-                return it;
-        }
-    }
-    return -1;
-}
-
-/* solve_contact's compiled path (orchestrator/contact.py): F (in: the start, out: the forces)
- * solving F = Hertz(delta(F)), delta(F) = gap + coupling (F - guess), with the force scale
- * max(F.F, 1) of the start and the limit tol^2 of it; contact_newton_c's result. work: n (n + 4). */
-static index_t contact_solve_c(index_t n, double c, const double *gap, const double *coupling, const double *guess,
-                               double *F, double tol, index_t max_iter, double *step, double *work)
-{
-    double *offset = work + n * (n + 3), scale = 0.0;
-    for (index_t i = 0; i < n; ++i)
-        scale += F[i] * F[i];
-    scale = scale > 1.0 ? scale : 1.0;
-    for (index_t i = 0; i < n; ++i) {
-        double acc = 0.0;
-        for (index_t k = 0; k < n; ++k)
-            acc += coupling[i * n + k] * guess[k];
-        offset[i] = gap[i] - acc;
-    }
-    return contact_newton_c(n, c, offset, coupling, F, tol * tol * scale, scale, max_iter, step, work);
-}
-
-/* A step's contact (orchestrator/coupling.py Coupler.contact): from the heights at the last
- * forces, the gap ((z_wheel + offset) - z_rail) - r, the coupling C_wheel - C_rail and the
- * Newton's start max(2 F - F_before, 0) (as numpy's maximum: NaN kept), then contact_solve_c
- * into F. work: n (2 n + 5). */
-static index_t contact_step_c(index_t n, double c, const double *wheel_z, const double *offset, const double *rail_z,
-                              const double *r, const double *wheel_C, const double *rail_C, const double *force,
-                              const double *force_before, double tol, index_t max_iter, double *F, double *step,
-                              double *work)
-{
-    double *gap = work, *coupling = gap + n;
-    for (index_t i = 0; i < n; ++i) {
-        gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];
-        const double e = 2.0 * force[i] - force_before[i];
-        F[i] = (e >= 0.0 || e != e) ? e : 0.0;
-    }
-    for (index_t i = 0; i < n * n; ++i)
-        coupling[i] = wheel_C[i] - rail_C[i];
-    return contact_solve_c(n, c, gap, coupling, force, F, tol, max_iter, step, coupling + n * n);
 }
 
 #endif

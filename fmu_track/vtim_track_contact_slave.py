@@ -33,13 +33,9 @@ import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
+from fmu_track import contact as contact_law
 from fmu_track.model import SlabTrack
 from fmu_track.vtim_track_slave import VtimTrack, keep_thread_state
-
-try:  # the FMU carries orchestrator/contact.py under this name (never the orchestrator package)
-    import vtim_contact_law as contact_law
-except ImportError:  # in process, from the source tree
-    from orchestrator import contact as contact_law
 
 TABLE = ("force", "z", "vz", "az", "irregularity")  # output blocks of n: wheelset[i].force, contact[i].*
 WHEEL_INPUTS = ("x", "z", "vz", "az", "static_load")
@@ -64,7 +60,7 @@ class VtimTrackContact(VtimTrack):
         for name, default in self.contact.items():
             kind = {bool: Boolean, int: Integer, str: String}.get(type(default), Real)
             self.register_variable(kind(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                        description="contact law parameter (orchestrator/contact.py, Hertz)",
+                                        description="contact law parameter (fmu_track/contact.py, Hertz)",
                                         getter=lambda name=name: self.contact[name],
                                         setter=lambda value, name=name: self.contact.__setitem__(name, value)),
                                    nested=False)

@@ -24,11 +24,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_track.model import SlabTrack
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
-
-try:  # carried by the FMU under this name (orchestrator/thread_state.py)
-    from vtim_thread_state import keep_thread_state
-except ImportError:  # in process, from the source tree
-    from orchestrator.thread_state import keep_thread_state
+from fmu_track.threads import keep_thread_state
 
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 OUTPUTS = SlabTrack.RESPONSES  # per contact: z, vz, az, slab_z, csl_z

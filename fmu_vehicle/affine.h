@@ -7,20 +7,20 @@
  * end-of-step forces' part Y1 + D F and the outputs' part base + gain F, each in one call where
  * numpy takes two to four. Rows are summed in order, so every machine gives the same bits. The
  * vehicle package has its own library: a vehicle FMU never bundles the track's (fmu_track).
- * Included by fmu_vehicle/_kernels.c (the Python binding) and orchestrator/_monolithic.c.
+ * Included by fmu_vehicle/_kernels.c (the Python binding) and orchestrator/coupling/_monolithic.c.
  */
 #ifndef VTIM_AFFINE_H
 #define VTIM_AFFINE_H
-#include <Python.h> /* Py_ssize_t */
 #include <math.h>
+#include <stddef.h>
 
-static void affine_c(Py_ssize_t rows, Py_ssize_t cols, const double *restrict M, const double *restrict x,
+static void affine_c(ptrdiff_t rows, ptrdiff_t cols, const double *restrict M, const double *restrict x,
                      const double *restrict c, double s, const double *restrict r, double *restrict out)
 {
-    for (Py_ssize_t i = 0; i < rows; ++i) {
+    for (ptrdiff_t i = 0; i < rows; ++i) {
         const double *row = M + i * cols;
         double acc = 0.0;
-        for (Py_ssize_t j = 0; j < cols; ++j)
+        for (ptrdiff_t j = 0; j < cols; ++j)
             acc += row[j] * x[j];
         out[i] = acc + (r ? c[i] + s * r[i] : c[i]);
     }
@@ -32,12 +32,12 @@ static void affine_c(Py_ssize_t rows, Py_ssize_t cols, const double *restrict M,
  * three affine maps as commit and predict. `ops`: one step size's operators packed as
  * [A (ny x ny), b (ny), D (ny x n), Q (n_out x ny), const (n_out), x_rate (n_out)]. 0, and
  * nothing written, if F is not finite (commit then names the bad force). */
-__attribute__((unused)) static int vehicle_step_c(Py_ssize_t ny, Py_ssize_t n, Py_ssize_t n_out, const double *ops,
+__attribute__((unused)) static int vehicle_step_c(ptrdiff_t ny, ptrdiff_t n, ptrdiff_t n_out, const double *ops,
                                                   const double *F, const double *Y1, double t_end, double *Y,
                                                   double *Y1_next, double *base)
 {
     double sum = 0.0;
-    for (Py_ssize_t i = 0; i < n; ++i)
+    for (ptrdiff_t i = 0; i < n; ++i)
         sum += F[i];
     if (!isfinite(sum))
         return 0;

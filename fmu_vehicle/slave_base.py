@@ -26,11 +26,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 from .model import force_problem
-
-try:  # carried by the FMU under this name (orchestrator/thread_state.py)
-    from vtim_thread_state import keep_thread_state
-except ImportError:  # in process, from the source tree
-    from orchestrator.thread_state import keep_thread_state
+from .threads import keep_thread_state
 
 
 class VehicleSlave(Fmi2Slave):

@@ -62,23 +62,25 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     run.set_defaults(handler=_run)
     build.set_defaults(handler=_build)
     chosen = [command] if command in EXTRA_COMMANDS else [] if command in ("run", "build") else EXTRA_COMMANDS
-    for module in chosen:
-        importlib.import_module(f"orchestrator.{module}").register(sub)
+    for name in chosen:
+        importlib.import_module(EXTRA_COMMANDS[name]).register(sub)
     return parser
 
 
-# Modules that add a subcommand: each has ``register(subparsers)``, which adds its parser and
-# sets ``handler`` (a function of the parsed arguments returning the exit status).
-EXTRA_COMMANDS = [name for name in ("study", "tipm", "validate", "export")
-                  if importlib.util.find_spec(f"orchestrator.{name}") is not None]
+# The modules that add a subcommand, by its name: each has ``register(subparsers)``, which adds its
+# parser and sets ``handler`` (a function of the parsed arguments returning the exit status).
+EXTRA_COMMANDS = {name: module for name, module in (
+    ("study", "orchestrator.study"), ("tipm", "orchestrator.tipm"), ("validate", "orchestrator.verification.cli"),
+    ("export", "orchestrator.export")) if importlib.util.find_spec(module) is not None}
 
 
 def _run(args) -> int:
     from dataclasses import replace
 
-    from . import checkpoint
+    from .errors import ScenarioError
+    from .results import checkpoint
     from .run import resume, run
-    from .scenario import Scenario, ScenarioError, check_before_run, from_toml
+    from .scenario import Scenario, check_before_run, from_toml
 
     every = checkpoint.DEFAULT_INTERVAL_S if args.checkpoint_every is None else args.checkpoint_every
     if not (every >= 0 and every < float("inf")):
@@ -143,7 +145,7 @@ def _warning(message, category, filename, lineno, file=None, line=None) -> None:
 
 
 def _build(args) -> int:
-    from .fmu_build import SHIPPED, build_fmu
+    from .fmus.build import SHIPPED, build_fmu
 
     options = {"track": {"n_contacts": args.n_contacts}, "train": {"n_cars": args.n_cars},
                "moving-loads": {"n_loads": args.n_loads}}
@@ -173,7 +175,7 @@ def main(argv=None) -> None:
     finally:
         for signum in (signal.SIGINT, signal.SIGTERM):  # reported already: let nothing cut the clean-up
             signal.signal(signum, _remember if command == "run" else signal.SIG_IGN)
-        fmi = sys.modules.get(f"{__package__}.fmi")
+        fmi = sys.modules.get(f"{__package__}.fmus.instance")
         if fmi is not None:  # else nothing was unzipped (and fmpy need not be imported to say so)
             fmi.remove_extracted()
     if command == "run" and status == 0:  # a signal during the clean-up of a complete run
@@ -203,11 +205,7 @@ def _report(exc: BaseException) -> int:
     if isinstance(exc, KeyboardInterrupt):
         print("vtim: interrupted (SIGINT)", file=sys.stderr)
         return 130
-    from .coupling import CouplingError, InterfaceError
-    from .fmi import FmuError
-    from .fmu_build import BuildError
-    from .irregularity import IrregularityError
-    from .scenario import ScenarioError
+    from .errors import BuildError, CouplingError, FmuError, InterfaceError, IrregularityError, ScenarioError
 
     if isinstance(exc, (ScenarioError, InterfaceError, BuildError, IrregularityError, FmuError, ValueError)):
         print(f"vtim: error: {' '.join(str(exc).split())}", file=sys.stderr)

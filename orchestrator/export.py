@@ -30,9 +30,11 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from fmpy import read_model_description
 
-from .contact import Hertz
-from .fmu_build import ensure_built
-from .scenario import Scenario, ScenarioError, make_irregularity
+from fmu_track.contact import Hertz
+
+from .errors import ScenarioError
+from .fmus.build import ensure_built
+from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
 # Vehicle outputs the track-with-contact FMU takes as inputs of the same name (INTERFACE.md)
@@ -266,10 +268,11 @@ def libcosim_run(system_file: str | Path, steps: int, simulator: str = "track",
     ``simulator`` after every step, and "wall_time_s" and "cpu_time_s" (all threads) of the stepping. An OSP folder's
     OspSystemStructure.xml or an .ssp archive. Run it in a process of its own that leaves with
     ``os._exit`` (pythonfmu FMUs can abort a normal interpreter exit)."""
+    import time
+
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
-    import time
 
     log_output_level(CosimLogLevel.WARNING)
     path = str(system_file)

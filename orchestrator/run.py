@@ -13,13 +13,16 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from . import checkpoint
+from .coupling.driver import Coupler, make_in_process_slave, open_pair
+from .errors import ScenarioError
+from .fmus.build import SHIPPED, ensure_built
+from .fmus.instance import not_settable, wrong_type
 from .interrupts import Interrupted, Signals as _Signals
-from .coupling import Coupler, make_in_process_slave, open_pair
-from .fmi import not_settable, wrong_type
-from .fmu_build import SHIPPED, ensure_built
-from .results import ResultWriter, excitation_attrs, plot, summary
-from .scenario import Scenario, ScenarioError, check_before_run, describe
+from .results import checkpoint
+from .results.plots import plot
+from .results.summary import excitation_attrs, summary
+from .results.writer import ResultWriter
+from .scenario import Scenario, check_before_run, describe
 
 STRETCH = 500
 """Steps made in one :meth:`Coupler.advance`: a signal or a due checkpoint waits at most that
@@ -54,7 +57,8 @@ def profile_behind_m(wheelset_x0) -> float:
 
 def wheelset_span(scenario: Scenario, vehicle_fmu: Path) -> float:
     """:func:`profile_behind_m` for a vehicle FMU, read from its initialised outputs."""
-    from .coupling import FmuInstance, wheelset_names
+    from .fmus.instance import FmuInstance
+    from .interface import wheelset_names
 
     vehicle = FmuInstance(vehicle_fmu, "vehicle")
     try:
@@ -131,7 +135,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     ``folder`` must not exist; it is created only once the FMUs have started and everything
     decidable before the first step was checked (:func:`scenario.check_before_run`), so bad
     input leaves nothing behind. A checkpoint is written every ``checkpoint_s`` of wall time
-    (:mod:`orchestrator.checkpoint`); ``resume``, a loaded checkpoint, continues the run in
+    (:mod:`orchestrator.results.checkpoint`); ``resume``, a loaded checkpoint, continues the run in
     ``folder`` from it. SIGINT/SIGTERM (after :func:`install_signal_handlers`) stop the run after
     the step under way: the results are flushed to it, marked incomplete, a checkpoint is
     written, and :class:`Interrupted` is raised.

@@ -8,18 +8,14 @@ import functools
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-import numpy as np
+from fmu_track.contact import Hertz
 
-from . import irregularity as irr
-from .contact import Hertz
-from .coupling import AUTO, SCHEMES
-
-
-class ScenarioError(ValueError):
-    """The scenario is not valid; the message names the key, the value and what is allowed."""
+from . import excitation as irr
+from .coupling.schemes import AUTO, SCHEMES
+from .errors import ScenarioError
 
 
 @dataclass(frozen=True)
@@ -34,7 +30,7 @@ class Scenario:
     duration_s: float | None = None  # run time instead of distance (needed when speed is 0)
     dt_s: float = 1e-4
     x_start_m: float = 0.0
-    coupling: str = AUTO  # or a scheme of orchestrator.schemes; auto: the best the two FMUs support
+    coupling: str = AUTO  # or a scheme of orchestrator.coupling.schemes; auto: the best the two FMUs support
     mode: str = "moving"  # or "fixed-point": the vehicle stands, the irregularity moves (FPE)
     extrapolate: bool = False
     irregularity: dict = field(default_factory=lambda: {"type": "psd", "psd": "china-ballastless", "seed": 1})
@@ -43,7 +39,7 @@ class Scenario:
     # paper's M); None: the default rule, see statistics_start_m
     plots: bool = True
     wheel_radius_m: float = 0.43
-    contact_law: str = "zhai"  # or "paper-eq14" (orchestrator/contact.py)
+    contact_law: str = "zhai"  # or "paper-eq14" (fmu_track/contact.py)
     rail_head_radius_m: float = 0.3  # rail-head crown radius, used by contact_law = "paper-eq14"
     max_steps: int | None = None  # allow more steps than MAX_STEPS
 
@@ -246,7 +242,8 @@ def from_dict(data: dict, source: str = "scenario", *, base: Path | None = None)
     """A :class:`Scenario` from a parsed TOML table; every key is checked against what it may
     hold and errors name it as written (``run.speed_kmh = -100``). ``base``: the folder that
     relative paths are taken from (the scenario file's)."""
-    from .fmu_build import SHIPPED, BuildError, _check_options
+    from .errors import BuildError
+    from .fmus.build import SHIPPED, _check_options
 
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario is a TOML table, got {type(data).__name__}")

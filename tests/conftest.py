@@ -37,7 +37,7 @@ def build():
     """``build(name, **options)``: a shipped FMU, built once per session into the session's
     cache, so that every test and every run in this process loads each FMU from one path
     (loading a pythonfmu library from two places in one process breaks it)."""
-    from orchestrator.fmu_build import ensure_built
+    from orchestrator.fmus.build import ensure_built
 
     return ensure_built
 

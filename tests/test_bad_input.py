@@ -205,7 +205,8 @@ def test_relative_paths_are_taken_from_the_scenario_folder(tmp_path):
 
 
 def test_steps_beyond_the_limit_run_when_asked_for_explicitly():
-    from orchestrator.scenario import MAX_STEPS, ScenarioError, from_dict
+    from orchestrator.errors import ScenarioError
+    from orchestrator.scenario import MAX_STEPS, from_dict
 
     far = {"run": {"dt_s": 1e-8, "distance_m": 3000.0}}  # 3.09e9 steps
     with pytest.raises(ScenarioError, match="more than the limit of 200,000,000 steps"):

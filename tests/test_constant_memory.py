@@ -12,9 +12,10 @@ import pytest
 import scipy.fft
 import scipy.signal
 
-from orchestrator import irregularity as irr
-from orchestrator.coupling import RECORD_FIELDS, StepData
-from orchestrator.results import SCALARS, ResultWriter, RunningStats
+from orchestrator import excitation as irr
+from orchestrator.excitation import blocks, spectra
+from orchestrator.results.record import RECORD_FIELDS, StepData
+from orchestrator.results.writer import SCALARS, ResultWriter, RunningStats
 
 N = 4  # wheelsets
 CHUNK = 256
@@ -169,12 +170,12 @@ def test_a_block_made_again_after_its_slot_was_reused_is_bit_identical():
 
 def _old_filter(spec, band, dx) -> np.ndarray:
     """The shaping filter as issue 15 made it (a122ecc): tapered by scipy.signal.windows.tukey."""
-    m = 1 << int(np.ceil(np.log2(irr.BLOCK_FILTER_WAVELENGTHS * band[1] / dx)))
+    m = 1 << int(np.ceil(np.log2(blocks.BLOCK_FILTER_WAVELENGTHS * band[1] / dx)))
     dn = 1.0 / (m * dx)
     k = np.arange(m // 2 + 1)
     lo = np.clip((k - 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
     hi = np.clip((k + 0.5) * dn, 1.0 / band[1], 1.0 / band[0])
-    gain = np.sqrt(irr._cell_integrals(spec.function, lo, hi) / dn / (2.0 * dx))
+    gain = np.sqrt(spectra._cell_integrals(spec.function, lo, hi) / dn / (2.0 * dx))
     return np.roll(scipy.fft.irfft(gain, n=m), m // 2) * scipy.signal.windows.tukey(m, 0.2)
 
 
@@ -239,7 +240,7 @@ def test_the_taper_is_scipys_tukey_window_bit_for_bit():
     and some odd and tiny ones."""
     for m in (2, 3, 5, 8, 101, 4096, 16384, 65536, 131072, 262144):
         for alpha in (0.2, 0.5):
-            assert np.array_equal(irr._tukey(m, alpha), scipy.signal.windows.tukey(m, alpha)), (m, alpha)
+            assert np.array_equal(blocks._tukey(m, alpha), scipy.signal.windows.tukey(m, alpha)), (m, alpha)
 
 
 def test_a_block_rail_holds_its_segment_its_spectrum_and_two_blocks_and_a_checked_one_nothing():
@@ -252,8 +253,8 @@ def test_a_block_rail_holds_its_segment_its_spectrum_and_two_blocks_and_a_checke
     scenario's check makes one) holds < 20 kB: the filter is cached, the buffers are made at
     its first block."""
     irr.BlockProfile("sato-good", seed=0).at(np.array([1.0]))  # what a first use imports (numpy.fft, …)
-    irr._shaping_filter.cache_clear()
-    irr._filter_spectrum.cache_clear()
+    blocks._shaping_filter.cache_clear()
+    blocks._filter_spectrum.cache_clear()
     gc.collect()
     tracemalloc.start()
     try:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.optimize import fsolve
 
-from orchestrator.contact import Hertz, solve_contact
+from fmu_track.contact import Hertz, solve_contact
 
 P0 = (31994 / 4 + 3333 / 2 + 1650) * 9.81
 
@@ -139,7 +139,8 @@ def test_bad_contact_parameters_are_named(kwargs, what):
 
 
 def test_scenario_contact_section_selects_the_law():
-    from orchestrator.scenario import ScenarioError, from_dict
+    from orchestrator.errors import ScenarioError
+    from orchestrator.scenario import from_dict
 
     s = from_dict({"contact": {"law": "paper-eq14", "rail_head_radius_m": 0.3}})
     assert s.hertz() == Hertz(0.43, law="paper-eq14", rail_head_radius=0.3)

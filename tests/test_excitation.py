@@ -52,7 +52,7 @@ import numpy as np
 import h5py
 from dataclasses import replace
 from scipy.signal import welch
-from orchestrator import irregularity as irr
+from orchestrator import excitation as irr
 from orchestrator.run import run
 from orchestrator.scenario import Scenario
 

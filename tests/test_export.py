@@ -22,7 +22,7 @@ import pytest
 
 from fmu_track.vtim_track_contact_slave import VtimTrackContact
 from fmu_vehicle import Car
-from orchestrator.coupling import make_in_process_slave
+from orchestrator.coupling.driver import make_in_process_slave
 
 
 def vtim(*args, cwd=None):
@@ -38,7 +38,7 @@ def test_track_contact_fmu_passes_fmpy_validate_and_bundles_no_orchestrator(buil
     assert validate_fmu(str(path)) == []
     names = zipfile.ZipFile(path).namelist()
     assert not [n for n in names if n.startswith("resources/orchestrator")]
-    assert "resources/vtim_contact_law.py" in names  # the master's Hertz law, under a private name
+    assert "resources/fmu_track/contact.py" in names  # the Hertz law the master uses too, in its own package
 
 
 def test_build_track_with_contact_hertz_on_the_command_line(tmp_path):
@@ -243,7 +243,7 @@ def test_export_maps_any_irregularity_and_the_contact_table(build, tmp_path):
     import io
     import xml.etree.ElementTree as ET
 
-    from orchestrator.irregularity import harmonic
+    from orchestrator.excitation import harmonic
 
     build("car")
     scenario = tmp_path / "harmonic.toml"

@@ -5,7 +5,7 @@ import zipfile
 
 
 def test_a_cached_fmu_without_its_binary_is_rebuilt(tmp_path, monkeypatch, build):
-    from orchestrator import fmu_build
+    from orchestrator.fmus import build as fmu_build
 
     good = build("car")
     monkeypatch.setenv("VTIM_CACHE", str(tmp_path))

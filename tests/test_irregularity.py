@@ -14,10 +14,9 @@ import pytest
 from scipy.integrate import quad
 from scipy.signal import welch
 
-from orchestrator import irregularity as irr
-from orchestrator.irregularity import (
-    BandCutWarning, IrregularityError, OutOfRangeError, ProfileFormatError, ShortProfileWarning,
-    UnresolvableBandError)
+from orchestrator import excitation as irr
+from orchestrator.errors import IrregularityError, OutOfRangeError, ProfileFormatError, UnresolvableBandError
+from orchestrator.excitation import BandCutWarning, ShortProfileWarning
 
 # ---------------------------------------------------------------- reference spectra (MODEL.md §6)
 
@@ -534,7 +533,8 @@ def test_sum_of_spectra_needs_separate_bands_one_per_spectrum():
 
 
 def test_scenario_composes_spectra_and_cuts_each_band_to_what_dt_resolves():
-    from orchestrator.scenario import Scenario, ScenarioError, make_irregularity, from_dict
+    from orchestrator.errors import ScenarioError
+    from orchestrator.scenario import Scenario, from_dict, make_irregularity
 
     both = {"type": "psd", "psd": ["china-ballastless", "sato-good"], "seed": 3}
     with pytest.warns(BandCutWarning, match=r"cut wavelengths 0\.05-0\.09722 m from the band 0\.05-2 m"):

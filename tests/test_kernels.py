@@ -177,7 +177,7 @@ def test_kernel_choice_is_checked(monkeypatch):
 _CHILD = r"""
 import json, os, sys
 import numpy as np
-from orchestrator.fmi import FmuInstance  # the master imports no fmu_track: the FMU's own copy runs
+from orchestrator.fmus.instance import FmuInstance  # the master imports no fmu_track: the FMU's own copy runs
 assert "fmu_track" not in sys.modules
 P0, DT, SPEED = 80e3, 1e-4, 350 / 3.6
 x0 = 100.0 + np.array([0.0, -2.5, -17.5, -20.0])
@@ -225,7 +225,7 @@ def test_built_fmu_runs_with_the_compiled_kernels_and_says_so(build):
 def test_compiled_contact_newton_agrees_with_numpy_and_solves_hertz(lift):
     """The compiled Newton against the numpy one (same iteration: round-off) and against the
     equation it solves, F = Hertz(δ(F)); ``lift`` takes wheel 2 off the rail (F = 0 there)."""
-    from orchestrator.contact import Hertz, solve_contact
+    from fmu_track.contact import Hertz, solve_contact
 
     hertz = Hertz()
     rng = np.random.default_rng(3)
@@ -249,7 +249,7 @@ def test_compiled_contact_step_is_the_gap_and_the_solve_in_numpy():
     """contact_step (the gap, the coupling and the extrapolated start in C, then the solve) gives
     the numbers of those steps in numpy followed by the compiled solve, bit for bit: both the
     schemes and the monolithic loop rely on it."""
-    from orchestrator.contact import Hertz, contact_step, contact_work, solve_contact
+    from fmu_track.contact import Hertz, contact_step, contact_work, solve_contact
 
     hertz = Hertz()
     rng = np.random.default_rng(5)

@@ -1,6 +1,6 @@
 """The layered slab track (rail, pads, slab, CA mortar, CSL, subgrade), its slab joints and the
 position of the load, against references that do not use the model's assembly
-(orchestrator.references): the wavenumber solution on continuous layers, semi-infinite
+(orchestrator.verification.references): the wavenumber solution on continuous layers, semi-infinite
 slabs on a Winkler foundation, a beam on discrete elastic supports.
 
 Each tolerance is a few times the error achieved (stated beside it), so that a value of Table 1
@@ -12,8 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator import references as tr
-from orchestrator import verification_cases as vc
+from orchestrator.verification import experiments as vc, references as tr
 
 # Error achieved (commit of this file) -> tolerance; one line of reason each.
 STATIC_TOL = 5e-6  # achieved 9e-7: pads every 0.1 m instead of a continuous layer

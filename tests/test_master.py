@@ -188,7 +188,8 @@ def test_vtim_run_exits_0_ten_times_in_a_row(tmp_path):
 
 
 def test_track_with_too_few_contacts_is_refused(build):
-    from orchestrator.coupling import InterfaceError, open_pair
+    from orchestrator.coupling.driver import open_pair
+    from orchestrator.errors import InterfaceError
 
     with pytest.raises(InterfaceError, match="accepts 4 contacts but the vehicle has 12 wheelsets"):
         open_pair(build("train"), build("track"), speed=97.0, x_start=80.0, feedthrough=True,
@@ -211,7 +212,7 @@ class FailingIrregularity:
 
 
 def test_interrupted_run_leaves_a_readable_file_marked_incomplete(tmp_path):
-    from orchestrator.coupling import CouplingError
+    from orchestrator.errors import CouplingError
 
     scenario = Scenario(distance_m=5.0, coupling="monolithic", plots=False, output_every=10)
     with pytest.raises(CouplingError, match=r"step \d+ .*record ends"):
@@ -226,7 +227,7 @@ def test_interrupted_run_leaves_a_readable_file_marked_incomplete(tmp_path):
 
 
 def test_fmu_cache_rebuilds_only_when_the_source_changes(build):
-    from orchestrator.fmu_build import ensure_built, source_digest
+    from orchestrator.fmus.build import ensure_built, source_digest
 
     first = build("car")
     stamp = first.stat().st_mtime_ns
@@ -237,7 +238,7 @@ def test_fmu_cache_rebuilds_only_when_the_source_changes(build):
 def test_measured_record_with_unresolvable_wavelengths_is_cut_with_a_warning(tmp_path):
     """A record sampled every 1 cm at 350 km/h, Δt = 0.1 ms: waves shorter than 10 steps of
     travel (0.097 m) are filtered out, and a warning says so; never silently aliased."""
-    from orchestrator import irregularity as irr
+    from orchestrator import excitation as irr
     from orchestrator.scenario import from_dict, make_irregularity
 
     x = np.arange(0, 400, 0.01)
@@ -258,7 +259,7 @@ def test_undamped_coupled_system_conserves_energy_to_second_order():
     the total energy (car, track, Hertz contact, static loads' potential) is a constant of the
     motion; the scheme's drift comes from the contact's trapezoidal work and is O(Δt²)
     (verification case `energy`, which also plots it)."""
-    from orchestrator import verification_cases as vc
+    from orchestrator.verification import experiments as vc
 
     steps = [1e-4, 5e-5, 2.5e-5]
     drift = []

@@ -1,5 +1,5 @@
-"""The compiled monolithic loop (orchestrator/_monolithic.c, issue 16) against the Python step
-it stands in for (:meth:`orchestrator.schemes.Monolithic.step`, itself bit-identical to
+"""The compiled monolithic loop (orchestrator/coupling/_monolithic.c, issue 16) against the Python step
+it stands in for (:meth:`orchestrator.coupling.schemes.Monolithic.step`, itself bit-identical to
 co-simulation, tests/test_master.py): every recorded quantity equal bit for bit, over window
 shifts, Newmark's full step every 1000, the other track variants, a train and fixed-point
 excitation; the steps it leaves to Python are only those it must. (Resumed runs, which restore
@@ -8,9 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-import orchestrator.monolithic as monolithic
+import orchestrator.coupling.monolithic as monolithic
+from orchestrator.coupling import schemes
 from orchestrator.run import run  # (before schemes: coupling imports the schemes it defines them for)
-from orchestrator import schemes
 from orchestrator.scenario import Scenario
 
 pytestmark = pytest.mark.skipif(monolithic._monolithic is None, reason="the compiled loop was not built")

@@ -3,12 +3,12 @@ below as the extracted text reads), and the choices MODEL.md documents as assump
 ones the code makes. A changed default fails here, with its source beside it."""
 import pytest
 
+from fmu_track.contact import Hertz
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 from fmu_vehicle import CarParams
 from fmu_vehicle.parameters import PAPER_SPEED
-from orchestrator.contact import Hertz
-from orchestrator.references import TABLE2
 from orchestrator.scenario import Scenario
+from orchestrator.verification.references import TABLE2
 
 # Appendix Table 1, "Discontinuous slab track properties" (per rail where the paper means a rail)
 TABLE1 = {

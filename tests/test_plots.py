@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from orchestrator.results import figures
+from orchestrator.results.plots import figures
 from orchestrator.run import run
 from orchestrator.scenario import SETTLING_TIME_S, Scenario
 
@@ -99,7 +99,7 @@ def test_default_statistics_start_leaves_the_car_body_transient_out_or_half_a_sh
 def test_envelope_keeps_every_runs_extremes_in_order():
     """The thinned line holds the smallest and largest value of each run of points (so every
     peak a plot can show), in the original order, and passes short or NaN-ended series."""
-    from orchestrator.results import envelope
+    from orchestrator.results.plots import envelope
 
     rng = np.random.default_rng(2)
     x = np.arange(100_003.0)

@@ -7,8 +7,8 @@ import scipy.sparse as sp
 
 from fmu_track.newmark import GeneralizedAlphaStepper, NewmarkStepper, generalized_alpha
 from fmu_track.parameters import MeshParams, ParameterError, TrackParams
-from orchestrator import verification_cases as vc
 from orchestrator.run import run
+from orchestrator.verification import experiments as vc
 
 
 # -- the integrator on one degree of freedom ----------------------------------------------------------

@@ -74,8 +74,8 @@ def test_checkpoint_encoding_round_trips_exactly_and_loads_no_pickle():
     import numpy as np
     import pytest
 
-    from orchestrator import checkpoint
-    from orchestrator.results import RunningStats
+    from orchestrator.results import checkpoint
+    from orchestrator.results.writer import RunningStats
 
     stats = RunningStats(12.5)
     stats.f_max = np.float64(1.25e5)

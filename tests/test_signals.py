@@ -139,7 +139,8 @@ def test_default_run_folders_are_unique_within_a_second():
 SLOW_EXIT = r"""
 import sys, time
 from pathlib import Path
-from orchestrator import cli, fmi
+from orchestrator import cli
+from orchestrator.fmus import instance as fmi
 remove = fmi.remove_extracted
 def slow():
     Path(sys.argv[-1]).write_text("")

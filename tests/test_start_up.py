@@ -10,22 +10,23 @@ import sys
 
 import numpy as np
 
-from orchestrator import irregularity as irr
+from orchestrator import excitation as irr
 
 # Runs `vtim run` (monolithic: no FMU to unzip) in this child with counters on the two costly
 # parts, and prints what they counted and whether scipy.signal was imported.
 DRIVER = r"""
 import json, os, sys
-from orchestrator import cli, irregularity as irr
+from orchestrator import cli, excitation as irr
+from orchestrator.excitation import blocks
 
 reads = []
 read_profile = irr.read_profile
 irr.read_profile = lambda *a, **k: reads.append(a[0]) or read_profile(*a, **k)
-irr._shaping_filter.cache_clear()
+blocks._shaping_filter.cache_clear()
 leave = os._exit
 
 def report(status):
-    print(json.dumps({"status": status, "filters": irr._shaping_filter.cache_info().misses, "reads": len(reads),
+    print(json.dumps({"status": status, "filters": blocks._shaping_filter.cache_info().misses, "reads": len(reads),
                       "signal": "scipy.signal" in sys.modules}), flush=True)
     leave(status)
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-from orchestrator import statistics as st
-from orchestrator.statistics import StatisticsError
+from orchestrator.results import statistics as st
+from orchestrator.results.statistics import StatisticsError
 
 
 def sine(amplitude, freq, fs, duration, phase=0.3):

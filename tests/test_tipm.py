@@ -18,8 +18,7 @@ import scipy.signal
 import scipy.stats
 from scipy.signal import welch
 
-from orchestrator import irregularity as irr
-from orchestrator import tipm
+from orchestrator import excitation as irr, tipm
 
 DX = 0.25
 BAND = (2.0, 200.0)

@@ -17,7 +17,8 @@ from fmpy.validation import validate_fmu
 from fmu_track.model import SlabTrack
 from fmu_track.newmark import generalized_alpha
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
-from orchestrator.fmi import FmuError, FmuInstance
+from orchestrator.errors import FmuError
+from orchestrator.fmus.instance import FmuInstance
 from test_track import CAR_OFFSETS, P0, SPEED
 
 DT = 1e-4

@@ -8,14 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator import validate as v
-from orchestrator import verification_cases as vc
+from orchestrator.verification import cli, experiments as vc, registry, report
 
 
 def _args(tmp_path, **extra):
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command")
-    v.register(sub)
+    cli.register(sub)
     argv = ["validate", "--out", str(tmp_path / "out"), "--report", str(tmp_path / "doc" / "report.md")]
     for key, value in extra.items():
         argv += [f"--{key}"] + ([] if value is True else [str(value)])
@@ -26,41 +25,41 @@ def _fake_case(key, error, tolerance, raises=False):
     def run(sizes, tol, ctx):
         if raises:
             raise RuntimeError("the model blew up")
-        fig, ax = v._figure()
+        fig, ax = report._figure()
         ax.plot([0, 1], [0, sizes["n"]])
-        return v.Outcome([v.Check("a | b", "ref 1", "got 2", error, tol["t"])], [v._save(fig, ctx, key)], ["a note"])
+        return report.Outcome([report.Check("a | b", "ref 1", "got 2", error, tol["t"])], [report._save(fig, ctx, key)], ["a note"])
 
-    return v.Case(key, f"Title {key}", "What it checks.", run, {"t": tolerance}, {"n": 1}, {"n": 2})
+    return report.Case(key, f"Title {key}", "What it checks.", run, {"t": tolerance}, {"n": 1}, {"n": 2})
 
 
 def test_check_passes_within_tolerance_only():
-    assert v.Check("l", "r", "o", 0.01, 0.01).passed
-    assert not v.Check("l", "r", "o", 0.0100001, 0.01).passed
-    assert not v.Check("l", "r", "o", float("nan"), 0.01).passed
-    assert not v.Check("l", "r", "o", 1e-12, 0.0).passed
+    assert report.Check("l", "r", "o", 0.01, 0.01).passed
+    assert not report.Check("l", "r", "o", 0.0100001, 0.01).passed
+    assert not report.Check("l", "r", "o", float("nan"), 0.01).passed
+    assert not report.Check("l", "r", "o", 1e-12, 0.0).passed
 
 
 def test_error_formatting():
-    assert v.fmt_error(0.005) == "0.5 %"
-    assert v.fmt_error(0.0) == "0"
-    assert v.fmt_error(3e-10) == "3.0e-10"
-    assert v.fmt_error(float("inf")) == "inf"
+    assert report.fmt_error(0.005) == "0.5 %"
+    assert report.fmt_error(0.0) == "0"
+    assert report.fmt_error(3e-10) == "3.0e-10"
+    assert report.fmt_error(float("inf")) == "inf"
 
 
 def test_table_and_report_list_every_check_with_figures_relative_to_the_report(tmp_path):
-    ctx = v.Context(tmp_path / "doc" / "figures" / "report", tmp_path / "runs", quick=True)
+    ctx = report.Context(tmp_path / "doc" / "figures" / "report", tmp_path / "runs", quick=True)
     cases = [_fake_case("good", 0.001, 0.01), _fake_case("bad", 0.02, 0.01), _fake_case("broken", 0, 1, raises=True)]
-    results = v.run_cases(cases, ctx, log=lambda s: None)
+    results = cli.run_cases(cases, ctx, log=lambda s: None)
     assert [r.passed for r in results] == [True, False, False]
     assert results[0].sizes == {"n": 1}  # quick sizes
-    text = v.text_table(results)
+    text = report.text_table(results)
     lines = text.splitlines()
-    assert lines[0].split() == list(v.COLUMNS)
+    assert lines[0].split() == list(report.COLUMNS)
     assert "pass" in lines[2] and "0.1 %" in lines[2] and "≤ 1 %" in lines[2]
     assert lines[3].rstrip().endswith("FAIL")
     assert "broken" in lines[4] and "the model blew up" in lines[4] and lines[4].rstrip().endswith("FAIL")
     report_path = tmp_path / "doc" / "report.md"
-    md = v.markdown_report(results, quick=True, report_path=report_path, total_seconds=1.0, command="vtim validate",
+    md = report.markdown_report(results, quick=True, report_path=report_path, total_seconds=1.0, command="vtim validate",
                            commit="abc1234")
     assert "**1 of 3 cases pass.**" in md and "commit abc1234," in md
     assert "a \\| b" in md  # pipes in cells are escaped
@@ -71,12 +70,12 @@ def test_table_and_report_list_every_check_with_figures_relative_to_the_report(t
 
 
 def test_main_returns_1_when_a_case_fails_and_0_when_all_pass(tmp_path):
-    boef = v.select(["track-boef"])[0]
-    assert v.main(_args(tmp_path / "a", quick=True), cases=[boef]) == 0
+    boef = cli.select(["track-boef"])[0]
+    assert cli.main(_args(tmp_path / "a", quick=True), cases=[boef]) == 0
     report = (tmp_path / "a" / "doc" / "report.md").read_text()
     assert "**1 of 1 cases pass.**" in report and "quick" in report
     impossible = replace(boef, tolerances={"deflection": 0.0})
-    assert v.main(_args(tmp_path / "b", quick=True), cases=[impossible]) == 1
+    assert cli.main(_args(tmp_path / "b", quick=True), cases=[impossible]) == 1
     assert "**FAIL**" in (tmp_path / "b" / "doc" / "report.md").read_text()
 
 
@@ -84,24 +83,24 @@ def test_report_names_the_commit_as_it_was_before_the_cases_wrote_their_figures(
     """The report's figures may be tracked files (docs/figures/...): once written, the tree
     looks changed, but the report was computed from the commit as it stood at the start."""
     stamps = iter(["abc1234", "abc1234 (with uncommitted changes)"])
-    monkeypatch.setattr(v, "_git_commit", lambda: next(stamps))
-    assert v.main(_args(tmp_path), cases=[_fake_case("good", 0.001, 0.01)]) == 0
+    monkeypatch.setattr(cli, "git_commit", lambda: next(stamps))
+    assert cli.main(_args(tmp_path), cases=[_fake_case("good", 0.001, 0.01)]) == 0
     assert "commit abc1234," in (tmp_path / "doc" / "report.md").read_text()
     assert '"commit": "abc1234"' in (tmp_path / "out" / "results.json").read_text()
 
 
 def test_runs_combine_into_one_report_with_the_figures_next_to_it(tmp_path):
     cases = [_fake_case("first", 0.001, 0.01), _fake_case("second", 0.5, 0.01)]
-    assert v.main(_args(tmp_path / "a", case="first"), cases=cases) == 0
-    assert v.main(_args(tmp_path / "b", case="second", set="second.n=5"), cases=cases) == 1
+    assert cli.main(_args(tmp_path / "a", case="first"), cases=cases) == 0
+    assert cli.main(_args(tmp_path / "b", case="second", set="second.n=5"), cases=cases) == 1
     second = (tmp_path / "b" / "out" / "results.json").read_text()
     assert '"n": 5' in second  # the override is what ran, and it is recorded
     parser = argparse.ArgumentParser()
-    v.register(parser.add_subparsers(dest="command"))
+    cli.register(parser.add_subparsers(dest="command"))
     report = tmp_path / "c" / "combined.md"
     args = parser.parse_args(["validate", "--combine", str(tmp_path / "b" / "out"), str(tmp_path / "a" / "out"),
                               "--report", str(report)])
-    assert v.main(args, cases=cases) == 1
+    assert cli.main(args, cases=cases) == 1
     md = report.read_text()
     assert md.index("## Title first") < md.index("## Title second")  # registry order
     assert "**1 of 2 cases pass.**" in md
@@ -111,19 +110,19 @@ def test_runs_combine_into_one_report_with_the_figures_next_to_it(tmp_path):
 
 def test_bad_size_override_is_refused():
     with pytest.raises(ValueError, match="expected CASE.SIZE=VALUE"):
-        v.parse_overrides(["ccm-fpe.nonsense=3"], v.CASES)
-    assert v.parse_overrides(["ccm-fpe.distance_m=3000"], v.CASES) == {"ccm-fpe": {"distance_m": 3000}}
+        cli.parse_overrides(["ccm-fpe.nonsense=3"], registry.CASES)
+    assert cli.parse_overrides(["ccm-fpe.distance_m=3000"], registry.CASES) == {"ccm-fpe": {"distance_m": 3000}}
 
 
 def test_unknown_case_name_is_refused():
     with pytest.raises(ValueError, match="unknown case 'nope'"):
-        v.select(["nope"])
+        cli.select(["nope"])
 
 
 def test_every_case_has_quick_and_full_sizes_with_the_same_keys_and_tolerances():
-    keys = [c.key for c in v.CASES]
+    keys = [c.key for c in registry.CASES]
     assert len(set(keys)) == len(keys)
-    for case in v.CASES:
+    for case in registry.CASES:
         assert set(case.quick) == set(case.full), case.key
         assert case.tolerances and all(t >= 0 for t in case.tolerances.values()), case.key
 
@@ -138,8 +137,8 @@ def test_fast_quick_cases_pass_with_tolerances_a_few_times_the_error_achieved(tm
     """Each passes, and within each case every tolerance is at most 20 times the largest error
     its checks achieve: a tolerance loosened far beyond the error fails here (track-boef's 2 %
     against 1.1 % is the pads' discreteness itself, not an error)."""
-    ctx = v.Context(tmp_path / "figures", tmp_path / "runs", quick=True)
-    results = v.run_cases(v.select(list(FAST_CASES)), ctx, log=lambda s: None, overrides=FAST_CASES)
+    ctx = report.Context(tmp_path / "figures", tmp_path / "runs", quick=True)
+    results = cli.run_cases(cli.select(list(FAST_CASES)), ctx, log=lambda s: None, overrides=FAST_CASES)
     for r in results:
         assert r.passed, (r.case.key, r.error, [(c.label, c.error, c.tolerance) for c in r.outcome.checks])
         worst = {}
@@ -192,7 +191,7 @@ def _validate(tmp_path, cases):
 def test_quick_set_exits_0_from_the_command_line(tmp_path):
     """Every quick case but the known failures, end to end through the command (FMUs in the
     subprocess, which leaves with os._exit)."""
-    cases = [c.key for c in v.CASES if c.key not in KNOWN_FAILING]
+    cases = [c.key for c in registry.CASES if c.key not in KNOWN_FAILING]
     proc, elapsed = _validate(tmp_path, cases)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "FAIL" not in proc.stdout

@@ -9,7 +9,7 @@ from scipy.linalg import eigh
 
 from fmu_vehicle import Car, CarParams, Motion, MovingLoadParams, MovingLoads, Train, TrainParams, VehicleModel
 from fmu_vehicle.model import car_matrices
-from orchestrator import verification_cases as vc
+from orchestrator.verification import experiments as vc
 
 P = CarParams()
 P0 = (31994.0 / 4 + 3333.0 / 2 + 1650.0) * 9.81  # Table 2, by hand

@@ -11,7 +11,8 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from fmu_vehicle import Car, CarParams, Motion, MovingLoadParams, MovingLoads, Train, TrainParams
-from orchestrator.fmi import FmuError, FmuInstance
+from orchestrator.errors import FmuError
+from orchestrator.fmus.instance import FmuInstance
 
 P0 = (31994.0 / 4 + 3333.0 / 2 + 1650.0) * 9.81
 _names = (f"inst{i}" for i in itertools.count())
@@ -164,7 +165,7 @@ def test_prebuilt_stepper_steps_and_refuses_as_do_step(build):
 
 
 def test_build_refuses_zero_cars(build):
-    from orchestrator.fmu_build import BuildError
+    from orchestrator.errors import BuildError
 
     with pytest.raises(BuildError, match="n_cars"):
         build("train", n_cars=0)
@@ -203,11 +204,11 @@ def test_an_fmu_built_after_another_ran_in_the_process_has_its_binaries(build, t
 
     script = textwrap.dedent(f"""
         import os, sys, zipfile
-        from orchestrator.fmi import FmuInstance
+        from orchestrator.fmus.instance import FmuInstance
         inst = FmuInstance({str(build("car"))!r}, "first")
         inst.do_step(0.0, 1e-4)
         import pythonfmu
-        from orchestrator.fmu_build import build_fmu
+        from orchestrator.fmus.build import build_fmu
         fmu = build_fmu("moving-loads", {str(tmp_path)!r})
         names = zipfile.ZipFile(fmu).namelist()
         print(os.path.dirname(pythonfmu.__file__))

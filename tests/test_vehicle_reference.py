@@ -6,7 +6,7 @@ import pytest
 
 from fmu_vehicle import CarParams
 from fmu_vehicle.model import car_matrices
-from orchestrator.references import TABLE2, car_matrices_by_hand
+from orchestrator.verification.references import TABLE2, car_matrices_by_hand
 
 P = CarParams()
 

@@ -102,7 +102,7 @@ CASE_LOG = "log.txt"
 
 
 def _builtin(name: str) -> bool:
-    from ..fmu_build import SHIPPED
+    from ..fmus.build import SHIPPED
 
     return name in SHIPPED
 

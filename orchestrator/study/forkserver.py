@@ -27,7 +27,10 @@ import threading
 
 # What a ``vtim run`` imports before its first step, and later for its plots and statistics
 # (never pythonfmu: a pythonfmu FMU brings its own copy, which must be the one it runs with)
-PRELOAD = ("orchestrator.cli", "orchestrator.run", "orchestrator.statistics", "fmu_track.model",
+PROGRAM = "orchestrator.cli"  # the ``vtim`` command, which a case process runs as a program (as a
+# fresh ``vtim run`` would), not a module the study imports: the layers contract (pyproject.toml)
+# keeps the study below the command line
+PRELOAD = (PROGRAM, "orchestrator.run", "orchestrator.results.statistics", "fmu_track.model",
            "fmu_vehicle.model", "matplotlib.figure", "matplotlib.ticker")
 _SERVE = "from orchestrator.study.forkserver import serve; serve()"
 
@@ -76,9 +79,7 @@ def _case(request: dict, server: int) -> None:
         log = os.open(request["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         for fd, target in ((0, null), (1, null), (2, log)):
             os.dup2(target, fd)
-        from orchestrator.cli import main
-
-        main(request["argv"])  # leaves with os._exit
+        importlib.import_module(PROGRAM).main(request["argv"])  # leaves with os._exit
     finally:
         os._exit(70)
 

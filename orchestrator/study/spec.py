@@ -249,10 +249,9 @@ def check(study: Study) -> None:
     """Each case must be a valid scenario (``scenario.from_dict``) whose FMU parameters exist
     with the right type; the first bad one raises StudyError naming the case. An FMU's model
     description is read once per study (per FMU and build options), not once per case."""
-    from ..coupling import InterfaceError
-    from ..fmu_build import BuildError
+    from ..errors import BuildError, InterfaceError, ScenarioError
     from ..run import track_options
-    from ..scenario import ScenarioError, from_dict
+    from ..scenario import from_dict
 
     described = {}
     where = study.source
@@ -280,7 +279,7 @@ def _fmu_parameters(scenario, side: str) -> dict:
     """{name: FMI type} of the parameters of the scenario's vehicle or track FMU (built if needed)."""
     from fmpy import read_model_description
 
-    from ..coupling import InterfaceError
+    from ..errors import InterfaceError
     from ..run import resolve_fmu, track_options
 
     fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build) if side == "vehicle"
@@ -293,8 +292,8 @@ def _fmu_parameters(scenario, side: str) -> dict:
 
 
 def _check_parameters(side: str, given: dict, known: dict) -> None:
-    from ..fmi import wrong_type
-    from ..scenario import ScenarioError
+    from ..errors import ScenarioError
+    from ..fmus.instance import wrong_type
 
     for name, value in given.items():
         if name not in known:

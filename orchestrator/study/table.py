@@ -10,11 +10,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import platform
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from ..results.provenance import git_commit, versions
 
 FIXED_AFTER_SWEEP = ("seed", "status", "error", "wall_time_s")
 # the numbers every summary.json has (INTERFACE.md "Command line", orchestrator.results.summary):
@@ -109,23 +110,9 @@ def point_statistics(study, summaries: dict, metrics) -> list[dict]:
 # --------------------------------------------------------------------------- study.json
 
 
-def versions() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-
-    found = {"python": platform.python_version()}
-    for name in ("vtim", "numpy", "scipy", "fmpy", "pythonfmu", "dask", "distributed"):
-        try:
-            found[name] = version(name)
-        except PackageNotFoundError:
-            found[name] = None
-    return found
-
-
 def study_record(study, results, metrics, *, ran, engine: str, summaries: dict, timing: dict | None = None) -> dict:
     """The study as run: its file, cases (with content hashes and outcome), versions, commit;
     ``timing``: seconds per phase of ``vtim study`` (benchmarks/study.py prints them)."""
-    from ..validate import _git_commit
-
     return {
         "name": study.name, "source": study.source, "study": study.data, "mode": study.mode,
         "swept": list(study.keys), "seeds": list(study.seeds) if study.seeds else None, "metrics": list(metrics),
@@ -135,7 +122,7 @@ def study_record(study, results, metrics, *, ran, engine: str, summaries: dict, 
         "ran": list(ran), "skipped": [r.id for r in results if r.skipped],
         "failed": [r.id for r in results if not r.ok],
         "statistics": point_statistics(study, summaries, metrics) if study.seeds else None,
-        "timing": timing or {}, "engine": engine, "versions": versions(), "commit": _git_commit(),
+        "timing": timing or {}, "engine": engine, "versions": versions(), "commit": git_commit(),
         "argv": sys.argv[1:],
     }
 

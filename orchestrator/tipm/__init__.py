@@ -4,7 +4,7 @@ From a long record r(x) the TIPM replaces one long coupled run by a few short on
 step lives:
 
 1. :mod:`.statistics` — :func:`segment_psds` splits the record into N segments of equal length
-   and estimates each segment's spatial PSD (``orchestrator.statistics.spatial_psd``, Welch) on
+   and estimates each segment's spatial PSD (``orchestrator.results.statistics.spatial_psd``, Welch) on
    one common frequency grid, optionally averaged over fractional-octave bands (``smoothing``).
 2. :mod:`.statistics` — :func:`fit_distribution` fits, at every grid frequency, a lognormal
    (default) or gamma distribution to the N segment values by matching their sample mean and

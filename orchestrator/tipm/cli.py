@@ -67,7 +67,7 @@ def main(args) -> int:
     """``vtim tipm``: the exit status (0 done, 1 a run failed; bad input raises TipmError → 2)."""
     import datetime
 
-    from .. import irregularity as irr
+    from .. import excitation as irr
     from ..scenario import Scenario, from_toml
     from .execution import TipmConfig, positive, run_tipm
     from .report import analyse, markdown_table

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from .. import irregularity as irr
+from .. import excitation as irr
 from .common import TipmError
 from .plots import plot_irregularity
 from .report import analyse
@@ -92,7 +92,8 @@ def run_tipm(record: irr.IrregularityProfile, out: Path, config: TipmConfig = Ti
     tipm_pdf.png, tipm_psd.png, tipm_table.md and tipm.json. Raises :class:`TipmError` on bad
     input (before anything runs) and :class:`RuntimeError` if a run fails.
     """
-    from ..scenario import Scenario, ScenarioError, from_dict
+    from ..errors import ScenarioError
+    from ..scenario import Scenario, from_dict
     from ..study.engine import Case, CaseResult, open_client, run_cases
 
     out = Path(out)

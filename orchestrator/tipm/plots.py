@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import irregularity as irr
+from .. import excitation as irr
 from .statistics import RESPONSES, PsdDistribution, SegmentPsds
 
 

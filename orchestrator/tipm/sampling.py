@@ -9,9 +9,10 @@ import math
 import numpy as np
 import scipy.stats as _stats
 
-from .. import irregularity as irr
+from .. import excitation as irr
 from .common import CORRELATIONS, TipmError
 from .statistics import PsdDistribution
+
 
 def draw_psds(dist: PsdDistribution, n_samples: int, *, seed: int,
               correlation: str = "empirical") -> np.ndarray:
@@ -44,7 +45,7 @@ def draw_psds(dist: PsdDistribution, n_samples: int, *, seed: int,
 
 
 def tabulated_psd(n, g, band: tuple[float, float], name: str = "tabulated") -> irr.Psd:
-    """A :class:`~orchestrator.irregularity.Psd` from a table G(n) (m²/(cycles/m)) over ``band``.
+    """A :class:`~orchestrator.excitation.Psd` from a table G(n) (m²/(cycles/m)) over ``band``.
 
     G is interpolated linearly in log n–log G between the table's points (exact for a power
     law between them), held constant from the outermost points to the band edges; the valid

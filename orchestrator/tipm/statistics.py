@@ -14,8 +14,8 @@ from typing import Sequence
 import numpy as np
 import scipy.stats as _stats
 
-from .. import irregularity as irr
-from .. import statistics as st
+from .. import excitation as irr
+from ..results import statistics as st
 from .common import FAMILIES, TipmError
 
 # --------------------------------------------------------------------------- segments, PSDs

@@ -27,8 +27,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from .coupling import CouplingError, InterfaceError, matrix_names
-from .fmi import FmuInstance
+from ..errors import CouplingError, InterfaceError
+from ..fmus.instance import FmuInstance
+from ..interface import matrix_names
 
 
 class Scheme:
@@ -279,7 +280,7 @@ class Monolithic(Scheme):
         loads = np.asarray(vehicle.static_loads, dtype=float)
         track.static(loads)
         self._last = None
-        self._loop = False  # the compiled loop (orchestrator/monolithic.py), made at the first advance
+        self._loop = False  # the compiled loop (orchestrator/coupling/monolithic.py), made at the first advance
         self._ahead = None  # (first step, X, R) made ahead for it
         return loads, vehicle.wheelset_x(0.0), track.contact_response()["z"], vehicle.wheelset_z(loads)
 

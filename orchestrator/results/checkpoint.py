@@ -4,7 +4,7 @@ A checkpoint is everything a run needs to go on bit for bit as if it had never s
 
 * the scenario (with ``auto`` resolved) and the next step's index;
 * the master's own state: the coupler's forces, static offset and iteration count, and the
-  scheme's (:meth:`orchestrator.schemes.Scheme.state`: the FMUs' states serialised with
+  scheme's (:meth:`orchestrator.coupling.schemes.Scheme.state`: the FMUs' states serialised with
   ``fmi2SerializeFMUstate``, the rollback scheme's interface compliance, the monolithic
   models' ``get_state``);
 * the results writer's position: the rows already in ``results.h5``, the rows still buffered
@@ -65,7 +65,7 @@ class Checkpointer:
 
 def load(folder: Path) -> dict:
     """The checkpoint of the run in ``folder``; a ValueError naming what is wrong otherwise."""
-    from .scenario import ScenarioError
+    from ..errors import ScenarioError
 
     folder = Path(folder)
     path = folder / FILE
@@ -109,7 +109,7 @@ def _copy(value):
 
 def _allowed() -> dict[str, type]:
     """The classes a checkpoint may hold, by name: what the writer's state is made of."""
-    from .results import RunningStats
+    from .writer import RunningStats
 
     return {cls.__name__: cls for cls in (RunningStats,)}
 

@@ -1,7 +1,7 @@
 """Verification computations: each function computes one quantity by the model and its
 reference by an independent route (a closed form, a second method, a long fixed track, the
 monolithic scheme, the fixed-point excitation method) and returns both, with the histories a
-plot needs. No pass/fail here: :mod:`orchestrator.validate` applies the tolerances, and tests
+plot needs. No pass/fail here: :mod:`orchestrator.verification.suite` applies the tolerances, and tests
 can call these functions with their own.
 
 Units are SI throughout. "Rail" is the combined rail line (two rails as one, MODEL.md §1).
@@ -117,7 +117,7 @@ def fryba_steady_state(speed_ratio: float = 0.5, *, spacing: float = 0.1, elemen
 
 
 # -- layered track, slab joints and load position against independent references ------------------
-# (orchestrator.references: the wavenumber solution, semi-infinite slabs, discrete supports)
+# (orchestrator.verification.references: the wavenumber solution, semi-infinite slabs, discrete supports)
 def layered_track_with_dense_pads(spacing: float = 0.1, **changes) -> TrackParams:
     """The traditional continuous-slab model (one slab beam, no joints) with pads every
     ``spacing`` m carrying Table 1's stiffness and damping per metre of track: a discrete
@@ -318,6 +318,7 @@ def vehicle_harmonic_response(frequency: float, *, k_h: float = 1.2e9, amplitude
     iωC)⁻¹ k_H Sᵀ r̂, the frequency-domain solution with M, C, K typed from Table 2
     (:func:`references.car_matrices_by_hand`, not the model's)."""
     from fmu_vehicle import Car, CarParams, Motion
+
     from .references import car_matrices_by_hand
 
     params = CarParams()
@@ -349,6 +350,7 @@ def vehicle_frf(frequencies, *, k_h: float = 1.2e9, amplitude: float = 1e-3, spe
     """Car-body acceleration amplitude of :func:`vehicle_harmonic_response`'s frequency-domain
     solution over an array of frequencies (for the plot)."""
     from fmu_vehicle import Car, CarParams, Motion
+
     from .references import car_matrices_by_hand
 
     params = CarParams()
@@ -395,7 +397,7 @@ def run_scenario(scenario, folder: Path) -> dict:
     with os._exit, as the vtim command does) and return its recorded histories."""
     import h5py
 
-    from .run import run
+    from ..run import run
 
     summary = run(scenario, Path(folder), progress=False)
     with h5py.File(Path(folder) / "results.h5", "r") as f:
@@ -466,7 +468,7 @@ def read_run(folder: Path) -> dict:
 def coupled_scenario(**changes):
     """The default scenario (paper car and track, 350 km/h, Chinese spectrum, seed 1) without
     plots, with ``changes``."""
-    from .scenario import Scenario
+    from ..scenario import Scenario
 
     return replace(Scenario(plots=False), **changes)
 
@@ -522,10 +524,11 @@ def undamped_energy_history(dt: float, duration: float, wheelset_velocity: float
     average acceleration conserves a linear system's energy exactly; with the contact force
     taken at the step ends (trapezoidal work on a non-linear spring) the drift, (E − E(0)) as a part
     of the initial kinetic energy, is O(Δt²)."""
-    from .contact import Hertz
-    from .coupling import Coupler
-    from .irregularity import none
-    from .run import _monolithic_cores
+    from fmu_track.contact import Hertz
+
+    from ..coupling.driver import Coupler
+    from ..excitation import none
+    from ..run import _monolithic_cores
 
     scenario = coupled_scenario(speed_m_s=0.0, duration_s=duration, dt_s=dt, x_start_m=30.0,
                                 irregularity={"type": "none"}, vehicle_parameters={"c_p": 0.0, "c_s": 0.0},
@@ -581,8 +584,8 @@ def psd_ensemble(seeds, length: float, dx: float, segment: float, generator: str
     sample's, ``G_each``, for the spread across samples), and the mean square of the samples.
     ``generator``: "cosine-sum" (``generate_profile``) or "blocks" (the :class:`BlockProfile`
     that ``vtim run`` uses, read every ``dx``)."""
-    from . import irregularity as irr
-    from .statistics import welch_psd
+    from .. import excitation as irr
+    from ..results.statistics import welch_psd
 
     if generator == "blocks":
         x = np.arange(0.0, length, dx)

@@ -1,6 +1,6 @@
-/* The compiled monolithic loop (orchestrator/monolithic.py, issue 16): many steps of the
- * `monolithic` scheme (orchestrator/schemes.py Monolithic.step) in one call, with the very
- * functions the track and the vehicle step with (fmu_track/track_core.h, fmu_vehicle/affine.h)
+/* The compiled monolithic loop (orchestrator/coupling/monolithic.py, issue 16): many steps of the
+ * `monolithic` scheme (orchestrator/coupling/schemes.py Monolithic.step) in one call, with the very
+ * functions the track and the vehicle step with (fmu_track/track_core.h and contact_core.h, fmu_vehicle/affine.h)
  * called in the same order on the same numbers, so that the records equal those of the
  * Python step, and so of co-simulation, bit for bit.
  *
@@ -17,6 +17,7 @@
 #include <Python.h>
 
 #include "affine.h"
+#include "contact_core.h"
 #include "track_core.h"
 
 typedef struct {
@@ -114,7 +115,7 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
 }
 
 /* steps(loop, track, X, R, record) -> steps made; X and R: count x n, record: count bytes
- * (the structures are trusted: orchestrator/monolithic.py and fmu_track/kernels.py build them) */
+ * (the structures are trusted: orchestrator/coupling/monolithic.py and fmu_track/kernels.py build them) */
 static PyObject *py_steps(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     if (nargs != 5) {

@@ -1,6 +1,6 @@
 """The compiled monolithic loop (issue 16): stretches of the ``monolithic`` scheme's steps in one
-call of orchestrator/_monolithic.c, which runs the track's and the vehicle's own compiled
-kernels in the order :meth:`orchestrator.schemes.Monolithic.step` calls them, so the records
+call of orchestrator/coupling/_monolithic.c, which runs the track's and the vehicle's own compiled
+kernels in the order :meth:`orchestrator.coupling.schemes.Monolithic.step` calls them, so the records
 are those of the Python step (and so of co-simulation) bit for bit.
 
 It serves the built-in linear vehicles (car, train) on the compiled track with the compiled

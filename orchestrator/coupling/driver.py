@@ -1,62 +1,23 @@
 """The co-simulation master: vehicle and track coupled through Hertz contact (MODEL.md §4–5).
 
 :func:`open_pair` instantiates and checks two FMUs and makes the static start; :class:`Coupler`
-drives a run step by step with one of the coupling schemes of :mod:`orchestrator.schemes`
-(registry ``SCHEMES``, chosen by name, or by :func:`~orchestrator.schemes.choose_scheme` for
-``auto``).
+drives a run step by step with one of the coupling schemes of :mod:`orchestrator.coupling.schemes`
+(registry ``SCHEMES``, chosen by name, or by :func:`~orchestrator.coupling.schemes.choose_scheme`
+for ``auto``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
-from .contact import Hertz, contact_step, solve_contact
-from .fmi import FmuInstance
+from fmu_track.contact import Hertz, contact_step, solve_contact
 
-
-class CouplingError(RuntimeError):
-    """A coupled run could not go on; the message says where and why."""
-
-
-class InterfaceError(ValueError):
-    """An FMU lacks what the coupling needs."""
-
-
-class StepData(NamedTuple):
-    """What one communication point gives the results writer (arrays per wheelset), in the
-    order of the writer's row (:class:`~orchestrator.results.ResultWriter` copies it in one
-    assignment). The FMU outputs (wheel_z, the rail's and the car body's) may be views of the
-    master's read buffers, valid until the next step: the writer copies them at once."""
-
-    t: float
-    x: np.ndarray
-    force: np.ndarray
-    wheel_z: np.ndarray
-    rail_z: np.ndarray
-    rail_vz: np.ndarray
-    rail_az: np.ndarray
-    slab_z: np.ndarray
-    csl_z: np.ndarray
-    irregularity: np.ndarray
-    carbody_az: float
-    carbody_z: float
-    iterations: int
-
-
-RECORD_FIELDS = {
-    "x": "m", "force": "N", "wheel_z": "m", "rail_z": "m", "rail_vz": "m/s", "rail_az": "m/s²",
-    "slab_z": "m", "csl_z": "m", "irregularity": "m",
-}
-
-
-def wheelset_names(prefix: str, n: int, field_: str) -> list[str]:
-    return [f"{prefix}[{i + 1}].{field_}" for i in range(n)]
-
-
-def matrix_names(prefix: str, n: int) -> list[str]:
-    return [f"{prefix}[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n)]
+from ..errors import CouplingError, InterfaceError
+from ..fmus.instance import FmuInstance
+from ..interface import matrix_names, wheelset_names
+from ..results.record import StepData
+from .schemes import AUTO, REGISTRY, choose_scheme, scheme_class
 
 
 # -- the FMU pair -------------------------------------------------------------------------------
@@ -120,7 +81,7 @@ def check_interface(vehicle: FmuInstance, track: FmuInstance, need_compliance: b
 def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_parameters: dict,
               track_parameters: dict, feedthrough: bool | None = None, scheme: str | None = None) -> FmuPair:
     """Instantiate both FMUs, check the interface for ``scheme`` (``auto``: the best scheme the
-    two support, :func:`~orchestrator.schemes.choose_scheme`; or, without a scheme, what
+    two support, :func:`~orchestrator.coupling.schemes.choose_scheme`; or, without a scheme, what
     ``feedthrough`` needs), and make the static start (MODEL.md §5). ``pair.scheme`` names the
     scheme checked for."""
     vehicle = FmuInstance(vehicle_fmu, "vehicle")
@@ -233,15 +194,14 @@ def _accessors(pair: FmuPair) -> dict:
 
 # -- stepping -------------------------------------------------------------------------------------
 class Coupler:
-    """Drives one coupled run step by step with the scheme named (:mod:`orchestrator.schemes`);
+    """Drives one coupled run step by step with the scheme named (:mod:`orchestrator.coupling.schemes`);
     holds what every scheme shares: the forces, the static offset, the irregularity under the
     wheels; :meth:`record` reads what results keep."""
 
     def __init__(self, scheme: str, hertz: Hertz, irregularity, dt: float, *, pair: FmuPair | None = None,
                  cores=None, extrapolate: bool = False, tol: float = 1e-9, max_iter: int = 30,
                  irregularity_speed: float = 0.0):
-        from .contact import contact_kernels, contact_work
-        from .schemes import scheme_class
+        from fmu_track.contact import contact_kernels, contact_work
 
         self.kernels = contact_kernels()  # the contact Newton's path, resolved once ($VTIM_KERNELS)
         self.scheme, self.hertz, self.irregularity, self.dt = scheme, hertz, irregularity, dt
@@ -287,7 +247,7 @@ class Coupler:
 
     def solve(self, gap: np.ndarray, coupling: np.ndarray) -> tuple[np.ndarray, int]:
         """(end-of-step forces, Newton iterations) for the gap δ at the current forces and
-        the coupling ∂δ/∂F (:func:`~orchestrator.contact.solve_contact`, from the
+        the coupling ∂δ/∂F (:func:`~fmu_track.contact.solve_contact`, from the
         extrapolated forces)."""
         return solve_contact(self.hertz, gap, coupling, self.force, self.tol, self.max_iter,
                              self.extrapolated_force(), self.kernels, self.contact_work)
@@ -296,7 +256,7 @@ class Coupler:
         """(end-of-step forces, Newton iterations) from the wheel and rail heights at the
         current forces, the irregularity and the two compliances: :meth:`solve` of the gap
         :meth:`gap` and the coupling C_wheel − C_rail, in one compiled call where built
-        (:func:`~orchestrator.contact.contact_step`, the same numbers)."""
+        (:func:`~fmu_track.contact.contact_step`, the same numbers)."""
         if self.kernels == "compiled":
             return contact_step(self.hertz, wheel_z, self.offset, rail_z, r, wheel_C, rail_C, self.force,
                                 self.force_before, self.tol, self.max_iter, self.contact_work)
@@ -323,7 +283,7 @@ class Coupler:
         """Steps k … k + count − 1 (from t_k to t_{k+count}); what the results need of those
         where ``record`` (count booleans) given to ``sink`` as each is made (so a failure
         later keeps them). The same as :meth:`step` count times (monolithic: in compiled
-        calls, orchestrator/monolithic.py)."""
+        calls, orchestrator/coupling/monolithic.py)."""
         self._scheme.advance(k, count, np.asarray(record, dtype=bool), sink)
 
     def record(self, x: np.ndarray, r: np.ndarray, iterations: int, force: np.ndarray | None = None) -> StepData:
@@ -346,5 +306,3 @@ def make_in_process_slave(cls, parameters: dict, build_options: dict | None = No
         by_name[name].setter(value)
     return slave, by_name
 
-
-from .schemes import AUTO, REGISTRY, SCHEMES, choose_scheme, scheme_class  # noqa: E402  (the schemes use the pair above)

@@ -15,20 +15,17 @@ free, so one instance is stepped from several threads, and a thread first seen a
 its state kept from then on. The check that makes it once per thread (a set lookup, about
 0.1–0.3 µs) is <1 % of the cheapest ``doStep`` (tens of µs).
 
-The FMUs carry this file as the private module ``vtim_thread_state`` (never the orchestrator
-package under its name; orchestrator/fmu_build.py).
+Each FMU package keeps its own (fmu_vehicle/threads.py is the vehicle's): an FMU bundles its
+own package only.
 """
 import ctypes
 import threading
 
 _KEPT: set[int] = set()
-_ident = threading.get_ident  # (bound once: the call is on every doStep)
 
 
-def keep_thread_state() -> None:
-    """Make the calling thread's Python thread state permanent (once per thread; afterwards
-    a set look-up, ≈ 0.1 µs)."""
-    ident = _ident()
-    if ident not in _KEPT:
+def keep_thread_state(_ident=threading.get_ident) -> None:
+    """Make the calling thread's Python thread state permanent (once per thread; then a set look-up)."""
+    if (ident := _ident()) not in _KEPT:
         _KEPT.add(ident)
         ctypes.pythonapi.PyGILState_Ensure()

@@ -19,8 +19,8 @@ import numpy as np
 from scipy.linalg import lapack
 
 try:  # the compiled Newton of fmu_track/_kernels.c (issue 16); absent where it was not built
-    from fmu_track import _kernels
-    from fmu_track.kernels import choose as _choose_kernels
+    from . import _kernels
+    from .kernels import choose as _choose_kernels
 except ImportError:
     _kernels = None
 
@@ -128,7 +128,7 @@ def _converged(iterations: int, step: np.ndarray, max_iter: int) -> int:
 
 def contact_step(hertz: Hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, force, force_before, tol, max_iter,
                  work) -> tuple[np.ndarray, int]:
-    """A step's contact in one compiled call (track_core.h ``contact_step``): the gap
+    """A step's contact in one compiled call (contact_core.h ``contact_step``): the gap
     δ = ((z_wheel + offset) − z_rail) − r at the last forces ``force``, the coupling
     C_wheel − C_rail, and :func:`solve_contact` from max(2 F − F_before, 0); the same numbers
     as those steps in numpy (each elementwise) with the compiled solve. Contiguous float arrays."""
@@ -153,7 +153,7 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
     (Newton's local convergence, e.g. Kelley 1995, §5.1). The second test saves the
     iteration that would only confirm convergence.
 
-    ``kernels``: ``compiled`` (fmu_track/track_core.h, the same iteration in one call), ``numpy``,
+    ``kernels``: ``compiled`` (fmu_track/contact_core.h, the same iteration in one call), ``numpy``,
     or None for the track's choice (:func:`fmu_track.kernels.choose`); ``work``: the compiled
     Newton's work arrays (:func:`contact_work`), else made for the call.
     """

@@ -20,7 +20,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from ..errors import BuildError
 
 
 @dataclass(frozen=True)
@@ -30,11 +30,6 @@ class ShippedFmu:
     package: str
     script: str
     options: dict[str, int] = field(default_factory=dict)
-    # single modules bundled next to the slave under a private name: {name in the FMU: source}
-    modules: dict[str, str] = field(default_factory=dict)
-
-    def module_paths(self) -> dict[str, Path]:
-        return {name: ROOT / source for name, source in self.modules.items()}
 
     @property
     def package_dir(self) -> Path:
@@ -42,21 +37,14 @@ class ShippedFmu:
         return Path(module.__file__).resolve().parent
 
 
-THREAD_STATE = {"vtim_thread_state.py": "orchestrator/thread_state.py"}  # every FMU: fast calls from C++ threads
 SHIPPED: dict[str, ShippedFmu] = {
-    "track": ShippedFmu("fmu_track", "vtim_track_slave.py", {"n_contacts": 4}, THREAD_STATE),
-    # the track with the Hertz contact inside (vtim build track --contact hertz): carries the
-    # master's contact law as a private module, never the orchestrator package itself
-    "track-contact": ShippedFmu("fmu_track", "vtim_track_contact_slave.py", {"n_contacts": 4},
-                                {**THREAD_STATE, "vtim_contact_law.py": "orchestrator/contact.py"}),
-    "car": ShippedFmu("fmu_vehicle", "vtim_car_slave.py", {}, THREAD_STATE),
-    "train": ShippedFmu("fmu_vehicle", "vtim_train_slave.py", {"n_cars": 3}, THREAD_STATE),
-    "moving-loads": ShippedFmu("fmu_vehicle", "vtim_moving_loads_slave.py", {"n_loads": 4}, THREAD_STATE),
+    "track": ShippedFmu("fmu_track", "vtim_track_slave.py", {"n_contacts": 4}),
+    # the track with the Hertz contact inside (vtim build track --contact hertz)
+    "track-contact": ShippedFmu("fmu_track", "vtim_track_contact_slave.py", {"n_contacts": 4}),
+    "car": ShippedFmu("fmu_vehicle", "vtim_car_slave.py", {}),
+    "train": ShippedFmu("fmu_vehicle", "vtim_train_slave.py", {"n_cars": 3}),
+    "moving-loads": ShippedFmu("fmu_vehicle", "vtim_moving_loads_slave.py", {"n_loads": 4}),
 }
-
-
-class BuildError(RuntimeError):
-    """An FMU could not be built."""
 
 
 def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
@@ -129,15 +117,10 @@ def build_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
         suffix = "".join(f"_{k}{v}" for k, v in sorted(options.items()))
         script = Path(tmp) / f"{Path(shipped.script).stem}{suffix}.py"
         shutil.copyfile(shipped.package_dir / shipped.script, script)
-        modules = set()
-        for bundled, source in shipped.module_paths().items():
-            (Path(tmp) / "modules").mkdir(exist_ok=True)
-            modules.add(Path(tmp) / "modules" / bundled)
-            shutil.copyfile(source, Path(tmp) / "modules" / bundled)
         raw = FmuBuilder.build_FMU(
             script,
             dest=Path(tmp) / "raw.fmu",
-            project_files={shipped.package_dir, *modules},
+            project_files={shipped.package_dir},
             newargs=options or None,
             canGetAndSetFMUstate=True,
             canSerializeFMUstate=True,
@@ -168,9 +151,6 @@ def source_digest(name: str, options: dict[str, int]) -> str:
     digest = hashlib.sha256(json.dumps([name, sorted(options.items())]).encode())
     for path in sorted(p for p in shipped.package_dir.rglob("*") if p.suffix in (".py", ".c", ".h")):  # .c, .h: compiled kernels
         digest.update(path.relative_to(shipped.package_dir).as_posix().encode())
-        digest.update(path.read_bytes())
-    for bundled, path in sorted(shipped.module_paths().items()):
-        digest.update(bundled.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

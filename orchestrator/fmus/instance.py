@@ -24,19 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2Discard,
-    fmi2Fatal,
-    fmi2OK,
-    fmi2Warning,
-)
-from fmpy import calloc, free
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE, fmi2Discard, fmi2Fatal, fmi2OK, fmi2Warning)
+
+from ..errors import FmuError
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _EXTRACTED: dict[Path, tuple[object, str]] = {}
@@ -61,10 +53,6 @@ def not_settable(prefix: str, name: str, value, what: str, settable: list[str]) 
     value is not allowed: <what>; its parameters: …`` (the first 12 of ``settable``)."""
     return (f"{prefix}.parameters.{name} = {value!r} is not allowed: {what}; its parameters: "
             f"{', '.join(settable[:12])}{' …' if len(settable) > 12 else ''}")
-
-
-class FmuError(RuntimeError):
-    """An FMU call failed; the message carries the FMU's own log lines."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,129 @@
+/* The Hertz wheel-rail contact in plain C (fmu_track/contact.py, whose compiled path it is),
+ * included with track_core.h by fmu_track/_kernels.c and orchestrator/coupling/_monolithic.c:
+ *
+ *   contact_solve:  the Hertz contact Newton of fmu_track/contact.py solve_contact;
+ *   contact_step:   a step's gap, coupling and start, then contact_solve (Coupler.contact).
+ */
+#ifndef VTIM_CONTACT_CORE_H
+#define VTIM_CONTACT_CORE_H
+#include "track_core.h"
+
+/* Hertz contact Newton of fmu_track/contact.py solve_contact (its docstring has the method):
+ * F = c max(delta, 0)^{3/2}, delta = offset + coupling F, Jacobian I - 1.5 c sqrt(delta) coupling,
+ * solved by Gaussian elimination with partial pivoting (as LAPACK dgesv). Returns the
+ * iterations, -1 if not converged in max_iter, -2 for a singular Jacobian; step holds the last
+ * update. work: n (n + 3) doubles. */
+static index_t contact_newton_c(index_t n, double c, const double *offset, const double *coupling, double *F,
+                             double limit, double force_scale, index_t max_iter, double *step, double *work)
+{
+    double *J = work, *root = work + n * n, *delta = root + n, *change = delta + n;
+    for (index_t it = 1; it <= max_iter; ++it) {
+        for (index_t i = 0; i < n; ++i) {
+            double d = offset[i];
+            const double *row = coupling + i * n;
+            double acc = 0.0;
+            for (index_t k = 0; k < n; ++k)
+                acc += row[k] * F[k];
+            d = acc + d;
+            d = d > 0.0 ? d : 0.0;
+            delta[i] = d;
+            root[i] = sqrt(d) * c;
+            step[i] = F[i] - d * root[i]; /* residual, solved in place */
+            for (index_t k = 0; k < n; ++k)
+                J[i * n + k] = root[i] * (-1.5 * row[k]) + (i == k ? 1.0 : 0.0);
+        }
+        for (index_t k = 0; k < n; ++k) { /* LU with partial pivoting, applied to the residual */
+            index_t p = k;
+            for (index_t i = k + 1; i < n; ++i)
+                if (fabs(J[i * n + k]) > fabs(J[p * n + k]))
+                    p = i;
+            if (J[p * n + k] == 0.0)
+                return -2;
+            if (p != k) {
+                for (index_t m = 0; m < n; ++m) {
+                    const double t = J[k * n + m];
+                    J[k * n + m] = J[p * n + m];
+                    J[p * n + m] = t;
+                }
+                const double t = step[k];
+                step[k] = step[p];
+                step[p] = t;
+            }
+            const double rp = 1.0 / J[k * n + k];
+            for (index_t i = k + 1; i < n; ++i) {
+                const double l = J[i * n + k] * rp;
+                for (index_t m = k + 1; m < n; ++m)
+                    J[i * n + m] -= l * J[k * n + m];
+                step[i] -= l * step[k];
+            }
+        }
+        for (index_t k = n - 1; k >= 0; --k) {
+            double acc = step[k];
+            for (index_t m = k + 1; m < n; ++m)
+                acc -= J[k * n + m] * step[m];
+            step[k] = acc / J[k * n + k];
+        }
+        double size = 0.0, least_root = INFINITY;
+        for (index_t i = 0; i < n; ++i) {
+            F[i] -= step[i];
+            size += step[i] * step[i];
+            least_root = root[i] < least_root ? root[i] : least_root;
+        }
+        if (size <= limit)
+            return it;
+        if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
+            double left = 0.0;
+            for (index_t i = 0; i < n; ++i) {
+                double ch = 0.0;
+                for (index_t k = 0; k < n; ++k)
+                    ch += coupling[i * n + k] * step[k];
+                change[i] = 0.375 * c * c * (ch * ch / root[i]);
+                left += change[i] * change[i];
+            }
+            if (left <= 1e-2 * limit)
+                return it;
+        }
+    }
+    return -1;
+}
+
+/* solve_contact's compiled path (fmu_track/contact.py): F (in: the start, out: the forces)
+ * solving F = Hertz(delta(F)), delta(F) = gap + coupling (F - guess), with the force scale
+ * max(F.F, 1) of the start and the limit tol^2 of it; contact_newton_c's result. work: n (n + 4). */
+static index_t contact_solve_c(index_t n, double c, const double *gap, const double *coupling, const double *guess,
+                               double *F, double tol, index_t max_iter, double *step, double *work)
+{
+    double *offset = work + n * (n + 3), scale = 0.0;
+    for (index_t i = 0; i < n; ++i)
+        scale += F[i] * F[i];
+    scale = scale > 1.0 ? scale : 1.0;
+    for (index_t i = 0; i < n; ++i) {
+        double acc = 0.0;
+        for (index_t k = 0; k < n; ++k)
+            acc += coupling[i * n + k] * guess[k];
+        offset[i] = gap[i] - acc;
+    }
+    return contact_newton_c(n, c, offset, coupling, F, tol * tol * scale, scale, max_iter, step, work);
+}
+
+/* A step's contact (orchestrator/coupling/driver.py Coupler.contact): from the heights at the last
+ * forces, the gap ((z_wheel + offset) - z_rail) - r, the coupling C_wheel - C_rail and the
+ * Newton's start max(2 F - F_before, 0) (as numpy's maximum: NaN kept), then contact_solve_c
+ * into F. work: n (2 n + 5). */
+static index_t contact_step_c(index_t n, double c, const double *wheel_z, const double *offset, const double *rail_z,
+                              const double *r, const double *wheel_C, const double *rail_C, const double *force,
+                              const double *force_before, double tol, index_t max_iter, double *F, double *step,
+                              double *work)
+{
+    double *gap = work, *coupling = gap + n;
+    for (index_t i = 0; i < n; ++i) {
+        gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];
+        const double e = 2.0 * force[i] - force_before[i];
+        F[i] = (e >= 0.0 || e != e) ? e : 0.0;
+    }
+    for (index_t i = 0; i < n * n; ++i)
+        coupling[i] = wheel_C[i] - rail_C[i];
+    return contact_solve_c(n, c, gap, coupling, force, F, tol, max_iter, step, coupling + n * n);
+}
+
+#endif

@@ -1,0 +1,49 @@
+"""``summary.json``: the figures of a run (INTERFACE.md keys), per wheelset and per wheel."""
+from __future__ import annotations
+
+import numpy as np
+
+from .writer import RunningStats
+
+
+def excitation_attrs(irregularity) -> dict:
+    """``results.h5`` attributes naming the irregularity's wavelength band (for the plots'
+    marks): {"irregularity_band_m": [λ_min, λ_max]}, or {} for a perfect rail."""
+    band = getattr(irregularity, "band", None)
+    if band is None and hasattr(irregularity, "shortest_wavelength"):  # a measured record
+        band = (irregularity.shortest_wavelength, irregularity.length)
+    return {} if band is None else {"irregularity_band_m": [float(band[0]), float(band[1])]}
+
+
+WHEELS_PER_WHEELSET = 2  # MODEL.md §1: the contact force is per wheelset (two wheels, the same δ)
+
+
+def summary(scenario, steps: int, wall_time: float, stats: RunningStats, static_loads, peak_rss_mb: float) -> dict:
+    """``summary.json`` with the INTERFACE.md keys, and per-wheel forces beside the per-wheelset
+    ones (README "Scenario reference")."""
+    p0 = float(np.min(static_loads))
+    has_car = stats.az_count > 0
+    return {
+        "distance_m": scenario.run_distance,
+        "speed_m_s": scenario.speed_m_s,
+        "dt_s": scenario.dt_s,
+        "steps": steps,
+        "wall_time_s": wall_time,
+        "coupling": scenario.coupling,
+        "vehicle": scenario.vehicle,
+        "wheel_rail_force_max_N": stats.f_max,
+        "wheel_rail_force_min_N": stats.f_min,
+        "wheel_rail_force_per_wheel_max_N": stats.f_max / WHEELS_PER_WHEELSET,
+        "wheel_rail_force_per_wheel_min_N": stats.f_min / WHEELS_PER_WHEELSET,
+        "force_basis": "wheel_rail_force_*_N and static_wheelset_load_N are per wheelset (two wheels); "
+                       "*_per_wheel_* and static_wheel_load_N per wheel, half of them (MODEL.md §1)",
+        "carbody_acceleration_rms_m_s2": float(np.sqrt(stats.az_sq / stats.az_count)) if has_car else None,
+        "carbody_acceleration_max_m_s2": stats.az_max if has_car else None,
+        "rail_displacement_max_m": stats.rail_max,
+        "wheel_load_reduction_max": (p0 - stats.f_min) / p0,
+        "statistics_from_m": scenario.statistics_start_m,
+        "statistics_from_rule": scenario.statistics_rule,
+        "static_wheelset_load_N": [float(v) for v in static_loads],
+        "static_wheel_load_N": [float(v) / WHEELS_PER_WHEELSET for v in static_loads],
+        "peak_rss_mb": peak_rss_mb,
+    }

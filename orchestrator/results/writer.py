@@ -1,0 +1,137 @@
+"""``results.h5``: the time histories streamed to HDF5, and the running statistics of a run.
+
+``results.h5`` holds one dataset per quantity, rows = recorded steps, columns = wheelsets,
+written in chunks while the run goes (memory does not grow with distance). Its attribute
+``complete`` is false until the run has finished, so an interrupted run leaves a readable
+file that says it is incomplete.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .record import RECORD_FIELDS, StepData
+
+SCALARS = {"t": "s", "carbody_az": "m/s²", "carbody_z": "m", "iterations": "-"}
+
+
+class ResultWriter:
+    """Copies :class:`StepData` rows into a fixed buffer of ``chunk`` rows and appends it to
+    resizable HDF5 datasets (one per quantity) when full: what the writer holds (the buffer,
+    the file's chunk cache, :class:`RunningStats`) has one size for a run of any length.
+
+    The buffer is one structured array whose fields are StepData's, in its order, so that a
+    row is one assignment (13 numpy assignments cost 1.6 times as much); ``buffer[name]`` are
+    its fields' views."""
+
+    def __init__(self, path: Path, n: int, attrs: dict, chunk: int = 2048, statistics_from_s: float = 0.0,
+                 resume: dict | None = None):
+        self.path, self.n, self.chunk = Path(path), n, chunk
+        self.rows_buffer = np.empty(chunk, dtype=[(name, "f8", (n,)) if name in RECORD_FIELDS else (name, "f8")
+                                                  for name in StepData._fields])
+        self.buffer = {name: self.rows_buffer[name] for name in StepData._fields}
+        for values in self.buffer.values():  # (NaN now, so that its memory is resident from the start:
+            values[...] = np.nan             # a short run holds as much as a long one)
+        self.buffered = 0
+        self.rows = 0
+        self.stats = RunningStats(statistics_from_s)
+        if resume is not None:  # a checkpoint's position (:meth:`state`): cut the file back to it
+            self.file = h5py.File(self.path, "r+", rdcc_nbytes=64 * 1024)
+            self.sets = {name: self.file[name] for name in self.buffer}
+            self.rows = resume["rows"]
+            for ds in self.sets.values():
+                ds.resize(self.rows, axis=0)
+            self.buffered = len(resume["buffer"]["t"])
+            for name, values in resume["buffer"].items():
+                self.buffer[name][:self.buffered] = values
+            self.stats = resume["stats"]
+            self.file.attrs["complete"] = False
+            self.file.attrs.pop("note", None)
+            return
+        # Rows are appended once and never read back: a small chunk cache keeps memory flat.
+        self.file = h5py.File(self.path, "w", rdcc_nbytes=64 * 1024)
+        self.file.attrs["complete"] = False
+        self.file.attrs["statistics_from_s"] = statistics_from_s  # where the summary statistics start
+        for key, value in attrs.items():
+            self.file.attrs[key] = json.dumps(value) if isinstance(value, (dict, list)) else value
+        self.sets = {}
+        for name, unit in {**RECORD_FIELDS, **SCALARS}.items():
+            shape = (0, n) if name in RECORD_FIELDS else (0,)
+            ds = self.file.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:],
+                                          chunks=(chunk,) + shape[1:], dtype="f8")
+            ds.attrs["unit"] = unit
+            self.sets[name] = ds
+
+    def state(self) -> dict:
+        """The writer's position for a checkpoint: the rows in the file, the rows still
+        buffered (not flushed, so that blocks and the statistics' sums come out as in an
+        uninterrupted run) and the statistics; the file is flushed to disk first."""
+        import copy
+
+        self.file.flush()
+        return {"rows": self.rows, "buffer": {name: values[:self.buffered].copy() for name, values in self.buffer.items()},
+                "stats": copy.deepcopy(self.stats)}
+
+    def add(self, data: StepData) -> None:
+        i = self.buffered
+        self.rows_buffer[i] = data
+        self.buffered = i + 1
+        if self.buffered == self.chunk:
+            self.flush()
+
+    def flush(self) -> None:
+        m = self.buffered
+        if not m:
+            return
+        block = {name: values[:m] for name, values in self.buffer.items()}
+        for name, values in block.items():
+            ds = self.sets[name]
+            ds.resize(self.rows + m, axis=0)
+            ds[self.rows:] = values
+        self.rows += m
+        self.stats.update(block)
+        self.buffered = 0
+        self.file.flush()
+
+    def close(self, complete: bool, note: str = "") -> None:
+        self.flush()
+        self.file.attrs["complete"] = complete
+        if note:
+            self.file.attrs["note"] = note
+        self.file.close()
+
+
+def past_preliminary(t: np.ndarray, from_s: float) -> np.ndarray:
+    """Which recorded end-of-step times ``t`` lie past the preliminary stage that ends at ``from_s``."""
+    return t >= from_s * (1 - 1e-12)
+
+
+class RunningStats:
+    """Extremes and sums over the recorded steps from ``from_s`` on (the preliminary stage
+    before it is left out), updated per written block."""
+
+    def __init__(self, from_s: float = 0.0):
+        self.from_s = from_s
+        self.f_max, self.f_min = -np.inf, np.inf
+        self.az_sq, self.az_max, self.az_count = 0.0, 0.0, 0
+        self.rail_max = 0.0
+
+    def update(self, block: dict) -> None:
+        if self.from_s > 0:
+            kept = past_preliminary(block["t"], self.from_s)
+            if not kept.any():
+                return
+            block = {name: values[kept] for name, values in block.items()}
+        force = block["force"]
+        self.f_max = max(self.f_max, float(force.max()))
+        self.f_min = min(self.f_min, float(force.min()))
+        az = block["carbody_az"]
+        az = az[np.isfinite(az)]
+        self.az_sq += float(np.sum(az**2))
+        self.az_count += az.size
+        if az.size:
+            self.az_max = max(self.az_max, float(np.max(np.abs(az))))
+        self.rail_max = max(self.rail_max, float(np.max(block["rail_z"])))
