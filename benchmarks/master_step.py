@@ -44,8 +44,12 @@ def _timers(coupler, writer, totals: dict) -> None:
     """Wrap the callables of each category with a timer adding to ``totals`` (outermost call only)."""
     import fmu_track.model as track_model
     import fmu_vehicle.model as vehicle_model
-    import orchestrator.coupling as coupling_module
-    import orchestrator.coupling.schemes as schemes_module
+    try:
+        import orchestrator.coupling.driver as coupling_module
+        import orchestrator.coupling.schemes as schemes_module
+    except ImportError:  # a baseline from before the layout of issue 23
+        import orchestrator.coupling as coupling_module
+        import orchestrator.schemes as schemes_module
 
     active = dict.fromkeys(CATEGORIES, False)
     clock = time.perf_counter
@@ -85,9 +89,13 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
     import fmu_track.model  # noqa: F401  (the FMUs share these modules: imported before they start)
     import fmu_vehicle.model  # noqa: F401
     from orchestrator import run as run_module
-    from orchestrator.coupling.driver import Coupler, open_pair
-    from orchestrator.results.writer import ResultWriter
     from orchestrator.scenario import Scenario, check_before_run
+    try:
+        from orchestrator.coupling.driver import Coupler, open_pair
+        from orchestrator.results.writer import ResultWriter
+    except ImportError:  # a baseline from before the layout of issue 23
+        from orchestrator.coupling import Coupler, open_pair
+        from orchestrator.results import ResultWriter
 
     total = warmup + steps
     # from x = 50 m: all four wheelsets on the rail's first block, as over nearly all of a long run
@@ -178,6 +186,8 @@ def built_baseline(commit: str):
 def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, breakdown: bool = False,
             steps: int | None = None, valgrind: bool = False) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1"}
+    if valgrind:  # one hash seed for every count: the interpreter's dict probes vary with it by ±1 %
+        env["PYTHONHASHSEED"] = "0"
     if cache is not None:
         env["VTIM_CACHE"] = str(cache)
     prefix = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"] if valgrind else []

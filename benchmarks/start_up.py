@@ -32,7 +32,10 @@ marks = {"driver": time.perf_counter()}
 def mark(name):
     marks.setdefault(name, time.perf_counter())
 from orchestrator import cli, run
-from orchestrator.results import writer as results
+try:
+    from orchestrator.results import writer as results
+except ImportError:  # a baseline from before the layout of issue 23
+    from orchestrator import results
 mark("imports")
 def wrapped(module, name, before=None, after=None):
     inner = getattr(module, name)
