@@ -1,0 +1,199 @@
+"""A test-only ctypes binding of the native track model (fmu_track/native/track_model.h): the C
+compiled here into a shared library (once per source and directory), and a thin class over it.
+Used by tests/test_native_track.py and benchmarks/native_setup.py."""
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import hashlib
+import os
+import subprocess
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+
+from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+
+ROOT = Path(__file__).resolve().parent.parent
+SOURCE = ROOT / "fmu_track" / "native" / "track_model.c"
+HEADERS = [ROOT / "fmu_track" / "native" / "track_model.h", ROOT / "fmu_track" / "track_core.h"]
+FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]  # as setup.py builds the kernels
+PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
+
+
+def compile_library(directory: Path) -> Path:
+    """The model as a shared library in ``directory`` (compiled unless one of these sources is there)."""
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in [SOURCE, *HEADERS]) + " ".join(FLAGS).encode())
+    target = Path(directory) / f"libvtim_track_{digest.hexdigest()[:12]}.so"
+    if not target.exists():
+        compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+        partial = target.with_suffix(f".partial-{os.getpid()}")
+        subprocess.run([compiler, *FLAGS, "-shared", "-fPIC", "-o", str(partial), str(SOURCE), "-lm"], check=True)
+        os.replace(partial, target)
+    return target
+
+
+class Params(ctypes.Structure):
+    """``track_params_t``: the fields of TrackParams, MeshParams, WindowParams in order (bool: int)."""
+
+    _fields_ = [(f.name, ctypes.c_int if isinstance(f.default, bool) else ctypes.c_double)
+                for cls in PARAMETER_CLASSES for f in dataclasses.fields(cls)]
+
+    @classmethod
+    def of(cls, track: TrackParams, mesh: MeshParams, window: WindowParams) -> "Params":
+        return cls(**{k: v for part in (track, mesh, window) for k, v in dataclasses.asdict(part).items()})
+
+
+class ParamInfo(ctypes.Structure):
+    _fields_ = [("name", ctypes.c_char_p), ("offset", ctypes.c_size_t), ("kind", ctypes.c_char)]
+
+
+_P, _D, _I = ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_ssize_t
+_SIGNATURES = {
+    "track_params_default": (None, [ctypes.POINTER(Params)]),
+    "track_model_create": (_P, [ctypes.POINTER(Params), _I, _D, ctypes.c_char_p, ctypes.c_size_t]),
+    "track_model_free": (None, [_P]),
+    "track_model_error": (ctypes.c_char_p, [_P]),
+    "track_model_static": (ctypes.c_int, [_P, _D]),
+    "track_model_prepare": (ctypes.c_int, [_P, ctypes.c_double]),
+    "track_model_predict": (ctypes.c_int, [_P, _D, ctypes.c_double]),
+    "track_model_commit": (ctypes.c_int, [_P, _D]),
+    "track_model_step": (ctypes.c_int, [_P, _D, _D, ctypes.c_double]),
+    "track_model_pending": (ctypes.c_int, [_P]),
+    "track_model_response": (None, [_P, _D, _D]),
+    "track_model_compliance": (_D, [_P]),
+    "track_model_state_size": (ctypes.c_size_t, [_P]),
+    "track_model_get_state": (None, [_P, _D]),
+    "track_model_set_state": (ctypes.c_int, [_P, _D]),
+    "track_model_n_dof": (_I, [_P]),
+    "track_model_n_rail": (_I, [_P]),
+    "track_model_n_elements": (_I, [_P]),
+    "track_model_x0": (ctypes.c_double, [_P]),
+    "track_model_time": (ctypes.c_double, [_P]),
+    "track_model_shifts": (_I, [_P]),
+    "track_model_band": (_I, [_P, ctypes.c_char, _D]),
+    "track_model_factor": (_I, [_P, ctypes.c_char, _D]),
+    "track_model_gain_rows": (_D, [_P]),
+}
+
+
+def load(path: Path) -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(path))
+    for name, (result, args) in _SIGNATURES.items():
+        function = getattr(lib, name)
+        function.restype, function.argtypes = result, args
+    return lib
+
+
+def _ptr(array: np.ndarray):
+    return array.ctypes.data_as(_D)
+
+
+def _doubles(values, size: int) -> np.ndarray:
+    array = np.ascontiguousarray(values, dtype=float)
+    if array.shape != (size,):
+        raise ValueError(f"expected {size} numbers, got shape {array.shape}")
+    return array
+
+
+class NativeError(ValueError):
+    """A call of the native model failed; the message is the model's."""
+
+
+class NativeTrack:
+    """The native model for parameter sets as the Python SlabTrack takes them."""
+
+    def __init__(self, lib: ctypes.CDLL, contact_x, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
+                 params: Params | None = None):
+        """``params``: the C parameters as they are (unchecked by the dataclasses), else from track, mesh, window."""
+        self.lib = lib
+        self.handle = None
+        x = np.ascontiguousarray(contact_x, dtype=float)
+        self.m = x.size
+        error = ctypes.create_string_buffer(512)
+        self.params = params if params is not None else Params.of(track, mesh, window)
+        self.handle = lib.track_model_create(ctypes.byref(self.params), self.m, _ptr(x), error, 512)
+        if not self.handle:
+            raise NativeError(error.value.decode())
+        self.n = lib.track_model_n_dof(self.handle)
+
+    def close(self) -> None:
+        if self.handle:
+            self.lib.track_model_free(self.handle)
+            self.handle = None
+
+    __del__ = close
+
+    def _check(self, status: int) -> None:
+        if status != 0:
+            raise NativeError(self.lib.track_model_error(self.handle).decode())
+
+    def static(self, F) -> None:
+        self._check(self.lib.track_model_static(self.handle, _ptr(_doubles(F, self.m))))
+
+    def prepare(self, dt: float) -> None:
+        self._check(self.lib.track_model_prepare(self.handle, dt))
+
+    def predict(self, x, dt: float) -> None:
+        self._check(self.lib.track_model_predict(self.handle, _ptr(_doubles(x, self.m)), dt))
+
+    def commit(self, F) -> None:
+        self._check(self.lib.track_model_commit(self.handle, _ptr(_doubles(F, self.m))))
+
+    def step(self, F, x, dt: float) -> None:
+        self._check(self.lib.track_model_step(self.handle, _ptr(_doubles(F, self.m)), _ptr(_doubles(x, self.m)), dt))
+
+    def response(self, F) -> np.ndarray:
+        """(5, m): rail z, vz, az, slab z, CSL z."""
+        out = np.empty(5 * self.m)
+        self.lib.track_model_response(self.handle, _ptr(_doubles(F, self.m)), _ptr(out))
+        return out.reshape(5, self.m)
+
+    @property
+    def compliance(self) -> np.ndarray:
+        return np.ctypeslib.as_array(self.lib.track_model_compliance(self.handle), (self.m, self.m)).copy()
+
+    def get_state(self) -> np.ndarray:
+        state = np.empty(self.lib.track_model_state_size(self.handle))
+        self.lib.track_model_get_state(self.handle, _ptr(state))
+        return state
+
+    def set_state(self, state) -> None:
+        self._check(self.lib.track_model_set_state(self.handle, _ptr(np.ascontiguousarray(state, dtype=float))))
+
+    x0 = property(lambda self: self.lib.track_model_x0(self.handle))
+    t = property(lambda self: self.lib.track_model_time(self.handle))
+    shifts = property(lambda self: self.lib.track_model_shifts(self.handle))
+    pending = property(lambda self: bool(self.lib.track_model_pending(self.handle)))
+    n_elements = property(lambda self: self.lib.track_model_n_elements(self.handle))
+
+    def band(self, which: str) -> np.ndarray:
+        """(kd + 1, n) upper diagonals of 'M', 'C', 'K' or 'E' (K_eff): band[k, i] = A[i, i + k]."""
+        kd = self.lib.track_model_band(self.handle, which.encode(), None)
+        if kd < 0:
+            raise NativeError(f"no matrix {which!r} (K_eff exists after prepare)")
+        out = np.empty((kd + 1) * self.n)
+        self.lib.track_model_band(self.handle, which.encode(), _ptr(out))
+        return out.reshape(kd + 1, self.n)
+
+    def factor(self, which: str) -> np.ndarray:
+        """LAPACK dpbtrf upper band storage of the Cholesky factor of 'K' or 'E'."""
+        kd = self.lib.track_model_factor(self.handle, which.encode(), None)
+        if kd < 0:
+            raise NativeError(f"no factor {which!r}")
+        out = np.empty((kd + 1) * self.n)
+        self.lib.track_model_factor(self.handle, which.encode(), _ptr(out))
+        return out.reshape(kd + 1, self.n)
+
+    def gain_rows(self) -> np.ndarray:
+        rows = self.lib.track_model_gain_rows(self.handle)
+        n_rail = self.lib.track_model_n_rail(self.handle)
+        return np.ctypeslib.as_array(rows, (n_rail, self.n)).copy()
+
+
+def parameter_table(lib: ctypes.CDLL) -> list[tuple[str, str]]:
+    """(name, kind) of the C model's TRACK_PARAMS table, in order."""
+    count = ctypes.c_int.in_dll(lib, "TRACK_N_PARAMS").value
+    table = (ParamInfo * count).in_dll(lib, "TRACK_PARAMS")
+    return [(entry.name.decode(), entry.kind.decode()) for entry in table]

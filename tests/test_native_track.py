@@ -1,0 +1,198 @@
+"""The native track model (fmu_track/native/track_model.c, plain C, no Python) against the Python
+SlabTrack it replaces at run time in a native FMU: matrices, factors and K_eff⁻¹ rows to
+round-off, and a stepped response over window shifts (moving loads on the layered track with
+slab joints, the continuous slab and the rigid slab, generalised-α and Newmark) within 1e-12.
+
+The library is compiled by the test (tests/native_track.py, a ctypes binding for tests only).
+"""
+from __future__ import annotations
+
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from fmu_track.kernels import upper_diagonals
+from fmu_track.model import SlabTrack
+from fmu_track.newmark import BandedSolver, generalized_alpha
+from fmu_track.parameters import MeshParams, TrackParams, WindowParams, field_names
+
+import native_track
+from native_track import NativeError, NativeTrack
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                reason="no C compiler")
+
+WHEELS = 60.0 + np.array([0.0, -2.5, -17.5, -20.0])  # m, the default car's wheelsets (2 l_c, 2 l_t)
+P0 = 111e3 * np.array([1.0, 1.02, 0.98, 1.01])  # N, a little uneven, so that no symmetry hides an error
+DT, SPEED = 1e-4, 97.2  # s, m/s (350 km/h)
+VARIANTS = {
+    "joints, generalised-α": (TrackParams(), MeshParams()),
+    "joints, Newmark": (TrackParams(), MeshParams(rho_infinity=1.0)),
+    "continuous slab": (TrackParams(continuous_slab=True, joint_bending_stiffness=0.0), MeshParams(rho_infinity=1.0)),
+    "rigid slab": (TrackParams(rigid_slab=True), MeshParams()),
+}
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return native_track.load(native_track.compile_library(tmp_path_factory.mktemp("native_track")))
+
+
+def _relative(a, b) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def test_parameter_table_and_defaults_match_the_dataclasses(lib):
+    """The C parameter table names every field of TrackParams, MeshParams and WindowParams in
+    order with its kind, and the C defaults are the dataclasses' (the seam an FMU's variable table
+    is made from cannot drift)."""
+    expected = [(name, "b" if isinstance(getattr(cls(), name), bool) else "r")
+                for cls in (TrackParams, MeshParams, WindowParams) for name in field_names(cls)]
+    assert native_track.parameter_table(lib) == expected
+    defaults = native_track.Params()
+    lib.track_params_default(defaults)
+    for cls in (TrackParams, MeshParams, WindowParams):
+        for name in field_names(cls):
+            assert getattr(defaults, name) == getattr(cls(), name), name
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_matrices_factors_and_gain_rows_equal_python_to_round_off(lib, variant):
+    """M, C (with the absorbing ends), K, K_eff, the Cholesky factors of K and K_eff (dpbtrf's
+    upper band storage) and the K_eff⁻¹ rows of the rail DOFs, against scipy/LAPACK's."""
+    track, mesh = VARIANTS[variant]
+    python, native = SlabTrack(WHEELS, track, mesh), NativeTrack(lib, WHEELS, track, mesh)
+    assert (native.n, native.n_elements, native.x0) == (python.n_dof, python.fem.n_elements, python.x0)
+    for name in "MCK":
+        band = native.band(name)
+        assert _relative(band, upper_diagonals(getattr(python.fem, name), band.shape[0] - 1)) < 1e-15  # achieved ≈ 3e-16
+    # K's factor: round-off times K's condition (stiff rail on soft layers), achieved ≈ 5e-15
+    assert _relative(native.factor("K"), BandedSolver(python.fem.K).factor) < 1e-13
+    stepper = python.stepper(DT)
+    native.prepare(DT)
+    M, C, K = python.fem.M, python.fem.C, python.fem.K
+    rates = stepper.free_from_contacts[:, 3]  # (1, ∂v/∂d, ∂a/∂d): c₁ and c₀ of the scheme
+    if mesh.newmark:
+        K_eff = K + rates[2] * M + rates[1] * C
+    else:
+        p = generalized_alpha(mesh.rho_infinity)
+        K_eff = K + (1 - p["alpha_m"]) / (1 - p["alpha_f"]) * rates[2] * M + rates[1] * C
+    band = native.band("E")
+    assert band.shape[0] - 1 == stepper.solver.kd
+    assert _relative(band, upper_diagonals(K_eff, stepper.solver.kd)) < 1e-15
+    assert _relative(native.factor("E"), stepper.solver.factor) < 1e-14  # achieved ≈ 4e-16
+    assert _relative(native.gain_rows(), python._gain_rows) < 1e-14  # achieved ≈ 6e-16
+
+
+def _moving_loads(python: SlabTrack, native: NativeTrack, steps: int):
+    """Both models from the static start under P0, then ``steps`` feedthrough steps (commit the
+    forces of the last step, predict the next) at 350 km/h with forces varying at 30 Hz; each
+    step's responses (5 × m: z, vz, az, slab z, CSL z) and compliances, Python then native."""
+    python.static(P0)
+    native.static(P0)
+    out, compliance = np.empty(5 * P0.size), np.empty(P0.size ** 2)
+    responses, compliances, forces = [], [], P0
+    for k in range(1, steps + 1):
+        x = WHEELS + SPEED * k * DT
+        if k == 1:
+            python.predict(x, DT)
+        else:
+            python.commit_and_predict(forces, x, DT, compliance=compliance)
+        native.step(forces, x, DT)
+        forces = P0 * (1 + 0.1 * np.sin(2 * np.pi * 30 * k * DT + np.arange(P0.size)))
+        responses.append((python.write_response(forces, out).reshape(5, -1).copy(), native.response(forces)))
+        compliances.append((python.compliance, native.compliance))
+    return np.array(responses), np.array(compliances)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_stepped_response_equals_python_over_window_shifts(lib, variant):
+    """1,100 steps (past Newmark's full step every 1,000 from equilibrium) over one window shift:
+    the rail displacement under the wheels, the slab and CSL displacements and the compliances
+    within 1e-12 of the peak. The velocity and acceleration are the displacement increment d
+    times the scheme's rates (∂v/∂d, ∂a/∂d: 2/Δt, 4/Δt² for Newmark), and d is the small
+    difference of two displacements of the size of the static deflection (free response and load
+    response), so their round-off is that of d times those rates: compared in those units,
+    against the displacement's peak, within 1e-12 too."""
+    track, mesh = VARIANTS[variant]
+    python, native = SlabTrack(WHEELS, track, mesh), NativeTrack(lib, WHEELS, track, mesh)
+    responses, compliances = _moving_loads(python, native, 1100)
+    assert python.shifts == native.shifts == 1 and native.x0 == python.x0
+    py, c = responses[:, 0], responses[:, 1]
+    z_peak = np.max(np.abs(py[:, 0]))
+    assert _relative(c[:, 0], py[:, 0]) < 1e-12  # achieved ≈ 1e-13
+    rates = python.stepper(DT).response_rates[1:, 0]  # ∂v/∂d, ∂a/∂d
+    for row, rate in zip((1, 2), rates):
+        assert np.max(np.abs(c[:, row] - py[:, row])) / rate < 1e-12 * z_peak
+    if not track.rigid_slab:
+        for row in (3, 4):
+            assert _relative(c[:, row], py[:, row]) < 1e-12
+    assert _relative(compliances[:, 1], compliances[:, 0]) < 1e-12  # achieved ≈ 1e-15
+    n = native.n
+    state = native.get_state()[10:10 + 3 * n]
+    assert _relative(state[:n], python.u) < 1e-12
+
+
+def test_state_restored_steps_bit_for_bit(lib):
+    """get_state, 40 steps, set_state, the same 40 steps again: the same bits (across a shift)."""
+    native = NativeTrack(lib, WHEELS)
+    native.static(P0)
+    for k in range(1, 301):
+        native.step(P0, WHEELS + SPEED * k * DT, DT)
+    saved, runs = native.get_state(), []
+    for _ in range(2):
+        native.set_state(saved)
+        assert native.pending
+        trace = []
+        for k in range(301, 341):
+            native.step(P0 * 1.01, WHEELS + 2 * SPEED * k * DT, DT)  # (faster: a shift within these steps)
+            trace.append(native.response(P0))
+        runs.append((np.array(trace), native.shifts, native.t))
+    assert runs[1][1] == runs[0][1] == 1
+    assert np.array_equal(runs[0][0], runs[1][0]) and runs[0][2] == runs[1][2]
+
+
+@pytest.mark.parametrize("name, value, allowed", [
+    ("rail_E", -1.0, "must be a finite number > 0"),
+    ("pad_damping", float("nan"), "must be a finite number >= 0"),
+    ("slab_pitch", 6.4, "must be a whole number of fastener spacings"),
+    ("element_length", 0.3, "must divide the fastener spacing"),
+    ("rho_infinity", 1.5, "must be a number in [0, 1]"),
+    ("cycle_length", 7.0, "must be a whole number of slab pitches"),
+    ("absorbing_fraction", 1.0, "must be in [0, 1)"),
+    ("rigid_slab", 2, "must be 0 or 1"),
+])
+def test_bad_parameter_is_refused_naming_it(lib, name, value, allowed):
+    """A bad parameter gives no model and one line naming the parameter, its value and what is
+    allowed (as the Python dataclasses say it)."""
+    params = native_track.Params()
+    lib.track_params_default(params)
+    setattr(params, name, value)
+    with pytest.raises(NativeError, match=rf"^{name} = \S+ is not allowed: {re.escape(allowed)}"):
+        NativeTrack(lib, WHEELS, params=params)
+
+
+def test_bad_positions_and_forces_change_nothing(lib):
+    """A step to a position outside the window, or with a force that is not finite, is refused
+    with a message naming the contact, and the model steps on as if it had not been asked."""
+    native, twin = NativeTrack(lib, WHEELS), NativeTrack(lib, WHEELS)
+    for model in (native, twin):
+        model.static(P0)
+        model.step(P0, WHEELS + SPEED * DT, DT)
+    before = native.get_state()
+    with pytest.raises(NativeError, match=r"^contact\[4\]\.x = .* m is outside the track window"):
+        native.step(P0, WHEELS - 30.0, DT)
+    bad = P0.copy()
+    bad[1] = np.inf
+    with pytest.raises(NativeError, match=r"^contact\[2\]\.force = inf is not allowed: must be finite"):
+        native.step(bad, WHEELS + 2 * SPEED * DT, DT)
+    with pytest.raises(NativeError, match=r"^step size dt = 0 is not allowed"):
+        NativeTrack(lib, WHEELS).predict(WHEELS, 0.0)
+    assert np.array_equal(native.get_state(), before)
+    for model in (native, twin):
+        model.step(P0, WHEELS + 2 * SPEED * DT, DT)
+    assert np.array_equal(native.response(P0), twin.response(P0))
+    with pytest.raises(NativeError, match=r"^contact\[1\]\.x = nan is not allowed"):
+        NativeTrack(lib, [np.nan, 0.0])
