@@ -1,7 +1,8 @@
 """The native track model (fmu_track/native/track_model.c, plain C, no Python) against the Python
 SlabTrack it replaces at run time in a native FMU: matrices, factors and K_eff⁻¹ rows to
 round-off, and a stepped response over window shifts (moving loads on the layered track with
-slab joints, the continuous slab and the rigid slab, generalised-α and Newmark) within 1e-12.
+slab joints, the continuous slab and the rigid slab, generalised-α and Newmark) within 1e-12
+(on this machine both are the same bits: docs/native-track.md says why).
 
 The library is compiled by the test (tests/native_track.py, a ctypes binding for tests only).
 """
@@ -67,9 +68,8 @@ def test_matrices_factors_and_gain_rows_equal_python_to_round_off(lib, variant):
     assert (native.n, native.n_elements, native.x0) == (python.n_dof, python.fem.n_elements, python.x0)
     for name in "MCK":
         band = native.band(name)
-        assert _relative(band, upper_diagonals(getattr(python.fem, name), band.shape[0] - 1)) < 1e-15  # achieved ≈ 3e-16
-    # K's factor: round-off times K's condition (stiff rail on soft layers), achieved ≈ 5e-15
-    assert _relative(native.factor("K"), BandedSolver(python.fem.K).factor) < 1e-13
+        assert _relative(band, upper_diagonals(getattr(python.fem, name), band.shape[0] - 1)) < 1e-15  # achieved: the same bits
+    assert _relative(native.factor("K"), BandedSolver(python.fem.K).factor) < 1e-14  # achieved: the same bits
     stepper = python.stepper(DT)
     native.prepare(DT)
     M, C, K = python.fem.M, python.fem.C, python.fem.K
@@ -82,8 +82,8 @@ def test_matrices_factors_and_gain_rows_equal_python_to_round_off(lib, variant):
     band = native.band("E")
     assert band.shape[0] - 1 == stepper.solver.kd
     assert _relative(band, upper_diagonals(K_eff, stepper.solver.kd)) < 1e-15
-    assert _relative(native.factor("E"), stepper.solver.factor) < 1e-14  # achieved ≈ 4e-16
-    assert _relative(native.gain_rows(), python._gain_rows) < 1e-14  # achieved ≈ 6e-16
+    assert _relative(native.factor("E"), stepper.solver.factor) < 1e-14  # achieved: the same bits
+    assert _relative(native.gain_rows(), python._gain_rows) < 1e-14  # achieved: the same bits
 
 
 def _moving_loads(python: SlabTrack, native: NativeTrack, steps: int):
@@ -110,29 +110,20 @@ def _moving_loads(python: SlabTrack, native: NativeTrack, steps: int):
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_stepped_response_equals_python_over_window_shifts(lib, variant):
     """1,100 steps (past Newmark's full step every 1,000 from equilibrium) over one window shift:
-    the rail displacement under the wheels, the slab and CSL displacements and the compliances
-    within 1e-12 of the peak. The velocity and acceleration are the displacement increment d
-    times the scheme's rates (∂v/∂d, ∂a/∂d: 2/Δt, 4/Δt² for Newmark), and d is the small
-    difference of two displacements of the size of the static deflection (free response and load
-    response), so their round-off is that of d times those rates: compared in those units,
-    against the displacement's peak, within 1e-12 too."""
+    rail z, vz, az, slab and CSL z under the wheels, the compliances and the final state within
+    1e-12 of their peaks (achieved here: the same bits, as the set-up rounds as scipy's and both
+    step by track_core.h)."""
     track, mesh = VARIANTS[variant]
     python, native = SlabTrack(WHEELS, track, mesh), NativeTrack(lib, WHEELS, track, mesh)
     responses, compliances = _moving_loads(python, native, 1100)
     assert python.shifts == native.shifts == 1 and native.x0 == python.x0
-    py, c = responses[:, 0], responses[:, 1]
-    z_peak = np.max(np.abs(py[:, 0]))
-    assert _relative(c[:, 0], py[:, 0]) < 1e-12  # achieved ≈ 1e-13
-    rates = python.stepper(DT).response_rates[1:, 0]  # ∂v/∂d, ∂a/∂d
-    for row, rate in zip((1, 2), rates):
-        assert np.max(np.abs(c[:, row] - py[:, row])) / rate < 1e-12 * z_peak
-    if not track.rigid_slab:
-        for row in (3, 4):
-            assert _relative(c[:, row], py[:, row]) < 1e-12
-    assert _relative(compliances[:, 1], compliances[:, 0]) < 1e-12  # achieved ≈ 1e-15
+    for row in range(3 if track.rigid_slab else 5):  # (a rigid slab has no slab or CSL)
+        assert _relative(responses[:, 1, row], responses[:, 0, row]) < 1e-12, SlabTrack.RESPONSES[row]
+    assert _relative(compliances[:, 1], compliances[:, 0]) < 1e-12
     n = native.n
     state = native.get_state()[10:10 + 3 * n]
-    assert _relative(state[:n], python.u) < 1e-12
+    for block, name in enumerate("uva"):
+        assert _relative(state[block * n:(block + 1) * n], python.Y[block * n:(block + 1) * n]) < 1e-12, name
 
 
 def test_state_restored_steps_bit_for_bit(lib):

@@ -57,6 +57,11 @@ typedef struct {
     double *d;
 } band_t;
 
+typedef struct {
+    index_t row, col;
+    double value[3]; /* M, C, K */
+} triplet_t;
+
 /* a banded Cholesky factor, kept as track_core.h's stepper_t wants it (cols, rows, rdiag) and in
  * LAPACK storage (ab) for inspection */
 typedef struct {
@@ -76,6 +81,8 @@ struct track_model {
     index_t *table;                               /* n_elements x 16 */
     index_t *shift_source;                        /* 3 n: source in [Y, 0] after a shift */
     index_t pattern_kd;                           /* half-bandwidth of the assembled pattern */
+    triplet_t *triplets;                          /* the element blocks before they are summed */
+    index_t n_triplets;
     band_t M, C, K, E;                            /* E: K_eff of the prepared step */
     factor_t static_factor, step_factor;
     double coef[9], coef_equilibrium[9], G[12], shape[16], r;
@@ -188,11 +195,20 @@ static void beam_mass(double mass, double l, double out[16])
         out[i] = s * v[i];
 }
 
+/* the Hermite shape functions at xi in [0, 1] as elements.py hermite_at computes them with numpy:
+ * the powers of xi by pow, N = powers . shape in one chain of fused multiply-adds (what numpy's
+ * matmul gives through OpenBLAS on a processor with FMA; elsewhere the two differ at round-off).
+ * (The stepping's own, track_core.h locate, rounds otherwise, as the compiled Python path does.) */
+static void hermite_numpy(double xi, const double shape[16], double N[4])
+{
+    const double pw[4] = {1.0, xi, pow(xi, 2.0), pow(xi, 3.0)};
+    for (int i = 0; i < 4; ++i)
+        N[i] = fma(pw[3], shape[12 + i], fma(pw[2], shape[8 + i], fma(pw[1], shape[4 + i], pw[0] * shape[i])));
+}
+
 /* k times the integral of N^T N over [a, b] of an element of length l, by 4-point Gauss-Legendre
  * (exact to degree 7), as elements.py foundation computes it: numpy.polynomial.legendre.leggauss(4)'s
- * points and weights (to the last bit), the powers of xi by pow, N = powers . shape in one chain
- * of fused multiply-adds (what numpy's matmul gives through OpenBLAS on a processor with FMA;
- * elsewhere the two differ at round-off), the sum over the points in their order */
+ * points and weights (to the last bit), N by hermite_numpy, the sum over the points in their order */
 static void foundation(double k, double l, double a, double b, const double shape[16], double out[16])
 {
     static const double point[4] = {-0.8611363115940526, -0.33998104358485626, 0.33998104358485626,
@@ -200,12 +216,8 @@ static void foundation(double k, double l, double a, double b, const double shap
     static const double weight[4] = {0.34785484513745357, 0.6521451548625464, 0.6521451548625464,
                                      0.34785484513745357};
     double n[4][4];
-    for (int q = 0; q < 4; ++q) {
-        const double xi = (0.5 * (b - a) * point[q] + 0.5 * (a + b)) / l,
-                     pw[4] = {1.0, xi, pow(xi, 2.0), pow(xi, 3.0)};
-        for (int i = 0; i < 4; ++i)
-            n[q][i] = fma(pw[3], shape[12 + i], fma(pw[2], shape[8 + i], fma(pw[1], shape[4 + i], pw[0] * shape[i])));
-    }
+    for (int q = 0; q < 4; ++q)
+        hermite_numpy((0.5 * (b - a) * point[q] + 0.5 * (a + b)) / l, shape, n[q]);
     for (int i = 0; i < 4; ++i)
         for (int j = 0; j < 4; ++j) {
             double acc = 0.0;
@@ -217,25 +229,182 @@ static void foundation(double k, double l, double a, double b, const double shap
 
 /* -- assembly (assembly.py) ----------------------------------------------------------------- */
 
-static void band_add(const track_model_t *t, band_t *A, index_t i, index_t j, double value)
+/* The blocks are kept as assembly.py's COO triplets (rows of each block in turn, in the order of
+ * the add calls) and summed as scipy sums them: by row in that order (coo_tocsr), each row's
+ * entries ordered by column with std::sort (libstdc++'s introsort, which does not keep the order
+ * of equal columns: csr_sort_indices), then equal columns summed in turn (csr_sum_duplicates).
+ * So M, C and K come out bit for bit as scipy's from the same element matrices. */
+typedef struct {
+    index_t col, at; /* column, position in the triplets */
+} sort_key_t;
+
+#define SORT_THRESHOLD 16
+
+static void swap_keys(sort_key_t *a, sort_key_t *b)
 {
-    if (i <= j)
-        A->d[(j - i) * t->n + i] += value;
+    const sort_key_t tmp = *a;
+    *a = *b, *b = tmp;
 }
 
-/* add a block over `dofs` (count of them) to M, C, K (NULL: nothing), values row-major */
+static void unguarded_linear_insert(sort_key_t *last)
+{
+    const sort_key_t value = *last;
+    sort_key_t *next = last - 1;
+    while (value.col < next->col)
+        *last = *next, last = next--;
+    *last = value;
+}
+
+static void insertion_sort(sort_key_t *first, sort_key_t *last)
+{
+    if (first == last)
+        return;
+    for (sort_key_t *i = first + 1; i != last; ++i) {
+        if (i->col < first->col) {
+            const sort_key_t value = *i;
+            memmove(first + 1, first, (size_t)(i - first) * sizeof *i);
+            *first = value;
+        } else {
+            unguarded_linear_insert(i);
+        }
+    }
+}
+
+static void move_median_to_first(sort_key_t *result, sort_key_t *a, sort_key_t *b, sort_key_t *c)
+{
+    if (a->col < b->col) {
+        if (b->col < c->col) swap_keys(result, b);
+        else if (a->col < c->col) swap_keys(result, c);
+        else swap_keys(result, a);
+    } else if (a->col < c->col) swap_keys(result, a);
+    else if (b->col < c->col) swap_keys(result, c);
+    else swap_keys(result, b);
+}
+
+static sort_key_t *unguarded_partition(sort_key_t *first, sort_key_t *last, const sort_key_t *pivot)
+{
+    for (;;) {
+        while (first->col < pivot->col)
+            ++first;
+        --last;
+        while (pivot->col < last->col)
+            --last;
+        if (!(first < last))
+            return first;
+        swap_keys(first, last);
+        ++first;
+    }
+}
+
+static void heap_sift(sort_key_t *a, index_t start, index_t end) /* (the introsort's fallback; never reached here) */
+{
+    for (index_t root = start; 2 * root + 1 < end;) {
+        index_t child = 2 * root + 1;
+        if (child + 1 < end && a[child].col < a[child + 1].col)
+            ++child;
+        if (!(a[root].col < a[child].col))
+            return;
+        swap_keys(&a[root], &a[child]);
+        root = child;
+    }
+}
+
+static void introsort_loop(sort_key_t *first, sort_key_t *last, int depth)
+{
+    while (last - first > SORT_THRESHOLD) {
+        if (depth == 0) {
+            const index_t n = last - first;
+            for (index_t i = n / 2 - 1; i >= 0; --i)
+                heap_sift(first, i, n);
+            for (index_t end = n - 1; end > 0; --end)
+                swap_keys(&first[0], &first[end]), heap_sift(first, 0, end);
+            return;
+        }
+        --depth;
+        sort_key_t *mid = first + (last - first) / 2;
+        move_median_to_first(first, first + 1, mid, last - 1);
+        sort_key_t *cut = unguarded_partition(first + 1, last, first);
+        introsort_loop(cut, last, depth);
+        last = cut;
+    }
+}
+
+static void std_sort(sort_key_t *first, sort_key_t *last)
+{
+    const index_t n = last - first;
+    if (n < 2)
+        return;
+    int lg = 0;
+    while (((index_t)1 << (lg + 1)) <= n)
+        ++lg;
+    introsort_loop(first, last, 2 * lg);
+    if (n > SORT_THRESHOLD) {
+        insertion_sort(first, first + SORT_THRESHOLD);
+        for (sort_key_t *i = first + SORT_THRESHOLD; i != last; ++i)
+            unguarded_linear_insert(i);
+    } else {
+        insertion_sort(first, last);
+    }
+}
+
+/* add a block over `dofs` (count of them) to M, C, K (NULL: zeros, as assembly.py's add), values row-major */
 static void add_block(track_model_t *t, const index_t *dofs, int count, const double *M, const double *C,
                       const double *K)
 {
     for (int a = 0; a < count; ++a)
         for (int b = 0; b < count; ++b) {
-            const index_t i = dofs[a], j = dofs[b];
-            if (j - i > t->pattern_kd)
-                t->pattern_kd = j - i;
-            if (M) band_add(t, &t->M, i, j, M[a * count + b]);
-            if (C) band_add(t, &t->C, i, j, C[a * count + b]);
-            if (K) band_add(t, &t->K, i, j, K[a * count + b]);
+            triplet_t *e = &t->triplets[t->n_triplets++];
+            e->row = dofs[a], e->col = dofs[b];
+            e->value[0] = M ? M[a * count + b] : 0.0;
+            e->value[1] = C ? C[a * count + b] : 0.0;
+            e->value[2] = K ? K[a * count + b] : 0.0;
+            if (e->col - e->row > t->pattern_kd)
+                t->pattern_kd = e->col - e->row;
         }
+}
+
+/* the triplets summed into the bands of M, C, K as scipy sums them (above) */
+static int sum_triplets(track_model_t *t)
+{
+    const index_t n = t->n, count = t->n_triplets;
+    index_t *start = calloc((size_t)n + 1, sizeof(index_t));
+    sort_key_t *keys = malloc((size_t)(count ? count : 1) * sizeof(sort_key_t));
+    if (!start || !keys) {
+        free(start), free(keys);
+        return fail(t, "out of memory");
+    }
+    for (index_t p = 0; p < count; ++p)
+        ++start[t->triplets[p].row + 1];
+    for (index_t i = 0; i < n; ++i)
+        start[i + 1] += start[i];
+    index_t *fill = malloc((size_t)(n ? n : 1) * sizeof(index_t));
+    if (!fill) {
+        free(start), free(keys);
+        return fail(t, "out of memory");
+    }
+    memcpy(fill, start, n * sizeof(index_t));
+    for (index_t p = 0; p < count; ++p) { /* by row, in order (coo_tocsr) */
+        const triplet_t *e = &t->triplets[p];
+        keys[fill[e->row]++] = (sort_key_t){e->col, p};
+    }
+    band_t *bands[3] = {&t->M, &t->C, &t->K};
+    for (index_t i = 0; i < n; ++i) {
+        sort_key_t *first = keys + start[i], *last = keys + start[i + 1];
+        std_sort(first, last);
+        for (sort_key_t *k = first; k < last;) {
+            const index_t col = k->col;
+            double sum[3];
+            memcpy(sum, t->triplets[k->at].value, sizeof sum);
+            for (++k; k < last && k->col == col; ++k)
+                for (int m = 0; m < 3; ++m)
+                    sum[m] += t->triplets[k->at].value[m];
+            if (col >= i)
+                for (int m = 0; m < 3; ++m)
+                    bands[m]->d[(col - i) * n + i] = sum[m];
+        }
+    }
+    free(start), free(keys), free(fill);
+    return 0;
 }
 
 /* [[F, -F], [-F, F]] of a 4 x 4 F (elements.py coupling) */
@@ -472,6 +641,29 @@ static int cholesky_band(track_model_t *t, const band_t *A, index_t kd, factor_t
     return 0;
 }
 
+/* A x = b in place by LAPACK dpbtrs's two substitutions in their order (reference dtbsv: U^T y = b by
+ * dot products of the columns, then U x = y by column updates), on the unscaled factor: the
+ * operations scipy's BandedSolver.solve runs, for the K_eff^-1 rows and the static start (the
+ * stepping's own solve, track_core.h banded_solve, works on the scaled factor and is faster) */
+static void solve_lapack_order(const track_model_t *t, const factor_t *f, double *x)
+{
+    const index_t n = t->n, kd = f->kd;
+    const double *ab = f->ab;
+    for (index_t i = 0; i < n; ++i) {
+        const index_t len = i < kd ? i : kd;
+        double dot = 0.0;
+        for (index_t r = i - len; r < i; ++r)
+            dot += ab[(kd + r - i) * n + i] * x[r];
+        x[i] = (x[i] - dot) / ab[kd * n + i];
+    }
+    for (index_t i = n - 1; i >= 0; --i) {
+        x[i] /= ab[kd * n + i];
+        const index_t len = i < kd ? i : kd;
+        for (index_t r = i - len; r < i; ++r)
+            x[r] += -x[i] * ab[(kd + r - i) * n + i];
+    }
+}
+
 /* the history matrices K, M, C for the step's products, split as kernels.py CompiledSystem does:
  * diagonals more than a quarter full streamed, the entries of the others one by one */
 static int history_band(track_model_t *t, factor_t *f)
@@ -535,7 +727,7 @@ void track_model_free(track_model_t *t)
     void *arrays[] = {t->rail, t->slab_left, t->slab_right, t->csl, t->table, t->shift_source, t->M.d, t->C.d,
                       t->K.d, t->E.d, t->gain_rows, t->support, t->Y, t->d_free, t->load_response, t->x, t->N,
                       t->free_, t->compliance, t->prev_x, t->prev_F, t->load_values, t->scratch, t->element,
-                      t->prev_element, t->load_dofs};
+                      t->prev_element, t->load_dofs, t->triplets};
     for (size_t i = 0; i < sizeof arrays / sizeof arrays[0]; ++i)
         free(arrays[i]);
     free(t);
@@ -626,10 +818,17 @@ track_model_t *track_model_create(const track_params_t *p, ptrdiff_t m, const do
         if (ALLOC(M.d, diagonals) || ALLOC(C.d, diagonals) || ALLOC(K.d, diagonals) || ALLOC(table, 16 * t->n_elements))
             status = fail(t, "out of memory");
     }
+    if (!status) { /* at most: per element rail, slab, mortar, CSL blocks; per node a pad and a joint */
+        const index_t most = t->n_elements * (16 + 16 + 64 + 16) + t->n_nodes * (4 + 8);
+        status = ALLOC(triplets, most) ? fail(t, "out of memory") : 0;
+    }
     if (!status) {
         assemble(t);
-        status = add_absorbing(t);
+        status = sum_triplets(t);
+        free(t->triplets);
+        t->triplets = NULL;
     }
+    status = status ? status : add_absorbing(t);
     if (!status) { /* per element: rows of its rail DOFs among the rail DOFs, then rail, slab, CSL DOFs */
         t->n_rail = 2 * t->n_nodes;
         for (index_t e = 0; e < t->n_elements; ++e) {
@@ -674,10 +873,13 @@ int track_model_static(track_model_t *t, const double *F)
     double *f = t->Y;
     memset(t->Y, 0, 3 * n * sizeof(double));
     locate(&t->core, t->x, t->element, t->N);
-    for (index_t j = 0; j < t->m; ++j)
+    for (index_t j = 0; j < t->m; ++j) { /* model.py SlabTrack.static: N as numpy computes it */
+        double N[4];
+        hermite_numpy((t->x[j] - t->x0) * t->core.per_element - (double)t->element[j], t->shape, N);
         for (int q = 0; q < 4; ++q)
-            f[t->table[16 * t->element[j] + 4 + q]] += F[j] * t->N[4 * j + q];
-    banded_solve(&t->static_factor.s, f);
+            f[t->table[16 * t->element[j] + 4 + q]] += F[j] * N[q];
+    }
+    solve_lapack_order(t, &t->static_factor, f);
     memcpy(t->prev_F, F, t->m * sizeof(double));
     memcpy(t->prev_x, t->x, t->m * sizeof(double));
     t->pending = 0;
@@ -735,7 +937,7 @@ int track_model_prepare(track_model_t *t, double dt)
     for (index_t r = 0; r < n_rail; ++r) {
         double *g = t->gain_rows + r * n, big = 0.0;
         g[t->rail[r]] = 1.0; /* rail row r is DOF rail[r] (rail DOFs of node r / 2) */
-        banded_solve(&t->step_factor.s, g);
+        solve_lapack_order(t, &t->step_factor, g);
         for (index_t i = 0; i < n; ++i)
             big = fmax(big, fabs(g[i]));
         index_t lo = 0, hi = n;
