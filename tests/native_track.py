@@ -16,20 +16,21 @@ import numpy as np
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 
 ROOT = Path(__file__).resolve().parent.parent
-SOURCE = ROOT / "fmu_track" / "native" / "track_model.c"
-HEADERS = [ROOT / "fmu_track" / "native" / "track_model.h", ROOT / "fmu_track" / "track_core.h"]
+NATIVE = ROOT / "fmu_track" / "native"
+SOURCES = [NATIVE / "track_model.c", NATIVE / "record.c"]
+HEADERS = [NATIVE / "track_model.h", NATIVE / "record.h", ROOT / "fmu_track" / "track_core.h", ROOT / "fmu_track" / "interp.h"]
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]  # as setup.py builds the kernels
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 
 
 def compile_library(directory: Path) -> Path:
     """The model as a shared library in ``directory`` (compiled unless one of these sources is there)."""
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in [SOURCE, *HEADERS]) + " ".join(FLAGS).encode())
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in [*SOURCES, *HEADERS]) + " ".join(FLAGS).encode())
     target = Path(directory) / f"libvtim_track_{digest.hexdigest()[:12]}.so"
     if not target.exists():
         compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
         partial = target.with_suffix(f".partial-{os.getpid()}")
-        subprocess.run([compiler, *FLAGS, "-shared", "-fPIC", "-o", str(partial), str(SOURCE), "-lm"], check=True)
+        subprocess.run([compiler, *FLAGS, "-shared", "-fPIC", "-o", str(partial), *map(str, SOURCES), "-lm"], check=True)
         os.replace(partial, target)
     return target
 
@@ -49,8 +50,17 @@ class ParamInfo(ctypes.Structure):
     _fields_ = [("name", ctypes.c_char_p), ("offset", ctypes.c_size_t), ("kind", ctypes.c_char)]
 
 
+class Record(ctypes.Structure):
+    """``record_t`` of record.h."""
+
+    _fields_ = [("n", ctypes.c_ssize_t), ("x", ctypes.POINTER(ctypes.c_double)), ("r", ctypes.POINTER(ctypes.c_double))]
+
+
 _P, _D, _I = ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_ssize_t
 _SIGNATURES = {
+    "record_read": (ctypes.c_int, [ctypes.c_char_p, ctypes.POINTER(Record), ctypes.c_char_p, ctypes.c_size_t]),
+    "record_free": (None, [ctypes.POINTER(Record)]),
+    "record_at": (ctypes.c_int, [ctypes.POINTER(Record), ctypes.c_double, _D]),
     "track_params_default": (None, [ctypes.POINTER(Params)]),
     "track_model_create": (_P, [ctypes.POINTER(Params), _I, _D, ctypes.c_char_p, ctypes.c_size_t]),
     "track_model_free": (None, [_P]),
@@ -197,3 +207,17 @@ def parameter_table(lib: ctypes.CDLL) -> list[tuple[str, str]]:
     count = ctypes.c_int.in_dll(lib, "TRACK_N_PARAMS").value
     table = (ParamInfo * count).in_dll(lib, "TRACK_PARAMS")
     return [(entry.name.decode(), entry.kind.decode()) for entry in table]
+
+
+def read_record(lib: ctypes.CDLL, path) -> Record:
+    """The C reader's record at ``path`` (free it with ``lib.record_free``), or NativeError with its message."""
+    record, message = Record(), ctypes.create_string_buffer(512)
+    if lib.record_read(str(path).encode(), ctypes.byref(record), message, 512) != 0:
+        raise NativeError(message.value.decode())
+    return record
+
+
+def record_at(lib: ctypes.CDLL, record: Record, x: float) -> float | None:
+    """r at x by the C lookup, None where it refuses x."""
+    r = ctypes.c_double()
+    return r.value if lib.record_at(ctypes.byref(record), x, ctypes.byref(r)) == 0 else None

@@ -18,6 +18,7 @@ from fmu_track.kernels import upper_diagonals
 from fmu_track.model import SlabTrack
 from fmu_track.newmark import BandedSolver, generalized_alpha
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams, field_names
+from orchestrator.excitation.records import write_native_record
 
 import native_track
 from native_track import NativeError, NativeTrack
@@ -187,3 +188,37 @@ def test_bad_positions_and_forces_change_nothing(lib):
     assert np.array_equal(native.response(P0), twin.response(P0))
     with pytest.raises(NativeError, match=r"^contact\[1\]\.x = nan is not allowed"):
         NativeTrack(lib, [np.nan, 0.0])
+
+
+def test_record_written_by_python_reads_and_interpolates_as_numpy(lib, tmp_path):
+    """A record written by orchestrator's write_native_record reads back in C to the same doubles,
+    and the C lookup gives numpy.interp's values (nodes, ends, between), refusing x outside it."""
+    rng = np.random.default_rng(28)
+    x = np.cumsum(rng.uniform(0.05, 0.3, 2000))
+    r = 1e-3 * rng.standard_normal(x.size)
+    path = write_native_record(x, r, tmp_path / "irregularity.bin")
+    record = native_track.read_record(lib, path)
+    try:
+        assert record.n == x.size
+        assert np.array_equal(np.ctypeslib.as_array(record.x, (x.size,)), x)
+        assert np.array_equal(np.ctypeslib.as_array(record.r, (x.size,)), r)
+        where = np.concatenate([x[:5], x[-3:], rng.uniform(x[0], x[-1], 500)])
+        assert [native_track.record_at(lib, record, float(w)) for w in where] == np.interp(where, x, r).tolist()
+        assert native_track.record_at(lib, record, x[0] - 1e-9) is None
+        assert native_track.record_at(lib, record, float(x[-1]) + 1e-9) is None
+        assert native_track.record_at(lib, record, float("nan")) is None
+    finally:
+        lib.record_free(record)
+
+
+@pytest.mark.parametrize("damage, problem", [
+    (lambda data: data[:-8], "is shorter than its n samples"),
+    (lambda data: b"NOTAREC1" + data[8:], "does not start with VTIMREC1"),
+    (lambda data: data + b"x", "is longer than its n samples"),
+])
+def test_bad_record_is_refused_naming_the_file(lib, tmp_path, damage, problem):
+    good = write_native_record([0.0, 1.0, 2.0], [0.0, 1e-3, 0.0], tmp_path / "good.bin")
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(damage(good.read_bytes()))
+    with pytest.raises(NativeError, match=rf"^irregularity record {re.escape(str(bad))} {problem}"):
+        native_track.read_record(lib, bad)
