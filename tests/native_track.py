@@ -17,8 +17,9 @@ from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ROOT / "fmu_track" / "native"
-SOURCES = [NATIVE / "track_model.c", NATIVE / "record.c"]
-HEADERS = [NATIVE / "track_model.h", NATIVE / "record.h", ROOT / "fmu_track" / "track_core.h", ROOT / "fmu_track" / "interp.h"]
+SOURCES = [NATIVE / "track_model.c", NATIVE / "record.c", NATIVE / "track_contact.c"]
+HEADERS = [NATIVE / "track_model.h", NATIVE / "record.h", NATIVE / "track_contact.h", ROOT / "fmu_track" / "contact_core.h",
+           ROOT / "fmu_track" / "track_core.h", ROOT / "fmu_track" / "interp.h"]
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]  # as setup.py builds the kernels
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 
@@ -56,8 +57,24 @@ class Record(ctypes.Structure):
     _fields_ = [("n", ctypes.c_ssize_t), ("x", ctypes.POINTER(ctypes.c_double)), ("r", ctypes.POINTER(ctypes.c_double))]
 
 
+class Hertz(ctypes.Structure):
+    """``hertz_t`` of track_contact.h."""
+
+    _fields_ = [("wheel_radius", ctypes.c_double), ("rail_head_radius", ctypes.c_double),
+                ("youngs_modulus", ctypes.c_double), ("poisson_ratio", ctypes.c_double), ("law", ctypes.c_int)]
+
+
 _P, _D, _I = ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_ssize_t
 _SIGNATURES = {
+    "hertz_default": (None, [ctypes.POINTER(Hertz)]),
+    "hertz_coefficient": (ctypes.c_int, [ctypes.POINTER(Hertz), _D, ctypes.c_char_p, ctypes.c_size_t]),
+    "track_contact_create": (_P, [ctypes.POINTER(Params), ctypes.POINTER(Hertz), _I, ctypes.c_void_p, ctypes.c_double,
+                                  ctypes.c_char_p, ctypes.c_size_t]),
+    "track_contact_free": (None, [_P]),
+    "track_contact_error": (ctypes.c_char_p, [_P]),
+    "track_contact_start": (ctypes.c_int, [_P, ctypes.c_double, _D, _D, _D]),
+    "track_contact_step": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double, _D, _D, _D, _D, _D]),
+    "track_contact_outputs": (_D, [_P]),
     "record_read": (ctypes.c_int, [ctypes.c_char_p, ctypes.POINTER(Record), ctypes.c_char_p, ctypes.c_size_t]),
     "record_free": (None, [ctypes.POINTER(Record)]),
     "record_at": (ctypes.c_int, [ctypes.POINTER(Record), ctypes.c_double, _D]),
@@ -221,3 +238,46 @@ def record_at(lib: ctypes.CDLL, record: Record, x: float) -> float | None:
     """r at x by the C lookup, None where it refuses x."""
     r = ctypes.c_double()
     return r.value if lib.record_at(ctypes.byref(record), x, ctypes.byref(r)) == 0 else None
+
+
+class NativeTrackContact:
+    """The native track with contact (track_contact.h) for parameter sets as SlabTrack takes
+    them; ``record``: a Record read by :func:`read_record` (None: a perfect rail)."""
+
+    def __init__(self, lib, n_contacts: int, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
+                 hertz: Hertz | None = None, record: Record | None = None, speed: float = 0.0):
+        self.lib, self.m, self.handle = lib, n_contacts, None
+        if hertz is None:
+            hertz = Hertz()
+            lib.hertz_default(hertz)
+        error = ctypes.create_string_buffer(512)
+        params = Params.of(track, mesh, window)
+        self.handle = lib.track_contact_create(ctypes.byref(params), ctypes.byref(hertz), n_contacts,
+                                               None if record is None else ctypes.addressof(record), speed, error, 512)
+        if not self.handle:
+            raise NativeError(error.value.decode())
+
+    def close(self) -> None:
+        if self.handle:
+            self.lib.track_contact_free(self.handle)
+            self.handle = None
+
+    __del__ = close
+
+    def _check(self, status: int) -> None:
+        if status != 0:
+            raise NativeError(self.lib.track_contact_error(self.handle).decode())
+
+    def start(self, t: float, x, z, static_load) -> None:
+        m = self.m
+        self._check(self.lib.track_contact_start(self.handle, t, *(_ptr(_doubles(v, m)) for v in (x, z, static_load))))
+
+    def step(self, t: float, dt: float, x, z, vz, az, wheel_compliance=None) -> None:
+        m = self.m
+        compliance = None if wheel_compliance is None else _ptr(_doubles(np.ravel(wheel_compliance), m * m))
+        self._check(self.lib.track_contact_step(self.handle, t, dt, *(_ptr(_doubles(v, m)) for v in (x, z, vz, az)),
+                                                compliance))
+
+    def outputs(self) -> np.ndarray:
+        """(5, m): force, rail z, vz, az, irregularity."""
+        return np.ctypeslib.as_array(self.lib.track_contact_outputs(self.handle), (5, self.m)).copy()

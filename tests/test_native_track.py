@@ -222,3 +222,73 @@ def test_bad_record_is_refused_naming_the_file(lib, tmp_path, damage, problem):
     bad.write_bytes(damage(good.read_bytes()))
     with pytest.raises(NativeError, match=rf"^irregularity record {re.escape(str(bad))} {problem}"):
         native_track.read_record(lib, bad)
+
+
+def test_track_with_contact_equals_the_pythonfmu_slave(lib, tmp_path):
+    """The native track with contact (track_contact.c: static start with the Hertz offset, the
+    wheel predictor, the contact Newton of contact_core.h, the rail irregularity from a record in
+    the native format) against the pythonfmu slave VtimTrackContact run in process on the same
+    record (as text): 1,200 steps at 350 km/h over two window shifts, wheels moving at 20 Hz on
+    an irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
+    forces the same bits, the rail within 1e-16)."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from fmu_vehicle import Car
+    from orchestrator.coupling.driver import make_in_process_slave
+
+    xs = np.linspace(-100.0, 400.0, 50001)
+    rs = 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)
+    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, rs]), fmt="%.17g")
+    record = native_track.read_record(lib, write_native_record(xs, rs, tmp_path / "rail.bin"))
+    car = Car()
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
+                                         {"n_contacts": 4})
+    x0 = car.wheelset_x(0.0)
+
+    def set_inputs(**values):
+        for name, value in values.items():
+            for i in range(4):
+                names[f"wheelset[{i + 1}].{name}"].setter(float(value[i]))
+
+    def python_outputs():
+        return np.array([[names[f"wheelset[{i + 1}].force"].getter() for i in range(4)]]
+                        + [[names[f"contact[{i + 1}].{q}"].getter() for i in range(4)]
+                           for q in ("z", "vz", "az", "irregularity")])
+
+    set_inputs(x=x0, static_load=car.static_loads)
+    slave.exit_initialization_mode()
+    native = native_track.NativeTrackContact(lib, 4, record=record)
+    lib.record_free(record)  # (the model holds its own copy)
+    native.start(0.0, x0, np.zeros(4), car.static_loads)
+    assert np.array_equal(native.outputs(), python_outputs())
+    runs = []
+    omega, phase = 2 * np.pi * 20, np.arange(4)
+    for k in range(1200):
+        t = k * DT
+        x, z = x0 + SPEED * t, 1e-4 * np.sin(omega * t + phase)
+        vz, az = 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+        set_inputs(x=x, z=z, vz=vz, az=az)
+        assert slave.do_step(t, DT)
+        native.step(t, DT, x, z, vz, az)
+        runs.append((python_outputs(), native.outputs()))
+    runs = np.array(runs)
+    assert slave.model.shifts == 2
+    peak = np.max(np.abs(runs[:, 0]), axis=(0, 2))
+    assert np.all(np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) <= 1e-12 * peak)
+    assert np.min(runs[:, 0, 0]) < 0.9 * np.min(car.static_loads)  # (the rail's irregularity loads the wheels)
+
+
+def test_track_with_contact_refuses_bad_input(lib):
+    hertz = native_track.Hertz()
+    lib.hertz_default(hertz)
+    hertz.wheel_radius = -0.43
+    with pytest.raises(NativeError, match=r"^wheel_radius = -0.42999999999999999 is not allowed: must be a finite number > 0"):
+        native_track.NativeTrackContact(lib, 4, hertz=hertz)
+    native = native_track.NativeTrackContact(lib, 4)
+    with pytest.raises(NativeError, match=r"before the static start"):
+        native.step(0.0, DT, WHEELS, np.zeros(4), np.zeros(4), np.zeros(4))
+    with pytest.raises(NativeError, match=r"^wheelset\[3\]\.static_load = 0 before a loaded wheelset"):
+        native.start(0.0, WHEELS, np.zeros(4), [P0[0], P0[1], 0.0, P0[3]])
+    native.start(0.0, WHEELS, np.zeros(4), [P0[0], P0[1], 0.0, 0.0])  # two spare contacts: allowed
+    with pytest.raises(NativeError, match=r"not finite"):
+        native.step(0.0, DT, WHEELS, np.full(4, np.nan), np.zeros(4), np.zeros(4))
+    assert native.outputs()[0].tolist() == [P0[0], P0[1], 0.0, 0.0]

@@ -1062,16 +1062,18 @@ void track_model_response(const track_model_t *t, const double *F, double *out)
         return;
     }
     const index_t n = t->n;
-    for (index_t j = 0; j < m; ++j) { /* the committed state at the contacts' last positions */
+    for (index_t j = 0; j < m; ++j) { /* the committed state at the contacts' last positions, as model.py's
+                                         * _dot: N as numpy's, the sum as numpy's einsum adds four terms */
         const index_t *row = t->table + 16 * t->element[j];
-        double z[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
-        for (int q = 0; q < 4; ++q) {
-            const double w = t->N[4 * j + q];
-            z[0] += w * t->Y[row[4 + q]], z[1] += w * t->Y[n + row[4 + q]], z[2] += w * t->Y[2 * n + row[4 + q]];
-            z[3] += w * t->Y[row[8 + q]], z[4] += w * t->Y[row[12 + q]];
+        double N[4];
+        hermite_numpy((t->x[j] - t->x0) * t->core.per_element - (double)t->element[j], t->shape, N);
+        const index_t offsets[5][2] = {{4, 0}, {4, n}, {4, 2 * n}, {8, 0}, {12, 0}}; /* (DOF columns, block of Y) */
+        for (int r = 0; r < 5; ++r) {
+            const index_t *dofs = row + offsets[r][0];
+            const double *y = t->Y + offsets[r][1];
+            const double value = (N[0] * y[dofs[0]] + N[2] * y[dofs[2]]) + (N[1] * y[dofs[1]] + N[3] * y[dofs[3]]);
+            out[r * m + j] = r >= 3 && t->p.rigid_slab ? 0.0 : value;
         }
-        for (int r = 0; r < 5; ++r)
-            out[r * m + j] = r >= 3 && t->p.rigid_slab ? 0.0 : z[r];
     }
 }
 

@@ -1,0 +1,254 @@
+/* The track with contact in plain C (track_contact.h): the static start and the step of
+ * fmu_track/vtim_track_contact_slave.py (_start, _step), in its order of operations. */
+#include "track_contact.h"
+
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#pragma GCC diagnostic ignored "-Wunused-function" /* (track_core.h has more than this file uses) */
+#include "../contact_core.h"
+
+#define CONTACT_TOL 1e-9 /* contact.py solve_contact's defaults */
+#define CONTACT_MAX_ITER 30
+
+struct track_contact {
+    track_params_t params;
+    track_model_t *track; /* NULL before the static start */
+    char error[512];
+    index_t m, n;         /* contacts, loaded wheelsets (the first n) */
+    double coefficient, speed;
+    record_t record;      /* n = 0: a perfect rail */
+    double *force, *force_before, *x_before, *offset, *table; /* table: 5 m, the outputs */
+    double *x_end, *wheel, *rail, *coupling, *step, *work, *forces_n;
+};
+
+static int fail(track_contact_t *c, const char *format, ...)
+{
+    va_list args;
+    va_start(args, format);
+    vsnprintf(c->error, sizeof c->error, format, args);
+    va_end(args);
+    return -1;
+}
+
+const char *track_contact_error(const track_contact_t *c) { return c->error; }
+
+void hertz_default(hertz_t *h)
+{
+    *h = (hertz_t){.wheel_radius = 0.43, .rail_head_radius = 0.3, .youngs_modulus = 2.1e11, .poisson_ratio = 0.3,
+                   .law = 0};
+}
+
+int hertz_coefficient(const hertz_t *h, double *coefficient, char *message, size_t size)
+{
+    const char *names[3] = {"wheel_radius", "rail_head_radius", "youngs_modulus"};
+    const double values[3] = {h->wheel_radius, h->rail_head_radius, h->youngs_modulus};
+    for (int i = 0; i < 3; ++i)
+        if (!(isfinite(values[i]) && values[i] > 0)) {
+            snprintf(message, size, "%s = %.17g is not allowed: must be a finite number > 0", names[i], values[i]);
+            return -1;
+        }
+    if (!(0 <= h->poisson_ratio && h->poisson_ratio < 0.5)) {
+        snprintf(message, size, "poisson_ratio = %.17g is not allowed: must lie in [0, 0.5)", h->poisson_ratio);
+        return -1;
+    }
+    if (h->law != 0 && h->law != 1) {
+        snprintf(message, size, "law = %d is not allowed: 0 (zhai) or 1 (paper-eq14)", h->law);
+        return -1;
+    }
+    const double nu = h->poisson_ratio;
+    const double per_wheel = h->law == 0 ? pow(4.57e-8 * pow(h->wheel_radius, -0.149), -1.5)
+                                         : 2.0 * h->youngs_modulus / (3.0 * (1.0 - nu * nu)) *
+                                               sqrt(sqrt(h->wheel_radius * h->rail_head_radius));
+    *coefficient = 2 * per_wheel;
+    return 0;
+}
+
+void track_contact_free(track_contact_t *c)
+{
+    if (!c)
+        return;
+    track_model_free(c->track);
+    record_free(&c->record);
+    double *arrays[] = {c->force, c->force_before, c->x_before, c->offset, c->table, c->x_end, c->wheel, c->rail,
+                        c->coupling, c->step, c->work, c->forces_n};
+    for (size_t i = 0; i < sizeof arrays / sizeof arrays[0]; ++i)
+        free(arrays[i]);
+    free(c);
+}
+
+track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h, ptrdiff_t n_contacts,
+                                      const record_t *record, double speed, char *error, size_t error_size)
+{
+    track_contact_t *c = calloc(1, sizeof *c);
+    if (!c) {
+        snprintf(error, error_size, "out of memory");
+        return NULL;
+    }
+    c->params = *p;
+    c->m = n_contacts;
+    c->speed = speed;
+    int status = n_contacts >= 1 ? 0 : fail(c, "n_contacts = %td is not allowed: must be at least 1", (index_t)n_contacts);
+    if (!status && hertz_coefficient(h, &c->coefficient, c->error, sizeof c->error))
+        status = -1;
+    if (!status && !isfinite(speed))
+        status = fail(c, "irregularity_speed = %.17g is not allowed: must be finite", speed);
+    const size_t m = (size_t)(n_contacts > 0 ? n_contacts : 1);
+    if (!status) {
+        double **arrays[] = {&c->force, &c->force_before, &c->x_before, &c->offset, &c->x_end, &c->wheel, &c->step,
+                             &c->forces_n};
+        for (size_t i = 0; i < sizeof arrays / sizeof arrays[0]; ++i)
+            status |= (*arrays[i] = calloc(m, sizeof(double))) == NULL;
+        status |= (c->table = calloc(5 * m, sizeof(double))) == NULL;
+        status |= (c->rail = calloc(5 * m, sizeof(double))) == NULL;
+        status |= (c->coupling = calloc(m * m, sizeof(double))) == NULL;
+        status |= (c->work = calloc(m * (2 * m + 5), sizeof(double))) == NULL;
+        if (status)
+            status = fail(c, "out of memory");
+    }
+    if (!status && record && record->n >= 2) { /* a copy, owned */
+        c->record.x = malloc((size_t)record->n * sizeof(double));
+        c->record.r = malloc((size_t)record->n * sizeof(double));
+        if (!c->record.x || !c->record.r) {
+            status = fail(c, "out of memory");
+        } else {
+            memcpy(c->record.x, record->x, (size_t)record->n * sizeof(double));
+            memcpy(c->record.r, record->r, (size_t)record->n * sizeof(double));
+            c->record.n = record->n;
+        }
+    }
+    if (status) {
+        snprintf(error, error_size, "%s", c->error);
+        track_contact_free(c);
+        return NULL;
+    }
+    return c;
+}
+
+int track_contact_started(const track_contact_t *c) { return c->track != NULL; }
+const track_model_t *track_contact_track(const track_contact_t *c) { return c->track; }
+const double *track_contact_outputs(const track_contact_t *c) { return c->table; }
+
+/* r under positions x (m of them) at time t (slave _r): 0 on a perfect rail; -1 outside the record */
+static int irregularity(track_contact_t *c, const double *x, double t, double *r)
+{
+    for (index_t j = 0; j < c->m; ++j) {
+        if (c->record.n == 0) {
+            r[j] = 0.0;
+            continue;
+        }
+        const double where = x[j] + c->speed * t;
+        if (record_at(&c->record, where, &r[j]))
+            return fail(c, "contact[%td] at x = %.17g m is outside the irregularity record [%.17g, %.17g] m", j + 1,
+                        where, c->record.x[0], c->record.x[c->record.n - 1]);
+    }
+    return 0;
+}
+
+/* the output table: forces, the committed rail z, vz, az at the contacts, r */
+static void write_table(track_contact_t *c, const double *r)
+{
+    const index_t m = c->m;
+    track_model_response(c->track, c->force, c->rail);
+    memcpy(c->table, c->force, m * sizeof(double));
+    memcpy(c->table + m, c->rail, 3 * m * sizeof(double));
+    memcpy(c->table + 4 * m, r, m * sizeof(double));
+}
+
+int track_contact_start(track_contact_t *c, double t, const double *x, const double *z, const double *static_load)
+{
+    const index_t m = c->m;
+    index_t n = 0;
+    while (n < m && static_load[n] > 0)
+        ++n;
+    for (index_t j = n; j < m; ++j)
+        if (static_load[j] > 0 || !isfinite(static_load[j]))
+            return fail(c, "wheelset[%td].static_load = 0 before a loaded wheelset: connect wheelsets 1..n of the "
+                           "vehicle, spare contacts last", n + 1);
+    if (n == 0)
+        return fail(c, "no wheelset[i].static_load > 0: the static start needs the vehicle's loads");
+    double x_min = x[0];
+    for (index_t j = 0; j < n; ++j)
+        x_min = fmin(x_min, x[j]);
+    for (index_t j = 0; j < m; ++j) /* spare contacts ride with the rearmost wheelset */
+        c->x_end[j] = j < n ? x[j] : x_min;
+    double *r = c->step;
+    if (irregularity(c, c->x_end, t, r))
+        return -1;
+    track_model_t *track = track_model_create(&c->params, m, c->x_end, c->error, sizeof c->error);
+    if (!track)
+        return -1;
+    if (track_model_static(track, static_load)) {
+        fail(c, "%s", track_model_error(track));
+        track_model_free(track);
+        return -1;
+    }
+    track_model_free(c->track);
+    c->track = track;
+    c->n = n;
+    track_model_response(track, static_load, c->rail);
+    for (index_t j = 0; j < n; ++j)
+        c->offset[j] = ((pow(static_load[j] / c->coefficient, 2.0 / 3.0) + c->rail[j]) + r[j]) - z[j];
+    memcpy(c->force, static_load, m * sizeof(double));
+    memcpy(c->force_before, static_load, m * sizeof(double));
+    memcpy(c->x_before, x, n * sizeof(double));
+    write_table(c, r);
+    return 0;
+}
+
+int track_contact_step(track_contact_t *c, double t, double dt, const double *x, const double *z, const double *vz,
+                       const double *az, const double *wheel_compliance)
+{
+    if (!c->track)
+        return fail(c, "step at t = %.17g s before the static start", t);
+    const index_t m = c->m, n = c->n;
+    const double dt2 = dt * dt;
+    double sum = 0.0;
+    for (index_t j = 0; j < n; ++j)
+        sum += ((x[j] + z[j]) + vz[j]) + az[j];
+    if (!isfinite(sum))
+        return fail(c, "a wheelset[i] input (x, z, vz or az) is not finite");
+    for (index_t j = 0; j < n; ++j) { /* the vehicle's outputs corrected to the last forces, then its end */
+        double change = 0.0;
+        if (wheel_compliance)
+            for (index_t k = 0; k < n; ++k)
+                change += wheel_compliance[j * m + k] * (c->force[k] - c->force_before[k]);
+        const double zj = z[j] + change, vj = vz[j] + (2.0 / dt) * change, aj = az[j] + (4.0 / dt2) * change;
+        c->wheel[j] = (zj + vj * dt) + (0.5 * dt2) * aj;
+        c->x_end[j] = 2.0 * x[j] - c->x_before[j]; /* constant speed */
+    }
+    double x_min = c->x_end[0];
+    for (index_t j = 0; j < n; ++j)
+        x_min = fmin(x_min, c->x_end[j]);
+    for (index_t j = n; j < m; ++j)
+        c->x_end[j] = x_min;
+    double r_end[m > 0 ? m : 1];
+    if (irregularity(c, c->x_end, t + dt, r_end))
+        return -1;
+    if (track_model_predict(c->track, c->x_end, dt))
+        return fail(c, "%s", track_model_error(c->track));
+    track_model_response(c->track, c->force, c->rail); /* the rail at the last forces */
+    const double *compliance = track_model_compliance(c->track);
+    double gap[m > 0 ? m : 1];
+    for (index_t j = 0; j < n; ++j) {
+        gap[j] = ((c->wheel[j] + c->offset[j]) - c->rail[j]) - r_end[j];
+        for (index_t k = 0; k < n; ++k)
+            c->coupling[j * n + k] = (wheel_compliance ? wheel_compliance[j * m + k] : 0.0) - compliance[j * m + k];
+    }
+    memcpy(c->forces_n, c->force, n * sizeof(double));
+    const index_t iterations = contact_solve_c(n, c->coefficient, gap, c->coupling, c->force, c->forces_n,
+                                               CONTACT_TOL, CONTACT_MAX_ITER, c->step, c->work);
+    if (iterations < 0)
+        return fail(c, iterations == -2 ? "contact Jacobian is singular"
+                                        : "contact Newton did not converge in %d iterations", CONTACT_MAX_ITER);
+    double *force_new = c->force_before; /* (the old force_before is not needed any more) */
+    for (index_t j = 0; j < m; ++j)
+        force_new[j] = j < n ? c->forces_n[j] : 0.0;
+    if (track_model_commit(c->track, force_new))
+        return fail(c, "%s", track_model_error(c->track));
+    c->force_before = c->force, c->force = force_new;
+    memcpy(c->x_before, x, n * sizeof(double));
+    write_table(c, r_end);
+    return 0;
+}
