@@ -18,7 +18,7 @@ from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ROOT / "fmu_track" / "native"
 SOURCES = [NATIVE / "track_model.c", NATIVE / "record.c", NATIVE / "track_contact.c"]
-HEADERS = [NATIVE / "track_model.h", NATIVE / "record.h", NATIVE / "track_contact.h", ROOT / "fmu_track" / "contact_core.h",
+HEADERS = [NATIVE / "track_model.h", NATIVE / "record.h", NATIVE / "track_contact.h", NATIVE / "message.h", ROOT / "fmu_track" / "contact_core.h",
            ROOT / "fmu_track" / "track_core.h", ROOT / "fmu_track" / "interp.h"]
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]  # as setup.py builds the kernels
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
@@ -128,8 +128,29 @@ class NativeError(ValueError):
     """A call of the native model failed; the message is the model's."""
 
 
-class NativeTrack:
+class _Handle:
+    """A native object by its handle: freed by ``lib.<prefix>_free``, its last message by
+    ``lib.<prefix>_error``."""
+
+    prefix = ""
+    handle = None
+
+    def close(self) -> None:
+        if self.handle:
+            getattr(self.lib, f"{self.prefix}_free")(self.handle)
+            self.handle = None
+
+    __del__ = close
+
+    def _check(self, status: int) -> None:
+        if status != 0:
+            raise NativeError(getattr(self.lib, f"{self.prefix}_error")(self.handle).decode())
+
+
+class NativeTrack(_Handle):
     """The native model for parameter sets as the Python SlabTrack takes them."""
+
+    prefix = "track_model"
 
     def __init__(self, lib: ctypes.CDLL, contact_x, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
                  params: Params | None = None):
@@ -144,17 +165,6 @@ class NativeTrack:
         if not self.handle:
             raise NativeError(error.value.decode())
         self.n = lib.track_model_n_dof(self.handle)
-
-    def close(self) -> None:
-        if self.handle:
-            self.lib.track_model_free(self.handle)
-            self.handle = None
-
-    __del__ = close
-
-    def _check(self, status: int) -> None:
-        if status != 0:
-            raise NativeError(self.lib.track_model_error(self.handle).decode())
 
     def static(self, F) -> None:
         self._check(self.lib.track_model_static(self.handle, _ptr(_doubles(F, self.m))))
@@ -197,20 +207,19 @@ class NativeTrack:
 
     def band(self, which: str) -> np.ndarray:
         """(kd + 1, n) upper diagonals of 'M', 'C', 'K' or 'E' (K_eff): band[k, i] = A[i, i + k]."""
-        kd = self.lib.track_model_band(self.handle, which.encode(), None)
-        if kd < 0:
-            raise NativeError(f"no matrix {which!r} (K_eff exists after prepare)")
-        out = np.empty((kd + 1) * self.n)
-        self.lib.track_model_band(self.handle, which.encode(), _ptr(out))
-        return out.reshape(kd + 1, self.n)
+        return self._banded(self.lib.track_model_band, which)
 
     def factor(self, which: str) -> np.ndarray:
         """LAPACK dpbtrf upper band storage of the Cholesky factor of 'K' or 'E'."""
-        kd = self.lib.track_model_factor(self.handle, which.encode(), None)
+        return self._banded(self.lib.track_model_factor, which)
+
+    def _banded(self, function, which: str) -> np.ndarray:
+        """(kd + 1, n) from a C function that gives kd for a NULL buffer, else fills it."""
+        kd = function(self.handle, which.encode(), None)
         if kd < 0:
-            raise NativeError(f"no factor {which!r}")
+            raise NativeError(f"no {which!r} here (K_eff and its factor exist after prepare)")
         out = np.empty((kd + 1) * self.n)
-        self.lib.track_model_factor(self.handle, which.encode(), _ptr(out))
+        function(self.handle, which.encode(), _ptr(out))
         return out.reshape(kd + 1, self.n)
 
     def gain_rows(self) -> np.ndarray:
@@ -240,9 +249,11 @@ def record_at(lib: ctypes.CDLL, record: Record, x: float) -> float | None:
     return r.value if lib.record_at(ctypes.byref(record), x, ctypes.byref(r)) == 0 else None
 
 
-class NativeTrackContact:
+class NativeTrackContact(_Handle):
     """The native track with contact (track_contact.h) for parameter sets as SlabTrack takes
     them; ``record``: a Record read by :func:`read_record` (None: a perfect rail)."""
+
+    prefix = "track_contact"
 
     def __init__(self, lib, n_contacts: int, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
                  hertz: Hertz | None = None, record: Record | None = None, speed: float = 0.0):
@@ -256,17 +267,6 @@ class NativeTrackContact:
                                                None if record is None else ctypes.addressof(record), speed, error, 512)
         if not self.handle:
             raise NativeError(error.value.decode())
-
-    def close(self) -> None:
-        if self.handle:
-            self.lib.track_contact_free(self.handle)
-            self.handle = None
-
-    __del__ = close
-
-    def _check(self, status: int) -> None:
-        if status != 0:
-            raise NativeError(self.lib.track_contact_error(self.handle).decode())
 
     def start(self, t: float, x, z, static_load) -> None:
         m = self.m

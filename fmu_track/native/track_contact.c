@@ -2,9 +2,10 @@
  * fmu_track/vtim_track_contact_slave.py (_start, _step), in its order of operations. */
 #include "track_contact.h"
 
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+
+#include "message.h"
 
 #pragma GCC diagnostic ignored "-Wunused-function" /* (track_core.h has more than this file uses) */
 #include "../contact_core.h"
@@ -23,14 +24,7 @@ struct track_contact {
     double *x_end, *wheel, *rail, *coupling, *step, *work, *forces_n;
 };
 
-static int fail(track_contact_t *c, const char *format, ...)
-{
-    va_list args;
-    va_start(args, format);
-    vsnprintf(c->error, sizeof c->error, format, args);
-    va_end(args);
-    return -1;
-}
+DEFINE_FAIL(track_contact_t)
 
 const char *track_contact_error(const track_contact_t *c) { return c->error; }
 

@@ -12,9 +12,10 @@
  */
 #include "track_model.h"
 
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+
+#include "message.h"
 
 #include "../track_core.h"
 
@@ -96,14 +97,7 @@ struct track_model {
 
 /* -- errors --------------------------------------------------------------------------------- */
 
-static int fail(track_model_t *t, const char *format, ...)
-{
-    va_list args;
-    va_start(args, format);
-    vsnprintf(t->error, sizeof t->error, format, args);
-    va_end(args);
-    return -1;
-}
+DEFINE_FAIL(track_model_t)
 
 const char *track_model_error(const track_model_t *t) { return t->error; }
 
