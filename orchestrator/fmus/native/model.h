@@ -1,0 +1,52 @@
+/* The model interface of vtim's native FMUs: what a model (fmu_*/native/<model>/model.c)
+ * gives the FMI layer (fmi2.c), which implements every fmi2 function once over it.
+ *
+ * A model is a plain struct ModelData (defined in its config.h, no pointers: the FMU state is a
+ * copy of it, so get/set/serialise state are bit for bit) and a table of its variables. Each
+ * variable names where its value lives in ModelData (an offset), so the FMI layer reads and
+ * writes values itself and checks types, causalities and the FMI state machine; the model only
+ * validates its parameters at initialisation and steps.
+ *
+ * Sizes fixed at build time (number of cars, loads, contacts) are preprocessor options of
+ * config.h (-DN_CARS=3, ...). No Python.h: the FMU runs without a Python interpreter.
+ */
+#ifndef VTIM_NATIVE_MODEL_H
+#define VTIM_NATIVE_MODEL_H
+#include <stddef.h>
+
+#include "config.h" /* the model's ModelData, MODEL_IDENTIFIER, MAX_VARIABLES */
+
+typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN } VariableType; /* Boolean stored as int */
+typedef enum {
+    CAUSALITY_PARAMETER,            /* fixed: settable before initialisation ends */
+    CAUSALITY_CALCULATED_PARAMETER, /* fixed, set by the model */
+    CAUSALITY_INPUT,                /* continuous: settable at any time, outputs follow */
+    CAUSALITY_OUTPUT                /* continuous: computed by model_calculate */
+} Causality;
+
+typedef struct {
+    char name[48];        /* the FMI name, as the pythonfmu twin's */
+    VariableType type;
+    Causality causality;
+    size_t offset;        /* of its double (Real) or int (Integer, Boolean) in ModelData */
+} Variable;
+
+/* Fill `table` (room for MAX_VARIABLES) with the variables in value-reference order (value
+ * reference = index); return their number. */
+int model_variables(Variable *table);
+
+/* Start values of every variable (the defaults of the Python parameter dataclasses). */
+void model_defaults(ModelData *m);
+
+/* Check the parameters and build the operators (the set-up, at fmi2ExitInitializationMode).
+ * 0 on success; else a message naming the parameter, its value and what is allowed. */
+int model_initialize(ModelData *m, char *message, size_t size);
+
+/* The outputs for the inputs as they are now (called by the FMI layer before outputs are read
+ * after an input changed: direct feedthrough). */
+void model_calculate(ModelData *m);
+
+/* One communication step [t, t + h]. 0 on success, else (nothing changed) a message. */
+int model_do_step(ModelData *m, double t, double h, char *message, size_t size);
+
+#endif
