@@ -1,4 +1,4 @@
-/* The model interface of vtim's native FMUs: what a model (fmu_*/native/<model>/model.c)
+/* The model interface of vtim's native FMUs: what a model (model.c in a folder of fmu_vehicle/native or fmu_track/native)
  * gives the FMI layer (fmi2.c), which implements every fmi2 function once over it.
  *
  * A model is a plain struct ModelData (defined in its config.h, no pointers: the FMU state is a

@@ -1,0 +1,400 @@
+/* The linear vehicles (car, train) of the native FMUs: the set-up and the model interface
+ * (orchestrator/fmus/native/model.h), in C, after fmu_vehicle/model.py LinearVehicle.
+ *
+ * Set-up at initialisation (so every parameter stays settable before it): the car's M, C, K
+ * (car_matrices: M diagonal, C = Bᵀ diag(c) B, K = Bᵀ diag(k) B with the suspension incidence
+ * B), block-diagonal over the cars of a train; at the first step of a step size Δt, Newmark's
+ * propagator Y₁ = A Y + B f₁ (fmu_vehicle/newmark.py Newmark.propagator; Newmark 1959, β = 1/4,
+ * γ = 1/2) from a Cholesky factor of K_eff = K + 4/Δt² M + 2/Δt C, and the step operators of
+ * affine.h vehicle_step_c: b = B Sᵀ P₀, D = −B Sᵀ, the outputs' selection Q, their constants
+ * and the compliances S D. The step itself is affine.h, the code the Python extension runs.
+ *
+ * The including model.c defines, before including this file (its config.h has the sizes):
+ *   static void named_output(int k, char name[48], int *kind, int *dof);
+ * output k = 0 .. N_NAMED-1 of the model-specific outputs, as Car's/Train's named_dofs
+ * (kind KIND_U, KIND_V or KIND_A of DOF dof).
+ */
+#ifndef VTIM_LINEAR_VEHICLE_H
+#define VTIM_LINEAR_VEHICLE_H
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "affine.h"
+#include "model.h"
+
+
+static const char *const CAR_NAMES[N_CAR_PARAMETERS] = {"M_c", "M_t", "M_w", "J_c", "J_t", "k_p", "c_p", "k_s",
+                                                      "c_s", "l_c", "l_t", "wheel_radius", "g"};
+static const char *const CAR_UNITS[N_CAR_PARAMETERS] = {"kg", "kg", "kg", "kg*m^2", "kg*m^2", "N/m", "N*s/m", "N/m",
+                                                      "N*s/m", "m", "m", "m", "m/s^2"};
+/* fmu_vehicle/parameters.py CarParams' defaults (paper Table 2) */
+static const double CAR_DEFAULTS[N_CAR_PARAMETERS] = {31994.0, 3333.0, 1650.0, 2.1e6, 3.2e3, 2.36e6, 8.0e4, 0.8e6,
+                                                    1.0e5, 8.75, 1.25, 0.43, 9.81};
+enum { M_C, M_T, M_W, J_C, J_T, K_P, C_P, K_S, C_S, L_C, L_T, WHEEL_RADIUS, G };
+#define PAPER_SPEED (350.0 / 3.6)
+
+static void add_variable(Variable *table, int *n, const char *name, VariableType type, Causality causality, size_t offset)
+{
+    Variable *v = &table[(*n)++];
+    snprintf(v->name, sizeof v->name, "%s", name);
+    v->type = type;
+    v->causality = causality;
+    v->offset = offset;
+}
+
+/* The output names in the order of LinearVehicle._build_output_map, with the row of each in
+ * Y = [u; v; a] (-1: not a state entry). Returns their number (N_OUT). */
+static int output_map(char names[][48], int *rows)
+{
+    static const int WS_DOFS[4] = {6, 7, 8, 9};
+    int j = 0;
+#define WS_DOF(i) (10 * ((i) / 4) + WS_DOFS[(i) % 4])
+    for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].x", i + 1); rows[j] = -1; }
+    for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].z", i + 1); rows[j] = WS_DOF(i); }
+    for (int i = 0; i < NW; ++i)
+        for (int k = 0; k < NW; ++k, ++j) { snprintf(names[j], 48, "wheelset[%d].compliance[%d]", i + 1, k + 1); rows[j] = -1; }
+    for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].vz", i + 1); rows[j] = NDOF + WS_DOF(i); }
+    for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].az", i + 1); rows[j] = 2 * NDOF + WS_DOF(i); }
+    for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].static_load", i + 1); rows[j] = -1; }
+    for (int k = 0; k < N_NAMED; ++k, ++j) {
+        int kind, dof;
+        named_output(k, names[j], &kind, &dof);
+        rows[j] = kind * NDOF + dof;
+    }
+#undef WS_DOF
+    return j;
+}
+
+int model_variables(Variable *table)
+{
+    int n = 0;
+    for (int k = 0; k < N_CAR_PARAMETERS; ++k)
+        add_variable(table, &n, CAR_NAMES[k], TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car) + k * sizeof(double));
+#if IS_TRAIN
+    add_variable(table, &n, "car_length", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car_length));
+#endif
+    add_variable(table, &n, "speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, speed));
+    add_variable(table, &n, "x_start", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, x_start));
+    add_variable(table, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
+    add_variable(table, &n, "n_wheelsets", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_wheelsets));
+#if IS_TRAIN
+    add_variable(table, &n, "n_cars", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_cars));
+#endif
+    char name[48];
+    for (int i = 0; i < NW; ++i) {
+        snprintf(name, sizeof name, "wheelset[%d].force", i + 1);
+        add_variable(table, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + i * sizeof(double));
+    }
+    static char names[N_OUT][48];
+    static int rows[N_OUT];
+    output_map(names, rows);
+    for (int j = 0; j < N_OUT; ++j)
+        add_variable(table, &n, names[j], TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + j * sizeof(double));
+    return n;
+}
+
+static double static_wheelset_load(const double *car) { return (car[M_C] / 4.0 + car[M_T] / 2.0 + car[M_W]) * car[G]; }
+
+/* Distances of the wheelsets behind wheelset 1 (CarParams/TrainParams.wheelset_offsets), m. */
+static void wheelset_offsets(const ModelData *m, double *offsets)
+{
+    const double lc = m->car[L_C], lt = m->car[L_T];
+    const double car[4] = {0.0, 2.0 * lt, 2.0 * lc, 2.0 * (lc + lt)};
+    for (int i = 0; i < NW; ++i)
+        offsets[i] = N_CARS == 1 ? car[i] : (i / 4) * m->car_length + car[i % 4];
+}
+
+/* Constants of the outputs without a step pending: x = x_start − offset (+ speed·t), the static loads. */
+static void output_constants(ModelData *m)
+{
+    char names[N_OUT][48];
+    output_map(names, m->row);
+    double offsets[NW];
+    wheelset_offsets(m, offsets);
+    const double p0 = static_wheelset_load(m->car);
+    memset(m->const0, 0, sizeof m->const0);
+    memset(m->x_rate, 0, sizeof m->x_rate);
+    for (int i = 0; i < NW; ++i) {
+        m->const0[i] = m->x_start - offsets[i];
+        m->x_rate[i] = m->speed;
+        m->const0[NW + NW * NW + 3 * NW + i] = p0;
+        m->static_load[i] = p0;
+    }
+}
+
+void model_defaults(ModelData *m)
+{
+    memset(m, 0, sizeof *m);
+    memcpy(m->car, CAR_DEFAULTS, sizeof m->car);
+    m->car_length = 25.0;
+    m->speed = PAPER_SPEED;
+    m->x_start = 0.0;
+    m->feedthrough = 1;
+    m->n_wheelsets = NW;
+    m->n_cars = N_CARS;
+    output_constants(m);
+    for (int i = 0; i < NW; ++i)
+        m->force[i] = m->static_load[i];
+    model_calculate(m);
+}
+
+/* fmu_vehicle/parameters.py's checks, with its messages. */
+static int check_parameters(const ModelData *m, char *message, size_t size)
+{
+    for (int k = 0; k < N_CAR_PARAMETERS; ++k) {
+        const double v = m->car[k];
+        const int damping = k == C_P || k == C_S;
+        if (!isfinite(v)) {
+            snprintf(message, size, "%s = %.17g is not allowed; a finite real number is required", CAR_NAMES[k], v);
+            return 1;
+        }
+        if (damping ? v < 0.0 : v <= 0.0) {
+            snprintf(message, size, "%s = %.17g %s is not allowed; it must be %s", CAR_NAMES[k], v, CAR_UNITS[k],
+                     damping ? ">= 0" : "> 0");
+            return 1;
+        }
+    }
+    if (m->car[L_T] >= m->car[L_C]) {
+        snprintf(message, size, "l_t = %.17g m is not allowed with l_c = %.17g m; the half wheelbase l_t must be smaller "
+                 "than the half bogie spacing l_c (bogies would overlap)", m->car[L_T], m->car[L_C]);
+        return 1;
+    }
+#if IS_TRAIN
+    const double span = 2.0 * (m->car[L_C] + m->car[L_T]);
+    if (!isfinite(m->car_length) || m->car_length <= span) {
+        snprintf(message, size, "car_length = %.17g m is not allowed; it must exceed the outer wheelset span "
+                 "2(l_c + l_t) = %.17g m, or neighbouring cars would overlap", m->car_length, span);
+        return 1;
+    }
+#endif
+    if (!isfinite(m->speed) || m->speed < 0.0) {
+        snprintf(message, size, "speed = %.17g m/s is not allowed; it must be finite and >= 0", m->speed);
+        return 1;
+    }
+    if (!isfinite(m->x_start)) {
+        snprintf(message, size, "x_start = %.17g is not allowed; a finite real number is required", m->x_start);
+        return 1;
+    }
+    return 0;
+}
+
+/* One car's M (diagonal), C, K into the car's block of the NDOF x NDOF matrices at DOF `at`
+ * (fmu_vehicle/model.py car_incidence and car_matrices). */
+static void car_matrices(const double *p, int at, double *M, double *C, double *K)
+{
+    const double lc = p[L_C], lt = p[L_T];
+    const double B[6][10] = {
+        {-1.0, -lc, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0},  /* secondary, front bogie */
+        {-1.0, +lc, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0},  /* secondary, rear bogie */
+        {0.0, 0.0, -1.0, -lt, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0},  /* primary, wheelset 1 */
+        {0.0, 0.0, -1.0, +lt, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0},  /* primary, wheelset 2 */
+        {0.0, 0.0, 0.0, 0.0, -1.0, -lt, 0.0, 0.0, 1.0, 0.0},  /* primary, wheelset 3 */
+        {0.0, 0.0, 0.0, 0.0, -1.0, +lt, 0.0, 0.0, 0.0, 1.0}}; /* primary, wheelset 4 */
+    const double k[6] = {p[K_S], p[K_S], p[K_P], p[K_P], p[K_P], p[K_P]};
+    const double c[6] = {p[C_S], p[C_S], p[C_P], p[C_P], p[C_P], p[C_P]};
+    const double mass[10] = {p[M_C], p[J_C], p[M_T], p[J_T], p[M_T], p[J_T], p[M_W], p[M_W], p[M_W], p[M_W]};
+    for (int i = 0; i < 10; ++i) {
+        M[(at + i) * NDOF + at + i] = mass[i];
+        for (int j = 0; j < 10; ++j) {
+            double kij = 0.0, cij = 0.0;
+            for (int e = 0; e < 6; ++e) {
+                kij += B[e][i] * (k[e] * B[e][j]);
+                cij += B[e][i] * (c[e] * B[e][j]);
+            }
+            K[(at + i) * NDOF + at + j] = kij;
+            C[(at + i) * NDOF + at + j] = cij;
+        }
+    }
+}
+
+int model_initialize(ModelData *m, char *message, size_t size)
+{
+    if (check_parameters(m, message, size))
+        return 1;
+    memset(m->M, 0, sizeof m->M);
+    memset(m->C, 0, sizeof m->C);
+    memset(m->K, 0, sizeof m->K);
+    for (int car = 0; car < N_CARS; ++car)
+        car_matrices(m->car, 10 * car, m->M, m->C, m->K);
+    output_constants(m);
+    m->ops_dt = 0.0; /* the step operators follow at the first step */
+    m->t = 0.0;
+    memset(m->Y, 0, sizeof m->Y);
+    m->pending = 0;
+    model_calculate(m);
+    return 0;
+}
+
+/* In-place Cholesky factor (lower, row-major) of the symmetric positive definite n x n `a`.
+ * 0, or 1 if `a` is not positive definite. */
+static int cholesky(int n, double *a)
+{
+    for (int j = 0; j < n; ++j) {
+        double d = a[j * n + j];
+        for (int k = 0; k < j; ++k)
+            d -= a[j * n + k] * a[j * n + k];
+        if (!(d > 0.0))
+            return 1;
+        d = sqrt(d);
+        a[j * n + j] = d;
+        for (int i = j + 1; i < n; ++i) {
+            double s = a[i * n + j];
+            for (int k = 0; k < j; ++k)
+                s -= a[i * n + k] * a[j * n + k];
+            a[i * n + j] = s / d;
+        }
+    }
+    return 0;
+}
+
+/* x = (L Lᵀ)⁻¹ x for the factor L of cholesky(). */
+static void cholesky_solve(int n, const double *L, double *x)
+{
+    for (int i = 0; i < n; ++i) {
+        double s = x[i];
+        for (int k = 0; k < i; ++k)
+            s -= L[i * n + k] * x[k];
+        x[i] = s / L[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double s = x[i];
+        for (int k = i + 1; k < n; ++k)
+            s -= L[k * n + i] * x[k];
+        x[i] = s / L[i * n + i];
+    }
+}
+
+/* The step operators for step size dt, packed as affine.h vehicle_step_c wants them, and the
+ * outputs' gain Q D (fmu_vehicle/model.py LinearVehicle._operators). 0, or 1 with a message. */
+static int build_operators(ModelData *m, double dt, char *message, size_t size)
+{
+    static double L[NDOF * NDOF], Bu[NDOF * NDOF], H[NDOF * NY], B[NY * NDOF]; /* (large for the stack) */
+    const double a0 = 4.0 / (dt * dt), a1 = 2.0 / dt, a2 = 4.0 / dt;
+    for (int i = 0; i < NDOF; ++i)
+        for (int j = 0; j < NDOF; ++j) {
+            const double mij = i == j ? m->M[i * NDOF + i] : 0.0, cij = m->C[i * NDOF + j];
+            L[i * NDOF + j] = m->K[i * NDOF + j] + a0 * mij + a1 * cij;
+            H[i * NY + j] = a0 * mij + a1 * cij;           /* history = [4/Δt² M + 2/Δt C, 4/Δt M + C, M] */
+            H[i * NY + NDOF + j] = a2 * mij + cij;
+            H[i * NY + 2 * NDOF + j] = mij;
+        }
+    if (cholesky(NDOF, L)) {
+        snprintf(message, size, "K_eff = K + 4/dt^2 M + 2/dt C is not positive definite for dt = %.17g s", dt);
+        return 1;
+    }
+    double e[NDOF];
+    for (int j = 0; j < NDOF; ++j) { /* Bu = K_eff⁻¹, column by column */
+        memset(e, 0, sizeof e);
+        e[j] = 1.0;
+        cholesky_solve(NDOF, L, e);
+        for (int i = 0; i < NDOF; ++i)
+            Bu[i * NDOF + j] = e[i];
+    }
+    double *A = m->ops, *b = A + NY * NY, *D = b + NY, *Q = D + NY * NW, *cst = Q + N_OUT * NY, *x_rate = cst + N_OUT;
+    for (int i = 0; i < NDOF; ++i) {
+        for (int j = 0; j < NY; ++j) { /* Au = Bu history */
+            double s = 0.0;
+            for (int k = 0; k < NDOF; ++k)
+                s += Bu[i * NDOF + k] * H[k * NY + j];
+            A[i * NY + j] = s;
+        }
+        for (int j = 0; j < NY; ++j) { /* Aa = 4/Δt² (Au − [I 0 0]) − [0, 4/Δt I, I], Av = [0, I, Δt/2 I] + Δt/2 Aa */
+            const double Iu = j == i ? 1.0 : 0.0, Iv = j == NDOF + i ? 1.0 : 0.0, Ia = j == 2 * NDOF + i ? 1.0 : 0.0;
+            const double aa = a0 * (A[i * NY + j] - Iu) - (a2 * Iv + Ia);
+            A[(2 * NDOF + i) * NY + j] = aa;
+            A[(NDOF + i) * NY + j] = (Iv + 0.5 * dt * Ia) + 0.5 * dt * aa;
+        }
+        for (int j = 0; j < NDOF; ++j) { /* B = [Bu; Δt/2 Ba; Ba], Ba = 4/Δt² Bu */
+            const double ba = a0 * Bu[i * NDOF + j];
+            B[i * NDOF + j] = Bu[i * NDOF + j];
+            B[(2 * NDOF + i) * NDOF + j] = ba;
+            B[(NDOF + i) * NDOF + j] = 0.5 * dt * ba;
+        }
+    }
+    static const int WS_DOFS[4] = {6, 7, 8, 9};
+    for (int r = 0; r < NY; ++r) { /* b = B Sᵀ P₀, D = −B Sᵀ (S selects the wheelset DOFs) */
+        double s = 0.0;
+        for (int i = 0; i < NW; ++i) {
+            const double bi = B[r * NDOF + 10 * (i / 4) + WS_DOFS[i % 4]];
+            D[r * NW + i] = -bi;
+            s += bi * m->static_load[i];
+        }
+        b[r] = s;
+    }
+    memset(Q, 0, sizeof(double) * N_OUT * NY);
+    memcpy(cst, m->const0, sizeof m->const0);
+    memcpy(x_rate, m->x_rate, sizeof m->x_rate);
+    for (int j = 0; j < N_OUT; ++j)
+        if (m->row[j] >= 0)
+            Q[j * NY + m->row[j]] = 1.0;
+    for (int i = 0; i < NW; ++i) /* the compliance S D[:n_dof], in the outputs' constants */
+        for (int k = 0; k < NW; ++k)
+            cst[NW + NW + i * NW + k] = D[(10 * (i / 4) + WS_DOFS[i % 4]) * NW + k];
+    for (int j = 0; j < N_OUT; ++j) /* gain = Q D */
+        for (int k = 0; k < NW; ++k)
+            m->gain[j * NW + k] = m->row[j] >= 0 ? D[m->row[j] * NW + k] : 0.0;
+    m->ops_dt = dt;
+    return 0;
+}
+
+void model_calculate(ModelData *m)
+{
+    if (m->pending) { /* outputs(F) = base + (Q D) F */
+        affine_c(N_OUT, NW, m->gain, m->force, m->base, 0.0, NULL, m->out);
+        return;
+    }
+    for (int j = 0; j < N_OUT; ++j)
+        m->out[j] = (m->const0[j] + m->t * m->x_rate[j]) + (m->row[j] >= 0 ? m->Y[m->row[j]] : 0.0);
+}
+
+static int force_problem(const ModelData *m, char *message, size_t size)
+{
+    for (int i = 0; i < NW; ++i)
+        if (!isfinite(m->force[i])) {
+            snprintf(message, size, "wheelset[%d].force = %.17g N is not allowed; a finite force is required", i + 1,
+                     m->force[i]);
+            return 1;
+        }
+    return 0;
+}
+
+/* Whether dt is the operators' step size to 1e-9 of it (fmu_vehicle/newmark.py same_step). */
+static int same_step(double dt, double reference) { return fabs(dt - reference) <= 1e-9 * reference; }
+
+/* fmu_vehicle/slave_base.py VehicleSlave.do_step over LinearVehicle: with a step pending (direct
+ * feedthrough) commit it with the forces now set, then predict over [t, t + h]. */
+int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
+{
+    if (force_problem(m, message, size)) /* nothing changed */
+        return 1;
+    const double *D = m->ops + NY * NY + NY;
+    double Y[NY];
+    if (m->pending && m->ops_dt > 0.0 && h == m->ops_dt) { /* commit and predict, one call (affine.h) */
+        vehicle_step_c(NY, NW, N_OUT, m->ops, m->force, m->Y1, t + h, m->Y, m->Y1, m->base);
+        m->t = t;
+        return 0;
+    }
+    if (m->pending) { /* commit with the pending step's operators */
+        affine_c(NY, NW, D, m->force, m->Y1, 0.0, NULL, Y);
+        memcpy(m->Y, Y, sizeof Y);
+        m->pending = 0;
+    }
+    if (!(m->ops_dt > 0.0 && same_step(h, m->ops_dt)) && build_operators(m, h, message, size))
+        return 1;
+    const double dt = m->ops_dt;
+    m->t = t;
+    affine_c(NY, NY, m->ops, m->Y, m->ops + NY * NY, 0.0, NULL, m->Y1); /* predict */
+    affine_c(N_OUT, NY, m->ops + NY * NY + NY + NY * NW, m->Y1, m->ops + NY * NY + NY + NY * NW + N_OUT * NY, t + dt,
+             m->x_rate, m->base);
+    if (m->feedthrough) {
+        m->pending = 1;
+    } else { /* commit at once with the forces set before the step */
+        affine_c(NY, NW, D, m->force, m->Y1, 0.0, NULL, Y);
+        memcpy(m->Y, Y, sizeof Y);
+        m->t = t + dt;
+    }
+    return 0;
+}
+
+#endif

@@ -1,0 +1,32 @@
+/* ModelData of the linear vehicles (linear_vehicle.h), sized by the including config.h:
+ * N_CARS cars of 10 DOFs, 4 wheelsets each; N_NAMED model-specific outputs. */
+#ifndef VTIM_VEHICLE_DATA_H
+#define VTIM_VEHICLE_DATA_H
+
+#define N_CAR_PARAMETERS 13
+#define NDOF (10 * N_CARS)
+#define NW (4 * N_CARS)
+#define NY (3 * NDOF)
+#define N_OUT (5 * NW + NW * NW + N_NAMED)
+#define MAX_VARIABLES (N_CAR_PARAMETERS + 6 + NW + N_OUT)
+enum { KIND_U = 0, KIND_V = 1, KIND_A = 2 };
+
+typedef struct {
+    /* parameters (fmu_vehicle/parameters.py CarParams, car_length of TrainParams, Motion) */
+    double car[N_CAR_PARAMETERS], car_length, speed, x_start;
+    int feedthrough, n_wheelsets, n_cars;
+    /* inputs and outputs */
+    double force[NW], out[N_OUT];
+    /* the set-up */
+    double M[NDOF * NDOF], C[NDOF * NDOF], K[NDOF * NDOF], static_load[NW];
+    int row[N_OUT];                      /* each output's entry of Y = [u; v; a], -1 if none */
+    double const0[N_OUT], x_rate[N_OUT]; /* outputs without a step pending: const0 + t x_rate + Y[row] */
+    double ops_dt;                       /* the step size of ops, 0 before the first step */
+    double ops[NY * NY + NY + NY * NW + N_OUT * NY + 2 * N_OUT]; /* [A, b, D, Q, const, x_rate] (affine.h) */
+    double gain[N_OUT * NW];             /* Q D */
+    /* the state */
+    double t, Y[NY], Y1[NY], base[N_OUT];
+    int pending;                         /* a predicted step Y1 waits for its end-of-step forces */
+} ModelData;
+
+#endif
