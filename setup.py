@@ -9,7 +9,7 @@ from setuptools import Extension, setup
 
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]
 TRACK = ["fmu_track/track_core.h", "fmu_track/contact_core.h", "fmu_track/interp.h"]
-VEHICLE = ["fmu_vehicle/affine.h"]
+VEHICLE = ["fmu_vehicle/affine.h", "fmu_vehicle/newmark_core.h"]
 setup(ext_modules=[Extension("fmu_track._kernels", ["fmu_track/_kernels.c"], depends=TRACK, optional=True,
                              extra_compile_args=FLAGS),
                    Extension("fmu_vehicle._kernels", ["fmu_vehicle/_kernels.c"], depends=VEHICLE, optional=True,

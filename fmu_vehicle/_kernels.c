@@ -3,6 +3,7 @@
 #include <Python.h>
 
 #include "affine.h"
+#include "newmark_core.h"
 
 #define D ((Py_ssize_t)sizeof(double))
 
@@ -86,7 +87,34 @@ static PyObject *py_vehicle_step(PyObject *self, PyObject *const *args, Py_ssize
     return PyBool_FromLong(stepped);
 }
 
+/* newmark_propagator(M, C, K, dt, A, B) -> whether K_eff is positive definite (newmark_core.h;
+ * n from M (n x n), A 3n x 3n and B 3n x n written) */
+static PyObject *py_newmark_propagator(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_buffer b[5];
+    int used[5];
+    double dt;
+    if (parse("newmark_propagator", args, nargs, 6, 4, -1, &dt, b, used) < 0)
+        return NULL;
+    const Py_ssize_t n = (Py_ssize_t)(sqrt((double)(b[0].len / D)) + 0.5);
+    const int ok = b[0].len == n * n * D && b[1].len == n * n * D && b[2].len == n * n * D &&
+                   b[3].len == 9 * n * n * D && b[4].len == 3 * n * n * D;
+    double *work = ok ? PyMem_Malloc((size_t)(5 * n * n + n) * sizeof(double)) : NULL;
+    const int factored = work && newmark_propagator_c(n, b[0].buf, b[1].buf, b[2].buf, dt, b[3].buf, b[4].buf, work) == 0;
+    PyMem_Free(work);
+    release(b, used, 5);
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "newmark_propagator: buffer sizes do not match");
+        return NULL;
+    }
+    if (!work)
+        return PyErr_NoMemory();
+    return PyBool_FromLong(factored);
+}
+
 static PyMethodDef methods[] = {
+    {"newmark_propagator", (PyCFunction)(void (*)(void))py_newmark_propagator, METH_FASTCALL,
+     "newmark_propagator(M, C, K, dt, A, B): Newmark's step [u1; v1; a1] = A [u; v; a] + B f1"},
     {"vehicle_step", (PyCFunction)(void (*)(void))py_vehicle_step, METH_FASTCALL,
      "vehicle_step(ops, F, Y1, t_end, Y, Y1_next, base): commit the pending step for F, predict the next"},
     {"affine", (PyCFunction)(void (*)(void))py_affine, METH_FASTCALL,

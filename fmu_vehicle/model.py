@@ -235,7 +235,7 @@ class LinearVehicle:
             const = self._const.copy()
             const[self._comp_pos] = compliance.ravel()
             ops = self._ops[dt] = {name: np.ascontiguousarray(value) for name, value in (
-                ("A", A), ("b", B @ self._f_static), ("D", D), ("compliance", compliance), ("const", const),
+                ("A", A), ("b", self._plus(np.zeros(B.shape[0]), B, self._f_static)), ("D", D), ("compliance", compliance), ("const", const),
                 ("gain", self._Q @ D))}
             ops["dt"] = dt
             ops["packed"] = np.concatenate([ops[name].ravel() for name in ("A", "b", "D")]

@@ -13,12 +13,20 @@ K_eff is factorised (Cholesky: it is symmetric positive definite whenever M is, 
 free-floating structure with singular K) once per step size and cached. For small systems
 stepped many times, :meth:`Newmark.propagator` turns that factor into the step as one affine
 map of the state Y = [u; v; a]: Y₁ = A Y + B f₁ (the same step, a matrix product instead of a
-triangular solve per step).
+triangular solve per step). Where fmu_vehicle/_kernels.c is built, the propagator is computed by
+its C core (newmark_core.h), the code the native vehicle FMUs run, so both step with the same bits.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
+
+try:  # the compiled set-up (fmu_vehicle/_kernels.c over newmark_core.h); absent where not built
+    from ._kernels import newmark_propagator as _compiled_propagator
+except ImportError:
+    _compiled_propagator = None
 
 
 def same_step(dt: float, reference: float) -> bool:
@@ -65,8 +73,16 @@ class Newmark:
         return u1, v1, a1
 
     def propagator(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(A, B) with [u₁; v₁; a₁] = A [u; v; a] + B f₁ for step size ``dt`` (not cached)."""
+        """(A, B) with [u₁; v₁; a₁] = A [u; v; a] + B f₁ for step size ``dt`` (not cached): by
+        newmark_core.h where built (not with ``VTIM_KERNELS=numpy``), else by LAPACK."""
         n = self.M.shape[0]
+        if _compiled_propagator is not None and os.environ.get("VTIM_KERNELS") != "numpy":
+            if not (dt > 0.0 and np.isfinite(dt)):
+                raise ValueError(f"step size dt = {dt!r} s is not allowed; it must be finite and > 0")
+            A, B = np.empty((3 * n, 3 * n)), np.empty((3 * n, n))
+            if not _compiled_propagator(*(np.ascontiguousarray(m) for m in (self.M, self.C, self.K)), dt, A, B):
+                raise np.linalg.LinAlgError(f"K_eff for dt = {dt!r} s is not positive definite")
+            return A, B
         I = np.eye(n)
         history = np.hstack([(4.0 / dt**2) * self.M + (2.0 / dt) * self.C, (4.0 / dt) * self.M + self.C, self.M])
         Bu = self.solve(dt, I)  # u₁ = K_eff⁻¹ (f₁ + history @ Y)

@@ -42,6 +42,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     run.add_argument("--distance", type=float, help="override run.distance_m")
     run.add_argument("--coupling", help="override run.coupling (auto, feedthrough, rollback, jacobi, gauss-seidel, "
                                         "monolithic; auto: the best scheme the two FMUs support)")
+    run.add_argument("--fmus", choices=("python", "native"), help="override run.fmus: build the built-in FMUs "
+                     "with pythonfmu (default) or in C, without Python at run time (docs/native-fmus.md)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument("--resume", metavar="DIR", help="go on with the interrupted or killed run in DIR from its last "
                                                      "checkpoint (bit-identical to an uninterrupted run)")
@@ -88,7 +90,7 @@ def _run(args) -> int:
     every = every or None
     if args.resume:
         given = [name for name, value in (("SCENARIO", args.scenario), ("--out", args.out), ("--distance", args.distance),
-                                          ("--coupling", args.coupling), ("--max-steps", args.max_steps)) if value is not None]
+                                          ("--coupling", args.coupling), ("--fmus", args.fmus), ("--max-steps", args.max_steps)) if value is not None]
         if given:
             raise ScenarioError(f"--resume {args.resume} takes the run's own scenario and folder; drop {', '.join(given)}")
         result = resume(Path(args.resume), progress=not args.no_progress, checkpoint_s=every)
@@ -103,6 +105,8 @@ def _run(args) -> int:
         overrides["distance_m"] = args.distance
     if args.coupling is not None:
         overrides["coupling"] = args.coupling
+    if args.fmus is not None:
+        overrides["fmus"] = args.fmus
     if args.max_steps is not None:
         if args.max_steps < 1:
             raise ScenarioError(f"--max-steps {args.max_steps} is not allowed: a whole number >= 1")

@@ -7,6 +7,7 @@ import resource
 import shutil
 import signal
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from .coupling.driver import Coupler, make_in_process_slave, open_pair
 from .errors import ScenarioError
 from .fmus.build import SHIPPED, ensure_built
 from .fmus.instance import not_settable, wrong_type
+from .fmus.native_build import NATIVE, ensure_built_native
 from .interrupts import Interrupted, Signals as _Signals
 from .results import checkpoint
 from .results.plots import plot
@@ -29,8 +31,14 @@ STRETCH = 500
 long (≈ 15–50 ms)."""
 
 
-def resolve_fmu(name: str, options: dict) -> Path:
-    """A built-in FMU name (built or taken from the cache) or a path to an FMU file."""
+def resolve_fmu(name: str, options: dict, kind: str = "python") -> Path:
+    """A built-in FMU name (built as ``kind``, ``python`` or ``native``, or taken from the
+    cache) or a path to an FMU file. A built-in FMU without a native build yet (the track)
+    runs as pythonfmu, and a warning says so."""
+    if name in SHIPPED and kind == "native":
+        if name in NATIVE:
+            return ensure_built_native(name, **options)
+        warnings.warn(f"FMU {name!r} has no native build yet; it runs as pythonfmu (native: {', '.join(NATIVE)})")
     if name in SHIPPED:
         return ensure_built(name, **options)
     path = Path(name)
@@ -149,8 +157,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         cores = _monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
     else:
-        vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
-        track_fmu = resolve_fmu(scenario.track, track_options(scenario))
+        vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
+        track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus)
         pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
                          scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,
                          track_parameters=scenario.track_parameters)

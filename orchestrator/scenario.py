@@ -18,6 +18,10 @@ from .coupling.schemes import AUTO, SCHEMES
 from .errors import ScenarioError
 
 
+FMU_KINDS = ("python", "native")
+"""What the built-in FMUs are built as (``run.fmus``): pythonfmu (the default) or native C."""
+
+
 @dataclass(frozen=True)
 class Scenario:
     vehicle: str = "car"  # built-in FMU name (car, train, moving-loads) or a path to an FMU
@@ -31,6 +35,7 @@ class Scenario:
     dt_s: float = 1e-4
     x_start_m: float = 0.0
     coupling: str = AUTO  # or a scheme of orchestrator.coupling.schemes; auto: the best the two FMUs support
+    fmus: str = "python"  # the kind of the built-in FMUs: "python" (pythonfmu) or "native" (C, docs/native-fmus.md)
     mode: str = "moving"  # or "fixed-point": the vehicle stands, the irregularity moves (FPE)
     extrapolate: bool = False
     irregularity: dict = field(default_factory=lambda: {"type": "psd", "psd": "china-ballastless", "seed": 1})
@@ -58,6 +63,8 @@ class Scenario:
             raise ScenarioError("speed = 0 needs run.duration_s: with a standing vehicle a distance means nothing")
         if self.coupling not in (AUTO, *SCHEMES):
             raise ScenarioError(f"run.coupling = {_show(self.coupling)} is not allowed: choose one of {', '.join((AUTO, *SCHEMES))}")
+        if self.fmus not in FMU_KINDS:
+            raise ScenarioError(f"run.fmus = {_show(self.fmus)} is not allowed: choose one of {', '.join(FMU_KINDS)}")
         if self.mode not in ("moving", "fixed-point"):
             raise ScenarioError(f"run.mode = {_show(self.mode)} is not allowed: choose moving or fixed-point")
         if not (isinstance(self.output_every, int) and not isinstance(self.output_every, bool) and self.output_every >= 1):
@@ -173,6 +180,7 @@ _SECTIONS = {
     "run": {"speed_kmh": ("speed_m_s", _NON_NEGATIVE), "speed_m_s": ("speed_m_s", _NON_NEGATIVE),
             "distance_m": ("distance_m", _POSITIVE), "duration_s": ("duration_s", _POSITIVE),
             "dt_s": ("dt_s", _POSITIVE), "x_start_m": ("x_start_m", _NUMBER), "coupling": ("coupling", _TEXT),
+            "fmus": ("fmus", _TEXT),
             "extrapolate": ("extrapolate", _BOOL), "mode": ("mode", _TEXT), "max_steps": ("max_steps", _WHOLE)},
     "irregularity": None,
     "output": {"every": ("output_every", _WHOLE), "statistics_from_m": ("statistics_from_m", _NON_NEGATIVE),

@@ -4,8 +4,7 @@
  * Set-up at initialisation (so every parameter stays settable before it): the car's M, C, K
  * (car_matrices: M diagonal, C = Bᵀ diag(c) B, K = Bᵀ diag(k) B with the suspension incidence
  * B), block-diagonal over the cars of a train; at the first step of a step size Δt, Newmark's
- * propagator Y₁ = A Y + B f₁ (fmu_vehicle/newmark.py Newmark.propagator; Newmark 1959, β = 1/4,
- * γ = 1/2) from a Cholesky factor of K_eff = K + 4/Δt² M + 2/Δt C, and the step operators of
+ * propagator Y₁ = A Y + B f₁ (newmark_core.h, which the Python extension runs too), and the step operators of
  * affine.h vehicle_step_c: b = B Sᵀ P₀, D = −B Sᵀ, the outputs' selection Q, their constants
  * and the compliances S D. The step itself is affine.h, the code the Python extension runs.
  *
@@ -22,6 +21,7 @@
 
 #include "affine.h"
 #include "model.h"
+#include "newmark_core.h"
 
 
 static const char *const CAR_NAMES[N_CAR_PARAMETERS] = {"M_c", "M_t", "M_w", "J_c", "J_t", "k_p", "c_p", "k_s",
@@ -226,102 +226,24 @@ int model_initialize(ModelData *m, char *message, size_t size)
     return 0;
 }
 
-/* In-place Cholesky factor (lower, row-major) of the symmetric positive definite n x n `a`.
- * 0, or 1 if `a` is not positive definite. */
-static int cholesky(int n, double *a)
-{
-    for (int j = 0; j < n; ++j) {
-        double d = a[j * n + j];
-        for (int k = 0; k < j; ++k)
-            d -= a[j * n + k] * a[j * n + k];
-        if (!(d > 0.0))
-            return 1;
-        d = sqrt(d);
-        a[j * n + j] = d;
-        for (int i = j + 1; i < n; ++i) {
-            double s = a[i * n + j];
-            for (int k = 0; k < j; ++k)
-                s -= a[i * n + k] * a[j * n + k];
-            a[i * n + j] = s / d;
-        }
-    }
-    return 0;
-}
-
-/* x = (L Lᵀ)⁻¹ x for the factor L of cholesky(). */
-static void cholesky_solve(int n, const double *L, double *x)
-{
-    for (int i = 0; i < n; ++i) {
-        double s = x[i];
-        for (int k = 0; k < i; ++k)
-            s -= L[i * n + k] * x[k];
-        x[i] = s / L[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; --i) {
-        double s = x[i];
-        for (int k = i + 1; k < n; ++k)
-            s -= L[k * n + i] * x[k];
-        x[i] = s / L[i * n + i];
-    }
-}
-
 /* The step operators for step size dt, packed as affine.h vehicle_step_c wants them, and the
  * outputs' gain Q D (fmu_vehicle/model.py LinearVehicle._operators). 0, or 1 with a message. */
 static int build_operators(ModelData *m, double dt, char *message, size_t size)
 {
-    static double L[NDOF * NDOF], Bu[NDOF * NDOF], H[NDOF * NY], B[NY * NDOF]; /* (large for the stack) */
-    const double a0 = 4.0 / (dt * dt), a1 = 2.0 / dt, a2 = 4.0 / dt;
-    for (int i = 0; i < NDOF; ++i)
-        for (int j = 0; j < NDOF; ++j) {
-            const double mij = i == j ? m->M[i * NDOF + i] : 0.0, cij = m->C[i * NDOF + j];
-            L[i * NDOF + j] = m->K[i * NDOF + j] + a0 * mij + a1 * cij;
-            H[i * NY + j] = a0 * mij + a1 * cij;           /* history = [4/Δt² M + 2/Δt C, 4/Δt M + C, M] */
-            H[i * NY + NDOF + j] = a2 * mij + cij;
-            H[i * NY + 2 * NDOF + j] = mij;
-        }
-    if (cholesky(NDOF, L)) {
+    static double B[NY * NDOF], work[5 * NDOF * NDOF + NDOF], f_static[NDOF], zeros[NY]; /* (large for the stack) */
+    double *A = m->ops, *b = A + NY * NY, *D = b + NY, *Q = D + NY * NW, *cst = Q + N_OUT * NY, *x_rate = cst + N_OUT;
+    if (newmark_propagator_c(NDOF, m->M, m->C, m->K, dt, A, B, work)) {
         snprintf(message, size, "K_eff = K + 4/dt^2 M + 2/dt C is not positive definite for dt = %.17g s", dt);
         return 1;
     }
-    double e[NDOF];
-    for (int j = 0; j < NDOF; ++j) { /* Bu = K_eff⁻¹, column by column */
-        memset(e, 0, sizeof e);
-        e[j] = 1.0;
-        cholesky_solve(NDOF, L, e);
-        for (int i = 0; i < NDOF; ++i)
-            Bu[i * NDOF + j] = e[i];
-    }
-    double *A = m->ops, *b = A + NY * NY, *D = b + NY, *Q = D + NY * NW, *cst = Q + N_OUT * NY, *x_rate = cst + N_OUT;
-    for (int i = 0; i < NDOF; ++i) {
-        for (int j = 0; j < NY; ++j) { /* Au = Bu history */
-            double s = 0.0;
-            for (int k = 0; k < NDOF; ++k)
-                s += Bu[i * NDOF + k] * H[k * NY + j];
-            A[i * NY + j] = s;
-        }
-        for (int j = 0; j < NY; ++j) { /* Aa = 4/Δt² (Au − [I 0 0]) − [0, 4/Δt I, I], Av = [0, I, Δt/2 I] + Δt/2 Aa */
-            const double Iu = j == i ? 1.0 : 0.0, Iv = j == NDOF + i ? 1.0 : 0.0, Ia = j == 2 * NDOF + i ? 1.0 : 0.0;
-            const double aa = a0 * (A[i * NY + j] - Iu) - (a2 * Iv + Ia);
-            A[(2 * NDOF + i) * NY + j] = aa;
-            A[(NDOF + i) * NY + j] = (Iv + 0.5 * dt * Ia) + 0.5 * dt * aa;
-        }
-        for (int j = 0; j < NDOF; ++j) { /* B = [Bu; Δt/2 Ba; Ba], Ba = 4/Δt² Bu */
-            const double ba = a0 * Bu[i * NDOF + j];
-            B[i * NDOF + j] = Bu[i * NDOF + j];
-            B[(2 * NDOF + i) * NDOF + j] = ba;
-            B[(NDOF + i) * NDOF + j] = 0.5 * dt * ba;
-        }
-    }
     static const int WS_DOFS[4] = {6, 7, 8, 9};
-    for (int r = 0; r < NY; ++r) { /* b = B Sᵀ P₀, D = −B Sᵀ (S selects the wheelset DOFs) */
-        double s = 0.0;
-        for (int i = 0; i < NW; ++i) {
-            const double bi = B[r * NDOF + 10 * (i / 4) + WS_DOFS[i % 4]];
-            D[r * NW + i] = -bi;
-            s += bi * m->static_load[i];
-        }
-        b[r] = s;
-    }
+    memset(f_static, 0, sizeof f_static); /* f = Sᵀ P₀ (S selects the wheelset DOFs) */
+    for (int i = 0; i < NW; ++i)
+        f_static[10 * (i / 4) + WS_DOFS[i % 4]] = m->static_load[i];
+    affine_c(NY, NDOF, B, f_static, zeros, 0.0, NULL, b); /* b = B Sᵀ P₀, as LinearVehicle._operators */
+    for (int r = 0; r < NY; ++r) /* D = −B Sᵀ */
+        for (int i = 0; i < NW; ++i)
+            D[r * NW + i] = -B[r * NDOF + 10 * (i / 4) + WS_DOFS[i % 4]];
     memset(Q, 0, sizeof(double) * N_OUT * NY);
     memcpy(cst, m->const0, sizeof m->const0);
     memcpy(x_rate, m->x_rate, sizeof m->x_rate);

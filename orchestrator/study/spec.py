@@ -282,8 +282,8 @@ def _fmu_parameters(scenario, side: str) -> dict:
     from ..errors import InterfaceError
     from ..run import resolve_fmu, track_options
 
-    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build) if side == "vehicle"
-           else resolve_fmu(scenario.track, track_options(scenario)))
+    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus) if side == "vehicle"
+           else resolve_fmu(scenario.track, track_options(scenario), scenario.fmus))
     try:
         md = read_model_description(str(fmu), validate=False)
     except Exception as exc:  # fmpy raises bare Exceptions for broken files
