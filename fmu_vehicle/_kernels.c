@@ -99,7 +99,7 @@ static PyObject *py_newmark_propagator(PyObject *self, PyObject *const *args, Py
     const Py_ssize_t n = (Py_ssize_t)(sqrt((double)(b[0].len / D)) + 0.5);
     const int ok = b[0].len == n * n * D && b[1].len == n * n * D && b[2].len == n * n * D &&
                    b[3].len == 9 * n * n * D && b[4].len == 3 * n * n * D;
-    double *work = ok ? PyMem_Malloc((size_t)(5 * n * n + n) * sizeof(double)) : NULL;
+    double *work = ok ? PyMem_Malloc((size_t)NEWMARK_WORK(n) * sizeof(double)) : NULL;
     const int factored = work && newmark_propagator_c(n, b[0].buf, b[1].buf, b[2].buf, dt, b[3].buf, b[4].buf, work) == 0;
     PyMem_Free(work);
     release(b, used, 5);

@@ -88,7 +88,10 @@ class Newmark:
         Bu = self.solve(dt, I)  # u₁ = K_eff⁻¹ (f₁ + history @ Y)
         Au = Bu @ history
         Z = np.zeros((n, n))
-        Aa = (4.0 / dt**2) * (Au - np.hstack([I, Z, Z])) - np.hstack([Z, (4.0 / dt) * I, I])
+        # a₁ = 4/Δt² (u₁ − u) − 4/Δt v − a with Bu K_eff = I cancelling the identities exactly
+        # (newmark_core.h: the form as it reads loses ~4e-11 of the entries at Δt = 0.1 ms)
+        Aa = -(Bu @ np.hstack([(4.0 / dt**2) * self.K, (4.0 / dt) * self.K + (4.0 / dt**2) * self.C,
+                               self.K + (2.0 / dt) * self.C]))
         Ba = (4.0 / dt**2) * Bu
         Av = np.hstack([Z, I, 0.5 * dt * I]) + 0.5 * dt * Aa
         Bv = 0.5 * dt * Ba

@@ -2,9 +2,13 @@
  * Newmark 1959, average acceleration β = 1/4, γ = 1/2):
  *
  *   [u₁; v₁; a₁] = A [u; v; a] + B f₁,   K_eff = K + 4/Δt² M + 2/Δt C,   Bu = K_eff⁻¹,
- *   Au = Bu [4/Δt² M + 2/Δt C, 4/Δt M + C, M],   Aa = 4/Δt² (Au − [I 0 0]) − [0, 4/Δt I, I],
+ *   Au = Bu [4/Δt² M + 2/Δt C, 4/Δt M + C, M],   Aa = −Bu [4/Δt² K, 4/Δt K + 4/Δt² C, K + 2/Δt C],
  *   Ba = 4/Δt² Bu,   Av = [0, I, Δt/2 I] + Δt/2 Aa,   Bv = Δt/2 Ba.
  *
+ * Aa is Newmark's a₁ = 4/Δt² (u₁ − u) − 4/Δt v − a with Bu K_eff = I used to cancel the
+ * identities exactly: 4/Δt² (Au − [I 0 0]) − [0, 4/Δt I, I] computed as it reads loses about
+ * 4/Δt² Δt²-scaled digits to cancellation (4e-11 of the entries at Δt = 0.1 ms, against an
+ * exact rational reference), this form none (3e-16).
  * The set-up of the vehicle's step operators: the Python extension (fmu_vehicle/_kernels.c,
  * which Newmark.propagator calls where built) and the native FMUs (fmu_vehicle/native) run this
  * very code, so the pythonfmu and the native vehicle step with the same bits. Sums run in
@@ -55,13 +59,14 @@ static void cholesky_solve_c(ptrdiff_t n, const double *L, double *x)
 }
 
 /* A (3n x 3n) and B (3n x n), row-major, for M, C, K (n x n) and step size dt. `work` holds
- * 2 n² + 3 n² + n doubles. 0, or 1 if K_eff is not positive definite. */
+ * NEWMARK_WORK(n) doubles. 0, or 1 if K_eff is not positive definite. */
+#define NEWMARK_WORK(n) (8 * (n) * (n) + (n))
 __attribute__((unused)) static int newmark_propagator_c(ptrdiff_t n, const double *M, const double *C, const double *K,
                                                         double dt, double *A, double *B, double *work)
 {
     const ptrdiff_t ny = 3 * n;
     const double a0 = 4.0 / (dt * dt), a1 = 2.0 / dt, a2 = 4.0 / dt;
-    double *L = work, *Bu = L + n * n, *H = Bu + n * n, *e = H + n * ny;
+    double *L = work, *Bu = L + n * n, *H = Bu + n * n, *G = H + n * ny, *e = G + n * ny;
     for (ptrdiff_t i = 0; i < n; ++i)
         for (ptrdiff_t j = 0; j < n; ++j) {
             const double m = M[i * n + j], c = C[i * n + j];
@@ -69,6 +74,10 @@ __attribute__((unused)) static int newmark_propagator_c(ptrdiff_t n, const doubl
             H[i * ny + j] = a0 * m + a1 * c; /* the history [4/Δt² M + 2/Δt C, 4/Δt M + C, M] */
             H[i * ny + n + j] = a2 * m + c;
             H[i * ny + 2 * n + j] = m;
+            const double k = K[i * n + j];
+            G[i * ny + j] = a0 * k; /* −Aa = Bu [4/Δt² K, 4/Δt K + 4/Δt² C, K + 2/Δt C] */
+            G[i * ny + n + j] = a2 * k + a0 * c;
+            G[i * ny + 2 * n + j] = k + a1 * c;
         }
     if (cholesky_c(n, L))
         return 1;
@@ -81,14 +90,15 @@ __attribute__((unused)) static int newmark_propagator_c(ptrdiff_t n, const doubl
     }
     for (ptrdiff_t i = 0; i < n; ++i) {
         for (ptrdiff_t j = 0; j < ny; ++j) {
-            double s = 0.0;
-            for (ptrdiff_t k = 0; k < n; ++k)
+            double s = 0.0, g = 0.0;
+            for (ptrdiff_t k = 0; k < n; ++k) {
                 s += Bu[i * n + k] * H[k * ny + j];
+                g += Bu[i * n + k] * G[k * ny + j];
+            }
+            const double Iv = j == n + i, Ia = j == 2 * n + i;
             A[i * ny + j] = s;
-            const double Iu = j == i, Iv = j == n + i, Ia = j == 2 * n + i;
-            const double aa = a0 * (s - Iu) - (a2 * Iv + Ia);
-            A[(2 * n + i) * ny + j] = aa;
-            A[(n + i) * ny + j] = (Iv + 0.5 * dt * Ia) + 0.5 * dt * aa;
+            A[(2 * n + i) * ny + j] = -g;
+            A[(n + i) * ny + j] = (Iv + 0.5 * dt * Ia) + 0.5 * dt * -g;
         }
         for (ptrdiff_t j = 0; j < n; ++j) {
             const double ba = a0 * Bu[i * n + j];

@@ -500,3 +500,52 @@ def test_write_response_is_contact_response_in_table_order(kernel, track):
         assert names == list(SlabTrack.RESPONSES[:len(names)]) and len(names) == (3 if track.rigid_slab else 5)
         assert np.array_equal(out[:4 * len(names)], np.concatenate([response[name] for name in names]))
         assert (out[4 * len(names):] == -7.0).all()
+
+
+def _exact_propagator_rows(M, C, K, dt):
+    """Newmark's acceleration rows Aa = 4/Δt² (Bu H − [I 0 0]) − [0, 4/Δt I, I] in exact rational
+    arithmetic from the float matrices (Bu = K_eff⁻¹ by Gauss–Jordan, H the history), as floats."""
+    from fractions import Fraction
+
+    n = len(M)
+    Mf, Cf, Kf = ([[Fraction(float(x)) for x in row] for row in m] for m in (M, C, K))
+    d = Fraction(dt)
+    a0, a1, a2 = 4 / d**2, 2 / d, 4 / d
+    aug = [[Kf[i][j] + a0 * Mf[i][j] + a1 * Cf[i][j] for j in range(n)] + [Fraction(int(i == j)) for j in range(n)]
+           for i in range(n)]
+    for c in range(n):
+        p = next(r for r in range(c, n) if aug[r][c] != 0)
+        aug[c], aug[p] = aug[p], aug[c]
+        aug[c] = [x / aug[c][c] for x in aug[c]]
+        for r in range(n):
+            if r != c and aug[r][c] != 0:
+                f = aug[r][c]
+                aug[r] = [x - f * y for x, y in zip(aug[r], aug[c])]
+    Bu = [row[n:] for row in aug]
+    H = [[a0 * Mf[i][j] + a1 * Cf[i][j] for j in range(n)] + [a2 * Mf[i][j] + Cf[i][j] for j in range(n)]
+         + [Mf[i][j] for j in range(n)] for i in range(n)]
+    Au = [[sum(Bu[i][k] * H[k][j] for k in range(n)) for j in range(3 * n)] for i in range(n)]
+    return np.array([[float(a0 * (Au[i][j] - (j == i)) - a2 * (j == n + i) - (j == 2 * n + i)) for j in range(3 * n)]
+                     for i in range(n)])
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "compiled"])
+def test_vehicle_propagator_against_exact_arithmetic(kernel, monkeypatch):
+    """Newmark's propagator of the car (newmark_core.h where built, else numpy) against the same
+    formula in exact rational arithmetic: the acceleration rows, where computing the formula as
+    it reads cancels ~4e-11 of the entries away at Δt = 0.1 ms, agree to 1e-14 of the largest."""
+    from fmu_vehicle import newmark
+    from fmu_vehicle.model import car_matrices
+    from fmu_vehicle.parameters import CarParams
+
+    if kernel == "compiled" and newmark._compiled_propagator is None:
+        pytest.skip("fmu_vehicle._kernels not built (no C compiler)")
+    monkeypatch.setenv(kernels.KERNELS_ENV, kernel)
+    M, C, K = car_matrices(CarParams())
+    exact = _exact_propagator_rows(M, C, K, DT)
+    A, B = newmark.Newmark(M, C, K).propagator(DT)
+    assert np.max(np.abs(A[20:] - exact)) <= 1e-14 * np.max(np.abs(exact))
+    u0, v0, a0, f1 = (np.sin(np.arange(10.0) + k) * s for k, s in enumerate((1e-3, 1e-2, 1.0, 1e4)))
+    u1, v1, a1 = newmark.Newmark(M, C, K).step(u0, v0, a0, f1, DT)  # the direct solve, another method
+    Y1 = A @ np.concatenate([u0, v0, a0]) + B @ f1
+    assert np.max(np.abs(Y1[:10] - u1)) <= 1e-14 * np.max(np.abs(u1))

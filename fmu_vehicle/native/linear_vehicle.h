@@ -230,7 +230,7 @@ int model_initialize(ModelData *m, char *message, size_t size)
  * outputs' gain Q D (fmu_vehicle/model.py LinearVehicle._operators). 0, or 1 with a message. */
 static int build_operators(ModelData *m, double dt, char *message, size_t size)
 {
-    static double B[NY * NDOF], work[5 * NDOF * NDOF + NDOF], f_static[NDOF], zeros[NY]; /* (large for the stack) */
+    static double B[NY * NDOF], work[NEWMARK_WORK(NDOF)], f_static[NDOF], zeros[NY]; /* (large for the stack) */
     double *A = m->ops, *b = A + NY * NY, *D = b + NY, *Q = D + NY * NW, *cst = Q + N_OUT * NY, *x_rate = cst + N_OUT;
     if (newmark_propagator_c(NDOF, m->M, m->C, m->K, dt, A, B, work)) {
         snprintf(message, size, "K_eff = K + 4/dt^2 M + 2/dt C is not positive definite for dt = %.17g s", dt);
