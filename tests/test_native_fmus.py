@@ -1,0 +1,291 @@
+"""The native FMUs (docs/native-fmus.md): C FMUs with no Python at run time, checked against
+their pythonfmu twins.
+
+Only native FMUs are loaded in this process (they hold no Python, so the interpreter-exit abort
+of pythonfmu FMUs cannot happen); every run with a pythonfmu FMU goes through ``vtim run`` in a
+subprocess. Skipped where no C compiler is found.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from orchestrator.errors import BuildError, FmuError
+from orchestrator.fmus import native_build
+from orchestrator.fmus.build import ensure_built
+from orchestrator.fmus.instance import FmuInstance
+
+try:
+    native_build.compiler()
+except BuildError:
+    pytest.skip("no C compiler: native FMUs cannot be built", allow_module_level=True)
+
+ROOT = Path(__file__).resolve().parent.parent
+MODELS = list(native_build.NATIVE)
+STEPS = 1000  # of the default scenario: 1,000 × 0.1 ms at 350 km/h
+DT = 1e-4
+
+
+@pytest.fixture(scope="module")
+def native():
+    return native_build.ensure_built_native
+
+
+def _vtim(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+
+
+@pytest.fixture(scope="module")
+def default_runs(tmp_path_factory):
+    """``vtim run`` of the default scenario over 1,000 steps, with --fmus python and native."""
+    folder = tmp_path_factory.mktemp("native_runs")
+    distance = f"{STEPS * DT * 350 / 3.6:.12g}"
+    runs = {}
+    for kind in ("python", "native"):
+        done = _vtim("run", "--distance", distance, "--fmus", kind, "--no-progress", "--out", str(folder / kind),
+                     cwd=folder)
+        assert done.returncode == 0, done.stderr
+        runs[kind] = folder / kind
+    return runs
+
+
+def _datasets(folder: Path) -> dict[str, np.ndarray]:
+    with h5py.File(folder / "results.h5") as f:
+        return {name: f[name][()] for name in f}
+
+
+def _close(a: np.ndarray, b: np.ndarray, rel: float) -> bool:
+    """Within ``rel`` of the largest magnitude (exact where both are zero); NaN where the other
+    is NaN (a quantity the vehicle does not have, such as the moving loads' car body)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape or not np.array_equal(np.isnan(a), np.isnan(b)):
+        return False
+    a, b = a[~np.isnan(b)], b[~np.isnan(b)]
+    scale = np.max(np.abs(b), initial=0.0)
+    return bool(np.max(np.abs(a - b), initial=0.0) <= rel * scale)
+
+
+# -- what the FMU holds -------------------------------------------------------------------------
+@pytest.mark.parametrize("name", MODELS)
+def test_native_fmu_holds_no_python(name, native, tmp_path):
+    """A native FMU holds its description and one binary, no .py file; the binary does not link
+    libpython (readelf -d lists what the loader needs)."""
+    fmu = native(name)
+    names = zipfile.ZipFile(fmu).namelist()
+    assert not [n for n in names if n.endswith((".py", ".pyc"))]
+    binary = f"binaries/linux64/{native_build.model_identifier(name)}.so"
+    assert sorted(names) == sorted(["modelDescription.xml", binary])
+    if shutil.which("readelf") is None:
+        pytest.skip("readelf not found")
+    zipfile.ZipFile(fmu).extract(binary, tmp_path)
+    needed = subprocess.run(["readelf", "-d", str(tmp_path / binary)], capture_output=True, text=True, check=True).stdout
+    assert "NEEDED" in needed and "libpython" not in needed
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_native_fmu_passes_the_fmi_checkers(name, native):
+    """fmpy's validation and fmu-manipulation-toolbox's checker (schema and semantics)."""
+    from fmpy.validation import validate_fmu
+
+    fmu = native(name)
+    assert validate_fmu(str(fmu)) == []
+    fmutool = shutil.which("fmutool", path=str(Path(sys.executable).parent)) or shutil.which("fmutool")
+    if fmutool is None:
+        pytest.skip("fmu-manipulation-toolbox not installed (pip install fmu-manipulation-toolbox)")
+    done = subprocess.run([fmutool, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "No semantic error" in done.stdout + done.stderr
+
+
+def _variables(fmu: Path) -> list[dict]:
+    root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
+    out = []
+    for var in root.find("ModelVariables"):
+        typed = next(iter(var))
+        out.append({**var.attrib, "type": typed.tag, **{f"type.{k}": v for k, v in typed.attrib.items()}})
+    return out
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_native_description_is_the_twins(name, native):
+    """Every variable of the native FMU has its pythonfmu twin's name, value reference,
+    causality, variability, initial, description and unit, and the same start value (the twin
+    writes 16 digits)."""
+    ours, twins = _variables(native(name)), _variables(ensure_built(name))
+    assert len(ours) == len(twins)
+    for a, b in zip(ours, twins):
+        start_a, start_b = a.pop("type.start", None), b.pop("type.start", None)
+        assert a == b
+        if a["type"] == "Real" and start_b is not None:
+            assert float(f"{float(start_a):.16g}") == float(start_b), a["name"]
+        else:
+            assert start_a == start_b, a["name"]
+
+
+def test_a_drifted_variable_table_is_refused(native, tmp_path):
+    """The build compares the compiled table with the twin's: a renamed variable is named."""
+    fmu = native("car")
+    zipfile.ZipFile(fmu).extract("binaries/linux64/vtim_car_native.so", tmp_path)
+    table = native_build.variable_table(tmp_path / "binaries/linux64/vtim_car_native.so")
+    twin = ET.fromstring(zipfile.ZipFile(ensure_built("car")).read("modelDescription.xml"))
+    native_build.check_against_twin(table, twin, "car")
+    table[3] = ("J_car",) + table[3][1:]
+    with pytest.raises(BuildError, match=r"value reference 3: name 'J_car' vs 'J_c'"):
+        native_build.check_against_twin(table, twin, "car")
+
+
+# -- FMI behaviour ------------------------------------------------------------------------------
+def _started(fmu: Path, name: str = "x", **parameters) -> FmuInstance:
+    inst = FmuInstance(fmu, name)
+    inst.initialize(**parameters)
+    inst.exit_initialization()
+    return inst
+
+
+def _forces(inst: FmuInstance, k: int) -> np.ndarray:
+    n = inst.get_value("n_wheelsets")
+    loads = np.array([inst.get_value(f"wheelset[{i + 1}].static_load") for i in range(n)])
+    return loads * (1.0 + 0.2 * np.sin(0.05 * k + np.arange(n)))
+
+
+def _outputs(inst: FmuInstance):
+    return inst.real_getter([v.name for v in inst.model_description.modelVariables if v.causality == "output"])
+
+
+def _steps(inst: FmuInstance, first: int, count: int) -> np.ndarray:
+    names = [f"wheelset[{i + 1}].force" for i in range(inst.get_value("n_wheelsets"))]
+    set_forces, read = inst.real_setter(names), _outputs(inst)
+    rows = []
+    for k in range(first, first + count):
+        assert inst.do_step(k * DT, DT)
+        set_forces(_forces(inst, k))
+        rows.append(read())
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_state_get_set_serialise_round_trip_bit_for_bit(name, native):
+    """After a restored state (by fmi2SetFMUstate and through serialised bytes) the FMU
+    repeats its steps bit for bit, and serialising again gives the same bytes."""
+    with _started(native(name)) as inst:
+        _steps(inst, 0, 20)
+        state = inst.get_state()
+        data = inst.serialized_state()
+        first = _steps(inst, 20, 20)
+        inst.set_state(state)
+        again = _steps(inst, 20, 20)
+        inst.restore_serialized(data)
+        assert inst.serialized_state() == data
+        restored = _steps(inst, 20, 20)
+        inst.free_state(state)
+    assert first.tobytes() == again.tobytes() == restored.tobytes()
+
+
+def _last_error(inst: FmuInstance) -> str:
+    return inst.errors()[-1].message
+
+
+def test_bad_input_is_refused_with_a_message(native):
+    """Wrong state, a bad parameter, a parameter after initialisation, an output set, a
+    non-finite force, a foreign state: fmi2Error or fmi2Discard with a message naming it,
+    never a crash; a refused step changes nothing."""
+    fmu = native("car")
+    inst = FmuInstance(fmu, "early")
+    with pytest.raises(FmuError, match="fmi2DoStep is not allowed in instantiated"):
+        inst._call("doStep", 0.0, DT)
+    inst.free()
+
+    inst = FmuInstance(fmu, "bad")
+    inst.initialize(M_c=-1.0)
+    with pytest.raises(FmuError, match=r"M_c = -1 kg is not allowed; it must be > 0"):
+        inst.exit_initialization()
+    inst.free()
+
+    with _started(fmu, "late") as inst, _started(fmu, "twin") as twin:
+        with pytest.raises(FmuError, match="k_p cannot be set: it is a parameter, settable only before"):
+            inst.set_value("k_p", 1.0e6)
+        with pytest.raises(FmuError):
+            inst._call("setReal", [inst.vr("carbody.z")], [1.0])
+        assert "carbody.z cannot be set: it is an output" in _last_error(inst)
+        _steps(inst, 0, 5)
+        _steps(twin, 0, 5)
+        good = _forces(inst, 4)[1]
+        inst.set_value("wheelset[2].force", float("nan"))
+        assert not inst.do_step(5 * DT, DT)  # fmi2Discard
+        assert "wheelset[2].force = nan N is not allowed; a finite force is required" in _last_error(inst)
+        inst.set_value("wheelset[2].force", good)
+        assert _steps(inst, 5, 3).tobytes() == _steps(twin, 5, 3).tobytes()  # the refused step changed nothing
+        with pytest.raises(FmuError, match="not a serialised state of vtim_car_native"):
+            inst.restore_serialized(b"\0" * 64)
+
+
+# -- against the pythonfmu twin -----------------------------------------------------------------
+def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, default_runs, tmp_path):
+    """tests/native/harness.c, a C master without Python, dlopens the native car and steps it
+    with the contact forces of ``vtim run`` (pythonfmu car and track, 1,000 steps of the default
+    scenario): its wheelset displacements and car-body acceleration equal the run's within
+    1e-12 relative. The harness itself links no libpython."""
+    harness = tmp_path / "harness"
+    done = subprocess.run([*native_build.compiler(), "-O2", "-std=c99", f"-I{native_build.fmi_headers()}",
+                           str(ROOT / "tests/native/harness.c"), "-o", str(harness), "-ldl"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    if shutil.which("readelf"):
+        assert "libpython" not in subprocess.run(["readelf", "-d", str(harness)], capture_output=True, text=True).stdout
+    fmu = native("car")
+    zipfile.ZipFile(fmu).extractall(tmp_path / "car")
+    root = ET.fromstring((tmp_path / "car/modelDescription.xml").read_bytes())
+    vr = {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
+    run = _datasets(default_runs["python"])
+    force = run["force"]
+    outputs = [f"wheelset[{i}].z" for i in range(1, 5)] + ["carbody.az"]
+    lines = [f"real {vr['speed']} {350 / 3.6!r}", f"real {vr['x_start']} 0.0",
+             f"run {DT!r} {len(force)} 4 {len(outputs)}",
+             " ".join(vr[f"wheelset[{i}].force"] for i in range(1, 5)), " ".join(vr[n] for n in outputs)]
+    lines += [" ".join(repr(float(f)) for f in row) for row in force]
+    (tmp_path / "script.txt").write_text("\n".join(lines) + "\n")
+    library = tmp_path / "car/binaries/linux64/vtim_car_native.so"
+    done = subprocess.run([str(harness), str(library), root.get("guid"), str(tmp_path / "script.txt"),
+                           str(tmp_path / "out.txt")], capture_output=True, text=True, timeout=60, env={})
+    assert done.returncode == 0, done.stderr
+    out = np.loadtxt(tmp_path / "out.txt")
+    assert out.shape == (STEPS, 5)
+    assert _close(out[:, :4], run["wheel_z"], 1e-12)
+    assert _close(out[:, 4], run["carbody_az"], 1e-12)
+    assert np.max(np.abs(run["carbody_az"])) > 0  # (the car moved: the comparison means something)
+
+
+def test_vtim_run_native_equals_python(default_runs):
+    """``vtim run --fmus native`` (native car, pythonfmu track) gives every dataset of
+    results.h5 within 1e-12 relative of ``--fmus python``; summary.json's figures too."""
+    python, ours = _datasets(default_runs["python"]), _datasets(default_runs["native"])
+    assert python.keys() == ours.keys() and len(python["t"]) == STEPS
+    for name in python:
+        assert _close(ours[name], python[name], 1e-12), name
+    summaries = [json.loads((default_runs[k] / "summary.json").read_text()) for k in ("python", "native")]
+    for key in ("wheel_rail_force_max_N", "wheel_rail_force_min_N", "carbody_acceleration_max_m_s2"):
+        assert summaries[1][key] == pytest.approx(summaries[0][key], rel=1e-12)
+
+
+@pytest.mark.parametrize("vehicle", ["train", "moving-loads"])
+def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, tmp_path):
+    """The train of 3 cars and the moving loads: as the car, over 300 steps."""
+    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n[run]\ndistance_m = {300 * DT * 350 / 3.6!r}\n'
+                                     '[output]\nplots = false\n')
+    results = {}
+    for kind in ("python", "native"):
+        done = _vtim("run", "s.toml", "--fmus", kind, "--no-progress", "--out", kind, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        results[kind] = _datasets(tmp_path / kind)
+    for name in results["python"]:
+        assert _close(results["native"][name], results["python"][name], 1e-12), name
