@@ -58,6 +58,9 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     build.add_argument("--n-contacts", type=int, help="track: number of contacts (default 4)")
     build.add_argument("--n-cars", type=int, help="train: number of cars (default 3)")
     build.add_argument("--n-loads", type=int, help="moving-loads: number of loads (default 4)")
+    build.add_argument("--native", action="store_true",
+                       help="build native C FMUs, which need no Python at run time (docs/native-fmus.md); "
+                            "default names: every model with a native build")
     build.add_argument("--contact", choices=("hertz",),
                        help="track: the variant with the Hertz contact, irregularity and static offset inside "
                             "(track-contact.fmu, for FMI masters without vtim's coupling)")
@@ -150,18 +153,20 @@ def _warning(message, category, filename, lineno, file=None, line=None) -> None:
 
 def _build(args) -> int:
     from .fmus.build import SHIPPED, build_fmu
+    from .fmus.native_build import NATIVE, build_native_fmu
 
     options = {"track": {"n_contacts": args.n_contacts}, "train": {"n_cars": args.n_cars},
                "moving-loads": {"n_loads": args.n_loads}}
     options["track-contact"] = options["track"]
-    names = args.names or [name for name in SHIPPED if name != "track-contact"]
+    names = args.names or [name for name in (NATIVE if args.native else SHIPPED) if name != "track-contact"]
+    builder = build_native_fmu if args.native else build_fmu
     if args.contact:  # vtim build track --contact hertz
         if "track" not in names:
             raise ValueError("--contact hertz is a variant of the track: vtim build track --contact hertz")
         names = ["track-contact" if name == "track" else name for name in names]
     for name in names:
         chosen = {k: v for k, v in options.get(name, {}).items() if v is not None}
-        print(build_fmu(name, args.dest, **chosen))
+        print(builder(name, args.dest, **chosen))
     return 0
 
 

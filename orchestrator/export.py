@@ -23,7 +23,7 @@ import os
 import shutil
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -33,7 +33,6 @@ from fmpy import read_model_description
 from fmu_track.contact import Hertz
 
 from .errors import ScenarioError
-from .fmus.build import ensure_built
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
@@ -100,12 +99,12 @@ def build_system(scenario: Scenario, folder: Path) -> System:
     if scenario.track != "track":
         raise ScenarioError(f"track = {scenario.track!r} cannot be exported: the system files use the built-in "
                             "track with the contact inside (vtim build track --contact hertz)")
-    vehicle_src = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
+    vehicle_src = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
     vehicle = _causalities(vehicle_src)
     n = sum(1 for i in range(1, 10_000) if f"wheelset[{i}].force" in vehicle and vehicle[f"wheelset[{i}].force"] == "input")
     if n == 0:
         raise ScenarioError(f"vehicle FMU {vehicle_src} has no input wheelset[1].force (INTERFACE.md)")
-    track_src = ensure_built("track-contact", n_contacts=n)
+    track_src = resolve_fmu("track-contact", {"n_contacts": n}, scenario.fmus)
     track = _causalities(track_src)
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
     shutil.copyfile(vehicle_src, vehicle_file)
@@ -249,6 +248,8 @@ def register(subparsers) -> None:
     export.add_argument("format", choices=("osp", "ssp"), help="osp: folder with OspSystemStructure.xml; ssp: .ssp archive")
     export.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in default scenario)")
     export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp)")
+    export.add_argument("--native", action="store_true", help="the built-in FMUs as native C FMUs, which need no "
+                                                              "Python (docs/native-fmus.md; as run.fmus = \"native\")")
     export.set_defaults(handler=_export)
 
 
@@ -256,6 +257,8 @@ def _export(args) -> int:
     from .scenario import from_toml
 
     scenario = from_toml(args.scenario) if args.scenario else Scenario()
+    if args.native:
+        scenario = replace(scenario, fmus="native")
     written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest)
     print(written)
     return 0

@@ -289,3 +289,34 @@ def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, tmp_path)
         results[kind] = _datasets(tmp_path / kind)
     for name in results["python"]:
         assert _close(results["native"][name], results["python"][name], 1e-12), name
+
+
+_LIBCOSIM = """
+import os, sys, json
+import numpy as np
+from orchestrator.export import libcosim_run
+r = libcosim_run(sys.argv[1], 300, "track", ("wheelset[1].force", "wheelset[4].force", "contact[1].z"))
+np.save(sys.argv[2], np.array([r[k] for k in ("wheelset[1].force", "wheelset[4].force", "contact[1].z")]))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
+    """``vtim export osp --native`` (native car, pythonfmu track with contact) runs in libcosim
+    and gives the forces and rail displacements of the pythonfmu system within 1e-12 relative."""
+    pytest.importorskip("libcosimpy")
+    results = []
+    for flags in ([], ["--native"]):
+        dest = tmp_path / ("native" if flags else "python")
+        done = _vtim("export", "osp", *flags, "--dest", str(dest), cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        if flags:
+            assert zipfile.ZipFile(dest / "vehicle-car.fmu").namelist() == [
+                "modelDescription.xml", "binaries/linux64/vtim_car_native.so"]
+        done = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(dest / "OspSystemStructure.xml"),
+                               str(dest / "out.npy")], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        results.append(np.load(dest / "out.npy"))
+    for python, ours in zip(*results):
+        assert _close(ours, python, 1e-12)
