@@ -1,8 +1,10 @@
-"""Cost of one vehicle step, in process and through the FMU.
+"""Cost of one vehicle step, in process and through the FMU, pythonfmu and native.
 
 In process: ``predict(dt)`` + ``commit(F)`` of the model. Through the FMU: ``doStep`` +
 setReal of the wheelset forces + getReal of the wheelset displacements (the master's minimum
-per step with direct feedthrough). Run from the repository root:
+per step with direct feedthrough), through fmpy from this Python process, for the pythonfmu FMU
+and the native C FMU (docs/native-fmus.md) of the same model, in the same run. Run from the
+repository root:
 
     python benchmarks/vehicle_step.py
 """
@@ -17,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fmu_vehicle import Car, Train, TrainParams  # noqa: E402
 from orchestrator.fmus.instance import FmuInstance  # noqa: E402
 from orchestrator.fmus.build import build_fmu  # noqa: E402
+from orchestrator.fmus.native_build import build_native_fmu  # noqa: E402
 
 DT = 1e-4
 
@@ -61,16 +64,16 @@ def through_fmu(path: Path, n: int) -> float:
 
 def main(n: int = 20000) -> None:
     with tempfile.TemporaryDirectory(prefix="vtim_bench_") as tmp:
-        car_fmu = build_fmu("car", Path(tmp) / "car")
-        train_fmu = build_fmu("train", Path(tmp) / "train", n_cars=3)
-        rows = [
-            ("car (10 DOF)", in_process(Car(), n), through_fmu(car_fmu, n)),
-            ("train, 3 cars (30 DOF)", in_process(Train(TrainParams(n_cars=3)), n), through_fmu(train_fmu, n)),
-        ]
+        rows = []
+        for label, name, options, model in (("car (10 DOF)", "car", {}, Car()),
+                                            ("train, 3 cars (30 DOF)", "train", {"n_cars": 3}, Train(TrainParams(n_cars=3)))):
+            python_fmu = build_fmu(name, Path(tmp) / name, **options)
+            native_fmu = build_native_fmu(name, Path(tmp) / f"{name}-native", **options)
+            rows.append((label, in_process(model, n), through_fmu(python_fmu, n), through_fmu(native_fmu, n)))
     print(f"vehicle step cost, dt = {DT} s, {n} steps (after warm-up)")
-    print(f"{'model':<24}{'in process [us]':>18}{'through FMU [us]':>18}")
-    for name, inproc, fmu in rows:
-        print(f"{name:<24}{inproc:>18.1f}{fmu:>18.1f}")
+    print(f"{'model':<24}{'in process [us]':>17}{'pythonfmu [us]':>16}{'native [us]':>13}{'pythonfmu/native':>18}")
+    for name, inproc, python, native in rows:
+        print(f"{name:<24}{inproc:>17.1f}{python:>16.1f}{native:>13.1f}{python / native:>18.1f}")
 
 
 if __name__ == "__main__":
