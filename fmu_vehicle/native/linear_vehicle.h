@@ -208,8 +208,9 @@ static void car_matrices(const double *p, int at, double *M, double *C, double *
     }
 }
 
-int model_initialize(ModelData *m, char *message, size_t size)
+int model_initialize(ModelData *m, const char *resources, char *message, size_t size)
 {
+    (void)resources;
     if (check_parameters(m, message, size))
         return 1;
     memset(m->M, 0, sizeof m->M);

@@ -41,7 +41,7 @@ FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared", "-st
 """setup.py's flags for the kernels (the same arithmetic), and those of a shared library."""
 PLATFORMS = {"linux": ("linux64", ".so")}
 """sys.platform -> (FMI 2.0 binaries folder, library suffix); another platform is one entry here."""
-_TYPES = ("Real", "Integer", "Boolean")
+_TYPES = ("Real", "Integer", "Boolean", "String")
 _CAUSALITIES = ("parameter", "calculatedParameter", "input", "output")
 
 
@@ -147,7 +147,8 @@ def _twin_variables(root: ET.Element) -> list[tuple[str, str, str, float | None,
     for var in root.find("ModelVariables"):
         typed = next(iter(var))
         start = typed.get("start")
-        value = None if start is None else 1.0 if start == "true" else 0.0 if start == "false" else float(start)
+        value = (None if start is None or typed.tag == "String" else 1.0 if start == "true"
+                 else 0.0 if start == "false" else float(start))
         out.append((var.get("name"), typed.tag, var.get("causality"), value, int(var.get("valueReference"))))
     return out
 

@@ -82,8 +82,9 @@ static int positive(const char *name, int i, double v, const char *unit, char *m
     return 1;
 }
 
-int model_initialize(ModelData *m, char *message, size_t size)
+int model_initialize(ModelData *m, const char *resources, char *message, size_t size)
 {
+    (void)resources;
     for (int i = 0; i < NW; ++i)
         if (positive("load", i + 1, m->load[i], "N", message, size))
             return 1;

@@ -10,8 +10,9 @@
  *   a parameter after initialisation, a calculated parameter or an output give fmi2Error;
  * - a bad parameter found at initialisation gives fmi2Error with the model's message; a step
  *   the model refuses gives fmi2Discard with its message, and the state is as before;
- * - FMU state get/set/serialise copy the model's ModelData (no pointers), so they round-trip
- *   bit for bit; a serialised state of another model or size is refused;
+ * - FMU state get/set/serialise copy the model's ModelData (no pointers) and, for a model
+ *   with a heap part (MODEL_HAS_HEAP, model.h), that part as the model writes it, so they
+ *   round-trip bit for bit; a serialised state of another model or size is refused;
  * - messages of status warning and above are always logged, the rest only with loggingOn.
  * No Python.h.
  */
@@ -42,10 +43,30 @@ typedef struct {
     Phase phase;
     int stale;       /* an input changed since the outputs were calculated */
     ModelData data;
-} Snapshot;         /* what an FMU state holds */
+} Snapshot;         /* the instance's own part of an FMU state */
+
+typedef struct {
+    Snapshot now;
+    size_t n_heap;   /* doubles of the model's heap part that follow */
+    double heap[];
+} State;            /* an FMU state */
+
+#ifndef MODEL_HAS_HEAP /* the defaults of model.h for a model held in ModelData alone */
+static void model_free(ModelData *m) { (void)m; }
+static size_t model_state_size(const ModelData *m) { (void)m; return 0; }
+static void model_get_state(const ModelData *m, double *state) { (void)m; (void)state; }
+static int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message,
+                           size_t size)
+{
+    (void)state; (void)n; (void)message; (void)size;
+    *m = *saved;
+    return 0;
+}
+#endif
 
 typedef struct {
     char *name;
+    char *resources;
     fmi2CallbackFunctions cb;
     fmi2Boolean logging;
     int n_variables;
@@ -103,7 +124,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, s
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)resources; (void)visible;
+    (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory)
         return NULL; /* (no way to report it: FMI 2.0 requires both) */
     Instance tmp = {.cb = *functions, .logging = loggingOn, .name = (char *)(name ? name : "?")};
@@ -121,16 +142,22 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
               guid ? guid : "(null)", MODEL_GUID);
         return NULL;
     }
+    if (!resources)
+        resources = "";
     Instance *c = functions->allocateMemory(1, sizeof(Instance));
     char *copy = functions->allocateMemory(strlen(name) + 1, 1);
-    if (!c || !copy) {
+    char *where = functions->allocateMemory(strlen(resources) + 1, 1);
+    if (!c || !copy || !where) {
         logf_(&tmp, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         if (c) functions->freeMemory(c);
         if (copy) functions->freeMemory(copy);
+        if (where) functions->freeMemory(where);
         return NULL;
     }
     strcpy(copy, name);
+    strcpy(where, resources);
     c->name = copy;
+    c->resources = where;
     c->cb = *functions;
     c->logging = loggingOn;
     c->n_variables = model_variables(c->variables);
@@ -146,7 +173,9 @@ void fmi2FreeInstance(fmi2Component component)
     if (!c)
         return;
     fmi2CallbackFreeMemory release = c->cb.freeMemory;
+    model_free(&c->now.data);
     release(c->name);
+    release(c->resources);
     release(c);
 }
 
@@ -172,7 +201,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
     if (!c)
         return fmi2Error;
     char message[512] = "";
-    if (model_initialize(&c->now.data, message, sizeof message) != 0) {
+    if (model_initialize(&c->now.data, c->resources, message, sizeof message) != 0) {
         logf_(c, fmi2Error, "logStatusError", "invalid parameter: %s", message);
         return fmi2Error;
     }
@@ -195,6 +224,7 @@ fmi2Status fmi2Reset(fmi2Component component)
     Instance *c = checked(component, "fmi2Reset", ANY_STATE);
     if (!c)
         return fmi2Error;
+    model_free(&c->now.data);
     memset(&c->now, 0, sizeof c->now);
     model_defaults(&c->now.data);
     c->now.phase = STATE_INSTANTIATED;
@@ -205,7 +235,10 @@ fmi2Status fmi2Reset(fmi2Component component)
 /* ---------------------------------------------------------------------------------------------
  * Getting and setting values
  * ------------------------------------------------------------------------------------------- */
-static const char *type_name(VariableType t) { return t == TYPE_REAL ? "Real" : t == TYPE_INTEGER ? "Integer" : "Boolean"; }
+static const char *type_name(VariableType t)
+{
+    return t == TYPE_REAL ? "Real" : t == TYPE_INTEGER ? "Integer" : t == TYPE_BOOLEAN ? "Boolean" : "String";
+}
 
 /* The variable of `vr` if it is of `type`; else an error is logged. */
 static const Variable *variable(Instance *c, fmi2ValueReference vr, VariableType type, const char *function)
@@ -296,14 +329,14 @@ fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 
 fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t n, fmi2String value[])
 {
-    (void)value;
     Instance *c = checked(component, "fmi2GetString", READABLE | STATE_INSTANTIATED);
-    if (!c)
+    if (!c || (n && (!vr || !value)))
         return fmi2Error;
-    if (n) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2GetString: value reference %u is not allowed; this FMU has no String variables",
-              vr ? vr[0] : 0u);
-        return fmi2Error;
+    for (size_t i = 0; i < n; ++i) {
+        const Variable *v = variable(c, vr[i], TYPE_STRING, "fmi2GetString");
+        if (!v)
+            return fmi2Error;
+        value[i] = SLOT(c, v, char); /* valid until the next call on the instance (FMI 2.0 §2.1.7) */
     }
     return fmi2OK;
 }
@@ -358,32 +391,53 @@ fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 
 fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t n, const fmi2String value[])
 {
-    (void)value;
     Instance *c = checked(component, "fmi2SetString", STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING);
-    if (!c)
+    if (!c || (n && (!vr || !value)))
         return fmi2Error;
-    if (n) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2SetString: value reference %u is not allowed; this FMU has no String variables",
-              vr ? vr[0] : 0u);
-        return fmi2Error;
+    for (size_t i = 0; i < n; ++i) {
+        const Variable *v = variable(c, vr[i], TYPE_STRING, "fmi2SetString");
+        if (!v || !settable(c, v, "fmi2SetString"))
+            return fmi2Error;
+        if (!value[i] || strlen(value[i]) >= STRING_SIZE) {
+            logf_(c, fmi2Error, "logStatusError", "fmi2SetString: %s is not allowed: %s; at most %d characters", v->name,
+                  value[i] ? "too long" : "NULL", STRING_SIZE - 1);
+            return fmi2Error;
+        }
     }
+    for (size_t i = 0; i < n; ++i)
+        strcpy(SLOT(c, &c->variables[vr[i]], char), value[i]);
+    c->now.stale = 1;
     return fmi2OK;
 }
 
 /* ---------------------------------------------------------------------------------------------
  * FMU state: a copy of the Snapshot (bit for bit)
  * ------------------------------------------------------------------------------------------- */
+/* A new State of the instance now, or NULL (logged). */
+static State *snapshot(Instance *c, const char *function)
+{
+    const size_t n = model_state_size(&c->now.data);
+    State *s = c->cb.allocateMemory(1, sizeof(State) + n * sizeof(double));
+    if (!s) {
+        logf_(c, fmi2Error, "logStatusError", "%s: out of memory", function);
+        return NULL;
+    }
+    s->now = c->now;
+    s->n_heap = n;
+    model_get_state(&c->now.data, s->heap);
+    return s;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *state)
 {
     Instance *c = checked(component, "fmi2GetFMUstate", ANY_STATE);
     if (!c || !state)
         return fmi2Error;
-    Snapshot *s = *state ? (Snapshot *)*state : c->cb.allocateMemory(1, sizeof(Snapshot));
-    if (!s) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2GetFMUstate: out of memory");
+    State *s = snapshot(c, "fmi2GetFMUstate");
+    if (!s)
         return fmi2Error;
-    }
-    *s = c->now;
+    if (*state)
+        c->cb.freeMemory(*state);
     *state = s;
     return fmi2OK;
 }
@@ -397,7 +451,14 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate state)
         logf_(c, fmi2Error, "logStatusError", "fmi2SetFMUstate: the state is NULL");
         return fmi2Error;
     }
-    c->now = *(const Snapshot *)state;
+    const State *s = state;
+    char message[512] = "";
+    if (model_set_state(&c->now.data, &s->now.data, s->heap, s->n_heap, message, sizeof message) != 0) {
+        logf_(c, fmi2Error, "logStatusError", "fmi2SetFMUstate refused: %s", message);
+        return fmi2Error;
+    }
+    c->now.phase = s->now.phase;
+    c->now.stale = s->now.stale;
     return fmi2OK;
 }
 
@@ -412,13 +473,14 @@ fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *state)
     return fmi2OK;
 }
 
+static size_t serial_size(const State *s) { return sizeof(SerialHeader) + sizeof(State) + s->n_heap * sizeof(double); }
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate state, size_t *size)
 {
-    (void)state;
     Instance *c = checked(component, "fmi2SerializedFMUstateSize", ANY_STATE);
-    if (!c || !size)
+    if (!c || !state || !size)
         return fmi2Error;
-    *size = sizeof(SerialHeader) + sizeof(Snapshot);
+    *size = serial_size(state);
     return fmi2OK;
 }
 
@@ -427,15 +489,16 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate state, fm
     Instance *c = checked(component, "fmi2SerializeFMUstate", ANY_STATE);
     if (!c || !state || !data)
         return fmi2Error;
-    if (size < sizeof(SerialHeader) + sizeof(Snapshot)) {
+    const State *s = state;
+    if (size < serial_size(s)) {
         logf_(c, fmi2Error, "logStatusError", "fmi2SerializeFMUstate: %zu bytes given; %zu are required", size,
-              sizeof(SerialHeader) + sizeof(Snapshot));
+              serial_size(s));
         return fmi2Error;
     }
-    SerialHeader h = {SERIAL_MAGIC, (unsigned)sizeof(Snapshot), {0}};
+    SerialHeader h = {SERIAL_MAGIC, (unsigned)sizeof(State), {0}};
     strncpy(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1);
     memcpy(data, &h, sizeof h);
-    memcpy(data + sizeof h, state, sizeof(Snapshot));
+    memcpy(data + sizeof h, s, serial_size(s) - sizeof h);
     return fmi2OK;
 }
 
@@ -445,20 +508,26 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte data[
     if (!c || !data || !state)
         return fmi2Error;
     SerialHeader h;
-    if (size >= sizeof h)
+    State head;
+    const int framed = size >= sizeof h + sizeof head;
+    if (framed) {
         memcpy(&h, data, sizeof h);
-    if (size != sizeof h + sizeof(Snapshot) || h.magic != SERIAL_MAGIC || h.size != sizeof(Snapshot)
-        || strncmp(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1) != 0) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes are not a serialised state of %s "
-              "(%zu bytes are)", size, MODEL_IDENTIFIER, sizeof h + sizeof(Snapshot));
+        memcpy(&head, data + sizeof h, sizeof head);
+    }
+    if (!framed || h.magic != SERIAL_MAGIC || h.size != sizeof(State)
+        || strncmp(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1) != 0 || size != serial_size(&head)) {
+        logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes are not a serialised state of %s",
+              size, MODEL_IDENTIFIER);
         return fmi2Error;
     }
-    Snapshot *s = *state ? (Snapshot *)*state : c->cb.allocateMemory(1, sizeof(Snapshot));
+    State *s = c->cb.allocateMemory(1, size - sizeof h);
     if (!s) {
         logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: out of memory");
         return fmi2Error;
     }
-    memcpy(s, data + sizeof h, sizeof(Snapshot));
+    memcpy(s, data + sizeof h, size - sizeof h);
+    if (*state)
+        c->cb.freeMemory(*state);
     *state = s;
     return fmi2OK;
 }
@@ -542,7 +611,8 @@ FMI2_Export int vtim_variable_count(void)
     return model_variables(table);
 }
 
-/* Name, type (0 Real, 1 Integer, 2 Boolean), causality (model.h) and start value of variable `vr`. */
+/* Name, type (0 Real, 1 Integer, 2 Boolean, 3 String), causality (model.h) and start value (0 for
+ * a String) of variable `vr`. */
 FMI2_Export int vtim_variable(int vr, const char **name, int *type, int *causality, double *start)
 {
     static Variable table[MAX_VARIABLES];
@@ -556,6 +626,6 @@ FMI2_Export int vtim_variable(int vr, const char **name, int *type, int *causali
     *name = v->name;
     *type = (int)v->type;
     *causality = (int)v->causality;
-    *start = v->type == TYPE_REAL ? *(const double *)at : (double)*(const int *)at;
+    *start = v->type == TYPE_REAL ? *(const double *)at : v->type == TYPE_STRING ? 0.0 : (double)*(const int *)at;
     return 1;
 }

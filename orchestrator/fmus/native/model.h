@@ -16,7 +16,8 @@
 
 #include "config.h" /* the model's ModelData, MODEL_IDENTIFIER, MAX_VARIABLES */
 
-typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN } VariableType; /* Boolean stored as int */
+typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING } VariableType; /* Boolean as int */
+#define STRING_SIZE 256 /* a String variable is a char[STRING_SIZE] in ModelData, NUL-terminated */
 typedef enum {
     CAUSALITY_PARAMETER,            /* fixed: settable before initialisation ends */
     CAUSALITY_CALCULATED_PARAMETER, /* fixed, set by the model */
@@ -28,7 +29,7 @@ typedef struct {
     char name[48];        /* the FMI name, as the pythonfmu twin's */
     VariableType type;
     Causality causality;
-    size_t offset;        /* of its double (Real) or int (Integer, Boolean) in ModelData */
+    size_t offset;        /* of its double (Real), int (Integer, Boolean) or char[STRING_SIZE] in ModelData */
 } Variable;
 
 /* Fill `table` (room for MAX_VARIABLES) with the variables in value-reference order (value
@@ -39,8 +40,9 @@ int model_variables(Variable *table);
 void model_defaults(ModelData *m);
 
 /* Check the parameters and build the operators (the set-up, at fmi2ExitInitializationMode).
- * 0 on success; else a message naming the parameter, its value and what is allowed. */
-int model_initialize(ModelData *m, char *message, size_t size);
+ * `resources` is fmi2Instantiate's fmuResourceLocation (a file: URI, may be empty). 0 on
+ * success; else a message naming the parameter, its value and what is allowed. */
+int model_initialize(ModelData *m, const char *resources, char *message, size_t size);
 
 /* The outputs for the inputs as they are now (called by the FMI layer before outputs are read
  * after an input changed: direct feedthrough). */
@@ -48,5 +50,20 @@ void model_calculate(ModelData *m);
 
 /* One communication step [t, t + h]. 0 on success, else (nothing changed) a message. */
 int model_do_step(ModelData *m, double t, double h, char *message, size_t size);
+
+/* A model whose size follows its parameters (the track: its window) keeps that part on the heap,
+ * behind a handle in ModelData, and defines MODEL_HAS_HEAP in config.h with these four; for the
+ * others the FMI layer's defaults copy ModelData and free nothing.
+ *   model_free         at fmi2FreeInstance and fmi2Reset (also for a model never initialised);
+ *   model_state_size   doubles of the heap part of an FMU state;
+ *   model_get_state    write them;
+ *   model_set_state    make `m` the `saved` ModelData with heap part `state` of `n` doubles,
+ *                      keeping m's own handle; 0, or a message (a state of another window). */
+#ifdef MODEL_HAS_HEAP
+void model_free(ModelData *m);
+size_t model_state_size(const ModelData *m);
+void model_get_state(const ModelData *m, double *state);
+int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message, size_t size);
+#endif
 
 #endif
