@@ -57,8 +57,8 @@ class NativeModel:
     def sources(self) -> list[Path]:
         """Every C file the FMU is built from, framework first."""
         package = _package_dir(self.package)
-        own = sorted((package / self.folder).parent.glob("*.h")) + sorted((package / self.folder).glob("*.[ch]"))
-        shared = sorted(package.glob("*.h"))  # affine.h: the step the Python extension runs
+        own = sorted((package / self.folder).parent.glob("*.[ch]")) + sorted((package / self.folder).glob("*.[ch]"))
+        shared = sorted(package.glob("*.h"))  # affine.h, track_core.h: the steps the Python extensions run
         return sorted(FRAMEWORK.glob("*.[ch]")) + shared + own
 
 
@@ -67,12 +67,13 @@ def _package_dir(package: str) -> Path:
 
 
 NATIVE: dict[str, NativeModel] = {
+    "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS"}),
     "car": NativeModel("fmu_vehicle", "native/car", {}),
     "train": NativeModel("fmu_vehicle", "native/train", {"n_cars": "N_CARS"}),
     "moving-loads": NativeModel("fmu_vehicle", "native/moving_loads", {"n_loads": "N_LOADS"}),
 }
-"""The shipped FMUs with a native build. The track and the track with contact come with the
-track's set-up in C (fmu_track/native, issue 28 part B)."""
+"""The shipped FMUs with a native build. The track's is part B's C model (fmu_track/native/
+track_model.h) behind the FMI layer; the track with contact has none yet."""
 
 
 def model_identifier(name: str) -> str:

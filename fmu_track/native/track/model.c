@@ -1,0 +1,154 @@
+/* The native track (fmu_track/vtim_track_slave.py VtimTrack in C): the variable table of the
+ * twin, and its doStep, over part B's track model (../track_model.h). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "config.h"
+#include "model.h"
+
+#include "../track_model.c"
+
+static void add(Variable *table, int *n, const char *name, VariableType type, Causality causality, size_t offset)
+{
+    Variable *v = &table[(*n)++];
+    snprintf(v->name, sizeof v->name, "%s", name);
+    v->type = type;
+    v->causality = causality;
+    v->offset = offset;
+}
+
+int model_variables(Variable *t)
+{
+    static const char *const RESPONSES[N_RESPONSES] = {"z", "vz", "az", "slab_z", "csl_z"};
+    const size_t D = sizeof(double);
+    int n = 0;
+    char name[48];
+    add(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
+    for (int k = 0; k < TRACK_N_PARAMS; ++k)
+        add(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
+            offsetof(ModelData, p) + TRACK_PARAMS[k].offset);
+    add(t, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
+    for (int j = 0; j < NC; ++j) {
+        snprintf(name, sizeof name, "contact[%d].x", j + 1);
+        add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, x) + j * D);
+        snprintf(name, sizeof name, "contact[%d].force", j + 1);
+        add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + j * D);
+        for (int i = 0; i < N_RESPONSES; ++i) {
+            snprintf(name, sizeof name, "contact[%d].%s", j + 1, RESPONSES[i]);
+            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (NC * NC + i * NC + j) * D);
+        }
+        for (int k = 0; k < NC; ++k) {
+            snprintf(name, sizeof name, "contact[%d].compliance[%d]", j + 1, k + 1);
+            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D);
+        }
+    }
+    add(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start));
+    return n;
+}
+
+void model_defaults(ModelData *m)
+{
+    memset(m, 0, sizeof *m);
+    m->n_contacts = NC;
+    track_params_default(&m->p);
+    m->feedthrough = 1;
+}
+
+void model_free(ModelData *m)
+{
+    if (m->model)
+        track_model_free(m->model);
+    m->model = NULL;
+}
+
+int model_initialize(ModelData *m, const char *resources, char *message, size_t size)
+{
+    (void)resources;
+    model_free(m);
+    char error[512] = "";
+    m->model = track_model_create(&m->p, NC, m->x, error, sizeof error);
+    if (!m->model) {
+        snprintf(message, size, "track FMU initialisation failed: %s", error);
+        return 1;
+    }
+    if (track_model_static(m->model, m->force) != 0) {
+        snprintf(message, size, "track FMU initialisation failed: %s", track_model_error(m->model));
+        model_free(m);
+        return 1;
+    }
+    m->pending = 0;
+    return 0;
+}
+
+void model_calculate(ModelData *m)
+{
+    if (!m->model)
+        return; /* before initialisation: the start values */
+    track_model_response(m->model, m->force, m->out + NC * NC);
+    memcpy(m->out, track_model_compliance(m->model), sizeof(double) * NC * NC);
+    m->window_start = track_model_x0(m->model);
+}
+
+/* The inputs that are not finite, by FMI name (vtim_track_slave.py _not_finite); 0 if none. */
+static int not_finite(const ModelData *m, char *message, size_t size)
+{
+    for (int j = 0; j < NC; ++j) {
+        if (!isfinite(m->force[j])) {
+            snprintf(message, size, "contact[%d].force = %g is not finite", j + 1, m->force[j]);
+            return 1;
+        }
+        if (!isfinite(m->x[j])) {
+            snprintf(message, size, "contact[%d].x = %g is not finite", j + 1, m->x[j]);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
+{
+    (void)t;
+    if (!m->feedthrough && not_finite(m, message, size)) /* checked first: commit follows a predict */
+        return 1;
+    int failed;
+    if (m->pending) {
+        failed = track_model_step(m->model, m->force, m->x, h);
+    } else {
+        failed = track_model_predict(m->model, m->x, h);
+        if (!failed && !m->feedthrough)
+            failed = track_model_commit(m->model, m->force);
+    }
+    if (failed) {
+        if (!not_finite(m, message, size))
+            snprintf(message, size, "%s", track_model_error(m->model));
+        return 1;
+    }
+    m->pending = m->feedthrough;
+    return 0;
+}
+
+size_t model_state_size(const ModelData *m) { return m->model ? track_model_state_size(m->model) : 0; }
+
+void model_get_state(const ModelData *m, double *state)
+{
+    if (m->model)
+        track_model_get_state(m->model, state);
+}
+
+int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message, size_t size)
+{
+    track_model_t *own = m->model;
+    if (n && (!own || n != track_model_state_size(own))) {
+        snprintf(message, size, "a state of another track window (%zu values; this one has %zu)", n,
+                 own ? track_model_state_size(own) : (size_t)0);
+        return 1;
+    }
+    if (n && track_model_set_state(own, state) != 0) {
+        snprintf(message, size, "%s", track_model_error(own));
+        return 1;
+    }
+    *m = *saved;
+    m->model = own;
+    return 0;
+}
