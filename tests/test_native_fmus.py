@@ -31,6 +31,7 @@ except BuildError:
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = list(native_build.NATIVE)
+VEHICLES = [name for name in MODELS if native_build.NATIVE[name].package == "fmu_vehicle"]
 STEPS = 1000  # of the default scenario: 1,000 × 0.1 ms at 350 km/h
 DT = 1e-4
 
@@ -47,15 +48,20 @@ def _vtim(*args, cwd):
 
 @pytest.fixture(scope="module")
 def default_runs(tmp_path_factory):
-    """``vtim run`` of the default scenario over 1,000 steps, with --fmus python and native."""
+    """``vtim run`` of the default scenario over 1,000 steps: ``python`` (--fmus python),
+    ``native-car`` (the native car with the pythonfmu track, given as a file) and ``native``
+    (--fmus native: the native car and the native track)."""
     folder = tmp_path_factory.mktemp("native_runs")
-    distance = f"{STEPS * DT * 350 / 3.6:.12g}"
+    distance = STEPS * DT * 350 / 3.6
+    (folder / "car.toml").write_text(f'[track]\nfmu = "{ensure_built("track", n_contacts=4)}"\n'
+                                     f'[run]\ndistance_m = {distance!r}\n')
     runs = {}
-    for kind in ("python", "native"):
-        done = _vtim("run", "--distance", distance, "--fmus", kind, "--no-progress", "--out", str(folder / kind),
-                     cwd=folder)
+    for label, args in (("python", ["--distance", repr(distance), "--fmus", "python"]),
+                        ("native-car", ["car.toml", "--fmus", "native"]),
+                        ("native", ["--distance", repr(distance), "--fmus", "native"])):
+        done = _vtim("run", *args, "--no-progress", "--out", str(folder / label), cwd=folder)
         assert done.returncode == 0, done.stderr
-        runs[kind] = folder / kind
+        runs[label] = folder / label
     return runs
 
 
@@ -173,7 +179,7 @@ def _steps(inst: FmuInstance, first: int, count: int) -> np.ndarray:
     return np.array(rows)
 
 
-@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("name", VEHICLES)
 def test_state_get_set_serialise_round_trip_bit_for_bit(name, native):
     """After a restored state (by fmi2SetFMUstate and through serialised bytes) the FMU
     repeats its steps bit for bit, and serialising again gives the same bytes."""
@@ -265,23 +271,38 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
     assert np.max(np.abs(run["carbody_az"])) > 0  # (the car moved: the comparison means something)
 
 
-def test_vtim_run_native_equals_python(default_runs):
-    """``vtim run --fmus native`` (native car, pythonfmu track) gives every dataset of
-    results.h5 within 1e-12 relative of ``--fmus python``; summary.json's figures too."""
-    python, ours = _datasets(default_runs["python"]), _datasets(default_runs["native"])
+def test_vtim_run_native_car_equals_python(default_runs):
+    """``vtim run --fmus native`` with the native car and the pythonfmu track gives every
+    dataset of results.h5 within 1e-12 relative of ``--fmus python`` (achieved: the same bits,
+    as both cars run newmark_core.h and affine.h); summary.json's figures too."""
+    python, ours = _datasets(default_runs["python"]), _datasets(default_runs["native-car"])
     assert python.keys() == ours.keys() and len(python["t"]) == STEPS
     for name in python:
         assert _close(ours[name], python[name], 1e-12), name
-    summaries = [json.loads((default_runs[k] / "summary.json").read_text()) for k in ("python", "native")]
+    summaries = [json.loads((default_runs[k] / "summary.json").read_text()) for k in ("python", "native-car")]
     for key in ("wheel_rail_force_max_N", "wheel_rail_force_min_N", "carbody_acceleration_max_m_s2"):
         assert summaries[1][key] == pytest.approx(summaries[0][key], rel=1e-12)
 
 
-@pytest.mark.parametrize("vehicle", ["train", "moving-loads"])
-def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, tmp_path):
-    """The train of 3 cars and the moving loads: as the car, over 300 steps."""
-    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n[run]\ndistance_m = {300 * DT * 350 / 3.6!r}\n'
-                                     '[output]\nplots = false\n')
+def test_vtim_run_all_native_equals_python(default_runs):
+    """``vtim run --fmus native`` with the native car and the native track: the contact forces,
+    the displacements and the car body within 1e-12 relative of ``--fmus python`` (achieved
+    ≈ 1e-13). The rail's velocity and acceleration under the wheels are compared at 1e-10:
+    they differ by up to 6e-12 of their peaks from step 4 on (the native track's stepping
+    rounds unlike the pythonfmu track's fused commit-and-predict; issue 28 part B)."""
+    python, ours = _datasets(default_runs["python"]), _datasets(default_runs["native"])
+    assert python.keys() == ours.keys()
+    for name in python:
+        assert _close(ours[name], python[name], 1e-10 if name in ("rail_vz", "rail_az") else 1e-12), name
+
+
+@pytest.mark.parametrize("vehicle, contacts", [("train", 12), ("moving-loads", 4)])
+def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts, tmp_path):
+    """The train of 3 cars and the moving loads, native, on the pythonfmu track: as the car,
+    over 300 steps."""
+    track = ensure_built("track", n_contacts=contacts)
+    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n[track]\nfmu = "{track}"\n'
+                                     f'[run]\ndistance_m = {300 * DT * 350 / 3.6!r}\n[output]\nplots = false\n')
     results = {}
     for kind in ("python", "native"):
         done = _vtim("run", "s.toml", "--fmus", kind, "--no-progress", "--out", kind, cwd=tmp_path)
@@ -289,6 +310,34 @@ def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, tmp_path)
         results[kind] = _datasets(tmp_path / kind)
     for name in results["python"]:
         assert _close(results["native"][name], results["python"][name], 1e-12), name
+
+
+def test_native_track_state_round_trips_bit_for_bit(native):
+    """The native track (its window on the heap): get/set/serialise state, across CCM shifts."""
+    with FmuInstance(native("track"), "track") as inst:
+        x0 = -np.array([0.0, 2.5, 17.5, 20.0])
+        xs = [f"contact[{j}].x" for j in range(1, 5)]
+        inst.initialize(**dict(zip(xs, x0.tolist())), **{f"contact[{j}].force": 1.1e5 for j in range(1, 5)})
+        inst.exit_initialization()
+        write = inst.real_setter(xs + [f"contact[{j}].force" for j in range(1, 5)])
+        read = _outputs(inst)
+
+        def steps(first, count):
+            rows = []
+            for k in range(first, first + count):
+                assert inst.do_step(k * 1e-3, 1e-3)
+                write(np.concatenate([x0 + 97.2 * (k + 1) * 1e-3, 1.1e5 * (1 + 0.1 * np.sin(0.3 * k + np.arange(4)))]))
+                rows.append(read())
+            return np.array(rows)
+
+        steps(0, 30)
+        start = inst.get_value("window_start")
+        data = inst.serialized_state()
+        first = steps(30, 80)  # 7.8 m: past a shift of the 6.5 m cycle
+        inst.restore_serialized(data)
+        again = steps(30, 80)
+        assert inst.get_value("window_start") > start  # (the window shifted)
+    assert first.tobytes() == again.tobytes()
 
 
 _LIBCOSIM = """
