@@ -42,6 +42,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     run.add_argument("--distance", type=float, help="override run.distance_m")
     run.add_argument("--coupling", help="override run.coupling (auto, feedthrough, rollback, jacobi, gauss-seidel, "
                                         "monolithic; auto: the best scheme the two FMUs support)")
+    run.add_argument("--fmus", choices=("python", "native"), help="override run.fmus: build the built-in FMUs "
+                     "with pythonfmu (default) or in C, without Python at run time (docs/native-fmus.md)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument("--resume", metavar="DIR", help="go on with the interrupted or killed run in DIR from its last "
                                                      "checkpoint (bit-identical to an uninterrupted run)")
@@ -56,6 +58,9 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     build.add_argument("--n-contacts", type=int, help="track: number of contacts (default 4)")
     build.add_argument("--n-cars", type=int, help="train: number of cars (default 3)")
     build.add_argument("--n-loads", type=int, help="moving-loads: number of loads (default 4)")
+    build.add_argument("--native", action="store_true",
+                       help="build native C FMUs, which need no Python at run time (docs/native-fmus.md); "
+                            "default names: every model with a native build")
     build.add_argument("--contact", choices=("hertz",),
                        help="track: the variant with the Hertz contact, irregularity and static offset inside "
                             "(track-contact.fmu, for FMI masters without vtim's coupling)")
@@ -88,7 +93,7 @@ def _run(args) -> int:
     every = every or None
     if args.resume:
         given = [name for name, value in (("SCENARIO", args.scenario), ("--out", args.out), ("--distance", args.distance),
-                                          ("--coupling", args.coupling), ("--max-steps", args.max_steps)) if value is not None]
+                                          ("--coupling", args.coupling), ("--fmus", args.fmus), ("--max-steps", args.max_steps)) if value is not None]
         if given:
             raise ScenarioError(f"--resume {args.resume} takes the run's own scenario and folder; drop {', '.join(given)}")
         result = resume(Path(args.resume), progress=not args.no_progress, checkpoint_s=every)
@@ -103,6 +108,8 @@ def _run(args) -> int:
         overrides["distance_m"] = args.distance
     if args.coupling is not None:
         overrides["coupling"] = args.coupling
+    if args.fmus is not None:
+        overrides["fmus"] = args.fmus
     if args.max_steps is not None:
         if args.max_steps < 1:
             raise ScenarioError(f"--max-steps {args.max_steps} is not allowed: a whole number >= 1")
@@ -146,18 +153,20 @@ def _warning(message, category, filename, lineno, file=None, line=None) -> None:
 
 def _build(args) -> int:
     from .fmus.build import SHIPPED, build_fmu
+    from .fmus.native_build import NATIVE, build_native_fmu
 
     options = {"track": {"n_contacts": args.n_contacts}, "train": {"n_cars": args.n_cars},
                "moving-loads": {"n_loads": args.n_loads}}
     options["track-contact"] = options["track"]
-    names = args.names or [name for name in SHIPPED if name != "track-contact"]
+    names = args.names or [name for name in (NATIVE if args.native else SHIPPED) if name != "track-contact"]
+    builder = build_native_fmu if args.native else build_fmu
     if args.contact:  # vtim build track --contact hertz
         if "track" not in names:
             raise ValueError("--contact hertz is a variant of the track: vtim build track --contact hertz")
         names = ["track-contact" if name == "track" else name for name in names]
     for name in names:
         chosen = {k: v for k, v in options.get(name, {}).items() if v is not None}
-        print(build_fmu(name, args.dest, **chosen))
+        print(builder(name, args.dest, **chosen))
     return 0
 
 
