@@ -286,14 +286,13 @@ def test_vtim_run_native_car_equals_python(default_runs):
 
 def test_vtim_run_all_native_equals_python(default_runs):
     """``vtim run --fmus native`` with the native car and the native track: the contact forces,
-    the displacements and the car body within 1e-12 relative of ``--fmus python`` (achieved
-    ≈ 1e-13). The rail's velocity and acceleration under the wheels are compared at 1e-10:
-    they differ by up to 6e-12 of their peaks from step 4 on (the native track's stepping
-    rounds unlike the pythonfmu track's fused commit-and-predict; issue 28 part B)."""
+    the displacements, the rail's velocity and acceleration and the car body within 1e-12
+    relative of ``--fmus python`` (the native track's set-up rounds as the Python one's and both
+    step by track_core.h: docs/native-track.md)."""
     python, ours = _datasets(default_runs["python"]), _datasets(default_runs["native"])
     assert python.keys() == ours.keys()
     for name in python:
-        assert _close(ours[name], python[name], 1e-10 if name in ("rail_vz", "rail_az") else 1e-12), name
+        assert _close(ours[name], python[name], 1e-12), name
 
 
 @pytest.mark.parametrize("vehicle, contacts", [("train", 12), ("moving-loads", 4)])
