@@ -197,6 +197,10 @@ def test_record_written_by_python_reads_and_interpolates_as_numpy(lib, tmp_path)
     x = np.cumsum(rng.uniform(0.05, 0.3, 2000))
     r = 1e-3 * rng.standard_normal(x.size)
     path = write_native_record(x, r, tmp_path / "irregularity.bin")
+    np.savetxt(tmp_path / "irregularity.txt", np.column_stack([x, r]), fmt="%.17g", header="x r (m)")
+    text = native_track.read_record(lib, tmp_path / "irregularity.txt")  # (the text form, as the twin reads it)
+    assert np.array_equal(np.ctypeslib.as_array(text.r, (x.size,)), r)
+    lib.record_free(text)
     record = native_track.read_record(lib, path)
     try:
         assert record.n == x.size
@@ -213,14 +217,15 @@ def test_record_written_by_python_reads_and_interpolates_as_numpy(lib, tmp_path)
 
 @pytest.mark.parametrize("damage, problem", [
     (lambda data: data[:-8], "is shorter than its n samples"),
-    (lambda data: b"NOTAREC1" + data[8:], "does not start with VTIMREC1"),
+    (lambda data: b"0 1e-3\n1 oops\n", "line 2, needs two numbers x r"),
+    (lambda data: b"# x r\n1 0.0\n0 1e-3\n", "needs finite r and strictly increasing finite x"),
     (lambda data: data + b"x", "is longer than its n samples"),
 ])
 def test_bad_record_is_refused_naming_the_file(lib, tmp_path, damage, problem):
     good = write_native_record([0.0, 1.0, 2.0], [0.0, 1e-3, 0.0], tmp_path / "good.bin")
     bad = tmp_path / "bad.bin"
     bad.write_bytes(damage(good.read_bytes()))
-    with pytest.raises(NativeError, match=rf"^irregularity record {re.escape(str(bad))} {problem}"):
+    with pytest.raises(NativeError, match=rf"^irregularity record {re.escape(str(bad))},? {problem}"):
         native_track.read_record(lib, bad)
 
 

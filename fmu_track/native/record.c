@@ -27,6 +27,68 @@ static int little_endian(void)
     return first == 1;
 }
 
+/* the checks both formats share: finite r, strictly increasing finite x; NULL if none fails */
+static const char *check_samples(const record_t *record)
+{
+    for (ptrdiff_t i = 0; i < record->n; ++i)
+        if (!isfinite(record->x[i]) || !isfinite(record->r[i]) || (i > 0 && !(record->x[i] > record->x[i - 1])))
+            return "needs finite r and strictly increasing finite x";
+    return NULL;
+}
+
+static const char *read_binary(FILE *f, record_t *record)
+{
+    int64_t n = 0;
+    if (!little_endian())
+        return "is little-endian; this machine is not";
+    if (fread(&n, sizeof n, 1, f) != 1 || n < 2 || n > ((int64_t)1 << 40))
+        return "has no sample count n >= 2";
+    if (!(record->x = malloc((size_t)n * sizeof(double))) || !(record->r = malloc((size_t)n * sizeof(double))))
+        return "does not fit in memory";
+    if (fread(record->x, sizeof(double), (size_t)n, f) != (size_t)n ||
+        fread(record->r, sizeof(double), (size_t)n, f) != (size_t)n)
+        return "is shorter than its n samples of x and r";
+    if (fgetc(f) != EOF)
+        return "is longer than its n samples of x and r";
+    record->n = (ptrdiff_t)n;
+    return NULL;
+}
+
+/* two columns x r (m) a line, '#' comments and blank lines skipped (numpy.loadtxt's text) */
+static const char *read_text(FILE *f, record_t *record, long *line_number)
+{
+    char line[512];
+    size_t room = 0;
+    while (fgets(line, sizeof line, f)) {
+        ++*line_number;
+        char *hash = strchr(line, '#');
+        if (hash)
+            *hash = '\0';
+        char *rest = line;
+        while (*rest == ' ' || *rest == '\t' || *rest == ',')
+            ++rest;
+        if (*rest == '\0' || *rest == '\n' || *rest == '\r')
+            continue;
+        double x, r;
+        char tail[2];
+        if (sscanf(rest, "%lf%*[ \t,]%lf %1s", &x, &r, tail) != 2)
+            return "needs two numbers x r (m) on each line";
+        if ((size_t)record->n == room) {
+            room = room ? 2 * room : 1024;
+            double *nx = realloc(record->x, room * sizeof(double)), *nr = nx ? realloc(record->r, room * sizeof(double)) : NULL;
+            if (nx)
+                record->x = nx;
+            if (!nx || !nr)
+                return "does not fit in memory";
+            record->r = nr;
+        }
+        record->x[record->n] = x, record->r[record->n] = r;
+        ++record->n;
+    }
+    *line_number = 0;
+    return record->n >= 2 ? NULL : "has fewer than two samples";
+}
+
 int record_read(const char *path, record_t *record, char *message, size_t size)
 {
     record->n = 0;
@@ -37,31 +99,24 @@ int record_read(const char *path, record_t *record, char *message, size_t size)
         return -1;
     }
     char magic[8];
-    int64_t n = 0;
-    const char *problem = NULL;
-    if (!little_endian())
-        problem = "is little-endian; this machine is not";
-    else if (fread(magic, 1, 8, f) != 8 || memcmp(magic, MAGIC, 8) != 0)
-        problem = "does not start with VTIMREC1";
-    else if (fread(&n, sizeof n, 1, f) != 1 || n < 2 || n > ((int64_t)1 << 40))
-        problem = "has no sample count n >= 2";
-    else if (!(record->x = malloc((size_t)n * sizeof(double))) || !(record->r = malloc((size_t)n * sizeof(double))))
-        problem = "does not fit in memory";
-    else if (fread(record->x, sizeof(double), (size_t)n, f) != (size_t)n ||
-             fread(record->r, sizeof(double), (size_t)n, f) != (size_t)n)
-        problem = "is shorter than its n samples of x and r";
-    else if (fgetc(f) != EOF)
-        problem = "is longer than its n samples of x and r";
-    for (int64_t i = 0; !problem && i < n; ++i)
-        if (!isfinite(record->x[i]) || !isfinite(record->r[i]) || (i > 0 && !(record->x[i] > record->x[i - 1])))
-            problem = "needs finite r and strictly increasing finite x";
+    long line_number = 0;
+    const char *problem;
+    if (fread(magic, 1, 8, f) == 8 && memcmp(magic, MAGIC, 8) == 0) {
+        problem = read_binary(f, record);
+    } else {
+        rewind(f);
+        problem = read_text(f, record, &line_number);
+    }
+    problem = problem ? problem : check_samples(record);
     fclose(f);
     if (problem) {
-        snprintf(message, size, "irregularity record %s %s", path, problem);
+        if (line_number > 0)
+            snprintf(message, size, "irregularity record %s, line %ld, %s", path, line_number, problem);
+        else
+            snprintf(message, size, "irregularity record %s %s", path, problem);
         record_free(record);
         return -1;
     }
-    record->n = (ptrdiff_t)n;
     return 0;
 }
 

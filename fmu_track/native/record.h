@@ -12,8 +12,9 @@ typedef struct {
     double *x, *r; /* n each */
 } record_t;
 
-/* Read the record at `path` into `record`: 0, or -1 with a message naming the file and what is
- * wrong (nothing left allocated). */
+/* Read the record at `path` into `record`: the binary format above where the file starts with its
+ * magic, else text of two columns x r (m) a line ('#' comments), as the pythonfmu twin reads a
+ * text record. 0, or -1 with a message naming the file and what is wrong (nothing left allocated). */
 int record_read(const char *path, record_t *record, char *message, size_t size);
 void record_free(record_t *record);
 /* r at x by numpy.interp's rule: 0, or -1 where x is not finite or outside [x_0, x_{n-1}]. */

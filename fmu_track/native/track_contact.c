@@ -24,7 +24,7 @@ struct track_contact {
     double *x_end, *wheel, *rail, *coupling, *step, *work, *forces_n;
 };
 
-DEFINE_FAIL(track_contact_t)
+DEFINE_FAIL(contact_fail, track_contact_t)
 
 const char *track_contact_error(const track_contact_t *c) { return c->error; }
 
@@ -83,11 +83,11 @@ track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h,
     c->params = *p;
     c->m = n_contacts;
     c->speed = speed;
-    int status = n_contacts >= 1 ? 0 : fail(c, "n_contacts = %td is not allowed: must be at least 1", (index_t)n_contacts);
+    int status = n_contacts >= 1 ? 0 : contact_fail(c, "n_contacts = %td is not allowed: must be at least 1", (index_t)n_contacts);
     if (!status && hertz_coefficient(h, &c->coefficient, c->error, sizeof c->error))
         status = -1;
     if (!status && !isfinite(speed))
-        status = fail(c, "irregularity_speed = %.17g is not allowed: must be finite", speed);
+        status = contact_fail(c, "irregularity_speed = %.17g is not allowed: must be finite", speed);
     const size_t m = (size_t)(n_contacts > 0 ? n_contacts : 1);
     if (!status) {
         double **arrays[] = {&c->force, &c->force_before, &c->x_before, &c->offset, &c->x_end, &c->wheel, &c->step,
@@ -99,13 +99,13 @@ track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h,
         status |= (c->coupling = calloc(m * m, sizeof(double))) == NULL;
         status |= (c->work = calloc(m * (2 * m + 5), sizeof(double))) == NULL;
         if (status)
-            status = fail(c, "out of memory");
+            status = contact_fail(c, "out of memory");
     }
     if (!status && record && record->n >= 2) { /* a copy, owned */
         c->record.x = malloc((size_t)record->n * sizeof(double));
         c->record.r = malloc((size_t)record->n * sizeof(double));
         if (!c->record.x || !c->record.r) {
-            status = fail(c, "out of memory");
+            status = contact_fail(c, "out of memory");
         } else {
             memcpy(c->record.x, record->x, (size_t)record->n * sizeof(double));
             memcpy(c->record.r, record->r, (size_t)record->n * sizeof(double));
@@ -134,7 +134,7 @@ static int irregularity(track_contact_t *c, const double *x, double t, double *r
         }
         const double where = x[j] + c->speed * t;
         if (record_at(&c->record, where, &r[j]))
-            return fail(c, "contact[%td] at x = %.17g m is outside the irregularity record [%.17g, %.17g] m", j + 1,
+            return contact_fail(c, "contact[%td] at x = %.17g m is outside the irregularity record [%.17g, %.17g] m", j + 1,
                         where, c->record.x[0], c->record.x[c->record.n - 1]);
     }
     return 0;
@@ -158,10 +158,10 @@ int track_contact_start(track_contact_t *c, double t, const double *x, const dou
         ++n;
     for (index_t j = n; j < m; ++j)
         if (static_load[j] > 0 || !isfinite(static_load[j]))
-            return fail(c, "wheelset[%td].static_load = 0 before a loaded wheelset: connect wheelsets 1..n of the "
+            return contact_fail(c, "wheelset[%td].static_load = 0 before a loaded wheelset: connect wheelsets 1..n of the "
                            "vehicle, spare contacts last", n + 1);
     if (n == 0)
-        return fail(c, "no wheelset[i].static_load > 0: the static start needs the vehicle's loads");
+        return contact_fail(c, "no wheelset[i].static_load > 0: the static start needs the vehicle's loads");
     double x_min = x[0];
     for (index_t j = 0; j < n; ++j)
         x_min = fmin(x_min, x[j]);
@@ -174,7 +174,7 @@ int track_contact_start(track_contact_t *c, double t, const double *x, const dou
     if (!track)
         return -1;
     if (track_model_static(track, static_load)) {
-        fail(c, "%s", track_model_error(track));
+        contact_fail(c, "%s", track_model_error(track));
         track_model_free(track);
         return -1;
     }
@@ -195,14 +195,14 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
                        const double *az, const double *wheel_compliance)
 {
     if (!c->track)
-        return fail(c, "step at t = %.17g s before the static start", t);
+        return contact_fail(c, "step at t = %.17g s before the static start", t);
     const index_t m = c->m, n = c->n;
     const double dt2 = dt * dt;
     double sum = 0.0;
     for (index_t j = 0; j < n; ++j)
         sum += ((x[j] + z[j]) + vz[j]) + az[j];
     if (!isfinite(sum))
-        return fail(c, "a wheelset[i] input (x, z, vz or az) is not finite");
+        return contact_fail(c, "a wheelset[i] input (x, z, vz or az) is not finite");
     for (index_t j = 0; j < n; ++j) { /* the vehicle's outputs corrected to the last forces, then its end */
         double change = 0.0;
         if (wheel_compliance)
@@ -221,7 +221,7 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
     if (irregularity(c, c->x_end, t + dt, r_end))
         return -1;
     if (track_model_predict(c->track, c->x_end, dt))
-        return fail(c, "%s", track_model_error(c->track));
+        return contact_fail(c, "%s", track_model_error(c->track));
     track_model_response(c->track, c->force, c->rail); /* the rail at the last forces */
     const double *compliance = track_model_compliance(c->track);
     double gap[m > 0 ? m : 1];
@@ -234,13 +234,13 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
     const index_t iterations = contact_solve_c(n, c->coefficient, gap, c->coupling, c->force, c->forces_n,
                                                CONTACT_TOL, CONTACT_MAX_ITER, c->step, c->work);
     if (iterations < 0)
-        return fail(c, iterations == -2 ? "contact Jacobian is singular"
+        return contact_fail(c, iterations == -2 ? "contact Jacobian is singular"
                                         : "contact Newton did not converge in %d iterations", CONTACT_MAX_ITER);
     double *force_new = c->force_before; /* (the old force_before is not needed any more) */
     for (index_t j = 0; j < m; ++j)
         force_new[j] = j < n ? c->forces_n[j] : 0.0;
     if (track_model_commit(c->track, force_new))
-        return fail(c, "%s", track_model_error(c->track));
+        return contact_fail(c, "%s", track_model_error(c->track));
     c->force_before = c->force, c->force = force_new;
     memcpy(c->x_before, x, n * sizeof(double));
     write_table(c, r_end);

@@ -97,7 +97,7 @@ struct track_model {
 
 /* -- errors --------------------------------------------------------------------------------- */
 
-DEFINE_FAIL(track_model_t)
+DEFINE_FAIL(fail, track_model_t)
 
 const char *track_model_error(const track_model_t *t) { return t->error; }
 
