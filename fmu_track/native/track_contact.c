@@ -246,3 +246,44 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
     write_table(c, r_end);
     return 0;
 }
+
+/* -- state: [started, n, force (m), force_before (m), x_before (m), offset (m), table (5 m), then
+ *            the track's state (track_model.h)] ------------------------------------------------ */
+
+#define CONTACT_HEADER 2
+
+size_t track_contact_state_size(const track_contact_t *c)
+{
+    return CONTACT_HEADER + 9 * (size_t)c->m + (c->track ? track_model_state_size(c->track) : 0);
+}
+
+void track_contact_get_state(const track_contact_t *c, double *s)
+{
+    const index_t m = c->m;
+    s[0] = c->track != NULL, s[1] = (double)c->n;
+    double *at = s + CONTACT_HEADER;
+    const double *parts[4] = {c->force, c->force_before, c->x_before, c->offset};
+    for (int p = 0; p < 4; ++p, at += m)
+        memcpy(at, parts[p], m * sizeof(double));
+    memcpy(at, c->table, 5 * m * sizeof(double));
+    if (c->track)
+        track_model_get_state(c->track, at + 5 * m);
+}
+
+int track_contact_set_state(track_contact_t *c, const double *s, size_t size)
+{
+    const index_t m = c->m;
+    if (size != CONTACT_HEADER + 9 * (size_t)m + (s[0] != 0.0 && c->track ? track_model_state_size(c->track) : 0) ||
+        (s[0] != 0.0) != (c->track != NULL))
+        return contact_fail(c, s[0] != 0.0 && !c->track ? "a state saved after the static start cannot be restored "
+                                                          "before it" : "a state of another track (%zu values)", size);
+    if (c->track && track_model_set_state(c->track, s + CONTACT_HEADER + 9 * m))
+        return contact_fail(c, "%s", track_model_error(c->track));
+    c->n = (index_t)s[1];
+    const double *at = s + CONTACT_HEADER;
+    double *parts[4] = {c->force, c->force_before, c->x_before, c->offset};
+    for (int p = 0; p < 4; ++p, at += m)
+        memcpy(parts[p], at, m * sizeof(double));
+    memcpy(c->table, at, 5 * m * sizeof(double));
+    return 0;
+}

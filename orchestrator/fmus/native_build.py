@@ -68,12 +68,13 @@ def _package_dir(package: str) -> Path:
 
 NATIVE: dict[str, NativeModel] = {
     "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS"}),
+    "track-contact": NativeModel("fmu_track", "native/track_contact", {"n_contacts": "N_CONTACTS"}),
     "car": NativeModel("fmu_vehicle", "native/car", {}),
     "train": NativeModel("fmu_vehicle", "native/train", {"n_cars": "N_CARS"}),
     "moving-loads": NativeModel("fmu_vehicle", "native/moving_loads", {"n_loads": "N_LOADS"}),
 }
-"""The shipped FMUs with a native build. The track's is part B's C model (fmu_track/native/
-track_model.h) behind the FMI layer; the track with contact has none yet."""
+"""The shipped FMUs with a native build. The track's and the track with contact's are part B's C
+models (fmu_track/native/track_model.h, track_contact.h) behind the FMI layer."""
 
 
 def model_identifier(name: str) -> str:

@@ -1,0 +1,29 @@
+/* The native track with contact: fmu_track/vtim_track_contact_slave.py VtimTrackContact behind
+ * the FMI layer, over ../track_contact.h. N_CONTACTS is a build option. The window's size follows
+ * the parameters, so the model lives on the heap behind `model` (MODEL_HAS_HEAP,
+ * orchestrator/fmus/native/model.h). */
+#ifndef VTIM_TRACK_CONTACT_CONFIG_H
+#define VTIM_TRACK_CONTACT_CONFIG_H
+#include "../track_contact.h"
+
+#ifndef N_CONTACTS
+#define N_CONTACTS 4
+#endif
+#define NC N_CONTACTS
+#define N_TABLE 5 /* per contact: wheelset force, rail z, vz, az, irregularity */
+#define MAX_VARIABLES (64 + NC * (7 + NC) + N_TABLE * NC)
+#define MODEL_HAS_HEAP
+#define STRING_SIZE 256 /* (as model.h, which includes this file first) */
+
+typedef struct {
+    int n_contacts;
+    track_params_t p;                     /* the track's parameters, by TRACK_PARAMS' names and offsets */
+    double wheel_radius, rail_head_radius, youngs_modulus, poisson_ratio; /* the Hertz law's (fmu_track/contact.py) */
+    char law[STRING_SIZE];                /* "zhai" or "paper-eq14" */
+    double irregularity_speed;            /* m/s */
+    char irregularity_file[STRING_SIZE];  /* empty: resources/irregularity.bin where bundled, else a perfect rail */
+    double x[NC], z[NC], vz[NC], az[NC], static_load[NC], compliance[NC * NC]; /* inputs, per wheelset */
+    double out[N_TABLE * NC];             /* outputs: track_contact_outputs' table */
+    track_contact_t *model;               /* NULL before initialisation */
+} ModelData;
+#endif
