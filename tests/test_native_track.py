@@ -297,3 +297,69 @@ def test_track_with_contact_refuses_bad_input(lib):
     with pytest.raises(NativeError, match=r"not finite"):
         native.step(0.0, DT, WHEELS, np.full(4, np.nan), np.zeros(4), np.zeros(4))
     assert native.outputs()[0].tolist() == [P0[0], P0[1], 0.0, 0.0]
+
+
+def _moving_wheels(k: int, x0: np.ndarray):
+    """Wheel inputs at step k: 350 km/h, wheels moving at 20 Hz (x, z, vz, az)."""
+    t, omega, phase = k * DT, 2 * np.pi * 20, np.arange(x0.size)
+    z = 1e-4 * np.sin(omega * t + phase)
+    return x0 + SPEED * t, z, 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+
+
+def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(tmp_path):
+    """The native track-with-contact FMU (FMI layer over track_contact.c, built by the native
+    builder) against the pythonfmu slave VtimTrackContact in process, both reading one text
+    record given by ``irregularity_file``: 1,000 steps at 350 km/h, then a state saved, 50 steps,
+    the state restored and the 50 steps again. Forces and rail outputs within 1e-12 of their
+    peaks (achieved: the forces the same bits), and the repeated steps the same bits."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from fmu_vehicle import Car
+    from orchestrator.coupling.driver import make_in_process_slave
+    from orchestrator.fmus.instance import FmuInstance
+    from orchestrator.fmus.native_build import ensure_built_native
+
+    xs = np.linspace(-100.0, 300.0, 40001)
+    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, 1e-3 * np.sin(xs / 3.0)]), fmt="%.17g")
+    car = Car()
+    x0 = car.wheelset_x(0.0)
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
+                                         {"n_contacts": 4})
+    fmu = FmuInstance(ensure_built_native("track-contact", n_contacts=4), "native-track-contact")
+    fmu.initialize()
+    fmu._fmu.setString([fmu.vr("irregularity_file")], [str(tmp_path / "rail.txt")])
+    inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(4)]
+    outputs = [f"wheelset[{i + 1}].force" for i in range(4)] + [
+        f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(4)]
+    set_inputs, read = fmu.real_setter(inputs), fmu.real_getter(outputs)
+    fmu.real_setter([f"wheelset[{i + 1}].{q}" for q in ("x", "static_load") for i in range(4)])(
+        np.concatenate([x0, car.static_loads]))
+    for i in range(4):
+        names[f"wheelset[{i + 1}].x"].setter(x0[i])
+        names[f"wheelset[{i + 1}].static_load"].setter(car.static_loads[i])
+    slave.exit_initialization_mode()
+    fmu.exit_initialization()
+
+    def step_native(k: int) -> np.ndarray:
+        set_inputs(np.concatenate(_moving_wheels(k, x0)))
+        assert fmu.do_step(k * DT, DT)
+        return np.array(read())
+
+    try:
+        runs = []
+        for k in range(1000):
+            for name, values in zip(("x", "z", "vz", "az"), _moving_wheels(k, x0)):
+                for i in range(4):
+                    names[f"wheelset[{i + 1}].{name}"].setter(float(values[i]))
+            assert slave.do_step(k * DT, DT)
+            runs.append((np.array([names[n].getter() for n in outputs]), step_native(k)))
+        runs = np.array(runs)
+        peak = np.max(np.abs(runs[:, 0]), axis=0)
+        assert np.all(np.abs(runs[:, 1] - runs[:, 0]) <= 1e-12 * np.maximum(peak, 1e-300))
+        state = fmu.get_state()
+        first = [step_native(k) for k in range(1000, 1050)]
+        fmu.set_state(state)
+        again = [step_native(k) for k in range(1000, 1050)]
+        fmu.free_state(state)
+        assert np.array(first).tobytes() == np.array(again).tobytes()
+    finally:
+        fmu.free()
