@@ -635,18 +635,18 @@ static int cholesky_band(track_model_t *t, const band_t *A, index_t kd, factor_t
     return 0;
 }
 
-/* A x = b in place by LAPACK dpbtrs's two substitutions in their order (reference dtbsv: U^T y = b by
+/* A x = b in place (b zero before entry `first`) by LAPACK dpbtrs's two substitutions in their order (reference dtbsv: U^T y = b by
  * dot products of the columns, then U x = y by column updates), on the unscaled factor: the
  * operations scipy's BandedSolver.solve runs, for the K_eff^-1 rows and the static start (the
  * stepping's own solve, track_core.h banded_solve, works on the scaled factor and is faster) */
-static void solve_lapack_order(const track_model_t *t, const factor_t *f, double *x)
+static void solve_lapack_order(const track_model_t *t, const factor_t *f, double *x, index_t first)
 {
     const index_t n = t->n, kd = f->kd;
     const double *ab = f->ab;
-    for (index_t i = 0; i < n; ++i) {
+    for (index_t i = first; i < n; ++i) { /* (b zero before `first`: so is y, and zero terms add nothing) */
         const index_t len = i < kd ? i : kd;
         double dot = 0.0;
-        for (index_t r = i - len; r < i; ++r)
+        for (index_t r = i - len > first ? i - len : first; r < i; ++r)
             dot += ab[(kd + r - i) * n + i] * x[r];
         x[i] = (x[i] - dot) / ab[kd * n + i];
     }
@@ -873,7 +873,7 @@ int track_model_static(track_model_t *t, const double *F)
         for (int q = 0; q < 4; ++q)
             f[t->table[16 * t->element[j] + 4 + q]] += F[j] * N[q];
     }
-    solve_lapack_order(t, &t->static_factor, f);
+    solve_lapack_order(t, &t->static_factor, f, 0);
     memcpy(t->prev_F, F, t->m * sizeof(double));
     memcpy(t->prev_x, t->x, t->m * sizeof(double));
     t->pending = 0;
@@ -931,7 +931,7 @@ int track_model_prepare(track_model_t *t, double dt)
     for (index_t r = 0; r < n_rail; ++r) {
         double *g = t->gain_rows + r * n, big = 0.0;
         g[t->rail[r]] = 1.0; /* rail row r is DOF rail[r] (rail DOFs of node r / 2) */
-        solve_lapack_order(t, &t->step_factor, g);
+        solve_lapack_order(t, &t->step_factor, g, t->rail[r]); /* (the unit vector's first nonzero) */
         for (index_t i = 0; i < n; ++i)
             big = fmax(big, fabs(g[i]));
         index_t lo = 0, hi = n;
