@@ -21,6 +21,7 @@
 
 #include "affine.h"
 #include "model.h"
+#include "motion.h"
 #include "newmark_core.h"
 
 
@@ -33,15 +34,6 @@ static const double CAR_DEFAULTS[N_CAR_PARAMETERS] = {31994.0, 3333.0, 1650.0, 2
                                                     1.0e5, 8.75, 1.25, 0.43, 9.81};
 enum { M_C, M_T, M_W, J_C, J_T, K_P, C_P, K_S, C_S, L_C, L_T, WHEEL_RADIUS, G };
 #define PAPER_SPEED (350.0 / 3.6)
-
-static void add_variable(Variable *table, int *n, const char *name, VariableType type, Causality causality, size_t offset)
-{
-    Variable *v = &table[(*n)++];
-    snprintf(v->name, sizeof v->name, "%s", name);
-    v->type = type;
-    v->causality = causality;
-    v->offset = offset;
-}
 
 /* The output names in the order of LinearVehicle._build_output_map, with the row of each in
  * Y = [u; v; a] (-1: not a state entry). Returns their number (N_OUT). */
@@ -70,27 +62,27 @@ int model_variables(Variable *table)
 {
     int n = 0;
     for (int k = 0; k < N_CAR_PARAMETERS; ++k)
-        add_variable(table, &n, CAR_NAMES[k], TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car) + k * sizeof(double));
+        model_add_variable(table, &n, CAR_NAMES[k], TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car) + k * sizeof(double));
 #if IS_TRAIN
-    add_variable(table, &n, "car_length", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car_length));
+    model_add_variable(table, &n, "car_length", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car_length));
 #endif
-    add_variable(table, &n, "speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, speed));
-    add_variable(table, &n, "x_start", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, x_start));
-    add_variable(table, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
-    add_variable(table, &n, "n_wheelsets", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_wheelsets));
+    model_add_variable(table, &n, "speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, speed));
+    model_add_variable(table, &n, "x_start", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, x_start));
+    model_add_variable(table, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
+    model_add_variable(table, &n, "n_wheelsets", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_wheelsets));
 #if IS_TRAIN
-    add_variable(table, &n, "n_cars", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_cars));
+    model_add_variable(table, &n, "n_cars", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_cars));
 #endif
     char name[48];
     for (int i = 0; i < NW; ++i) {
         snprintf(name, sizeof name, "wheelset[%d].force", i + 1);
-        add_variable(table, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + i * sizeof(double));
+        model_add_variable(table, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + i * sizeof(double));
     }
     static char names[N_OUT][48];
     static int rows[N_OUT];
     output_map(names, rows);
     for (int j = 0; j < N_OUT; ++j)
-        add_variable(table, &n, names[j], TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + j * sizeof(double));
+        model_add_variable(table, &n, names[j], TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + j * sizeof(double));
     return n;
 }
 
@@ -168,14 +160,8 @@ static int check_parameters(const ModelData *m, char *message, size_t size)
         return 1;
     }
 #endif
-    if (!isfinite(m->speed) || m->speed < 0.0) {
-        snprintf(message, size, "speed = %.17g m/s is not allowed; it must be finite and >= 0", m->speed);
+    if (motion_problem(m->speed, m->x_start, message, size))
         return 1;
-    }
-    if (!isfinite(m->x_start)) {
-        snprintf(message, size, "x_start = %.17g is not allowed; a finite real number is required", m->x_start);
-        return 1;
-    }
     return 0;
 }
 

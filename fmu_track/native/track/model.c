@@ -9,41 +9,32 @@
 
 #include "../track_model.c"
 
-static void add(Variable *table, int *n, const char *name, VariableType type, Causality causality, size_t offset)
-{
-    Variable *v = &table[(*n)++];
-    snprintf(v->name, sizeof v->name, "%s", name);
-    v->type = type;
-    v->causality = causality;
-    v->offset = offset;
-}
-
 int model_variables(Variable *t)
 {
     static const char *const RESPONSES[N_RESPONSES] = {"z", "vz", "az", "slab_z", "csl_z"};
     const size_t D = sizeof(double);
     int n = 0;
     char name[48];
-    add(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
+    model_add_variable(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
     for (int k = 0; k < TRACK_N_PARAMS; ++k)
-        add(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
+        model_add_variable(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
             offsetof(ModelData, p) + TRACK_PARAMS[k].offset);
-    add(t, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
+    model_add_variable(t, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
     for (int j = 0; j < NC; ++j) {
         snprintf(name, sizeof name, "contact[%d].x", j + 1);
-        add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, x) + j * D);
+        model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, x) + j * D);
         snprintf(name, sizeof name, "contact[%d].force", j + 1);
-        add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + j * D);
+        model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + j * D);
         for (int i = 0; i < N_RESPONSES; ++i) {
             snprintf(name, sizeof name, "contact[%d].%s", j + 1, RESPONSES[i]);
-            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (NC * NC + i * NC + j) * D);
+            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (NC * NC + i * NC + j) * D);
         }
         for (int k = 0; k < NC; ++k) {
             snprintf(name, sizeof name, "contact[%d].compliance[%d]", j + 1, k + 1);
-            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D);
+            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D);
         }
     }
-    add(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start));
+    model_add_variable(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start));
     return n;
 }
 

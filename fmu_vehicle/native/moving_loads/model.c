@@ -7,6 +7,7 @@
 
 #include "config.h"
 #include "model.h"
+#include "../motion.h"
 
 /* fmu_vehicle/parameters.py: the paper car's static wheelset load and wheelbase pattern */
 #define P0 ((31994.0 / 4.0 + 3333.0 / 2.0 + 1650.0) * 9.81)
@@ -14,11 +15,9 @@ static const double PATTERN[4] = {2.0 * 1.25, 2.0 * (8.75 - 1.25), 2.0 * 1.25, 2
 
 static void add(Variable *table, int *n, VariableType type, Causality causality, size_t offset, const char *fmt, int i, int k)
 {
-    Variable *v = &table[(*n)++];
-    snprintf(v->name, sizeof v->name, fmt, i, k);
-    v->type = type;
-    v->causality = causality;
-    v->offset = offset;
+    char name[48];
+    snprintf(name, sizeof name, fmt, i, k);
+    model_add_variable(table, n, name, type, causality, offset);
 }
 
 int model_variables(Variable *t)
@@ -93,14 +92,8 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
             return 1;
     if (positive("c_soft", 0, m->c_soft, "m/N", message, size))
         return 1;
-    if (!isfinite(m->speed) || m->speed < 0.0) {
-        snprintf(message, size, "speed = %.17g m/s is not allowed; it must be finite and >= 0", m->speed);
+    if (motion_problem(m->speed, m->x_start, message, size))
         return 1;
-    }
-    if (!isfinite(m->x_start)) {
-        snprintf(message, size, "x_start = %.17g is not allowed; a finite real number is required", m->x_start);
-        return 1;
-    }
     offsets(m);
     m->t = m->dt = 0.0;
     memset(m->z, 0, sizeof m->z);

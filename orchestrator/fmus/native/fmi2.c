@@ -186,13 +186,19 @@ fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDef
     return checked(component, "fmi2SetupExperiment", STATE_INSTANTIATED) ? fmi2OK : fmi2Error;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component component)
+/* `function` moves the instance from a phase in `allowed` to `to`. */
+static fmi2Status move(fmi2Component component, const char *function, int allowed, Phase to)
 {
-    Instance *c = checked(component, "fmi2EnterInitializationMode", STATE_INSTANTIATED);
+    Instance *c = checked(component, function, allowed);
     if (!c)
         return fmi2Error;
-    c->now.phase = STATE_INITIALIZATION;
+    c->now.phase = to;
     return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component component)
+{
+    return move(component, "fmi2EnterInitializationMode", STATE_INSTANTIATED, STATE_INITIALIZATION);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component component)
@@ -212,11 +218,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 
 fmi2Status fmi2Terminate(fmi2Component component)
 {
-    Instance *c = checked(component, "fmi2Terminate", STATE_STEPPING);
-    if (!c)
-        return fmi2Error;
-    c->now.phase = STATE_TERMINATED;
-    return fmi2OK;
+    return move(component, "fmi2Terminate", STATE_STEPPING, STATE_TERMINATED);
 }
 
 fmi2Status fmi2Reset(fmi2Component component)
@@ -284,130 +286,96 @@ static void fresh(Instance *c)
 
 #define SLOT(c, v, T) ((T *)((char *)&(c)->now.data + (v)->offset))
 
+#define SETTABLE_IN (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING)
+
+/* The instance if `function` may read (setting 0) or write (setting 1) the n variables `vr` of
+ * `type` now, else NULL with the reason logged: all are checked before anything is done. */
+static Instance *access(fmi2Component component, const char *function, const fmi2ValueReference vr[], size_t n,
+                        const void *value, VariableType type, int setting)
+{
+    Instance *c = checked(component, function, setting ? SETTABLE_IN : READABLE | STATE_INSTANTIATED);
+    if (!c || (n && (!vr || !value)))
+        return NULL;
+    for (size_t i = 0; i < n; ++i) {
+        const Variable *v = variable(c, vr[i], type, function);
+        if (!v || (setting && !settable(c, v, function)))
+            return NULL;
+    }
+    if (setting)
+        c->now.stale = 1;
+    else
+        fresh(c);
+    return c;
+}
+
 fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], size_t n, fmi2Real value[])
 {
-    Instance *c = checked(component, "fmi2GetReal", READABLE | STATE_INSTANTIATED);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    fresh(c);
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_REAL, "fmi2GetReal");
-        if (!v)
-            return fmi2Error;
-        value[i] = *SLOT(c, v, double);
-    }
-    return fmi2OK;
+    Instance *c = access(component, "fmi2GetReal", vr, n, value, TYPE_REAL, 0);
+    for (size_t i = 0; c && i < n; ++i)
+        value[i] = *SLOT(c, &c->variables[vr[i]], double);
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t n, fmi2Integer value[])
 {
-    Instance *c = checked(component, "fmi2GetInteger", READABLE | STATE_INSTANTIATED);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_INTEGER, "fmi2GetInteger");
-        if (!v)
-            return fmi2Error;
-        value[i] = *SLOT(c, v, int);
-    }
-    return fmi2OK;
+    Instance *c = access(component, "fmi2GetInteger", vr, n, value, TYPE_INTEGER, 0);
+    for (size_t i = 0; c && i < n; ++i)
+        value[i] = *SLOT(c, &c->variables[vr[i]], int);
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[])
 {
-    Instance *c = checked(component, "fmi2GetBoolean", READABLE | STATE_INSTANTIATED);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_BOOLEAN, "fmi2GetBoolean");
-        if (!v)
-            return fmi2Error;
-        value[i] = *SLOT(c, v, int) ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    Instance *c = access(component, "fmi2GetBoolean", vr, n, value, TYPE_BOOLEAN, 0);
+    for (size_t i = 0; c && i < n; ++i)
+        value[i] = *SLOT(c, &c->variables[vr[i]], int) ? fmi2True : fmi2False;
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t n, fmi2String value[])
 {
-    Instance *c = checked(component, "fmi2GetString", READABLE | STATE_INSTANTIATED);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_STRING, "fmi2GetString");
-        if (!v)
-            return fmi2Error;
-        value[i] = SLOT(c, v, char); /* valid until the next call on the instance (FMI 2.0 §2.1.7) */
-    }
-    return fmi2OK;
+    Instance *c = access(component, "fmi2GetString", vr, n, value, TYPE_STRING, 0);
+    for (size_t i = 0; c && i < n; ++i)
+        value[i] = SLOT(c, &c->variables[vr[i]], char); /* valid until the next call (FMI 2.0 §2.1.7) */
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], size_t n, const fmi2Real value[])
 {
-    Instance *c = checked(component, "fmi2SetReal", STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) { /* all checked first: a refused call changes nothing */
-        const Variable *v = variable(c, vr[i], TYPE_REAL, "fmi2SetReal");
-        if (!v || !settable(c, v, "fmi2SetReal"))
-            return fmi2Error;
-    }
-    for (size_t i = 0; i < n; ++i)
+    Instance *c = access(component, "fmi2SetReal", vr, n, value, TYPE_REAL, 1);
+    for (size_t i = 0; c && i < n; ++i)
         *SLOT(c, &c->variables[vr[i]], double) = value[i];
-    c->now.stale = 1;
-    return fmi2OK;
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[])
 {
-    Instance *c = checked(component, "fmi2SetInteger", STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_INTEGER, "fmi2SetInteger");
-        if (!v || !settable(c, v, "fmi2SetInteger"))
-            return fmi2Error;
-    }
-    for (size_t i = 0; i < n; ++i)
+    Instance *c = access(component, "fmi2SetInteger", vr, n, value, TYPE_INTEGER, 1);
+    for (size_t i = 0; c && i < n; ++i)
         *SLOT(c, &c->variables[vr[i]], int) = value[i];
-    c->now.stale = 1;
-    return fmi2OK;
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t n, const fmi2Boolean value[])
 {
-    Instance *c = checked(component, "fmi2SetBoolean", STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_BOOLEAN, "fmi2SetBoolean");
-        if (!v || !settable(c, v, "fmi2SetBoolean"))
-            return fmi2Error;
-    }
-    for (size_t i = 0; i < n; ++i)
+    Instance *c = access(component, "fmi2SetBoolean", vr, n, value, TYPE_BOOLEAN, 1);
+    for (size_t i = 0; c && i < n; ++i)
         *SLOT(c, &c->variables[vr[i]], int) = value[i] != fmi2False;
-    c->now.stale = 1;
-    return fmi2OK;
+    return c ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t n, const fmi2String value[])
 {
-    Instance *c = checked(component, "fmi2SetString", STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING);
-    if (!c || (n && (!vr || !value)))
-        return fmi2Error;
-    for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], TYPE_STRING, "fmi2SetString");
-        if (!v || !settable(c, v, "fmi2SetString"))
-            return fmi2Error;
+    for (size_t i = 0; component && value && i < n; ++i) /* (checked first: a refused call changes nothing) */
         if (!value[i] || strlen(value[i]) >= STRING_SIZE) {
-            logf_(c, fmi2Error, "logStatusError", "fmi2SetString: %s is not allowed: %s; at most %d characters", v->name,
-                  value[i] ? "too long" : "NULL", STRING_SIZE - 1);
+            logf_((Instance *)component, fmi2Error, "logStatusError", "fmi2SetString: value %zu is not allowed: %s; "
+                  "at most %d characters", i, value[i] ? "too long" : "NULL", STRING_SIZE - 1);
             return fmi2Error;
         }
-    }
-    for (size_t i = 0; i < n; ++i)
+    Instance *c = access(component, "fmi2SetString", vr, n, value, TYPE_STRING, 1);
+    for (size_t i = 0; c && i < n; ++i)
         strcpy(SLOT(c, &c->variables[vr[i]], char), value[i]);
-    c->now.stale = 1;
-    return fmi2OK;
+    return c ? fmi2OK : fmi2Error;
 }
 
 /* ---------------------------------------------------------------------------------------------

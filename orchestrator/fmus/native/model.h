@@ -32,6 +32,20 @@ typedef struct {
     size_t offset;        /* of its double (Real), int (Integer, Boolean) or char[STRING_SIZE] in ModelData */
 } Variable;
 
+/* Append a variable to `table` at *n (for model_variables). */
+static inline void model_add_variable(Variable *table, int *n, const char *name, VariableType type, Causality causality,
+                                      size_t offset)
+{
+    Variable *v = &table[(*n)++];
+    size_t k = 0;
+    for (; name[k] && k + 1 < sizeof v->name; ++k)
+        v->name[k] = name[k];
+    v->name[k] = '\0';
+    v->type = type;
+    v->causality = causality;
+    v->offset = offset;
+}
+
 /* Fill `table` (room for MAX_VARIABLES) with the variables in value-reference order (value
  * reference = index); return their number. */
 int model_variables(Variable *table);
