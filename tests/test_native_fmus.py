@@ -369,3 +369,18 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
         results.append(np.load(dest / "out.npy"))
     for python, ours in zip(*results):
         assert _close(ours, python, 1e-12)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "s.toml"], 'vtim: error: run.fmus = "java" is not allowed: choose one of python, native'),
+    (["build", "--native", "track-contact", "--dest", "out"],
+     "vtim: error: FMU 'track-contact' has no native build yet; the native FMUs are track, car, train, moving-loads"),
+])
+def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
+    """A kind that does not exist, or a native build that does not exist yet: exit 2, one line,
+    nothing written."""
+    (tmp_path / "s.toml").write_text('[run]\nfmus = "java"\n')
+    done = _vtim(*args, cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.strip() == message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
