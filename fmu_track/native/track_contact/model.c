@@ -13,15 +13,6 @@
 
 #define BUNDLED_RECORD "irregularity.bin"
 
-static void add(Variable *table, int *n, const char *name, VariableType type, Causality causality, size_t offset)
-{
-    Variable *v = &table[(*n)++];
-    snprintf(v->name, sizeof v->name, "%s", name);
-    v->type = type;
-    v->causality = causality;
-    v->offset = offset;
-}
-
 int model_variables(Variable *t)
 {
     static const char *const INPUTS[5] = {"x", "z", "vz", "az", "static_load"};
@@ -31,33 +22,33 @@ int model_variables(Variable *t)
                                                   offsetof(ModelData, static_load)};
     int n = 0;
     char name[48];
-    add(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
+    model_add_variable(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
     for (int k = 0; k < TRACK_N_PARAMS; ++k)
-        add(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
+        model_add_variable(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
             offsetof(ModelData, p) + TRACK_PARAMS[k].offset);
-    add(t, &n, "wheel_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, wheel_radius));
-    add(t, &n, "law", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, law));
-    add(t, &n, "rail_head_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, rail_head_radius));
-    add(t, &n, "youngs_modulus", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, youngs_modulus));
-    add(t, &n, "poisson_ratio", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, poisson_ratio));
-    add(t, &n, "irregularity_speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_speed));
-    add(t, &n, "irregularity_file", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_file));
+    model_add_variable(t, &n, "wheel_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, wheel_radius));
+    model_add_variable(t, &n, "law", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, law));
+    model_add_variable(t, &n, "rail_head_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, rail_head_radius));
+    model_add_variable(t, &n, "youngs_modulus", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, youngs_modulus));
+    model_add_variable(t, &n, "poisson_ratio", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, poisson_ratio));
+    model_add_variable(t, &n, "irregularity_speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_speed));
+    model_add_variable(t, &n, "irregularity_file", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_file));
     for (int i = 0; i < NC; ++i) {
         for (int q = 0; q < 5; ++q) {
             snprintf(name, sizeof name, "wheelset[%d].%s", i + 1, INPUTS[q]);
-            add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, inputs[q] + i * D);
+            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, inputs[q] + i * D);
         }
         for (int k = 0; k < NC; ++k) {
             snprintf(name, sizeof name, "wheelset[%d].compliance[%d]", i + 1, k + 1);
-            add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, compliance) + (i * NC + k) * D);
+            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, compliance) + (i * NC + k) * D);
         }
         snprintf(name, sizeof name, "wheelset[%d].force", i + 1);
-        add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + i * D);
+        model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + i * D);
     }
     for (int q = 0; q < N_TABLE - 1; ++q)
         for (int i = 0; i < NC; ++i) {
             snprintf(name, sizeof name, "contact[%d].%s", i + 1, RAIL[q]);
-            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + ((q + 1) * NC + i) * D);
+            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + ((q + 1) * NC + i) * D);
         }
     return n;
 }
