@@ -10,8 +10,9 @@ name to name, with the scenario's parameters as start values and its Δt as the 
   with the FMUs under ``resources/``.
 
 The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
-whatever ``[irregularity]`` type the scenario names), sampled every 1 cm and bundled as
-``resources/irregularity.npz`` in the exported track FMU; ``[contact]`` becomes the FMU's
+whatever ``[irregularity]`` type the scenario names), sampled every 1 cm and bundled in the exported track FMU
+as ``resources/irregularity.npz`` (the pythonfmu track reads it) and ``resources/irregularity.bin``
+(the native one: fmu_track/native/README); ``[contact]`` becomes the FMU's
 contact-law parameters, one per field of the law the master builds. So whatever a scenario
 can describe runs there unchanged.
 """
@@ -33,6 +34,7 @@ from fmpy import read_model_description
 from fmu_track.contact import Hertz
 
 from .errors import ScenarioError
+from .excitation.records import native_record_bytes
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
@@ -80,14 +82,17 @@ def contact_start_values(scenario: Scenario) -> dict:
 
 
 def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path) -> None:
-    """Copy ``track_fmu`` to ``target`` with resources/irregularity.npz added."""
+    """Copy ``track_fmu`` to ``target`` with the record added: resources/irregularity.npz for the
+    pythonfmu track, resources/irregularity.bin for the native one (fmu_track/native/README)."""
     buffer = io.BytesIO()
     np.savez(buffer, x=x, r=r)
+    bundled = {"resources/irregularity.npz": buffer.getvalue(), "resources/irregularity.bin": native_record_bytes(x, r)}
     with zipfile.ZipFile(track_fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
         for item in src.infolist():
-            if item.filename != "resources/irregularity.npz":
+            if item.filename not in bundled:
                 out.writestr(item, src.read(item.filename))
-        out.writestr("resources/irregularity.npz", buffer.getvalue())
+        for name, data in bundled.items():
+            out.writestr(name, data)
 
 
 def build_system(scenario: Scenario, folder: Path) -> System:

@@ -372,11 +372,11 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["run", "s.toml"], 'vtim: error: run.fmus = "java" is not allowed: choose one of python, native'),
-    (["build", "--native", "track-contact", "--dest", "out"],
-     "vtim: error: FMU 'track-contact' has no native build yet; the native FMUs are track, car, train, moving-loads"),
+    (["build", "--native", "nonesuch", "--dest", "out"],
+     "vtim: error: unknown FMU 'nonesuch'; the native FMUs are track, track-contact, car, train, moving-loads"),
 ])
 def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
-    """A kind that does not exist, or a native build that does not exist yet: exit 2, one line,
+    """A kind that does not exist, or an FMU that has no native build: exit 2, one line,
     nothing written."""
     (tmp_path / "s.toml").write_text('[run]\nfmus = "java"\n')
     done = _vtim(*args, cwd=tmp_path)

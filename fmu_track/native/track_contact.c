@@ -270,13 +270,12 @@ void track_contact_get_state(const track_contact_t *c, double *s)
         track_model_get_state(c->track, at + 5 * m);
 }
 
-int track_contact_set_state(track_contact_t *c, const double *s, size_t size)
+int track_contact_set_state(track_contact_t *c, const double *s)
 {
     const index_t m = c->m;
-    if (size != CONTACT_HEADER + 9 * (size_t)m + (s[0] != 0.0 && c->track ? track_model_state_size(c->track) : 0) ||
-        (s[0] != 0.0) != (c->track != NULL))
-        return contact_fail(c, s[0] != 0.0 && !c->track ? "a state saved after the static start cannot be restored "
-                                                          "before it" : "a state of another track (%zu values)", size);
+    if ((s[0] != 0.0) != (c->track != NULL))
+        return contact_fail(c, s[0] != 0.0 ? "a state saved after the static start cannot be restored before it"
+                                           : "a state saved before the static start cannot be restored after it");
     if (c->track && track_model_set_state(c->track, s + CONTACT_HEADER + 9 * m))
         return contact_fail(c, "%s", track_model_error(c->track));
     c->n = (index_t)s[1];

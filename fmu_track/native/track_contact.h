@@ -41,10 +41,11 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
 const double *track_contact_outputs(const track_contact_t *c);
 const track_model_t *track_contact_track(const track_contact_t *c);
 
-/* The whole state as a flat array of doubles (the track's included once started); set_state
- * refuses a state of another track, or one saved after the static start into a model before it. */
+/* The whole state as a flat array of track_contact_state_size doubles (the track's included once
+ * started); set_state refuses a state saved on the other side of the static start, or of
+ * another track window (the track's own check). */
 size_t track_contact_state_size(const track_contact_t *c);
 void track_contact_get_state(const track_contact_t *c, double *state);
-int track_contact_set_state(track_contact_t *c, const double *state, size_t size);
+int track_contact_set_state(track_contact_t *c, const double *state);
 
 #endif

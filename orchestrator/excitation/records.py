@@ -127,25 +127,28 @@ def write_profile(profile: IrregularityProfile, path, *, r_unit: str = "mm") -> 
 NATIVE_RECORD_MAGIC = b"VTIMREC1"
 
 
-def write_native_record(x, r, path) -> Path:
-    """Write a record r(x) (both in m) in the binary format a native track-with-contact FMU reads
-    from its resources (fmu_track/native/README, read by fmu_track/native/record.c): the magic
+def native_record_bytes(x, r) -> bytes:
+    """A record r(x) (both in m) in the binary format a native track-with-contact FMU reads from
+    its resources (fmu_track/native/README, read by fmu_track/native/record.c): the magic
     ``VTIMREC1``, int64 n, then n float64 x and n float64 r, little-endian. Exact: the doubles as
-    they are. Written to a temporary file and moved into place, so a failed write leaves nothing."""
+    they are."""
     x = np.asarray(x, dtype=float)
     r = np.asarray(r, dtype=float)
     if x.ndim != 1 or x.shape != r.shape or x.size < 2:
         raise IrregularityError(f"a native record needs x and r of one length >= 2, got shapes {x.shape} and {r.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r)) and np.all(np.diff(x) > 0)):
         raise IrregularityError("a native record needs finite r and strictly increasing finite x")
+    return NATIVE_RECORD_MAGIC + np.array([x.size], dtype="<i8").tobytes() + x.astype("<f8").tobytes() + r.astype("<f8").tobytes()
+
+
+def write_native_record(x, r, path) -> Path:
+    """:func:`native_record_bytes` written to ``path``, through a temporary file moved into place,
+    so a failed write leaves nothing."""
+    data = native_record_bytes(x, r)
     path = Path(path)
     partial = path.with_name(f".{path.name}.partial")
     try:
-        with open(partial, "wb") as out:
-            out.write(NATIVE_RECORD_MAGIC)
-            out.write(np.array([x.size], dtype="<i8").tobytes())
-            out.write(x.astype("<f8").tobytes())
-            out.write(r.astype("<f8").tobytes())
+        partial.write_bytes(data)
         partial.replace(path)
     finally:
         partial.unlink(missing_ok=True)

@@ -7,6 +7,7 @@
 #include "config.h"
 #include "model.h"
 
+#include "../heap_state.h"
 #include "../track_model.c"
 
 int model_variables(Variable *t)
@@ -119,27 +120,4 @@ int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
     return 0;
 }
 
-size_t model_state_size(const ModelData *m) { return m->model ? track_model_state_size(m->model) : 0; }
-
-void model_get_state(const ModelData *m, double *state)
-{
-    if (m->model)
-        track_model_get_state(m->model, state);
-}
-
-int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message, size_t size)
-{
-    track_model_t *own = m->model;
-    if (n && (!own || n != track_model_state_size(own))) {
-        snprintf(message, size, "a state of another track window (%zu values; this one has %zu)", n,
-                 own ? track_model_state_size(own) : (size_t)0);
-        return 1;
-    }
-    if (n && track_model_set_state(own, state) != 0) {
-        snprintf(message, size, "%s", track_model_error(own));
-        return 1;
-    }
-    *m = *saved;
-    m->model = own;
-    return 0;
-}
+DEFINE_HEAP_STATE(track_model_t, track_model)

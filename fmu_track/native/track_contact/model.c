@@ -7,6 +7,7 @@
 #include "config.h"
 #include "model.h"
 
+#include "../heap_state.h"
 #include "../record.c"
 #include "../track_contact.c"
 #include "../track_model.c"
@@ -161,22 +162,4 @@ int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
     return 0;
 }
 
-size_t model_state_size(const ModelData *m) { return m->model ? track_contact_state_size(m->model) : 0; }
-
-void model_get_state(const ModelData *m, double *state)
-{
-    if (m->model)
-        track_contact_get_state(m->model, state);
-}
-
-int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message, size_t size)
-{
-    track_contact_t *own = m->model;
-    if (n && (!own || track_contact_set_state(own, state, n))) {
-        snprintf(message, size, "%s", own ? track_contact_error(own) : "a state of an initialised track (this one is not)");
-        return 1;
-    }
-    *m = *saved;
-    m->model = own;
-    return 0;
-}
+DEFINE_HEAP_STATE(track_contact_t, track_contact)

@@ -1,0 +1,37 @@
+/* The FMI layer's heap-state hooks (orchestrator/fmus/native/model.h, MODEL_HAS_HEAP) for a track
+ * model.c whose ModelData holds its model behind `model` (NULL before initialisation):
+ * DEFINE_HEAP_STATE(type, prefix) defines model_state_size, model_get_state and model_set_state
+ * over prefix##_state_size, prefix##_get_state, prefix##_set_state (0 or -1) and prefix##_error.
+ * A state of another size (another window, or saved before the static start) is refused. */
+#ifndef VTIM_NATIVE_HEAP_STATE_H
+#define VTIM_NATIVE_HEAP_STATE_H
+#include <stdio.h>
+
+#define DEFINE_HEAP_STATE(type, prefix)                                                                              \
+    size_t model_state_size(const ModelData *m) { return m->model ? prefix##_state_size(m->model) : 0; }             \
+                                                                                                                     \
+    void model_get_state(const ModelData *m, double *state)                                                          \
+    {                                                                                                                \
+        if (m->model)                                                                                                \
+            prefix##_get_state(m->model, state);                                                                     \
+    }                                                                                                                \
+                                                                                                                     \
+    int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message,         \
+                        size_t size)                                                                                 \
+    {                                                                                                                \
+        type *own = m->model;                                                                                        \
+        if (n && (!own || n != prefix##_state_size(own))) {                                                          \
+            snprintf(message, size, "a state of another track window (%zu values; this one has %zu)", n,            \
+                     own ? prefix##_state_size(own) : (size_t)0);                                                    \
+            return 1;                                                                                                \
+        }                                                                                                            \
+        if (n && prefix##_set_state(own, state) != 0) {                                                              \
+            snprintf(message, size, "%s", prefix##_error(own));                                                      \
+            return 1;                                                                                                \
+        }                                                                                                            \
+        *m = *saved;                                                                                                 \
+        m->model = own;                                                                                              \
+        return 0;                                                                                                    \
+    }
+
+#endif
