@@ -7,8 +7,8 @@
 #include "config.h"
 #include "model.h"
 
-#include "../heap_state.h"
 #include "../track_model.c"
+#include "../track_fmu.h"
 
 int model_variables(Variable *t)
 {
@@ -16,10 +16,7 @@ int model_variables(Variable *t)
     const size_t D = sizeof(double);
     int n = 0;
     char name[48];
-    model_add_variable(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
-    for (int k = 0; k < TRACK_N_PARAMS; ++k)
-        model_add_variable(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
-            offsetof(ModelData, p) + TRACK_PARAMS[k].offset);
+    add_track_parameters(t, &n, offsetof(ModelData, n_contacts), offsetof(ModelData, p));
     model_add_variable(t, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
     for (int j = 0; j < NC; ++j) {
         snprintf(name, sizeof name, "contact[%d].x", j + 1);

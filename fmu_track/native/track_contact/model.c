@@ -7,10 +7,10 @@
 #include "config.h"
 #include "model.h"
 
-#include "../heap_state.h"
 #include "../record.c"
 #include "../track_contact.c"
 #include "../track_model.c"
+#include "../track_fmu.h"
 
 #define BUNDLED_RECORD "irregularity.bin"
 
@@ -23,10 +23,7 @@ int model_variables(Variable *t)
                                                   offsetof(ModelData, static_load)};
     int n = 0;
     char name[48];
-    model_add_variable(t, &n, "n_contacts", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_contacts));
-    for (int k = 0; k < TRACK_N_PARAMS; ++k)
-        model_add_variable(t, &n, TRACK_PARAMS[k].name, TRACK_PARAMS[k].kind == 'b' ? TYPE_BOOLEAN : TYPE_REAL, CAUSALITY_PARAMETER,
-            offsetof(ModelData, p) + TRACK_PARAMS[k].offset);
+    add_track_parameters(t, &n, offsetof(ModelData, n_contacts), offsetof(ModelData, p));
     model_add_variable(t, &n, "wheel_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, wheel_radius));
     model_add_variable(t, &n, "law", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, law));
     model_add_variable(t, &n, "rail_head_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, rail_head_radius));
