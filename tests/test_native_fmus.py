@@ -241,17 +241,8 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
     with the contact forces of ``vtim run`` (pythonfmu car and track, 1,000 steps of the default
     scenario): its wheelset displacements and car-body acceleration equal the run's within
     1e-12 relative. The harness itself links no libpython."""
-    harness = tmp_path / "harness"
-    done = subprocess.run([*native_build.compiler(), "-O2", "-std=c99", f"-I{native_build.fmi_headers()}",
-                           str(ROOT / "tests/native/harness.c"), "-o", str(harness), "-ldl"],
-                          capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    if shutil.which("readelf"):
-        assert "libpython" not in subprocess.run(["readelf", "-d", str(harness)], capture_output=True, text=True).stdout
-    fmu = native("car")
-    zipfile.ZipFile(fmu).extractall(tmp_path / "car")
-    root = ET.fromstring((tmp_path / "car/modelDescription.xml").read_bytes())
-    vr = {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
+    harness = _compile("harness.c", tmp_path / "harness")
+    library, guid, vr = _unpacked(native("car"), tmp_path / "car")
     run = _datasets(default_runs["python"])
     force = run["force"]
     outputs = [f"wheelset[{i}].z" for i in range(1, 5)] + ["carbody.az"]
@@ -260,8 +251,7 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
              " ".join(vr[f"wheelset[{i}].force"] for i in range(1, 5)), " ".join(vr[n] for n in outputs)]
     lines += [" ".join(repr(float(f)) for f in row) for row in force]
     (tmp_path / "script.txt").write_text("\n".join(lines) + "\n")
-    library = tmp_path / "car/binaries/linux64/vtim_car_native.so"
-    done = subprocess.run([str(harness), str(library), root.get("guid"), str(tmp_path / "script.txt"),
+    done = subprocess.run([str(harness), str(library), guid, str(tmp_path / "script.txt"),
                            str(tmp_path / "out.txt")], capture_output=True, text=True, timeout=60, env={})
     assert done.returncode == 0, done.stderr
     out = np.loadtxt(tmp_path / "out.txt")
@@ -269,6 +259,64 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
     assert _close(out[:, :4], run["wheel_z"], 1e-12)
     assert _close(out[:, 4], run["carbody_az"], 1e-12)
     assert np.max(np.abs(run["carbody_az"])) > 0  # (the car moved: the comparison means something)
+
+
+def _compile(source: str, target: Path, *includes: Path) -> Path:
+    done = subprocess.run([*native_build.compiler(), "-O2", "-std=c99", f"-I{native_build.fmi_headers()}",
+                           *(f"-I{i}" for i in includes), str(ROOT / "tests/native" / source), "-o", str(target),
+                           "-ldl", "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    if shutil.which("readelf"):
+        assert "libpython" not in subprocess.run(["readelf", "-d", str(target)], capture_output=True, text=True).stdout
+    return target
+
+
+def _unpacked(fmu: Path, folder: Path) -> tuple[Path, str, dict[str, str]]:
+    """(binary, GUID, value reference by name) of an FMU unzipped into ``folder``."""
+    zipfile.ZipFile(fmu).extractall(folder)
+    root = ET.fromstring((folder / "modelDescription.xml").read_bytes())
+    library = folder / "binaries/linux64" / f"{root.find('CoSimulation').get('modelIdentifier')}.so"
+    return library, root.get("guid"), {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
+
+
+def test_c_master_couples_native_car_and_track_as_vtim_run(native, default_runs, tmp_path):
+    """tests/native/couple.c, a C master without Python, dlopens the native car and the native
+    track and solves the Hertz contact itself (fmu_track/contact_core.h), as vtim's feedthrough
+    scheme does, over 1,000 steps of the default scenario (the irregularity under the wheels
+    given per step). Its forces are those of ``vtim run --fmus native`` (achieved: the same bits)
+    and within 1e-12 of ``vtim run --fmus python`` on the pythonfmu FMUs."""
+    from fmu_vehicle.parameters import CarParams
+    from orchestrator.run import profile_behind_m
+    from orchestrator.scenario import Scenario, check_before_run
+
+    master = _compile("couple.c", tmp_path / "couple", ROOT / "fmu_track")
+    car, car_guid, cv = _unpacked(native("car"), tmp_path / "car")
+    track, track_guid, tv = _unpacked(native("track"), tmp_path / "track")
+    n = 4
+    w = [f"wheelset[{i}]" for i in range(1, n + 1)]
+    k = [f"contact[{i}]" for i in range(1, n + 1)]
+    names = ([cv[f"{a}.x"] for a in w] + [cv[f"{a}.z"] for a in w]
+             + [cv[f"{a}.compliance[{j}]"] for a in w for j in range(1, n + 1)] + [cv[f"{a}.force"] for a in w]
+             + [cv[f"{a}.static_load"] for a in w] + [tv[f"{a}.x"] for a in k] + [tv[f"{a}.force"] for a in k]
+             + [tv[f"{a}.z"] for a in k] + [tv[f"{a}.compliance[{j}]"] for a in k for j in range(1, n + 1)])
+    run, native_run = _datasets(default_runs["python"]), _datasets(default_runs["native"])
+    scenario = Scenario(distance_m=STEPS * DT * 350 / 3.6)
+    hertz = scenario.hertz()
+    x0 = 0.0 - np.array(CarParams().wheelset_offsets)
+    r0 = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0))).at(x0)
+    delta0 = hertz.compression(np.full(n, CarParams().static_wheelset_load))
+    lines = [" ".join(names), f"{hertz.coefficient!r} {DT!r} {STEPS} 1e-09 30",
+             " ".join(repr(float(v)) for v in (*delta0, *r0))]
+    lines += [" ".join(repr(float(v)) for v in row) for row in run["irregularity"]]
+    (tmp_path / "script.txt").write_text("\n".join(lines) + "\n")
+    done = subprocess.run([str(master), str(car), car_guid, str(track), track_guid, str(tmp_path / "script.txt"),
+                           str(tmp_path / "forces.txt")], capture_output=True, text=True, timeout=120, env={})
+    assert done.returncode == 0, done.stderr
+    forces = np.loadtxt(tmp_path / "forces.txt")
+    assert forces.shape == (STEPS, n)
+    assert _close(forces, native_run["force"], 1e-12)
+    assert _close(forces, run["force"], 1e-12)
+    assert np.ptp(run["force"]) > 1e3  # (the irregularity drives the forces: the comparison means something)
 
 
 def test_vtim_run_native_car_equals_python(default_runs):

@@ -14,44 +14,11 @@
  *                         outputs are read and written to OUTPUT as one line, %.17g each.
  * Exit status 0 on success, 1 on any FMI status other than fmi2OK (the FMU's log on stderr).
  */
-#include <dlfcn.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2Functions.h"
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...)
-{
-    (void)env;
-    va_list ap;
-    va_start(ap, message);
-    fprintf(stderr, "[%d] %s %s: ", (int)status, name, category);
-    vfprintf(stderr, message, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-}
-
-static void *symbol(void *lib, const char *name)
-{
-    void *f = dlsym(lib, name);
-    if (!f) {
-        fprintf(stderr, "harness: %s is missing from the FMU's binary\n", name);
-        exit(1);
-    }
-    return f;
-}
-
-#define CHECK(call)                                                                  \
-    do {                                                                             \
-        fmi2Status status_ = (call);                                                 \
-        if (status_ != fmi2OK) {                                                     \
-            fprintf(stderr, "harness: %s returned status %d\n", #call, (int)status_); \
-            return 1;                                                                \
-        }                                                                            \
-    } while (0)
+#include "fmu.h"
 
 int main(int argc, char **argv)
 {
@@ -59,45 +26,25 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: harness LIBRARY GUID SCRIPT OUTPUT\n");
         return 2;
     }
-    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        fprintf(stderr, "harness: %s\n", dlerror());
+    Fmu f;
+    if (fmu_open(&f, argv[1], argv[2], "harness"))
         return 1;
-    }
-    fmi2InstantiateTYPE *instantiate = symbol(lib, "fmi2Instantiate");
-    fmi2SetupExperimentTYPE *setup = symbol(lib, "fmi2SetupExperiment");
-    fmi2EnterInitializationModeTYPE *enter = symbol(lib, "fmi2EnterInitializationMode");
-    fmi2ExitInitializationModeTYPE *leave = symbol(lib, "fmi2ExitInitializationMode");
-    fmi2SetRealTYPE *set_real = symbol(lib, "fmi2SetReal");
-    fmi2SetBooleanTYPE *set_boolean = symbol(lib, "fmi2SetBoolean");
-    fmi2GetRealTYPE *get_real = symbol(lib, "fmi2GetReal");
-    fmi2DoStepTYPE *do_step = symbol(lib, "fmi2DoStep");
-    fmi2TerminateTYPE *terminate = symbol(lib, "fmi2Terminate");
-    fmi2FreeInstanceTYPE *free_instance = symbol(lib, "fmi2FreeInstance");
-
-    const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = instantiate("harness", fmi2CoSimulation, argv[2], "", &callbacks, fmi2False, fmi2True);
-    if (!c) {
-        fprintf(stderr, "harness: fmi2Instantiate failed\n");
-        return 1;
-    }
+    fmi2Component c = f.c;
     FILE *script = fopen(argv[3], "r"), *out = fopen(argv[4], "w");
     if (!script || !out) {
         fprintf(stderr, "harness: cannot open %s or %s\n", argv[3], argv[4]);
         return 1;
     }
-    CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
-    CHECK(enter(c));
     char word[16];
     unsigned vr;
     double value, dt = 0.0;
     int n = 0, k = 0, m = 0;
     while (fscanf(script, "%15s", word) == 1) {
         if (strcmp(word, "real") == 0 && fscanf(script, "%u %lf", &vr, &value) == 2) {
-            CHECK(set_real(c, &vr, 1, &value));
+            CHECK(f.set_real(c, &vr, 1, &value));
         } else if (strcmp(word, "boolean") == 0 && fscanf(script, "%u %lf", &vr, &value) == 2) {
             fmi2Boolean b = value != 0.0;
-            CHECK(set_boolean(c, &vr, 1, &b));
+            CHECK(f.set_boolean(c, &vr, 1, &b));
         } else if (strcmp(word, "run") == 0 && fscanf(script, "%lf %d %d %d", &dt, &n, &k, &m) == 4) {
             break;
         } else {
@@ -105,7 +52,7 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    CHECK(leave(c));
+    CHECK(f.leave(c));
     fmi2ValueReference *in_vr = calloc((size_t)k + 1, sizeof *in_vr), *out_vr = calloc((size_t)m + 1, sizeof *out_vr);
     double *in = calloc((size_t)k + 1, sizeof *in), *values = calloc((size_t)m + 1, sizeof *values);
     for (int i = 0; i < k; ++i)
@@ -115,18 +62,18 @@ int main(int argc, char **argv)
         if (fscanf(script, "%u", &out_vr[i]) != 1)
             return 2;
     for (int s = 0; s < n; ++s) {
-        CHECK(do_step(c, s * dt, dt, fmi2True));
+        CHECK(f.do_step(c, s * dt, dt, fmi2True));
         for (int i = 0; i < k; ++i)
             if (fscanf(script, "%lf", &in[i]) != 1)
                 return 2;
-        CHECK(set_real(c, in_vr, (size_t)k, in));
-        CHECK(get_real(c, out_vr, (size_t)m, values));
+        CHECK(f.set_real(c, in_vr, (size_t)k, in));
+        CHECK(f.get_real(c, out_vr, (size_t)m, values));
         for (int i = 0; i < m; ++i)
             fprintf(out, i ? " %.17g" : "%.17g", values[i]);
         fputc('\n', out);
     }
-    CHECK(terminate(c));
-    free_instance(c);
+    CHECK(f.terminate(c));
+    f.free_instance(c);
     fclose(out);
     fclose(script);
     return 0;
