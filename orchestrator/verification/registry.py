@@ -102,9 +102,10 @@ The default scenario (paper car and track as FMUs, 350 km/h, Chinese spectrum) c
 direct feedthrough (one doStep per FMU per step) and with rollback iteration, against the monolithic
 reference that couples the same cores in one process with Newton on the contact: wheel–rail force
 within 1e-7 of the peak at every step (achieved 0 and 1.2e-8: feedthrough solves the same Newton;
-rollback stops iterating at a residual of 1e-8 of the force).""", case_cosim, {"force": 1e-7},
-         {"distance_m": 30.0, "dt_s": 1e-4, "schemes": ("feedthrough", "rollback")},
-         {"distance_m": 300.0, "dt_s": 1e-4, "schemes": ("feedthrough", "rollback")}),
+rollback stops iterating at a residual of 1e-8 of the force). Feedthrough runs on both kinds of FMU,
+pythonfmu and native C (docs/native-fmus.md).""", case_cosim, {"force": 1e-7},
+         {"distance_m": 30.0, "dt_s": 1e-4, "schemes": ("feedthrough", "native-feedthrough", "rollback")},
+         {"distance_m": 300.0, "dt_s": 1e-4, "schemes": ("feedthrough", "native-feedthrough", "rollback")}),
     Case("static-start", "Perfect rail, standing car: the static start is an equilibrium", """
 A standing car on a perfect rail, started from static equilibrium (MODEL.md §5), must keep its static
 wheelset loads: the force stays at P₀ computed by hand from Table 2, to round-off (1e-9), both through

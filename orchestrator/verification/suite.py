@@ -168,14 +168,17 @@ def _first_above(x, a, ref, threshold) -> str:
 def case_cosim(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     base = vc.coupled_scenario(distance_m=sizes["distance_m"], dt_s=sizes["dt_s"])
     folder = ctx.runs / "cosim"
-    runs = {c: vc.run_scenario(replace(base, coupling=c), folder / c) for c in ("monolithic", *sizes["schemes"])}
+    # "native-<scheme>": the scheme on the native FMUs (docs/native-fmus.md)
+    runs = {c: vc.run_scenario(replace(base, coupling=c.removeprefix("native-"),
+                                       fmus="native" if c.startswith("native-") else "python"), folder / c)
+            for c in ("monolithic", *sizes["schemes"])}
     ref = runs["monolithic"]["force"]
     out = Outcome()
     fig, ax = _figure(figsize=(9, 3.6))
     x = runs["monolithic"]["x"][:, 0]
     for c in sizes["schemes"]:
         diff, peak, _ = _force_diff(runs[c]["force"], ref)
-        out.checks.append(Check(f"{c} (FMUs): wheel–rail force over {sizes['distance_m']:g} m",
+        out.checks.append(Check(f"{c.removeprefix('native-')} ({'native ' if c.startswith('native-') else ''}FMUs): wheel–rail force over {sizes['distance_m']:g} m",
                                 f"monolithic, peak {peak / 1e3:.1f} kN", f"max diff {diff:.3g} N", diff / peak,
                                 tol["force"]))
         ax.semilogy(x, np.max(np.abs(runs[c]["force"] - ref), axis=1) / peak * 100 + 1e-12, lw=0.7, label=c)
