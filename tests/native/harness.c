@@ -74,6 +74,10 @@ int main(int argc, char **argv)
     }
     CHECK(f.terminate(c));
     f.free_instance(c);
+    free(in_vr);
+    free(out_vr);
+    free(in);
+    free(values);
     fclose(out);
     fclose(script);
     return 0;
