@@ -197,6 +197,10 @@ def test_record_written_by_python_reads_and_interpolates_as_numpy(lib, tmp_path)
     x = np.cumsum(rng.uniform(0.05, 0.3, 2000))
     r = 1e-3 * rng.standard_normal(x.size)
     path = write_native_record(x, r, tmp_path / "irregularity.bin")
+    np.savetxt(tmp_path / "irregularity.txt", np.column_stack([x, r]), fmt="%.17g", header="x r (m)")
+    text = native_track.read_record(lib, tmp_path / "irregularity.txt")  # (the text form, as the twin reads it)
+    assert np.array_equal(np.ctypeslib.as_array(text.r, (x.size,)), r)
+    lib.record_free(text)
     record = native_track.read_record(lib, path)
     try:
         assert record.n == x.size
@@ -213,12 +217,149 @@ def test_record_written_by_python_reads_and_interpolates_as_numpy(lib, tmp_path)
 
 @pytest.mark.parametrize("damage, problem", [
     (lambda data: data[:-8], "is shorter than its n samples"),
-    (lambda data: b"NOTAREC1" + data[8:], "does not start with VTIMREC1"),
+    (lambda data: b"0 1e-3\n1 oops\n", "line 2, needs two numbers x r"),
+    (lambda data: b"# x r\n1 0.0\n0 1e-3\n", "needs finite r and strictly increasing finite x"),
     (lambda data: data + b"x", "is longer than its n samples"),
 ])
 def test_bad_record_is_refused_naming_the_file(lib, tmp_path, damage, problem):
     good = write_native_record([0.0, 1.0, 2.0], [0.0, 1e-3, 0.0], tmp_path / "good.bin")
     bad = tmp_path / "bad.bin"
     bad.write_bytes(damage(good.read_bytes()))
-    with pytest.raises(NativeError, match=rf"^irregularity record {re.escape(str(bad))} {problem}"):
+    with pytest.raises(NativeError, match=rf"^irregularity record {re.escape(str(bad))},? {problem}"):
         native_track.read_record(lib, bad)
+
+
+def test_track_with_contact_equals_the_pythonfmu_slave(lib, tmp_path):
+    """The native track with contact (track_contact.c: static start with the Hertz offset, the
+    wheel predictor, the contact Newton of contact_core.h, the rail irregularity from a record in
+    the native format) against the pythonfmu slave VtimTrackContact run in process on the same
+    record (as text): 1,200 steps at 350 km/h over two window shifts, wheels moving at 20 Hz on
+    an irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
+    forces the same bits, the rail within 1e-16)."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from fmu_vehicle import Car
+    from orchestrator.coupling.driver import make_in_process_slave
+
+    xs = np.linspace(-100.0, 400.0, 50001)
+    rs = 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)
+    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, rs]), fmt="%.17g")
+    record = native_track.read_record(lib, write_native_record(xs, rs, tmp_path / "rail.bin"))
+    car = Car()
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
+                                         {"n_contacts": 4})
+    x0 = car.wheelset_x(0.0)
+
+    def set_inputs(**values):
+        for name, value in values.items():
+            for i in range(4):
+                names[f"wheelset[{i + 1}].{name}"].setter(float(value[i]))
+
+    def python_outputs():
+        return np.array([[names[f"wheelset[{i + 1}].force"].getter() for i in range(4)]]
+                        + [[names[f"contact[{i + 1}].{q}"].getter() for i in range(4)]
+                           for q in ("z", "vz", "az", "irregularity")])
+
+    set_inputs(x=x0, static_load=car.static_loads)
+    slave.exit_initialization_mode()
+    native = native_track.NativeTrackContact(lib, 4, record=record)
+    lib.record_free(record)  # (the model holds its own copy)
+    native.start(0.0, x0, np.zeros(4), car.static_loads)
+    assert np.array_equal(native.outputs(), python_outputs())
+    runs = []
+    omega, phase = 2 * np.pi * 20, np.arange(4)
+    for k in range(1200):
+        t = k * DT
+        x, z = x0 + SPEED * t, 1e-4 * np.sin(omega * t + phase)
+        vz, az = 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+        set_inputs(x=x, z=z, vz=vz, az=az)
+        assert slave.do_step(t, DT)
+        native.step(t, DT, x, z, vz, az)
+        runs.append((python_outputs(), native.outputs()))
+    runs = np.array(runs)
+    assert slave.model.shifts == 2
+    peak = np.max(np.abs(runs[:, 0]), axis=(0, 2))
+    assert np.all(np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) <= 1e-12 * peak)
+    assert np.min(runs[:, 0, 0]) < 0.9 * np.min(car.static_loads)  # (the rail's irregularity loads the wheels)
+
+
+def test_track_with_contact_refuses_bad_input(lib):
+    hertz = native_track.Hertz()
+    lib.hertz_default(hertz)
+    hertz.wheel_radius = -0.43
+    with pytest.raises(NativeError, match=r"^wheel_radius = -0.42999999999999999 is not allowed: must be a finite number > 0"):
+        native_track.NativeTrackContact(lib, 4, hertz=hertz)
+    native = native_track.NativeTrackContact(lib, 4)
+    with pytest.raises(NativeError, match=r"before the static start"):
+        native.step(0.0, DT, WHEELS, np.zeros(4), np.zeros(4), np.zeros(4))
+    with pytest.raises(NativeError, match=r"^wheelset\[3\]\.static_load = 0 before a loaded wheelset"):
+        native.start(0.0, WHEELS, np.zeros(4), [P0[0], P0[1], 0.0, P0[3]])
+    native.start(0.0, WHEELS, np.zeros(4), [P0[0], P0[1], 0.0, 0.0])  # two spare contacts: allowed
+    with pytest.raises(NativeError, match=r"not finite"):
+        native.step(0.0, DT, WHEELS, np.full(4, np.nan), np.zeros(4), np.zeros(4))
+    assert native.outputs()[0].tolist() == [P0[0], P0[1], 0.0, 0.0]
+
+
+def _moving_wheels(k: int, x0: np.ndarray):
+    """Wheel inputs at step k: 350 km/h, wheels moving at 20 Hz (x, z, vz, az)."""
+    t, omega, phase = k * DT, 2 * np.pi * 20, np.arange(x0.size)
+    z = 1e-4 * np.sin(omega * t + phase)
+    return x0 + SPEED * t, z, 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+
+
+def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(tmp_path):
+    """The native track-with-contact FMU (FMI layer over track_contact.c, built by the native
+    builder) against the pythonfmu slave VtimTrackContact in process, both reading one text
+    record given by ``irregularity_file``: 1,000 steps at 350 km/h, then a state saved, 50 steps,
+    the state restored and the 50 steps again. Forces and rail outputs within 1e-12 of their
+    peaks (achieved: the forces the same bits), and the repeated steps the same bits."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from fmu_vehicle import Car
+    from orchestrator.coupling.driver import make_in_process_slave
+    from orchestrator.fmus.instance import FmuInstance
+    from orchestrator.fmus.native_build import ensure_built_native
+
+    xs = np.linspace(-100.0, 300.0, 40001)
+    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, 1e-3 * np.sin(xs / 3.0)]), fmt="%.17g")
+    car = Car()
+    x0 = car.wheelset_x(0.0)
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
+                                         {"n_contacts": 4})
+    fmu = FmuInstance(ensure_built_native("track-contact", n_contacts=4), "native-track-contact")
+    fmu.initialize()
+    fmu._fmu.setString([fmu.vr("irregularity_file")], [str(tmp_path / "rail.txt")])
+    inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(4)]
+    outputs = [f"wheelset[{i + 1}].force" for i in range(4)] + [
+        f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(4)]
+    set_inputs, read = fmu.real_setter(inputs), fmu.real_getter(outputs)
+    fmu.real_setter([f"wheelset[{i + 1}].{q}" for q in ("x", "static_load") for i in range(4)])(
+        np.concatenate([x0, car.static_loads]))
+    for i in range(4):
+        names[f"wheelset[{i + 1}].x"].setter(x0[i])
+        names[f"wheelset[{i + 1}].static_load"].setter(car.static_loads[i])
+    slave.exit_initialization_mode()
+    fmu.exit_initialization()
+
+    def step_native(k: int) -> np.ndarray:
+        set_inputs(np.concatenate(_moving_wheels(k, x0)))
+        assert fmu.do_step(k * DT, DT)
+        return np.array(read())
+
+    try:
+        runs = []
+        for k in range(1000):
+            for name, values in zip(("x", "z", "vz", "az"), _moving_wheels(k, x0)):
+                for i in range(4):
+                    names[f"wheelset[{i + 1}].{name}"].setter(float(values[i]))
+            assert slave.do_step(k * DT, DT)
+            runs.append((np.array([names[n].getter() for n in outputs]), step_native(k)))
+        runs = np.array(runs)
+        peak = np.max(np.abs(runs[:, 0]), axis=0)
+        assert np.all(np.abs(runs[:, 1] - runs[:, 0]) <= 1e-12 * np.maximum(peak, 1e-300))
+        state = fmu.get_state()
+        first = [step_native(k) for k in range(1000, 1050)]
+        fmu.set_state(state)
+        again = [step_native(k) for k in range(1000, 1050)]
+        fmu.free_state(state)
+        assert np.array(first).tobytes() == np.array(again).tobytes()
+    finally:
+        fmu.free()

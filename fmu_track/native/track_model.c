@@ -12,9 +12,10 @@
  */
 #include "track_model.h"
 
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+
+#include "message.h"
 
 #include "../track_core.h"
 
@@ -96,14 +97,7 @@ struct track_model {
 
 /* -- errors --------------------------------------------------------------------------------- */
 
-static int fail(track_model_t *t, const char *format, ...)
-{
-    va_list args;
-    va_start(args, format);
-    vsnprintf(t->error, sizeof t->error, format, args);
-    va_end(args);
-    return -1;
-}
+DEFINE_FAIL(fail, track_model_t)
 
 const char *track_model_error(const track_model_t *t) { return t->error; }
 
@@ -641,18 +635,18 @@ static int cholesky_band(track_model_t *t, const band_t *A, index_t kd, factor_t
     return 0;
 }
 
-/* A x = b in place by LAPACK dpbtrs's two substitutions in their order (reference dtbsv: U^T y = b by
+/* A x = b in place (b zero before entry `first`) by LAPACK dpbtrs's two substitutions in their order (reference dtbsv: U^T y = b by
  * dot products of the columns, then U x = y by column updates), on the unscaled factor: the
  * operations scipy's BandedSolver.solve runs, for the K_eff^-1 rows and the static start (the
  * stepping's own solve, track_core.h banded_solve, works on the scaled factor and is faster) */
-static void solve_lapack_order(const track_model_t *t, const factor_t *f, double *x)
+static void solve_lapack_order(const track_model_t *t, const factor_t *f, double *x, index_t first)
 {
     const index_t n = t->n, kd = f->kd;
     const double *ab = f->ab;
-    for (index_t i = 0; i < n; ++i) {
+    for (index_t i = first; i < n; ++i) { /* (b zero before `first`: so is y, and zero terms add nothing) */
         const index_t len = i < kd ? i : kd;
         double dot = 0.0;
-        for (index_t r = i - len; r < i; ++r)
+        for (index_t r = i - len > first ? i - len : first; r < i; ++r)
             dot += ab[(kd + r - i) * n + i] * x[r];
         x[i] = (x[i] - dot) / ab[kd * n + i];
     }
@@ -879,7 +873,7 @@ int track_model_static(track_model_t *t, const double *F)
         for (int q = 0; q < 4; ++q)
             f[t->table[16 * t->element[j] + 4 + q]] += F[j] * N[q];
     }
-    solve_lapack_order(t, &t->static_factor, f);
+    solve_lapack_order(t, &t->static_factor, f, 0);
     memcpy(t->prev_F, F, t->m * sizeof(double));
     memcpy(t->prev_x, t->x, t->m * sizeof(double));
     t->pending = 0;
@@ -937,7 +931,7 @@ int track_model_prepare(track_model_t *t, double dt)
     for (index_t r = 0; r < n_rail; ++r) {
         double *g = t->gain_rows + r * n, big = 0.0;
         g[t->rail[r]] = 1.0; /* rail row r is DOF rail[r] (rail DOFs of node r / 2) */
-        solve_lapack_order(t, &t->step_factor, g);
+        solve_lapack_order(t, &t->step_factor, g, t->rail[r]); /* (the unit vector's first nonzero) */
         for (index_t i = 0; i < n; ++i)
             big = fmax(big, fabs(g[i]));
         index_t lo = 0, hi = n;
@@ -1062,16 +1056,18 @@ void track_model_response(const track_model_t *t, const double *F, double *out)
         return;
     }
     const index_t n = t->n;
-    for (index_t j = 0; j < m; ++j) { /* the committed state at the contacts' last positions */
+    for (index_t j = 0; j < m; ++j) { /* the committed state at the contacts' last positions, as model.py's
+                                         * _dot: N as numpy's, the sum as numpy's einsum adds four terms */
         const index_t *row = t->table + 16 * t->element[j];
-        double z[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
-        for (int q = 0; q < 4; ++q) {
-            const double w = t->N[4 * j + q];
-            z[0] += w * t->Y[row[4 + q]], z[1] += w * t->Y[n + row[4 + q]], z[2] += w * t->Y[2 * n + row[4 + q]];
-            z[3] += w * t->Y[row[8 + q]], z[4] += w * t->Y[row[12 + q]];
+        double N[4];
+        hermite_numpy((t->x[j] - t->x0) * t->core.per_element - (double)t->element[j], t->shape, N);
+        const index_t offsets[5][2] = {{4, 0}, {4, n}, {4, 2 * n}, {8, 0}, {12, 0}}; /* (DOF columns, block of Y) */
+        for (int r = 0; r < 5; ++r) {
+            const index_t *dofs = row + offsets[r][0];
+            const double *y = t->Y + offsets[r][1];
+            const double value = (N[0] * y[dofs[0]] + N[2] * y[dofs[2]]) + (N[1] * y[dofs[1]] + N[3] * y[dofs[3]]);
+            out[r * m + j] = r >= 3 && t->p.rigid_slab ? 0.0 : value;
         }
-        for (int r = 0; r < 5; ++r)
-            out[r * m + j] = r >= 3 && t->p.rigid_slab ? 0.0 : z[r];
     }
 }
 
