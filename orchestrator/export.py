@@ -33,6 +33,8 @@ from fmpy import read_model_description
 from fmu_track.contact import Hertz
 
 from .errors import ScenarioError
+from .excitation.records import write_native_record
+from .fmus.native_build import NATIVE
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
@@ -79,15 +81,23 @@ def contact_start_values(scenario: Scenario) -> dict:
     return {f.name: getattr(hertz, f.name) for f in dataclasses.fields(hertz) if f.name != "wheels"}
 
 
-def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path) -> None:
-    """Copy ``track_fmu`` to ``target`` with resources/irregularity.npz added."""
-    buffer = io.BytesIO()
-    np.savez(buffer, x=x, r=r)
+def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path, native: bool = False) -> None:
+    """Copy ``track_fmu`` to ``target`` with the record r(x) added to its resources: as
+    ``irregularity.npz`` for the pythonfmu track, ``irregularity.bin`` (``write_native_record``'s
+    format, fmu_track/native/README) for the native one."""
+    name = f"resources/{'irregularity.bin' if native else 'irregularity.npz'}"
+    if native:
+        with tempfile.TemporaryDirectory(prefix="vtim_record_") as tmp:
+            data = write_native_record(x, r, Path(tmp) / "irregularity.bin").read_bytes()
+    else:
+        buffer = io.BytesIO()
+        np.savez(buffer, x=x, r=r)
+        data = buffer.getvalue()
     with zipfile.ZipFile(track_fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
         for item in src.infolist():
-            if item.filename != "resources/irregularity.npz":
+            if item.filename != name:
                 out.writestr(item, src.read(item.filename))
-        out.writestr("resources/irregularity.npz", buffer.getvalue())
+        out.writestr(name, data)
 
 
 def build_system(scenario: Scenario, folder: Path) -> System:
@@ -109,7 +119,7 @@ def build_system(scenario: Scenario, folder: Path) -> System:
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
     shutil.copyfile(vehicle_src, vehicle_file)
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))
-    _with_irregularity(track_src, x, r, track_file)
+    _with_irregularity(track_src, x, r, track_file, native=scenario.fmus == "native" and "track-contact" in NATIVE)
 
     connections = []
     for i in range(1, n + 1):

@@ -399,8 +399,9 @@ os._exit(0)
 
 
 def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
-    """``vtim export osp --native`` (native car, pythonfmu track with contact) runs in libcosim
-    and gives the forces and rail displacements of the pythonfmu system within 1e-12 relative."""
+    """``vtim export osp --native`` (the native car and the native track with contact, its
+    irregularity bundled as resources/irregularity.bin) runs in libcosim and gives the forces
+    and rail displacements of the pythonfmu system within 1e-12 relative."""
     pytest.importorskip("libcosimpy")
     results = []
     for flags in ([], ["--native"]):
@@ -410,6 +411,8 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
         if flags:
             assert zipfile.ZipFile(dest / "vehicle-car.fmu").namelist() == [
                 "modelDescription.xml", "binaries/linux64/vtim_car_native.so"]
+            assert sorted(zipfile.ZipFile(dest / "track-contact.fmu").namelist()) == [
+                "binaries/linux64/vtim_track_contact_native.so", "modelDescription.xml", "resources/irregularity.bin"]
         done = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(dest / "OspSystemStructure.xml"),
                                str(dest / "out.npy")], capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
@@ -420,11 +423,11 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["run", "s.toml"], 'vtim: error: run.fmus = "java" is not allowed: choose one of python, native'),
-    (["build", "--native", "track-contact", "--dest", "out"],
-     "vtim: error: FMU 'track-contact' has no native build yet; the native FMUs are track, car, train, moving-loads"),
+    (["build", "--native", "tram", "--dest", "out"],
+     "vtim: error: unknown FMU 'tram'; the native FMUs are track, track-contact, car, train, moving-loads"),
 ])
 def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
-    """A kind that does not exist, or a native build that does not exist yet: exit 2, one line,
+    """A kind that does not exist, or a native FMU that does not exist: exit 2, one line,
     nothing written."""
     (tmp_path / "s.toml").write_text('[run]\nfmus = "java"\n')
     done = _vtim(*args, cwd=tmp_path)
