@@ -7,6 +7,7 @@ subprocess. Skipped where no C compiler is found.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -434,3 +435,38 @@ def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
     assert done.returncode == 2
     assert done.stderr.strip() == message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_exported_native_system_runs_in_ecos_without_python(tmp_path):
+    """``ecos simulate`` (the command line of the ecospy wheel, a C++ program) runs the exported
+    native SSP with no Python preloaded: the force of wheelset 1 after the first 0.1 s within
+    0.01 % of the peak of ``vtim run --fmus native`` (achieved here 4.4e-6 of the peak)."""
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None:
+        pytest.skip("ecospy not installed (pip install ecospy tbb)")
+    binary = Path(spec.origin).parent / "binaries" / "ecos"
+    lib = Path(sys.prefix) / "lib"
+    if not binary.exists() or not list(lib.glob("libtbb.so.12*")):
+        pytest.skip("ecos binary or libtbb.so.12 missing (pip install tbb)")
+    ecos = tmp_path / "ecos"
+    shutil.copyfile(binary, ecos)
+    ecos.chmod(0o755)  # (the wheel ships it without the execute bit)
+    steps = 2000
+    done = _vtim("export", "ssp", "--native", "--dest", "sys.ssp", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    done = subprocess.run([str(ecos), "simulate", "--path", "sys.ssp", "--stepSize", "0.0001", "--stopTime",
+                           str(steps * DT), "--parameterSet", "track-start-values", "-l", "warn"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                          env={"LD_LIBRARY_PATH": str(lib), "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stdout + done.stderr
+    head, *rows = (line.split(",") for line in (tmp_path / "sys.csv").read_text().splitlines())
+    column = [h.strip() for h in head].index("track::wheelset[1].force[REAL]")
+    t_e, f_e = np.array([[float(r[1]), float(r[column])] for r in rows]).T
+    done = _vtim("run", "--distance", repr(steps * DT * 350 / 3.6), "--fmus", "native", "--no-progress",
+                 "--out", "run", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    run = _datasets(tmp_path / "run")
+    t, force = run["t"], run["force"][:, 0]
+    late = t > 0.1
+    error = np.max(np.abs(np.interp(t[late], t_e, f_e) - force[late])) / np.max(np.abs(force))
+    assert error < 1e-4
