@@ -10,9 +10,8 @@ name to name, with the scenario's parameters as start values and its Δt as the 
   with the FMUs under ``resources/``.
 
 The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
-whatever ``[irregularity]`` type the scenario names), sampled every 1 cm and bundled in the exported track FMU
-as ``resources/irregularity.npz`` (the pythonfmu track reads it) and ``resources/irregularity.bin``
-(the native one: fmu_track/native/README); ``[contact]`` becomes the FMU's
+whatever ``[irregularity]`` type the scenario names), sampled every 1 cm and bundled as
+``resources/irregularity.npz`` in the exported track FMU; ``[contact]`` becomes the FMU's
 contact-law parameters, one per field of the law the master builds. So whatever a scenario
 can describe runs there unchanged.
 """
@@ -34,7 +33,8 @@ from fmpy import read_model_description
 from fmu_track.contact import Hertz
 
 from .errors import ScenarioError
-from .excitation.records import native_record_bytes
+from .excitation.records import write_native_record
+from .fmus.native_build import NATIVE
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
@@ -81,18 +81,23 @@ def contact_start_values(scenario: Scenario) -> dict:
     return {f.name: getattr(hertz, f.name) for f in dataclasses.fields(hertz) if f.name != "wheels"}
 
 
-def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path) -> None:
-    """Copy ``track_fmu`` to ``target`` with the record added: resources/irregularity.npz for the
-    pythonfmu track, resources/irregularity.bin for the native one (fmu_track/native/README)."""
-    buffer = io.BytesIO()
-    np.savez(buffer, x=x, r=r)
-    bundled = {"resources/irregularity.npz": buffer.getvalue(), "resources/irregularity.bin": native_record_bytes(x, r)}
+def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path, native: bool = False) -> None:
+    """Copy ``track_fmu`` to ``target`` with the record r(x) added to its resources: as
+    ``irregularity.npz`` for the pythonfmu track, ``irregularity.bin`` (``write_native_record``'s
+    format, fmu_track/native/README) for the native one."""
+    name = f"resources/{'irregularity.bin' if native else 'irregularity.npz'}"
+    if native:
+        with tempfile.TemporaryDirectory(prefix="vtim_record_") as tmp:
+            data = write_native_record(x, r, Path(tmp) / "irregularity.bin").read_bytes()
+    else:
+        buffer = io.BytesIO()
+        np.savez(buffer, x=x, r=r)
+        data = buffer.getvalue()
     with zipfile.ZipFile(track_fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
         for item in src.infolist():
-            if item.filename not in bundled:
+            if item.filename != name:
                 out.writestr(item, src.read(item.filename))
-        for name, data in bundled.items():
-            out.writestr(name, data)
+        out.writestr(name, data)
 
 
 def build_system(scenario: Scenario, folder: Path) -> System:
@@ -114,7 +119,7 @@ def build_system(scenario: Scenario, folder: Path) -> System:
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
     shutil.copyfile(vehicle_src, vehicle_file)
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))
-    _with_irregularity(track_src, x, r, track_file)
+    _with_irregularity(track_src, x, r, track_file, native=scenario.fmus == "native" and "track-contact" in NATIVE)
 
     connections = []
     for i in range(1, n + 1):

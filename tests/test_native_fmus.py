@@ -7,6 +7,7 @@ subprocess. Skipped where no C compiler is found.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -241,17 +242,8 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
     with the contact forces of ``vtim run`` (pythonfmu car and track, 1,000 steps of the default
     scenario): its wheelset displacements and car-body acceleration equal the run's within
     1e-12 relative. The harness itself links no libpython."""
-    harness = tmp_path / "harness"
-    done = subprocess.run([*native_build.compiler(), "-O2", "-std=c99", f"-I{native_build.fmi_headers()}",
-                           str(ROOT / "tests/native/harness.c"), "-o", str(harness), "-ldl"],
-                          capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    if shutil.which("readelf"):
-        assert "libpython" not in subprocess.run(["readelf", "-d", str(harness)], capture_output=True, text=True).stdout
-    fmu = native("car")
-    zipfile.ZipFile(fmu).extractall(tmp_path / "car")
-    root = ET.fromstring((tmp_path / "car/modelDescription.xml").read_bytes())
-    vr = {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
+    harness = _compile("harness.c", tmp_path / "harness")
+    library, guid, vr = _unpacked(native("car"), tmp_path / "car")
     run = _datasets(default_runs["python"])
     force = run["force"]
     outputs = [f"wheelset[{i}].z" for i in range(1, 5)] + ["carbody.az"]
@@ -260,8 +252,7 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
              " ".join(vr[f"wheelset[{i}].force"] for i in range(1, 5)), " ".join(vr[n] for n in outputs)]
     lines += [" ".join(repr(float(f)) for f in row) for row in force]
     (tmp_path / "script.txt").write_text("\n".join(lines) + "\n")
-    library = tmp_path / "car/binaries/linux64/vtim_car_native.so"
-    done = subprocess.run([str(harness), str(library), root.get("guid"), str(tmp_path / "script.txt"),
+    done = subprocess.run([str(harness), str(library), guid, str(tmp_path / "script.txt"),
                            str(tmp_path / "out.txt")], capture_output=True, text=True, timeout=60, env={})
     assert done.returncode == 0, done.stderr
     out = np.loadtxt(tmp_path / "out.txt")
@@ -269,6 +260,64 @@ def test_c_harness_runs_the_native_car_as_vtim_runs_the_pythonfmu_car(native, de
     assert _close(out[:, :4], run["wheel_z"], 1e-12)
     assert _close(out[:, 4], run["carbody_az"], 1e-12)
     assert np.max(np.abs(run["carbody_az"])) > 0  # (the car moved: the comparison means something)
+
+
+def _compile(source: str, target: Path, *includes: Path) -> Path:
+    done = subprocess.run([*native_build.compiler(), "-O2", "-std=c99", f"-I{native_build.fmi_headers()}",
+                           *(f"-I{i}" for i in includes), str(ROOT / "tests/native" / source), "-o", str(target),
+                           "-ldl", "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    if shutil.which("readelf"):
+        assert "libpython" not in subprocess.run(["readelf", "-d", str(target)], capture_output=True, text=True).stdout
+    return target
+
+
+def _unpacked(fmu: Path, folder: Path) -> tuple[Path, str, dict[str, str]]:
+    """(binary, GUID, value reference by name) of an FMU unzipped into ``folder``."""
+    zipfile.ZipFile(fmu).extractall(folder)
+    root = ET.fromstring((folder / "modelDescription.xml").read_bytes())
+    library = folder / "binaries/linux64" / f"{root.find('CoSimulation').get('modelIdentifier')}.so"
+    return library, root.get("guid"), {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
+
+
+def test_c_master_couples_native_car_and_track_as_vtim_run(native, default_runs, tmp_path):
+    """tests/native/couple.c, a C master without Python, dlopens the native car and the native
+    track and solves the Hertz contact itself (fmu_track/contact_core.h), as vtim's feedthrough
+    scheme does, over 1,000 steps of the default scenario (the irregularity under the wheels
+    given per step). Its forces are those of ``vtim run --fmus native`` (achieved: the same bits)
+    and within 1e-12 of ``vtim run --fmus python`` on the pythonfmu FMUs."""
+    from fmu_vehicle.parameters import CarParams
+    from orchestrator.run import profile_behind_m
+    from orchestrator.scenario import Scenario, check_before_run
+
+    master = _compile("couple.c", tmp_path / "couple", ROOT / "fmu_track")
+    car, car_guid, cv = _unpacked(native("car"), tmp_path / "car")
+    track, track_guid, tv = _unpacked(native("track"), tmp_path / "track")
+    n = 4
+    w = [f"wheelset[{i}]" for i in range(1, n + 1)]
+    k = [f"contact[{i}]" for i in range(1, n + 1)]
+    names = ([cv[f"{a}.x"] for a in w] + [cv[f"{a}.z"] for a in w]
+             + [cv[f"{a}.compliance[{j}]"] for a in w for j in range(1, n + 1)] + [cv[f"{a}.force"] for a in w]
+             + [cv[f"{a}.static_load"] for a in w] + [tv[f"{a}.x"] for a in k] + [tv[f"{a}.force"] for a in k]
+             + [tv[f"{a}.z"] for a in k] + [tv[f"{a}.compliance[{j}]"] for a in k for j in range(1, n + 1)])
+    run, native_run = _datasets(default_runs["python"]), _datasets(default_runs["native"])
+    scenario = Scenario(distance_m=STEPS * DT * 350 / 3.6)
+    hertz = scenario.hertz()
+    x0 = 0.0 - np.array(CarParams().wheelset_offsets)
+    r0 = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0))).at(x0)
+    delta0 = hertz.compression(np.full(n, CarParams().static_wheelset_load))
+    lines = [" ".join(names), f"{hertz.coefficient!r} {DT!r} {STEPS} 1e-09 30",
+             " ".join(repr(float(v)) for v in (*delta0, *r0))]
+    lines += [" ".join(repr(float(v)) for v in row) for row in run["irregularity"]]
+    (tmp_path / "script.txt").write_text("\n".join(lines) + "\n")
+    done = subprocess.run([str(master), str(car), car_guid, str(track), track_guid, str(tmp_path / "script.txt"),
+                           str(tmp_path / "forces.txt")], capture_output=True, text=True, timeout=120, env={})
+    assert done.returncode == 0, done.stderr
+    forces = np.loadtxt(tmp_path / "forces.txt")
+    assert forces.shape == (STEPS, n)
+    assert _close(forces, native_run["force"], 1e-12)
+    assert _close(forces, run["force"], 1e-12)
+    assert np.ptp(run["force"]) > 1e3  # (the irregularity drives the forces: the comparison means something)
 
 
 def test_vtim_run_native_car_equals_python(default_runs):
@@ -351,8 +400,9 @@ os._exit(0)
 
 
 def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
-    """``vtim export osp --native`` (native car, pythonfmu track with contact) runs in libcosim
-    and gives the forces and rail displacements of the pythonfmu system within 1e-12 relative."""
+    """``vtim export osp --native`` (the native car and the native track with contact, its
+    irregularity bundled as resources/irregularity.bin) runs in libcosim and gives the forces
+    and rail displacements of the pythonfmu system within 1e-12 relative."""
     pytest.importorskip("libcosimpy")
     results = []
     for flags in ([], ["--native"]):
@@ -362,6 +412,8 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
         if flags:
             assert zipfile.ZipFile(dest / "vehicle-car.fmu").namelist() == [
                 "modelDescription.xml", "binaries/linux64/vtim_car_native.so"]
+            assert sorted(zipfile.ZipFile(dest / "track-contact.fmu").namelist()) == [
+                "binaries/linux64/vtim_track_contact_native.so", "modelDescription.xml", "resources/irregularity.bin"]
         done = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(dest / "OspSystemStructure.xml"),
                                str(dest / "out.npy")], capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
@@ -372,14 +424,49 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["run", "s.toml"], 'vtim: error: run.fmus = "java" is not allowed: choose one of python, native'),
-    (["build", "--native", "nonesuch", "--dest", "out"],
-     "vtim: error: unknown FMU 'nonesuch'; the native FMUs are track, track-contact, car, train, moving-loads"),
+    (["build", "--native", "tram", "--dest", "out"],
+     "vtim: error: unknown FMU 'tram'; the native FMUs are track, track-contact, car, train, moving-loads"),
 ])
 def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
-    """A kind that does not exist, or an FMU that has no native build: exit 2, one line,
+    """A kind that does not exist, or a native FMU that does not exist: exit 2, one line,
     nothing written."""
     (tmp_path / "s.toml").write_text('[run]\nfmus = "java"\n')
     done = _vtim(*args, cwd=tmp_path)
     assert done.returncode == 2
     assert done.stderr.strip() == message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_exported_native_system_runs_in_ecos_without_python(tmp_path):
+    """``ecos simulate`` (the command line of the ecospy wheel, a C++ program) runs the exported
+    native SSP with no Python preloaded: the force of wheelset 1 after the first 0.1 s within
+    0.01 % of the peak of ``vtim run --fmus native`` (achieved here 4.4e-6 of the peak)."""
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None:
+        pytest.skip("ecospy not installed (pip install ecospy tbb)")
+    binary = Path(spec.origin).parent / "binaries" / "ecos"
+    lib = Path(sys.prefix) / "lib"
+    if not binary.exists() or not list(lib.glob("libtbb.so.12*")):
+        pytest.skip("ecos binary or libtbb.so.12 missing (pip install tbb)")
+    ecos = tmp_path / "ecos"
+    shutil.copyfile(binary, ecos)
+    ecos.chmod(0o755)  # (the wheel ships it without the execute bit)
+    steps = 2000
+    done = _vtim("export", "ssp", "--native", "--dest", "sys.ssp", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    done = subprocess.run([str(ecos), "simulate", "--path", "sys.ssp", "--stepSize", "0.0001", "--stopTime",
+                           str(steps * DT), "--parameterSet", "track-start-values", "-l", "warn"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                          env={"LD_LIBRARY_PATH": str(lib), "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stdout + done.stderr
+    head, *rows = (line.split(",") for line in (tmp_path / "sys.csv").read_text().splitlines())
+    column = [h.strip() for h in head].index("track::wheelset[1].force[REAL]")
+    t_e, f_e = np.array([[float(r[1]), float(r[column])] for r in rows]).T
+    done = _vtim("run", "--distance", repr(steps * DT * 350 / 3.6), "--fmus", "native", "--no-progress",
+                 "--out", "run", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    run = _datasets(tmp_path / "run")
+    t, force = run["t"], run["force"][:, 0]
+    late = t > 0.1
+    error = np.max(np.abs(np.interp(t[late], t_e, f_e) - force[late])) / np.max(np.abs(force))
+    assert error < 1e-4
