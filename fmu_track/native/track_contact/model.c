@@ -76,6 +76,12 @@ static int record_path(const ModelData *m, const char *resources, char *path, si
 {
     if (strncmp(resources, "file://", 7) == 0) /* fmuResourceLocation: a file URI (no %-escapes expected) */
         resources += 7;
+    else if (strncmp(resources, "file:", 5) == 0)
+        resources += 5;
+    if (!m->irregularity_file[0] && !resources[0]) { /* nothing named, no resources: a perfect rail */
+        path[0] = '\0';
+        return 0;
+    }
     const char *name = m->irregularity_file[0] ? m->irregularity_file : BUNDLED_RECORD;
     snprintf(path, size, name[0] == '/' || !resources[0] ? "%s%s" : "%s/%s", name[0] == '/' ? "" : resources, name);
     FILE *f = fopen(path, "rb");
