@@ -103,7 +103,7 @@ direct feedthrough (one doStep per FMU per step) and with rollback iteration, ag
 reference that couples the same cores in one process with Newton on the contact: wheel–rail force
 within 1e-7 of the peak at every step (achieved 0 and 1.2e-8: feedthrough solves the same Newton;
 rollback stops iterating at a residual of 1e-8 of the force). Feedthrough runs on both kinds of FMU,
-pythonfmu and native C (docs/native-fmus.md).""", case_cosim, {"force": 1e-7},
+pythonfmu and native C (docs/native-fmus.md; achieved 0 on both).""", case_cosim, {"force": 1e-7},
          {"distance_m": 30.0, "dt_s": 1e-4, "schemes": ("feedthrough", "native-feedthrough", "rollback")},
          {"distance_m": 300.0, "dt_s": 1e-4, "schemes": ("feedthrough", "native-feedthrough", "rollback")}),
     Case("static-start", "Perfect rail, standing car: the static start is an equilibrium", """
