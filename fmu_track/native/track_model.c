@@ -4,11 +4,14 @@
  * Each part follows a Python function it must equal to round-off:
  *   check_params           parameters.py TrackParams.__post_init__, MeshParams/WindowParams.check_against
  *   number_dofs, assemble  assembly.py assemble (DOF numbering node by node; M, C, K, paper eqs. 4-10)
+ *   add_block, sum_triplets  its COO triplets, summed as scipy sums them
  *   add_absorbing          assembly.py absorbing_damping
  *   cholesky_band          LAPACK dpbtf2 (upper), what dpbtrf runs for kd < 32
  *   prepare                newmark.py NewmarkStepper / GeneralizedAlphaStepper, kernels.py CompiledSystem
  *                          and CompiledTrack (K_eff^-1 rows, their numerical support)
+ *   solve_lapack_order     LAPACK dpbtrs (the K_eff^-1 rows, the static start)
  *   plan_window, shift     model.py SlabTrack._plan_window, _shift_map, _shift
+ * and rounds as they do (docs/native-track.md, "The same bits as the Python set-up").
  */
 #include "track_model.h"
 
