@@ -37,6 +37,7 @@ class ShippedFmu:
         return Path(module.__file__).resolve().parent
 
 
+NATIVE_DIR = "native"  # in each FMU package: the C of its native FMUs (native_build.py), which a pythonfmu FMU leaves out
 SHIPPED: dict[str, ShippedFmu] = {
     "track": ShippedFmu("fmu_track", "vtim_track_slave.py", {"n_contacts": 4}),
     # the track with the Hertz contact inside (vtim build track --contact hertz)
@@ -127,8 +128,9 @@ def build_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
         )
         patched = Path(tmp) / "patched.fmu"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(patched, "w", zipfile.ZIP_DEFLATED) as out:
+            native = f"resources/{shipped.package}/{NATIVE_DIR}/"  # the native twins' C: not this FMU's
             for item in src.infolist():
-                if "__pycache__" in item.filename:
+                if "__pycache__" in item.filename or item.filename.startswith(native):
                     continue
                 data = src.read(item.filename)
                 if item.filename == "modelDescription.xml":
@@ -149,7 +151,8 @@ def source_digest(name: str, options: dict[str, int]) -> str:
     """Hash of everything an FMU is built from: its package's sources and build options."""
     shipped = SHIPPED[name]
     digest = hashlib.sha256(json.dumps([name, sorted(options.items())]).encode())
-    for path in sorted(p for p in shipped.package_dir.rglob("*") if p.suffix in (".py", ".c", ".h")):  # .c, .h: compiled kernels
+    for path in sorted(p for p in shipped.package_dir.rglob("*") if p.suffix in (".py", ".c", ".h")  # .c, .h: compiled kernels
+                       and p.relative_to(shipped.package_dir).parts[0] != NATIVE_DIR):
         digest.update(path.relative_to(shipped.package_dir).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
