@@ -62,18 +62,21 @@ class VtimTrackContact(VtimTrack):
             self.register_variable(kind(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                                         description="contact law parameter (fmu_track/contact.py, Hertz)",
                                         getter=lambda name=name: self.contact[name],
-                                        setter=lambda value, name=name: self.contact.__setitem__(name, value)),
+                                        setter=lambda value, name=name: self._set_fixed(name, value,
+                                                                                        self.contact.__setitem__)),
                                    nested=False)
         self.irregularity_file = ""
         self.irregularity_speed = 0.0
         self.register_variable(Real("irregularity_speed", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed,
                                     description="m/s, speed the rail irregularity moves under the wheels "
-                                                "(fixed-point runs; 0 otherwise)"), nested=False)
+                                                "(fixed-point runs; 0 otherwise)",
+                                    setter=self._fixed_attribute("irregularity_speed")), nested=False)
         self.register_variable(String("irregularity_file", causality=Fmi2Causality.parameter,
                                       variability=Fmi2Variability.fixed,
                                       description="rail irregularity record (.npz x, r or two columns x r, "
-                                                  "in m); empty: the one bundled in resources, else none"),
+                                                  "in m); empty: the one bundled in resources, else none",
+                                      setter=self._fixed_attribute("irregularity_file", str)),
                                nested=False)
         for name in WHEEL_INPUTS:
             setattr(self, f"wheel_{name}", np.zeros(n))
@@ -108,14 +111,28 @@ class VtimTrackContact(VtimTrack):
             self._irregularity = self._read_irregularity()
             if not (math.isfinite(self.irregularity_speed)):
                 raise ValueError(f"irregularity_speed = {self.irregularity_speed!r} is not allowed: must be finite")
+            problem = self._bad_static_load()
+            if problem:
+                raise ValueError(problem)
             if np.any(self.wheel_static_load > 0):
                 self._start(0.0)
         except (ValueError, OSError) as exc:
             self._error(f"track-with-contact FMU initialisation failed: {exc}")
             raise
+        self._phase = "initialised"
         if not self._started:  # the master sets no inputs in initialisation (fmpy's SSP loop): start at the first step
             self.log("no wheelset[i].static_load > 0 set in initialization mode: the static start waits "
                      "for the first step", Fmi2Status.warning)
+
+    def _bad_static_load(self) -> str:
+        """What is wrong with the ``wheelset[i].static_load`` inputs ("" if nothing): each must be
+        a finite number >= 0 N (0: a spare contact)."""
+        loads = self.wheel_static_load
+        bad = np.flatnonzero(~(np.isfinite(loads) & (loads >= 0)))
+        if not bad.size:
+            return ""
+        i = int(bad[0])
+        return f"wheelset[{i + 1}].static_load = {float(loads[i])!r} N is not allowed: must be a finite number >= 0"
 
     def _read_irregularity(self):
         """(x, r) of the rail irregularity record, or None for a perfect rail."""
@@ -193,6 +210,11 @@ class VtimTrackContact(VtimTrack):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         keep_thread_state()  # a C++ master's worker thread: keep its Python state between calls
+        problem = self._check_step_call(current_time, step_size) or (
+            "" if self._started else self._bad_static_load())
+        if problem:
+            self._error(f"step at t = {current_time} s rejected: {problem}")
+            return False
         try:
             if not self._started:
                 if not np.any(self.wheel_static_load > 0):
@@ -210,8 +232,8 @@ class VtimTrackContact(VtimTrack):
     def _step(self, t: float, dt: float) -> None:
         n, dt2 = self._n, dt * dt
         inputs = np.stack([self.wheel_x[:n], self.wheel_z[:n], self.wheel_vz[:n], self.wheel_az[:n]])
-        if not math.isfinite(float(inputs.sum())):
-            raise ValueError("a wheelset[i] input (x, z, vz or az) is not finite")
+        if not math.isfinite(float(inputs.sum()) + float(self.wheel_compliance.sum())):
+            raise ValueError("a wheelset[i] input (x, z, vz, az or compliance[k]) is not finite")
         x, z, vz, az = inputs
         C_w = self.wheel_compliance.reshape(self.n_contacts, self.n_contacts)[:n, :n]
         # The vehicle's outputs were computed with the forces before the last ones: correct them.

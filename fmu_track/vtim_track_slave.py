@@ -71,7 +71,8 @@ class VtimTrack(Fmi2Slave):
                                                          self._table[n * n:])
         self.register_variable(Boolean("direct_feedthrough", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
-                                       description="outputs after doStep depend on forces set after it"),
+                                       description="outputs after doStep depend on forces set after it",
+                                       setter=self._fixed_attribute("direct_feedthrough", bool)),
                                nested=False)
         for j in range(n):
             c = f"contact[{j + 1}]"
@@ -88,6 +89,7 @@ class VtimTrack(Fmi2Slave):
         """``n_contacts`` and every field of TrackParams, MeshParams and WindowParams under its
         name (shared with the track-with-contact variant), and the fast read and write plans."""
         self.n_contacts = int(n_contacts)
+        self._phase = "instantiated"  # -> "initialised" (exitInitializationMode) -> "terminated"
         self.params = {f.name: f.default for cls in PARAMETER_CLASSES for f in dataclasses.fields(cls)}
         self.model = None  # SlabTrack, built in exit_initialization_mode
         self._table_level = 0  # how much of the output table is current: 0 nothing, then RAIL or ALL
@@ -102,7 +104,8 @@ class VtimTrack(Fmi2Slave):
             kind = Boolean if isinstance(default, bool) else Real
             self.register_variable(kind(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                                         getter=lambda name=name: self.params[name],
-                                        setter=lambda value, name=name: self.params.__setitem__(name, value)),
+                                        setter=lambda value, name=name: self._set_fixed(name, value,
+                                                                                        self.params.__setitem__)),
                                    nested=False)
 
     def _register_input(self, name: str, array: str, index: int, setter=None, **options) -> None:
@@ -243,6 +246,36 @@ class VtimTrack(Fmi2Slave):
     def _error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
 
+    # -- the FMI state machine: what may be called when ------------------------------------------
+    def _set_fixed(self, name: str, value, store) -> None:
+        """Set fixed parameter ``name``; refused (logged, then raised: pythonfmu reports
+        fmi2Fatal) once initialisation has ended, when a new value would be ignored."""
+        if self._phase != "instantiated":
+            self._refuse(f"setting {name} = {value!r} is not allowed after initialisation: it is a fixed "
+                         "parameter (set it between instantiate and exitInitializationMode)")
+        store(name, value)
+
+    def _fixed_attribute(self, name: str, kind=float):
+        """The setter of a fixed parameter held as attribute ``name``."""
+        return lambda value: self._set_fixed(name, kind(value), lambda _, v: setattr(self, name, v))
+
+    def _refuse(self, message: str):
+        """Log ``message`` with status error and raise it (pythonfmu turns it into fmi2Fatal)."""
+        self._error(message)
+        raise ValueError(message)
+
+    def _check_step_call(self, current_time: float, step_size: float) -> str:
+        """Refuse a doStep in the wrong state (raised); the problem with ``step_size`` ("" if none)."""
+        if self._phase != "initialised":
+            self._refuse(f"doStep at t = {current_time!r} s is not allowed "
+                         + ("after terminate" if self._phase == "terminated" else "before exitInitializationMode"))
+        if not 0.0 < step_size < float("inf"):  # (NaN fails both)
+            return f"step size {step_size!r} s is not allowed: it must be finite and > 0"
+        return ""
+
+    def terminate(self):
+        self._phase = "terminated"
+
     # -- life cycle --------------------------------------------------------------------------
     def exit_initialization_mode(self):
         try:
@@ -253,6 +286,7 @@ class VtimTrack(Fmi2Slave):
             self._error(f"track FMU initialisation failed: {exc}")
             raise
         self._table_level = 0
+        self._phase = "initialised"
 
     def _parameter_sets(self):
         """TrackParams, MeshParams, WindowParams from the parameters set (ValueError if bad)."""
@@ -269,7 +303,8 @@ class VtimTrack(Fmi2Slave):
         # A discarded step must change nothing: the model checks its inputs before it changes
         # anything, except that without feedthrough the forces are committed after a predict
         # (which may shift the window), so they are checked first.
-        problem = "" if self.direct_feedthrough else self._not_finite()
+        problem = self._check_step_call(current_time, step_size) or (
+            "" if self.direct_feedthrough else self._not_finite())
         if problem:
             self._error(f"step at t = {current_time} s rejected: {problem}")
             return False

@@ -11,7 +11,9 @@ protocol with direct feedthrough (MODEL.md §5):
 * a non-finite force or step size is logged with status error and the step is refused
   (``do_step`` returns False, i.e. fmi2Discard), leaving the state untouched.
 * bad parameters are logged with status error in ``exit_initialization_mode``, then raised;
-  pythonfmu 0.7 maps every Python exception to fmi2Fatal (it cannot return fmi2Error).
+  so are a fixed parameter set after initialisation and a doStep before initialisation or
+  after terminate: pythonfmu 0.7 maps every Python exception to fmi2Fatal (it cannot return
+  fmi2Error).
 
 pythonfmu also runs ``__init__`` at build time, so it only registers variables; the model is
 first built from the default parameters (for start values) and rebuilt from the importer's
@@ -55,17 +57,19 @@ class VehicleSlave(Fmi2Slave):
         self._values = None  # cached output vector, None when stale
         self._pending = False  # a predicted step waits for its end-of-step forces
 
+        self._phase = "instantiated"  # -> "initialised" (exitInitializationMode) -> "terminated"
         for name in self._par:
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 start=self._par[name], getter=lambda name=name: self._par[name],
-                setter=lambda value, name=name: self._par.__setitem__(name, float(value)),
+                setter=lambda value, name=name: self._set_fixed(name, value, self._par.__setitem__, float),
             ), nested=False)
         self._feedthrough = True
         self.register_variable(Boolean(
             "direct_feedthrough", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             start=True, getter=lambda: self._feedthrough,
-            setter=lambda value: setattr(self, "_feedthrough", bool(value)),
+            setter=lambda value: self._set_fixed("direct_feedthrough", value,
+                                                 lambda _, v: setattr(self, "_feedthrough", v), bool),
             description="outputs after doStep depend on forces set after it; false: doStep "
                         "takes the forces set before it as end-of-step forces",
         ), nested=False)
@@ -95,6 +99,19 @@ class VehicleSlave(Fmi2Slave):
             )
             self.register_variable(var, nested=False)
             self._output_position[var.value_reference] = j
+
+    def _set_fixed(self, name: str, value, store, kind) -> None:
+        """Set fixed parameter ``name``; refused (logged, then raised: pythonfmu reports
+        fmi2Fatal) once initialisation has ended, when a new value would be ignored."""
+        if self._phase != "instantiated":
+            self._refuse(f"setting {name} = {value!r} is not allowed after initialisation: it is a fixed "
+                         "parameter (set it between instantiate and exitInitializationMode)")
+        store(name, kind(value))
+
+    def _refuse(self, message: str):
+        """Log ``message`` with status error and raise it (pythonfmu turns it into fmi2Fatal)."""
+        self.log(message, Fmi2Status.error)
+        raise ValueError(message)
 
     def _set_force(self, i: int, value: float) -> None:
         self._forces[i] = value
@@ -169,9 +186,16 @@ class VehicleSlave(Fmi2Slave):
             raise RuntimeError("the number of wheelsets changed after build")
         self._model = model
         self._values = None
+        self._phase = "initialised"
+
+    def terminate(self):
+        self._phase = "terminated"
 
     def do_step(self, current_time, step_size):
         keep_thread_state()  # a C++ master's worker thread: keep its Python state between calls
+        if self._phase != "initialised":
+            self._refuse(f"doStep at t = {current_time!r} s is not allowed "
+                         + ("after terminate" if self._phase == "terminated" else "before exitInitializationMode"))
         if not 0.0 < step_size < math.inf:  # (NaN fails both)
             self.log(f"doStep at t = {current_time!r} s: step size {step_size!r} s is not allowed; "
                      "it must be finite and > 0", Fmi2Status.error)

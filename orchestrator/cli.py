@@ -22,14 +22,23 @@ import sys
 import warnings
 from pathlib import Path
 
+from .errors import RunError, describe_os_error
 from .interrupts import Interrupted, install_signal_handlers, interrupt_requested
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a usage error as one line, ``vtim: error: …`` (exit 2), naming the command."""
+
+    def error(self, message: str):
+        print(f"vtim: error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def _parser(command: str | None = None) -> argparse.ArgumentParser:
     """The command line. ``command`` (the first argument) imports only the module of that
     command: ``vtim run`` (each case of a study is one) and ``vtim build`` import none of
     :data:`EXTRA_COMMANDS`; anything else (``--help``, a typo) gets them all."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="vtim",
         description="Vehicle–slab track interaction as an FMI 2.0 co-simulation (Xu, Chen & Zhai 2017).",
     )
@@ -167,6 +176,8 @@ def main(argv=None) -> None:
     if command == "run":  # first: a signal during the imports below is handled too (study and
         install_signal_handlers()  # tipm keep Python's KeyboardInterrupt, which they turn into exit 130)
     warnings.showwarning = _warning
+    if not os.environ.get("VTIM_DEBUG"):  # h5py's and HDF5's "Exception ignored" tracebacks of a file
+        sys.unraisablehook = lambda unraisable: None  # closed on a full disk: the error was reported once
     try:
         args = _parser(command).parse_args(argv)
         status = args.handler(args)
@@ -193,11 +204,12 @@ def _remember(signum, frame) -> None:
 
 
 def _report(exc: BaseException) -> int:
-    """Print one line for ``exc`` and return the exit status (module doc)."""
+    """Print one line for ``exc`` and return the exit status by its cause (module doc,
+    docs/reliability.md): bad input or environment 2, a run failed part-way 1."""
     if isinstance(exc, Interrupted):
         print(f"vtim: {exc}", file=sys.stderr)
         return exc.status
-    if isinstance(exc, SystemExit):  # argparse: usage errors (2) and --help (0)
+    if isinstance(exc, SystemExit):  # --help (0); usage errors are one line already (_Parser.error)
         return exc.code if isinstance(exc.code, int) else 1
     status = _swallowed_signal("while the FMUs were being set up; nothing written")
     if status is not None:
@@ -205,18 +217,31 @@ def _report(exc: BaseException) -> int:
     if isinstance(exc, KeyboardInterrupt):
         print("vtim: interrupted (SIGINT)", file=sys.stderr)
         return 130
-    from .errors import BuildError, CouplingError, FmuError, InterfaceError, IrregularityError, ScenarioError
-
-    if isinstance(exc, (ScenarioError, InterfaceError, BuildError, IrregularityError, FmuError, ValueError)):
-        print(f"vtim: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    if not isinstance(exc, CouplingError) and os.environ.get("VTIM_DEBUG"):  # a defect: VTIM_DEBUG=1 shows it
+    status, line = cause(exc)
+    if status == 1 and not isinstance(exc, RunError) and os.environ.get("VTIM_DEBUG"):  # a defect: VTIM_DEBUG=1
         import traceback
 
-        traceback.print_exc()
-    what = "" if isinstance(exc, CouplingError) else f"{type(exc).__name__}: "
-    print(f"vtim: run failed: {what}{' '.join(str(exc).split())}", file=sys.stderr)
-    return 1
+        traceback.print_exception(exc)
+    print(f"vtim: {'error' if status == 2 else 'run failed'}: {' '.join(line.split())}", file=sys.stderr)
+    return status
+
+
+def cause(exc: BaseException) -> tuple[int, str]:
+    """(exit status, one line) of an exception by its cause, not its type: bad input and the
+    environment (a path, a permission, free space, a corrupt or foreign file: OSError, a zip or
+    HDF5 error, ValueError) are 2; a run that failed part-way (RunError) is 1; anything else is
+    a defect of vtim, 1, with its type named."""
+    import zipfile
+
+    if isinstance(exc, RunError):
+        return 1, str(exc)
+    if isinstance(exc, ValueError):  # InputError and its family, and the checks of the libraries
+        return 2, str(exc)
+    if isinstance(exc, OSError):  # h5py's errors are OSErrors too
+        return 2, describe_os_error(exc)
+    if isinstance(exc, zipfile.BadZipFile):
+        return 2, f"not a readable zip file (an FMU or a system file): {exc}"
+    return 1, f"{type(exc).__name__}: {exc} (a defect of vtim; VTIM_DEBUG=1 shows where)"
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
-from .errors import ScenarioError
+from .errors import HostEnvironmentError, RunError, ScenarioError, describe_os_error
 from .fmus.build import SHIPPED, ensure_built
 from .fmus.instance import not_settable, wrong_type
 from .interrupts import Interrupted, Signals as _Signals
@@ -172,7 +172,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             except FileExistsError:  # another run took this folder since the check
                 raise ScenarioError(f"result folder {folder} exists already; choose another --out") from None
             except OSError as exc:
-                raise ScenarioError(f"--out {folder} cannot be created: {exc.strerror or exc}") from None
+                raise HostEnvironmentError(f"--out {folder} cannot be created: {exc.strerror or exc}") from None
             created = True
             writer = ResultWriter(folder / "results.h5", coupler.n,
                                   {"scenario": describe(scenario), **excitation_attrs(irregularity)},
@@ -217,10 +217,15 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     except BaseException as exc:
         _Signals.stepping = False
         bar.close()
-        writer.close(False, note=f"stopped at step {coupler.steps_done + 1} of {steps}: {' '.join(str(exc).split())}")
+        where = f"stopped at step {coupler.steps_done + 1} of {steps}"
+        failure = run_failure(exc, where)
+        close_failed(writer, f"{where}: {failure}")
         if pair:
             pair.free()
-        raise
+        if failure is None:
+            raise
+        raise RunError(f"{where} (t = {coupler.steps_done * scenario.dt_s:.6g} s): {failure}; "
+                       f"{folder / 'results.h5'} holds the steps before it, marked incomplete") from exc
     _Signals.stepping = False
     _Signals.after_steps = done == steps
     bar.close()
@@ -233,18 +238,59 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         raise Interrupted(_Signals.requested,
                           f"interrupted ({name}) after step {done} of {steps}: {folder / 'results.h5'} holds "
                           f"every step up to it, marked incomplete; go on with: vtim run --resume {folder}")
-    writer.close(True)
+    try:
+        writer.close(True)
+    except OSError as exc:
+        close_failed(writer, f"the last rows could not be written: {describe_os_error(exc)}")
+        raise RunError(f"after step {steps} of {steps}: {folder / 'results.h5'} could not be completed: "
+                       f"{describe_os_error(exc)}; it is marked incomplete") from exc
+    finally:
+        if pair:
+            pair.free()
     saver.remove()
-    if pair:
-        pair.free()
     result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())
     result["contact_iterations_per_step"] = coupler.total_iterations / steps
     if resume is not None:
         result["resumed_at_step"] = first
-    (folder / "summary.json").write_text(json.dumps(result, indent=2))
-    if scenario.plots:
-        plot(folder)
+    try:
+        write_atomically(folder / "summary.json", json.dumps(result, indent=2))
+        if scenario.plots:
+            plot(folder)
+    except OSError as exc:
+        raise RunError(f"after the last step: {describe_os_error(exc)}; {folder / 'results.h5'} is complete, "
+                       "summary.json or the plots are missing") from exc
     return result
+
+
+def run_failure(exc: BaseException, where: str) -> str | None:
+    """The one line of a fault during the steps (an OSError such as a full disk, an FMU that
+    failed), or None for what is no fault of the run (a signal, a defect of vtim: raised as it is)."""
+    from .errors import FmuError
+
+    if isinstance(exc, OSError):
+        return describe_os_error(exc)
+    if isinstance(exc, (RunError, FmuError)):
+        return " ".join(str(exc).split())
+    return None
+
+
+def close_failed(writer, note: str) -> None:
+    """Close results.h5 of a failed run with ``note`` (``complete`` false), as far as the disk
+    still takes it: on a full disk the note may not fit, and the file is left as flushed last."""
+    try:
+        writer.close(False, note=note)
+    except (OSError, RuntimeError):
+        writer.abandon()
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``path`` through a temporary file beside it and a rename: never half a file."""
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        partial.write_text(text)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 def resume(folder: Path, *, progress: bool = True, checkpoint_s: float | None = checkpoint.DEFAULT_INTERVAL_S) -> dict:

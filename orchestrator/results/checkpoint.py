@@ -51,11 +51,14 @@ class Checkpointer:
         data = {"version": VERSION, "scenario": self.scenario, "next_step": next_step,
                 "coupler": coupler_state(coupler), "writer": writer.state()}
         partial = self.path.with_name(self.path.name + ".partial")
-        with open(partial, "wb") as f:
-            f.write(encode(data))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(partial, self.path)
+        try:
+            with open(partial, "wb") as f:
+                f.write(encode(data))
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(partial, self.path)
+        finally:  # a full disk: no partial file left, the previous checkpoint kept
+            partial.unlink(missing_ok=True)
         self.last = time.monotonic()
         self.written += 1
 

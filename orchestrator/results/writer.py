@@ -96,6 +96,16 @@ class ResultWriter:
         self.buffered = 0
         self.file.flush()
 
+    def abandon(self) -> None:
+        """Close the file after a write failed (a full disk): the buffered rows are dropped and
+        HDF5's own errors on closing ignored; the file stays as it was flushed last, marked
+        incomplete (``complete`` is false until :meth:`close` sets it)."""
+        self.buffered = 0
+        try:
+            self.file.close()
+        except Exception:  # noqa: BLE001 - the failure that brought us here was reported already
+            pass
+
     def close(self, complete: bool, note: str = "") -> None:
         self.flush()
         self.file.attrs["complete"] = complete
