@@ -166,7 +166,12 @@ def _build(args) -> int:
         names = ["track-contact" if name == "track" else name for name in names]
     for name in names:
         chosen = {k: v for k, v in options.get(name, {}).items() if v is not None}
-        print(build_fmu(name, args.dest, **chosen))
+        try:
+            print(build_fmu(name, args.dest, **chosen))
+        except OSError as exc:
+            from .errors import HostEnvironmentError
+
+            raise HostEnvironmentError(f"--dest {args.dest} cannot take the FMUs: {describe_os_error(exc)}") from None
     return 0
 
 

@@ -15,10 +15,10 @@ from tqdm import tqdm
 
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
 from .errors import HostEnvironmentError, RunError, ScenarioError, describe_os_error
-from .fmus.build import SHIPPED, ensure_built
+from .fmus.build import SHIPPED, content_digest, ensure_built
 from .fmus.instance import not_settable, wrong_type
 from .interrupts import Interrupted, Signals as _Signals
-from .results import checkpoint
+from .results import checkpoint, lock
 from .results.plots import plot
 from .results.summary import excitation_attrs, summary
 from .results.writer import ResultWriter
@@ -143,20 +143,25 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     folder = Path(folder)
     if resume is None:
         _check_folder(folder)
+    else:
+        lock.hold(folder, "--resume")
     hertz = scenario.hertz()
     pair = None
+    fmus = {}
     if scenario.coupling == "monolithic":
         cores = _monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
         track_fmu = resolve_fmu(scenario.track, track_options(scenario))
+        fmus = {"vehicle": content_digest(vehicle_fmu), "track": content_digest(track_fmu)}
         pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
                          scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,
                          track_parameters=scenario.track_parameters)
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
     created = False
+    identity = checkpoint.run_identity(describe(scenario), fmus, scenario.steps)
     try:
         checked = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0.tolist())))
         irregularity = irregularity or checked
@@ -175,15 +180,17 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                 raise HostEnvironmentError(f"--out {folder} cannot be created: {exc.strerror or exc}") from None
             created = True
             writer = ResultWriter(folder / "results.h5", coupler.n,
-                                  {"scenario": describe(scenario), **excitation_attrs(irregularity)},
+                                  {"scenario": describe(scenario), checkpoint.IDENTITY_ATTR: identity,
+                                   **excitation_attrs(irregularity)},
                                   statistics_from_s=scenario.statistics_from_s)
             first = 0
         else:
+            checkpoint.check_resumable(folder, resume, identity, lambda k: recorded_rows(scenario, k))
             checkpoint.restore_coupler(coupler, resume["coupler"])
             writer = ResultWriter(folder / "results.h5", coupler.n, {}, statistics_from_s=scenario.statistics_from_s,
                                   resume=resume["writer"])
             first = resume["next_step"]
-        saver = checkpoint.Checkpointer(folder, describe(scenario), checkpoint_s)
+        saver = checkpoint.Checkpointer(folder, describe(scenario), checkpoint_s, identity)
     except BaseException:
         if pair:
             pair.free()
@@ -293,10 +300,21 @@ def write_atomically(path: Path, text: str) -> None:
         partial.unlink(missing_ok=True)
 
 
+def recorded_rows(scenario: Scenario, steps_done: int) -> int:
+    """Rows results.h5 holds after ``steps_done`` steps: every ``output.every``-th and the last."""
+    every = scenario.output_every
+    return steps_done // every + (steps_done == scenario.steps and steps_done % every != 0)
+
+
 def resume(folder: Path, *, progress: bool = True, checkpoint_s: float | None = checkpoint.DEFAULT_INTERVAL_S) -> dict:
     """Go on with the interrupted or killed run in ``folder`` from its last checkpoint."""
     state = checkpoint.load(folder)
-    return run(Scenario(**state["scenario"]), folder, progress=progress, checkpoint_s=checkpoint_s, resume=state)
+    try:
+        scenario = Scenario(**state["scenario"])
+    except (TypeError, ValueError, KeyError) as exc:
+        raise HostEnvironmentError(f"--resume {folder}: {checkpoint.FILE} holds no valid scenario ({exc}); "
+                                   "it is refused") from None
+    return run(scenario, folder, progress=progress, checkpoint_s=checkpoint_s, resume=state)
 
 
 def discard(folder: Path) -> None:

@@ -47,6 +47,12 @@ SHIPPED: dict[str, ShippedFmu] = {
 }
 
 
+MAX_CONTACTS = 64
+"""Contact points (wheelsets) an FMU may be built with: 16 cars of 4 wheelsets. The FMUs carry
+n² compliance variables, so 10,000 contacts would be 10⁸ variables (gigabytes)."""
+LIMITS = {"n_contacts": MAX_CONTACTS, "n_cars": MAX_CONTACTS // 4, "n_loads": MAX_CONTACTS}
+
+
 def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
     if name not in SHIPPED:
         raise BuildError(f"unknown FMU {name!r}; the shipped FMUs are {', '.join(SHIPPED)}")
@@ -55,8 +61,10 @@ def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
     for key, value in options.items():
         if key not in allowed:
             raise BuildError(f"FMU {name!r} has no build option {key!r}; allowed: {', '.join(allowed) or 'none'}")
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise BuildError(f"build option {key}={value!r} of FMU {name!r} must be a whole number >= 1")
+        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= LIMITS[key]:
+            raise BuildError(f"build option {key} = {value!r} of FMU {name!r} is not allowed: must be a whole number "
+                             f"from 1 to {LIMITS[key]} (at most {MAX_CONTACTS} wheelsets: each FMU has n² "
+                             "compliance variables)")
         merged[key] = value
     return merged
 
@@ -158,24 +166,51 @@ def source_digest(name: str, options: dict[str, int]) -> str:
 def cache_dir() -> Path:
     """Where built FMUs are kept: ``$VTIM_CACHE`` or ``~/.cache/vtim/fmus``."""
     base = os.environ.get("VTIM_CACHE")
-    return Path(base) if base else Path.home() / ".cache" / "vtim" / "fmus"
-
-
-def _complete(fmu: Path) -> bool:
-    """An FMU file with its model description and a binary (not a leftover of a killed build)."""
+    if base:
+        return Path(base)
     try:
-        with zipfile.ZipFile(fmu) as z:
-            names = z.namelist()
-    except (OSError, zipfile.BadZipFile):
+        return Path.home() / ".cache" / "vtim" / "fmus"
+    except RuntimeError:  # no HOME and no user entry
+        from ..errors import HostEnvironmentError
+
+        raise HostEnvironmentError("no home folder for the FMU cache; set VTIM_CACHE to a writable folder") from None
+
+
+def content_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _recorded(fmu: Path) -> Path:
+    """The file beside a cached FMU that records its content hash when it was built."""
+    return fmu.with_name(fmu.name + ".sha256")
+
+
+def _verified(fmu: Path) -> bool:
+    """A cached FMU whose content hash is the one recorded when it was built: not a leftover of
+    a killed build, not truncated or altered since (a truncated binary would crash the loader)."""
+    try:
+        return _recorded(fmu).read_text().strip() == content_digest(fmu)
+    except OSError:
         return False
-    return "modelDescription.xml" in names and any(n.startswith("binaries/") for n in names)
 
 
 def ensure_built(name: str, **options: int) -> Path:
-    """Return a built FMU for ``name``, rebuilding only when its package source changed."""
+    """Return a built FMU for ``name`` from the cache, verified against its recorded content
+    hash; built (again) when its package source changed or the cached file differs."""
     options = _check_options(name, options)
     folder = cache_dir() / f"{name}-{source_digest(name, options)}"
     fmu = folder / f"{name}.fmu"
-    if not _complete(fmu):
-        build_fmu(name, folder, **options)
+    if not _verified(fmu):
+        try:
+            build_fmu(name, folder, **options)
+            staging = _recorded(fmu).with_name(f".{name}.sha256.partial-{os.getpid()}")
+            staging.write_text(content_digest(fmu) + "\n")
+            os.replace(staging, _recorded(fmu))
+        except OSError as exc:
+            from ..errors import HostEnvironmentError, describe_os_error
+
+            raise HostEnvironmentError(f"the FMU cache {cache_dir()} cannot be used ({describe_os_error(exc)}); "
+                                       "set VTIM_CACHE to a writable folder") from None
     return fmu

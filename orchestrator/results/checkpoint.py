@@ -20,6 +20,7 @@ can rebuild are the few classes named in :func:`_allowed` (:func:`encode`, :func
 """
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -29,16 +30,28 @@ from pathlib import Path
 import numpy as np
 
 FILE = "checkpoint.npz"
-VERSION = 2  # 2: the writer's buffered rows as arrays per quantity (1: a list of StepData)
+VERSION = 3  # 3: the run's identity (2: the writer's buffered rows as arrays per quantity; 1: a list of StepData)
 DEFAULT_INTERVAL_S = 60.0
+IDENTITY_ATTR = "run_identity"  # the same identity, in results.h5's attributes
+
+
+def run_identity(scenario: dict, fmus: dict[str, str], steps: int) -> dict:
+    """What makes a run this run: the SHA-256 of its scenario (as ``describe`` gives it), the
+    content hashes of its FMUs by role (none for the monolithic scheme) and its step count.
+    A checkpoint is only taken for the run whose results.h5 carries the same identity."""
+    text = json.dumps(scenario, sort_keys=True, default=repr)
+    return {"scenario_sha256": hashlib.sha256(text.encode()).hexdigest(), "fmus": dict(sorted(fmus.items())),
+            "steps": int(steps)}
 
 
 class Checkpointer:
     """Writes a checkpoint every ``interval_s`` of wall time (``None``: never)."""
 
-    def __init__(self, folder: Path, scenario: dict, interval_s: float | None = DEFAULT_INTERVAL_S):
+    def __init__(self, folder: Path, scenario: dict, interval_s: float | None = DEFAULT_INTERVAL_S,
+                 identity: dict | None = None):
         self.path = Path(folder) / FILE
         self.scenario = scenario
+        self.identity = identity
         self.interval_s = interval_s
         self.last = time.monotonic()
         self.written = 0
@@ -48,7 +61,7 @@ class Checkpointer:
 
     def save(self, next_step: int, coupler, writer) -> None:
         """Write the state after step ``next_step`` − 1 (atomically)."""
-        data = {"version": VERSION, "scenario": self.scenario, "next_step": next_step,
+        data = {"version": VERSION, "scenario": self.scenario, "identity": self.identity, "next_step": next_step,
                 "coupler": coupler_state(coupler), "writer": writer.state()}
         partial = self.path.with_name(self.path.name + ".partial")
         try:
@@ -83,8 +96,47 @@ def load(folder: Path) -> dict:
     except Exception as exc:
         raise ScenarioError(f"--resume {folder}: {FILE} cannot be read ({exc})") from None
     if not isinstance(data, dict) or data.get("version") != VERSION:
-        raise ScenarioError(f"--resume {folder}: {FILE} is not a vtim checkpoint of version {VERSION}")
+        raise ScenarioError(f"--resume {folder}: {FILE} is not a vtim checkpoint of version {VERSION} "
+                            f"(version {data.get('version') if isinstance(data, dict) else None!r})")
     return data
+
+
+def check_resumable(folder: Path, state: dict, identity: dict, recorded_rows) -> None:
+    """Refuse a checkpoint that is not of the run in ``folder``: its identity must be the one
+    results.h5 carries (``IDENTITY_ATTR``) and the one the run has now (same scenario, same FMU
+    contents, same step count), and its position must lie within results.h5: ``next_step`` in
+    1..steps, its rows no more than the file holds, and rows + buffered the rows recorded up
+    to ``next_step`` (``recorded_rows(next_step)``)."""
+    from ..errors import HostEnvironmentError
+
+    where = f"--resume {folder}: {FILE}"
+    results = Path(folder) / "results.h5"
+    try:
+        import h5py
+
+        with h5py.File(results, "r") as f:
+            stored = json.loads(f.attrs.get(IDENTITY_ATTR, "null"))
+            rows_in_file = int(f["t"].shape[0])
+    except (OSError, KeyError, ValueError) as exc:
+        raise HostEnvironmentError(f"--resume {folder}: {results} cannot be read ({' '.join(str(exc).split())}); "
+                                   "the run cannot go on: start it again") from None
+    if state.get("identity") != stored:
+        raise HostEnvironmentError(f"{where} belongs to another run than {results} (its scenario, FMUs or step "
+                                   "count differ); it is refused")
+    for key, what in (("scenario_sha256", "the scenario"), ("fmus", "the FMUs (rebuilt or replaced since)"),
+                      ("steps", "the step count")):
+        if identity[key] != stored[key]:
+            raise HostEnvironmentError(f"{where}: {what} differ from those the run started with, so it cannot go "
+                                       "on bit for bit; start it again")
+    steps, next_step = identity["steps"], state.get("next_step")
+    writer = state.get("writer") or {}
+    rows = writer.get("rows")
+    buffered = len((writer.get("buffer") or {}).get("t", ()))
+    if (not isinstance(next_step, int) or not 1 <= next_step <= steps or not isinstance(rows, int)
+            or not 0 <= rows <= rows_in_file or rows + buffered != recorded_rows(next_step)):
+        raise HostEnvironmentError(f"{where}: next_step = {next_step!r} with {rows!r} rows written is not a position "
+                                   f"of this run (steps 1..{steps}, {rows_in_file} rows in {results.name}); "
+                                   "it is refused")
 
 
 _COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")
