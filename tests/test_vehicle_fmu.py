@@ -206,7 +206,9 @@ def test_an_fmu_built_after_another_ran_in_the_process_has_its_binaries(build, t
         import os, sys, zipfile
         from orchestrator.fmus.instance import FmuInstance
         inst = FmuInstance({str(build("car"))!r}, "first")
-        inst.do_step(0.0, 1e-4)
+        inst.initialize()
+        inst.exit_initialization()
+        assert inst.do_step(0.0, 1e-4)
         import pythonfmu
         from orchestrator.fmus.build import build_fmu
         fmu = build_fmu("moving-loads", {str(tmp_path)!r})
