@@ -127,8 +127,8 @@ def main(argv=None) -> int:
     start = t["start_s"] or 0.0
     rest = elapsed - start - t["cluster_start_s"] - t["cases_s"] - t["results_s"]
     print(f"fixed cost of vtim study: {elapsed - t['cases_s']:.1f} s = start-up (interpreter, imports, reading "
-          f"the study) {start:.2f} + cluster start {t['cluster_start_s']:.2f} (checking the {len(rows)} cases, "
-          f"{t['check_s']:.2f} s, at the same time) + table and plots {t['results_s']:.2f} "
+          f"and checking the study: the {len(rows)} cases took {t['check_s']:.2f} s, before the cluster starts) "
+          f"{start:.2f} + cluster start {t['cluster_start_s']:.2f} + table and plots {t['results_s']:.2f} "
           f"+ cluster stop and exit {rest:.2f}; the cases {t['cases_s']:.1f} s")
     cpu = {r["case"]: json.loads((work / "study" / "cases" / r["case"] / "case.json").read_text())["cpu_s"]
            for r in rows}

@@ -137,7 +137,7 @@ def test_resume_refuses_a_foreign_shifted_or_broken_checkpoint(interrupted, tmp_
     states = {name: (tmp_path / name / "results.h5").read_bytes() if (tmp_path / name / "results.h5").exists() else None
               for name in expected}
     fd = os.open(busy / ".vtim.lock", os.O_RDWR | os.O_CREAT)
-    fcntl.flock(fd, fcntl.LOCK_EX)  # another resume of the same folder, as it runs
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another resume of the same folder, as it runs
     try:
         results = _drive(tmp_path, [[name, ["run", "--no-progress", "--resume", name]] for name in expected])
     finally:

@@ -1,11 +1,12 @@
 """``vtim study STUDY.toml [--out DIR] [--workers N] [--scheduler ADDRESS] [--resume]``.
 
 Exit status: 0 when every case passed, 1 when some failed (table.csv says which), 2 on bad
-input (one line; nothing written), 130 when interrupted (finished cases are kept: --resume).
+input (one line; nothing written), 130 / 143 on SIGINT / SIGTERM (finished cases are kept: --resume).
 """
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -24,40 +25,47 @@ def register(subparsers):
     p.add_argument("--resume", action="store_true",
                    help="continue the study in --out: skip every case that is complete with the same content hash")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--max-cases", type=int, metavar="N", help="allow a study of up to N cases (default 10,000)")
     p.set_defaults(handler=main)
     return p
 
 
 def main(args) -> int:
+    from ..interrupts import Interrupted
     from .engine import open_client
-    from .runner import check_out, run_study
-    from .spec import StudyError, check, load
+    from .runner import check_out, claim_out, run_study
+    from .spec import MAX_CASES, StudyError, check, load
 
+    _honour_signals()
     if args.workers is not None and args.scheduler:
         raise StudyError("--workers and --scheduler exclude each other: the cluster at --scheduler has its own workers")
-    if args.workers is not None and args.workers < 1:
-        raise StudyError(f"--workers = {args.workers} is not allowed: must be a whole number >= 1")
-    study = load(args.study, check_cases=False)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    if args.workers is not None and not 1 <= args.workers <= cpus:
+        raise StudyError(f"--workers = {args.workers} is not allowed: must be a whole number from 1 to {cpus} "
+                         "(the CPUs this machine gives the process); for more, use a cluster with --scheduler")
+    if args.max_cases is not None and args.max_cases < 1:
+        raise StudyError(f"--max-cases = {args.max_cases} is not allowed: must be a whole number >= 1")
+    timing = {}
+    began = time.perf_counter()
+    study = load(args.study, check_cases=False, max_cases=args.max_cases or MAX_CASES)
     out = Path(args.out) if args.out else Path("studies") / study.name
     check_out(out, args.resume)
-    timing = {"start_s": _since_process_start()}  # interpreter, imports, arguments, reading the study
-
-    def check_cases():  # while the cluster starts; a bad case stops it again, and nothing is written
-        began = time.perf_counter()
-        check(study)
-        timing["check_s"] = time.perf_counter() - began
-
+    check(study)  # every case, before the cluster starts: a bad one stops here, and nothing is written
+    timing["start_s"] = _since_process_start()  # interpreter, imports, arguments, reading and checking the study
+    timing["check_s"] = time.perf_counter() - began
     began = time.perf_counter()
-    with open_client(args.workers, args.scheduler, say=lambda m: print(m, flush=True), meanwhile=check_cases) as client:
-        timing["cluster_start_s"] = time.perf_counter() - began  # and the check, at the same time
-        print(f"study {study.name}: {len(study.cases)} cases ({len(study.keys)} swept keys, "
-              f"{len(study.seeds) if study.seeds else 1} seeds each) into {out}/", flush=True)
-        try:
+    try:
+        with open_client(args.workers, args.scheduler, say=lambda m: print(m, flush=True)) as client:
+            timing["cluster_start_s"] = time.perf_counter() - began
+            claim_out(out, study)  # once the cluster is up: one study per folder, not a folder of another study
+            print(f"study {study.name}: {len(study.cases)} cases ({len(study.keys)} swept keys, "
+                  f"{len(study.seeds) if study.seeds else 1} seeds each) into {out}/", flush=True)
             record = run_study(study, out, client, progress=not args.no_progress, timing=timing)
-        except KeyboardInterrupt:
-            print(f"vtim study: interrupted; finished cases are in {out}/cases; continue with --resume",
-                  file=sys.stderr)
-            return 130
+    except (KeyboardInterrupt, Interrupted) as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"vtim: interrupted ({signal.Signals(signum).name}); finished cases are in {out}/cases; "
+              "continue with --resume", file=sys.stderr)
+        return 128 + signum
     failed = record["failed"]
     print(f"study {study.name}: {len(study.cases) - len(failed)} of {len(study.cases)} cases ok "
           f"({len(record['ran'])} run, {len(record['skipped'])} skipped); table {out / 'table.csv'}")
@@ -65,6 +73,18 @@ def main(args) -> int:
         if case["status"] != "ok":
             print(f"  {case['case']} failed: {case['error']}")
     return 1 if failed else 0
+
+
+def _honour_signals() -> None:
+    """SIGINT and SIGTERM stop the study (finished cases kept), however it was started: a shell
+    starts a background job with SIGINT ignored, so the handler is installed explicitly."""
+    from ..interrupts import Interrupted
+
+    def stop(signum, frame):
+        raise Interrupted(signum, f"interrupted ({signal.Signals(signum).name})")
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, stop)
 
 
 def _since_process_start() -> float | None:

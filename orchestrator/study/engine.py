@@ -269,9 +269,11 @@ def complete(folder: Path, digest: str) -> CaseResult | None:
     """The recorded result of a case folder that is complete for this content hash, else None."""
     try:
         record = json.loads((folder / CASE_RECORD).read_text())
-    except (OSError, ValueError):
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):  # missing or corrupt: the case runs again
         return None
-    if record.get("digest") != digest or record.get("status") != "ok" or not (folder / "summary.json").is_file():
+    if (not isinstance(record, dict) or not isinstance(summary, dict) or record.get("digest") != digest
+            or record.get("status") != "ok" or record.get("id") != folder.name):
         return None
     return CaseResult(**{k: record.get(k) for k in ("id", "digest", "status", "error", "returncode",
                                                     "wall_time_s", "cpu_s", "worker")}, skipped=True)

@@ -38,6 +38,12 @@ from .engine import Case
 from .table import SUMMARY_METRICS
 
 DEFAULT_STATISTICS_FROM_M = 120.0
+MAX_CASES = 10_000
+"""Cases a study may have unless ``--max-cases`` raises it: each is one run and one folder."""
+MAX_FILE_BYTES = 1_000_000
+"""Size of a study file: its lists are values to sweep, not data."""
+# keys that set one quantity two ways: a study may not sweep both (README "Scenario reference")
+CONFLICTS = ({"run.speed_kmh", "run.speed_m_s"}, {"run.distance_m", "run.duration_s"})
 SECTIONS = {"study": {"name", "metrics"}, "base": None, "sweep": None, "ensemble": {"seeds"}}
 MODES = ("grid", "zip")
 
@@ -58,11 +64,20 @@ class Study:
     cases: tuple          # of engine.Case
 
 
-def load(path: str | Path, *, check_cases: bool = True) -> Study:
+def load(path: str | Path, *, check_cases: bool = True, max_cases: int | None = None) -> Study:
     """Read, expand and check a study file (every case, before anything runs). With
-    ``check_cases=False`` the cases are not yet checked as scenarios: call :func:`check`
-    (``vtim study`` does, while its cluster starts)."""
+    ``check_cases=False`` the cases are not yet checked as scenarios: call :func:`check`.
+    A study of more than ``max_cases`` (default :data:`MAX_CASES`) is refused before its
+    cases are made, from the lengths of its sweeps and seeds."""
     path = Path(path)
+    max_cases = MAX_CASES if max_cases is None else max_cases
+    try:
+        size = path.stat().st_size
+    except OSError:
+        size = 0  # _read_toml says why it cannot be read
+    if size > MAX_FILE_BYTES:
+        raise StudyError(f"study file {path} is {size:,} bytes, more than the limit of {MAX_FILE_BYTES:,}: "
+                         "give long lists as ranges ({ start, stop, num })")
     data = _read_toml(path, "study file")
     where = str(path)
     for section, content in data.items():
@@ -76,8 +91,9 @@ def load(path: str | Path, *, check_cases: bool = True) -> Study:
             raise StudyError(f"{where}: unknown key {section}.{unknown[0]}; allowed: {', '.join(sorted(allowed))}")
     info = data.get("study", {})
     name = info.get("name", path.stem)
-    if not isinstance(name, str) or not name or "/" in name:
-        raise StudyError(f"{where}: study.name = {name!r} is not allowed: must be a non-empty name without '/'")
+    if not _folder_name(name):
+        raise StudyError(f"{where}: study.name = {name!r} is not allowed: must be a folder name (1 to 100 characters, "
+                         "no '/', '\\' or control characters, not starting with '.')")
     metrics = info.get("metrics")
     if metrics is not None and not (isinstance(metrics, list) and metrics and all(isinstance(m, str) for m in metrics)):
         raise StudyError(f"{where}: study.metrics = {metrics!r} is not allowed: must be a non-empty list of "
@@ -91,7 +107,20 @@ def load(path: str | Path, *, check_cases: bool = True) -> Study:
     mode = sweep.pop("mode", "grid")
     if mode not in MODES:
         raise StudyError(f"{where}: sweep.mode = {mode!r} is not allowed: choose grid or zip")
-    axes = {key: _values(key, spec, where) for key, spec in _flatten(sweep)}
+    specs = {}
+    for key, spec in _flatten(sweep):
+        if key in specs:  # run.speed_kmh and "run.speed_kmh": TOML keeps both
+            raise StudyError(f"{where}: sweep key {key} is given twice (dotted and quoted); give it once")
+        specs[key] = spec
+    _check_keys(specs, where)
+    sizes = {key: _count(key, spec, where) for key, spec in specs.items()}
+    seeds_spec = (data.get("ensemble") or {}).get("seeds")
+    n_seeds = seeds_spec if isinstance(seeds_spec, int) and not isinstance(seeds_spec, bool) else None
+    total = (math.prod(sizes.values()) if mode == "grid" else max(sizes.values(), default=1)) * max(n_seeds or 1, 1)
+    if total > max_cases:
+        raise StudyError(f"{where}: the study has {total:,} cases, more than the limit of {max_cases:,}; "
+                         "sweep fewer values, or raise the limit with --max-cases N")
+    axes = {key: _values(key, spec, where) for key, spec in specs.items()}
     seeds = _seeds(data.get("ensemble"), where)
     if seeds is not None and "irregularity.seed" in axes:
         raise StudyError(f"{where}: sweep key irregularity.seed and [ensemble] seeds both set the seed; use one")
@@ -144,6 +173,40 @@ def _flatten(table: dict, prefix: str = ""):
             yield from _flatten(value, name + ".")
         else:
             yield name, value
+
+
+def _folder_name(name) -> bool:
+    """A study name that is one safe folder name: not '.', '..' or hidden, no separator."""
+    return (isinstance(name, str) and 0 < len(name) <= 100 and not name.startswith(".")
+            and not any(c in name for c in "/\\") and name.isprintable())
+
+
+def _check_keys(specs: dict, where: str) -> None:
+    """Sweep keys name one scenario value each: not a section or a table, not two of one quantity."""
+    from ..scenario import _SECTIONS as sections
+    for key, spec in specs.items():
+        values = spec if isinstance(spec, list) else []
+        if "." not in key or key in sections or any(isinstance(v, dict) for v in values):
+            raise StudyError(f"{where}: sweep key {key} is not allowed: sweep one value at a time by its dotted "
+                             f"name (e.g. run.speed_kmh, track.parameters.pad_stiffness), not a section or table")
+    for pair in CONFLICTS:
+        if pair <= set(specs):
+            first, second = sorted(pair)
+            raise StudyError(f"{where}: sweep keys {first} and {second} both set one quantity; sweep one of them")
+
+
+def _count(key: str, spec, where: str) -> int:
+    """How many values a sweep key has, without making them (a range of 10⁷ is refused by count)."""
+    if isinstance(spec, list) or not _is_range(spec):
+        return len(spec) if isinstance(spec, list) else 1  # (_values says what is wrong)
+    if "num" in spec:
+        num = spec["num"]
+        return num if isinstance(num, int) and not isinstance(num, bool) and num >= 1 else 1
+    try:
+        count = math.floor((spec["stop"] - spec["start"]) / spec["step"] * (1 + 1e-12) + 1e-9) + 1
+    except (KeyError, TypeError, ZeroDivisionError, OverflowError, ValueError):
+        return 1  # (_values says what is wrong)
+    return max(count, 1)
 
 
 def _values(key: str, spec, where: str) -> list:
@@ -255,10 +318,13 @@ def check(study: Study) -> None:
 
     described = {}
     where = study.source
+    short = []  # cases whose statistics cover less than half of their run
     for case in study.cases:
         label = f"{where}: case {case.id}" + (f" ({_describe(case)})" if case.values or case.seed is not None else "")
         try:
             scenario = from_dict(case.scenario, source=label)
+            if scenario.statistics_start_m > 0.5 * scenario.run_distance:
+                short.append((case.id, scenario))
             for side, parameters in (("vehicle", scenario.vehicle_parameters), ("track", scenario.track_parameters)):
                 key = ((side, scenario.vehicle, repr(scenario.vehicle_build)) if side == "vehicle"
                        else (side, scenario.track, repr(track_options(scenario))))
@@ -268,6 +334,13 @@ def check(study: Study) -> None:
         except (ScenarioError, InterfaceError, BuildError) as exc:
             message = " ".join(str(exc).split())
             raise StudyError(message if message.startswith(label) else f"{label}: {message}") from None
+    if short:
+        import warnings
+
+        first, scenario = short[0]
+        warnings.warn(f"{where}: in {len(short)} of {len(study.cases)} cases (first {first}) the statistics start "
+                      f"after {scenario.statistics_start_m:.4g} m (output.statistics_from_m) of a "
+                      f"{scenario.run_distance:.4g} m run: less than half of the run is in them", stacklevel=2)
 
 
 def _describe(case: Case) -> str:
