@@ -32,14 +32,15 @@ from fmpy import read_model_description
 
 from fmu_track.contact import Hertz
 
-from .errors import ScenarioError
+from .errors import InterfaceError, ScenarioError
 from .fmus.build import ensure_built
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
 # Vehicle outputs the track-with-contact FMU takes as inputs of the same name (INTERFACE.md)
 WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")
-SAMPLE_DX_M = 0.01  # grid on which the irregularity is bundled in the track FMU
+SAMPLE_DX_M = 0.01  # finest grid on which the irregularity is bundled in the track FMU (sample_spacing)
+MAX_SAMPLES = 20_000_000  # rail samples a system file may carry: 320 MB of x and r, 200 km at 1 cm
 
 
 @dataclass(frozen=True)
@@ -56,8 +57,53 @@ class System:
 
 def _causalities(path: Path) -> dict[str, str]:
     """Causality of every variable of an FMU, by name."""
-    md = read_model_description(str(path), validate=False)
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises bare Exceptions (and zip errors) for broken files
+        raise InterfaceError(f"{path} is not a readable FMU: {' '.join(str(exc).split())}") from None
     return {v.name: v.causality for v in md.modelVariables}
+
+
+def _types(path: Path) -> dict[str, str]:
+    """FMI type of every parameter of an FMU, by name."""
+    md = read_model_description(str(path), validate=False)
+    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+
+
+def check_parameters(scenario: Scenario, vehicle_fmu: Path, track_fmu: Path) -> None:
+    """The scenario's parameters as ``vtim run`` checks them, before anything is written: names
+    and types against the FMUs' model descriptions, values against the models' own checks (the
+    track's parameter sets; a built-in vehicle's model), so that a system file never carries
+    what ``vtim run`` refuses (``element_length = 0``, ``rail_E = -1``, ``no_such_param``)."""
+    from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+
+    from .fmus.build import SHIPPED
+    from .run import check_parameters as check_names
+
+    check_names("vehicle", scenario.vehicle_parameters, _types(vehicle_fmu))
+    check_names("track", scenario.track_parameters, _types(track_fmu))
+    for cls in (TrackParams, MeshParams, WindowParams):
+        own = {f.name: scenario.track_parameters[f.name] for f in dataclasses.fields(cls)
+               if f.name in scenario.track_parameters}
+        try:
+            cls(**own)
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(f"track.parameters: {' '.join(str(exc).split())}") from None
+    if scenario.vehicle in SHIPPED:
+        from .run import _monolithic_cores
+
+        try:  # both models built in process from the parameters, as the FMUs build them at initialisation
+            _monolithic_cores(dataclasses.replace(scenario, coupling="monolithic"))
+        except ScenarioError:
+            raise
+        except ValueError as exc:
+            raise ScenarioError(f"the scenario's parameters are refused by the models: {' '.join(str(exc).split())}") from None
+
+
+def sample_spacing(scenario: Scenario) -> float:
+    """Spacing of the bundled rail samples (m): 1 cm, or a tenth of what the rail moves under a
+    wheel in one step where that is more (the master reads the rail once per step)."""
+    return max(SAMPLE_DX_M, 0.1 * scenario.speed_m_s * scenario.dt_s)
 
 
 def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -66,10 +112,16 @@ def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarra
     object is (sampled, reconstructed, analytic), its own ``at(x)`` gives the values, and the
     FMU interpolates linearly between them (exact for a profile on a grid that divides 1 cm's
     multiples, e.g. the generated 5 cm one; O(1 cm²·r'') otherwise)."""
-    irregularity = make_irregularity(scenario, behind_m=behind_m)
     lo = -behind_m
     hi = scenario.x_start_m + scenario.run_distance + 50.0
-    x = lo + SAMPLE_DX_M * np.arange(int(np.ceil((hi - lo) / SAMPLE_DX_M)) + 1)
+    dx = sample_spacing(scenario)
+    count = int(np.ceil((hi - lo) / dx)) + 1
+    if count > MAX_SAMPLES:
+        raise ScenarioError(f"the rail over the run's {hi - lo:,.0f} m at one sample per {dx * 100:g} cm is {count:,} "
+                            f"samples ({count * 16 / 1e6:,.0f} MB), more than the limit of {MAX_SAMPLES:,} for a "
+                            "system file: export a shorter run (run.distance_m)")
+    irregularity = make_irregularity(scenario, behind_m=behind_m)
+    x = lo + dx * np.arange(count)
     return x, np.asarray(irregularity.at(x), dtype=float)
 
 
@@ -107,6 +159,7 @@ def build_system(scenario: Scenario, folder: Path) -> System:
         raise ScenarioError(f"vehicle FMU {vehicle_src} has no input wheelset[1].force (INTERFACE.md)")
     track_src = ensure_built("track-contact", n_contacts=n)
     track = _causalities(track_src)
+    check_parameters(scenario, vehicle_src, track_src)
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
     shutil.copyfile(vehicle_src, vehicle_file)
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))

@@ -1,6 +1,7 @@
 """One coupled run from a scenario to a result folder (``vtim run``)."""
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import resource
@@ -14,7 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
-from .errors import HostEnvironmentError, RunError, ScenarioError, describe_os_error
+from .errors import HostEnvironmentError, InterfaceError, RunError, ScenarioError, describe_os_error
 from .fmus.build import SHIPPED, content_digest, ensure_built
 from .fmus.instance import not_settable, wrong_type
 from .interrupts import Interrupted, Signals as _Signals
@@ -37,6 +38,32 @@ def resolve_fmu(name: str, options: dict) -> Path:
     if not path.exists():
         raise ScenarioError(f"FMU {name!r} is neither a built-in FMU ({', '.join(SHIPPED)}) nor an existing file")
     return path
+
+
+def fmu_parameters(scenario, side: str) -> dict:
+    """{name: FMI type} of the parameters of the scenario's vehicle or track FMU (built if needed)."""
+    from fmpy import read_model_description
+
+    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build) if side == "vehicle"
+           else resolve_fmu(scenario.track, track_options(scenario)))
+    try:
+        md = read_model_description(str(fmu), validate=False)
+    except Exception as exc:  # fmpy raises bare Exceptions for broken files
+        raise InterfaceError(f"{fmu} is not a readable FMU: {exc}") from None
+    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+
+
+def check_parameters(side: str, given: dict, known: dict) -> None:
+    """Refuse ``given`` parameters that the FMU does not have (``known``: name -> FMI type, from
+    :func:`fmu_parameters`) or of the wrong type, naming ``side.parameters.name``."""
+    for name, value in given.items():
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else f"; see the {side} FMU's parameters"
+            raise ScenarioError(f"{side}.parameters.{name} is not a parameter of the {side} FMU{hint}")
+        wrong = wrong_type(known[name], value)
+        if wrong:
+            raise ScenarioError(f"{side}.parameters.{name} = {value!r} is not allowed: {wrong}")
 
 
 def track_options(scenario: Scenario) -> dict:

@@ -148,3 +148,38 @@ def test_resume_refuses_a_foreign_shifted_or_broken_checkpoint(interrupted, tmp_
         assert (path.read_bytes() if path.exists() else None) == data, name
     with h5py.File(a / "results.h5") as f:
         assert not f.attrs["complete"]
+
+
+# -- export: what vtim run refuses never reaches a system file ------------------------------------------
+EXPORT_CASES = [
+    ("unknown-param", "[track]\nparameters = { no_such_param = 1.0 }\n",
+     "track.parameters.no_such_param is not a parameter of the track FMU"),
+    ("element-length-0", "[track]\nparameters = { element_length = 0.0 }\n", "element_length = 0.0 is not allowed"),
+    ("rail-E-negative", "[track]\nparameters = { rail_E = -1.0 }\n", "rail_E = -1.0 is not allowed: must be a finite"),
+    ("vehicle-mass-negative", "[vehicle]\nparameters = { M_c = -5.0 }\n", "M_c"),
+    ("1000-km", "[run]\ndistance_m = 1e6\n", "more than the limit of 20,000,000 for a system file"),
+    ("random-bytes-fmu", '[vehicle]\nmodel = "rnd.fmu"\n', "rnd.fmu is not a readable FMU"),
+]
+
+
+@pytest.mark.parametrize("fmt, dest", [("ssp", "{}.ssp"), ("osp", "{}")])
+def test_export_refuses_what_vtim_run_refuses_with_one_line_and_nothing_written(tmp_path, build, fmt, dest):
+    build("car"), build("track-contact")
+    (tmp_path / "rnd.fmu").write_bytes(os.urandom(5000))
+    for name, text, _ in EXPORT_CASES:
+        (tmp_path / f"{name}.toml").write_text(text)
+    before = set(os.listdir(tmp_path))
+    results = _drive(tmp_path, [[name, ["export", fmt, f"{name}.toml", "--dest", dest.format(name)]]
+                                for name, _, _ in EXPORT_CASES])
+    _check(results, {name: expected for name, _, expected in EXPORT_CASES})
+    assert set(os.listdir(tmp_path)) == before | {"errs"}
+
+
+def test_the_bundled_rail_is_sampled_at_what_a_step_resolves(tmp_path):
+    """1 cm, or a tenth of a step's travel where that is more: the master reads the rail once a step."""
+    from orchestrator.export import SAMPLE_DX_M, sample_spacing
+    from orchestrator.scenario import Scenario
+
+    assert sample_spacing(Scenario()) == SAMPLE_DX_M  # 350 km/h, 1e-4 s: 9.7 mm a step
+    coarse = Scenario(dt_s=2e-3, distance_m=100.0)
+    assert sample_spacing(coarse) == pytest.approx(0.1 * coarse.speed_m_s * 2e-3)

@@ -27,7 +27,6 @@ Unless the base scenario or the sweep sets it, ``output.statistics_from_m`` is
 from __future__ import annotations
 
 import copy
-import difflib
 import itertools
 import math
 import tomllib
@@ -313,7 +312,7 @@ def check(study: Study) -> None:
     with the right type; the first bad one raises StudyError naming the case. An FMU's model
     description is read once per study (per FMU and build options), not once per case."""
     from ..errors import BuildError, InterfaceError, ScenarioError
-    from ..run import track_options
+    from ..run import check_parameters, fmu_parameters, track_options
     from ..scenario import from_dict
 
     described = {}
@@ -329,8 +328,8 @@ def check(study: Study) -> None:
                 key = ((side, scenario.vehicle, repr(scenario.vehicle_build)) if side == "vehicle"
                        else (side, scenario.track, repr(track_options(scenario))))
                 if key not in described:
-                    described[key] = _fmu_parameters(scenario, side)
-                _check_parameters(side, parameters, described[key])
+                    described[key] = fmu_parameters(scenario, side)
+                check_parameters(side, parameters, described[key])
         except (ScenarioError, InterfaceError, BuildError) as exc:
             message = " ".join(str(exc).split())
             raise StudyError(message if message.startswith(label) else f"{label}: {message}") from None
@@ -346,33 +345,3 @@ def check(study: Study) -> None:
 def _describe(case: Case) -> str:
     parts = [f"{k} = {v!r}" for k, v in case.values.items()]
     return ", ".join(parts + ([f"seed {case.seed}"] if case.seed is not None else []))
-
-
-def _fmu_parameters(scenario, side: str) -> dict:
-    """{name: FMI type} of the parameters of the scenario's vehicle or track FMU (built if needed)."""
-    from fmpy import read_model_description
-
-    from ..errors import InterfaceError
-    from ..run import resolve_fmu, track_options
-
-    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build) if side == "vehicle"
-           else resolve_fmu(scenario.track, track_options(scenario)))
-    try:
-        md = read_model_description(str(fmu), validate=False)
-    except Exception as exc:  # fmpy raises bare Exceptions for broken files
-        raise InterfaceError(f"{fmu} is not a readable FMU: {exc}") from None
-    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
-
-
-def _check_parameters(side: str, given: dict, known: dict) -> None:
-    from ..errors import ScenarioError
-    from ..fmus.instance import wrong_type
-
-    for name, value in given.items():
-        if name not in known:
-            close = difflib.get_close_matches(name, known, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else f"; see the {side} FMU's parameters"
-            raise ScenarioError(f"{side}.parameters.{name} is not a parameter of the {side} FMU{hint}")
-        wrong = wrong_type(known[name], value)
-        if wrong:
-            raise ScenarioError(f"{side}.parameters.{name} = {value!r} is not allowed: {wrong}")
