@@ -253,13 +253,13 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         bar.close()
         where = f"stopped at step {coupler.steps_done + 1} of {steps}"
         failure = run_failure(exc, where)
-        close_failed(writer, f"{where}: {failure}")
+        writer.close_failed(f"{where}: {failure or ' '.join(str(exc).split())}")
         if pair:
             pair.free()
         if failure is None:
             raise
         raise RunError(f"{where} (t = {coupler.steps_done * scenario.dt_s:.6g} s): {failure}; "
-                       f"{folder / 'results.h5'} holds the steps before it, marked incomplete") from exc
+                       f"{folder / 'results.h5'} keeps the {writer.rows} rows written before, marked incomplete") from exc
     _Signals.stepping = False
     _Signals.after_steps = done == steps
     bar.close()
@@ -275,7 +275,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     try:
         writer.close(True)
     except OSError as exc:
-        close_failed(writer, f"the last rows could not be written: {describe_os_error(exc)}")
+        writer.close_failed(f"the last rows could not be written: {describe_os_error(exc)}")
         raise RunError(f"after step {steps} of {steps}: {folder / 'results.h5'} could not be completed: "
                        f"{describe_os_error(exc)}; it is marked incomplete") from exc
     finally:
@@ -306,15 +306,6 @@ def run_failure(exc: BaseException, where: str) -> str | None:
     if isinstance(exc, (RunError, FmuError)):
         return " ".join(str(exc).split())
     return None
-
-
-def close_failed(writer, note: str) -> None:
-    """Close results.h5 of a failed run with ``note`` (``complete`` false), as far as the disk
-    still takes it: on a full disk the note may not fit, and the file is left as flushed last."""
-    try:
-        writer.close(False, note=note)
-    except (OSError, RuntimeError):
-        writer.abandon()
 
 
 def write_atomically(path: Path, text: str) -> None:

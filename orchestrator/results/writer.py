@@ -87,31 +87,77 @@ class ResultWriter:
         if not m:
             return
         block = {name: values[:m] for name, values in self.buffer.items()}
-        for name, values in block.items():
-            ds = self.sets[name]
-            ds.resize(self.rows + m, axis=0)
-            ds[self.rows:] = values
+        self._check_space()
+        try:
+            for name, values in block.items():
+                ds = self.sets[name]
+                ds.resize(self.rows + m, axis=0)
+                ds[self.rows:] = values
+            self.file.flush()
+        except (OSError, RuntimeError) as exc:  # HDF5 reports a full disk as a RuntimeError
+            raise write_error(exc, self.path) from exc
         self.rows += m
         self.stats.update(block)
         self.buffered = 0
-        self.file.flush()
 
-    def abandon(self) -> None:
-        """Close the file after a write failed (a full disk): the buffered rows are dropped and
-        HDF5's own errors on closing ignored; the file stays as it was flushed last, marked
-        incomplete (``complete`` is false until :meth:`close` sets it)."""
-        self.buffered = 0
+    def _check_space(self) -> None:
+        """Refuse a block when the disk could not take it with room to spare: HDF5 leaves a file
+        it could not write unreadable, so the run stops while results.h5 can still be closed
+        (with its note) as it was after the last block."""
+        import errno
+        import shutil
+
+        need = 2 * self.rows_buffer.nbytes + SPARE_BYTES
+        free = shutil.disk_usage(self.path.parent).free
+        if free < need:
+            raise OSError(errno.ENOSPC, f"No space left on device ({free:,} bytes free, the next block of "
+                                        f"results needs {need:,} with room to close the file)", str(self.path))
+
+    def close_failed(self, note: str) -> None:
+        """Close the file of a failed run with ``note`` (``complete`` false) as far as the disk
+        still takes it. After a failed write (a full disk) the buffered rows are dropped and
+        only the note is tried; if even that fails, the file is left open and unclosed for the
+        rest of the process (HDF5 can crash closing a file it could not write): it stays as it
+        was flushed last, marked incomplete (``complete`` is false until :meth:`close`)."""
         try:
+            self.close(False, note=note)
+            return
+        except OSError:
+            self.buffered = 0
+        try:
+            self.file.attrs["note"] = note
+            self.file.flush()
             self.file.close()
-        except Exception:  # noqa: BLE001 - the failure that brought us here was reported already
-            pass
+        except (OSError, RuntimeError):
+            _ABANDONED.append(self)  # (its datasets too: HDF5 complains when they are freed)
 
     def close(self, complete: bool, note: str = "") -> None:
         self.flush()
-        self.file.attrs["complete"] = complete
-        if note:
-            self.file.attrs["note"] = note
-        self.file.close()
+        try:
+            self.file.attrs["complete"] = complete
+            if note:
+                self.file.attrs["note"] = note
+            self.file.close()
+        except (OSError, RuntimeError) as exc:
+            raise write_error(exc, self.path) from exc
+
+
+_ABANDONED: list = []  # writers whose file could not be written, kept (and unclosed) until the process ends
+SPARE_BYTES = 1 << 20  # free space kept beyond two blocks: results.h5's metadata, its note, summary.json
+
+
+def write_error(exc: BaseException, path: Path) -> OSError:
+    """An h5py/HDF5 write failure as an OSError naming the file and the system's reason (HDF5
+    puts ``errno = 28`` into a RuntimeError's text for a full disk)."""
+    import errno as errno_codes
+    import os
+    import re
+
+    if isinstance(exc, OSError) and exc.errno:
+        return OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path))
+    found = re.search(r"errno = (\d+)", str(exc))
+    code = int(found.group(1)) if found else errno_codes.EIO
+    return OSError(code, os.strerror(code), str(path))
 
 
 def past_preliminary(t: np.ndarray, from_s: float) -> np.ndarray:
