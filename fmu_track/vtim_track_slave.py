@@ -24,6 +24,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_track.model import SlabTrack
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+from fmu_track.start_values import apply_start_values
 from fmu_track.threads import keep_thread_state
 
 PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
@@ -52,6 +53,7 @@ class VtimTrack(Fmi2Slave):
         super().__init__(**kwargs)
         self._register_parameters(n_contacts)
         self._register_interface()
+        apply_start_values(self)  # an exported FMU's scenario (vtim export)
 
     def _register_interface(self) -> None:
         """The contact inputs and outputs of INTERFACE.md, "Track FMU"."""

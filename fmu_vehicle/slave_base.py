@@ -28,6 +28,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 from .model import force_problem
+from .start_values import apply_start_values
 from .threads import keep_thread_state
 
 
@@ -99,6 +100,7 @@ class VehicleSlave(Fmi2Slave):
             )
             self.register_variable(var, nested=False)
             self._output_position[var.value_reference] = j
+        apply_start_values(self)  # an exported FMU's scenario (vtim export)
 
     def _set_fixed(self, name: str, value, store, kind) -> None:
         """Set fixed parameter ``name``; refused (logged, then raised: pythonfmu reports

@@ -10,10 +10,18 @@ name to name, with the scenario's parameters as start values and its Δt as the 
   with the FMUs under ``resources/``.
 
 The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
-whatever ``[irregularity]`` type the scenario names), sampled every 1 cm and bundled as
+whatever ``[irregularity]`` type the scenario names), sampled every 1 cm (or a tenth of a step's travel) and bundled as
 ``resources/irregularity.npz`` in the exported track FMU; ``[contact]`` becomes the FMU's
 contact-law parameters, one per field of the law the master builds. So whatever a scenario
 can describe runs there unchanged.
+
+The start values are written twice, so that every engine applies them: in the system file
+(OSP ``InitialValues``; SSP: one parameter set, named ``scenario``, in each component's
+bindings) and as the exported FMUs' own start values in their ``modelDescription.xml``
+(:func:`with_start_values`; vtim's FMUs apply them at instantiation), for an engine that
+ignores SSP parameter bindings. Parameters are checked as ``vtim run`` checks them
+(:func:`check_parameters`) and the bundled rail is bounded (:func:`sample_spacing`,
+:data:`MAX_SAMPLES`) before anything is written.
 """
 from __future__ import annotations
 
@@ -132,15 +140,48 @@ def contact_start_values(scenario: Scenario) -> dict:
     return {f.name: getattr(hertz, f.name) for f in dataclasses.fields(hertz) if f.name != "wheels"}
 
 
-def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path) -> None:
-    """Copy ``track_fmu`` to ``target`` with resources/irregularity.npz added."""
+def irregularity_npz(x: np.ndarray, r: np.ndarray) -> bytes:
+    """The bytes of ``resources/irregularity.npz`` (arrays x, r in m)."""
     buffer = io.BytesIO()
     np.savez(buffer, x=x, r=r)
-    with zipfile.ZipFile(track_fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
+    return buffer.getvalue()
+
+
+def with_start_values(description: bytes, start_values: dict) -> bytes:
+    """``modelDescription.xml`` with ``start_values`` (name -> value) as its parameters' start
+    values, so that an engine that sets no parameter runs the scenario (fmu_track/start_values.py
+    and fmu_vehicle/start_values.py apply them in vtim's FMUs)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(description)
+    found = set()
+    for element in root.iter("ScalarVariable"):
+        name = element.get("name")
+        if name in start_values and element.get("causality") == "parameter":
+            kind = next(iter(element))
+            value = start_values[name]
+            kind.set("start", ("true" if value else "false") if isinstance(value, bool) else
+                     repr(float(value)) if kind.tag == "Real" else str(value))
+            found.add(name)
+    missing = sorted(set(start_values) - found)
+    if missing:
+        raise ScenarioError(f"the FMU has no parameter {missing[0]!r} to start from")
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _exported_copy(fmu: Path, target: Path, start_values: dict, resources: dict[str, bytes]) -> None:
+    """Copy ``fmu`` to ``target`` with ``start_values`` in its model description and
+    ``resources`` (name -> bytes) added under resources/."""
+    added = {f"resources/{name}": data for name, data in resources.items()}
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
         for item in src.infolist():
-            if item.filename != "resources/irregularity.npz":
-                out.writestr(item, src.read(item.filename))
-        out.writestr("resources/irregularity.npz", buffer.getvalue())
+            if item.filename in added:
+                continue
+            data = src.read(item.filename)
+            out.writestr(item, with_start_values(data, start_values) if item.filename == "modelDescription.xml" else data)
+        for name, data in added.items():
+            out.writestr(name, data)
 
 
 def build_system(scenario: Scenario, folder: Path) -> System:
@@ -161,9 +202,7 @@ def build_system(scenario: Scenario, folder: Path) -> System:
     track = _causalities(track_src)
     check_parameters(scenario, vehicle_src, track_src)
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
-    shutil.copyfile(vehicle_src, vehicle_file)
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))
-    _with_irregularity(track_src, x, r, track_file)
 
     connections = []
     for i in range(1, n + 1):
@@ -178,6 +217,8 @@ def build_system(scenario: Scenario, folder: Path) -> System:
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
     track_start = {**scenario.track_parameters, **contact_start_values(scenario),
                    "irregularity_speed": scenario.irregularity_speed}
+    _exported_copy(vehicle_src, vehicle_file, vehicle_start, {})
+    _exported_copy(track_src, track_file, track_start, {"irregularity.npz": irregularity_npz(x, r)})
     return System({"vehicle": vehicle_file, "track": track_file}, {"vehicle": vehicle_start, "track": track_start},
                   connections, kinds, scenario.dt_s, scenario.steps * scenario.dt_s)
 
@@ -214,6 +255,8 @@ def osp_xml(system: System) -> str:
     return "\n".join(lines)
 
 
+PARAMETER_SET = "scenario"  # the one name of every component's parameter set: an engine that applies one
+# named set (Ecos) applies them all; the same values are the FMUs' own start values (with_start_values)
 SSD_NAMESPACES = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
                   'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
                   'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
@@ -235,7 +278,7 @@ def ssd_xml(system: System) -> str:
                 lines.append(f"          <ssd:Connector name={quoteattr(variable)} kind={quoteattr(kind)}><ssc:Real/></ssd:Connector>")
         lines += ["        </ssd:Connectors>", "        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
                   "            <ssd:ParameterValues>",
-                  f'              <ssv:ParameterSet version="1.0" name={quoteattr(name + "-start-values")}>',
+                  f'              <ssv:ParameterSet version="1.0" name={quoteattr(PARAMETER_SET)}>',
                   "                <ssv:Parameters>"]
         for variable, value in system.start_values[name].items():
             kind, text = _typed(value)
