@@ -40,6 +40,7 @@ from fmu_track.vtim_track_slave import VtimTrack, keep_thread_state
 TABLE = ("force", "z", "vz", "az", "irregularity")  # output blocks of n: wheelset[i].force, contact[i].*
 WHEEL_INPUTS = ("x", "z", "vz", "az", "static_load")
 BUNDLED_IRREGULARITY = "irregularity.npz"
+MASTER_ORDERS = ("parallel", "vehicle-first", "track-first")  # how the master steps vehicle and track (master_order)
 PER_WHEELSET = ("wheels",)  # Hertz fields fixed by the model (two wheels per wheelset), not parameters
 
 
@@ -67,6 +68,13 @@ class VtimTrackContact(VtimTrack):
                                    nested=False)
         self.irregularity_file = ""
         self.irregularity_speed = 0.0
+        self.master_order = "parallel"
+        self.register_variable(String("master_order", causality=Fmi2Causality.parameter,
+                                      variability=Fmi2Variability.fixed,
+                                      description="how the master steps the two FMUs: parallel (both from the same "
+                                                  "values, libcosim), vehicle-first or track-first (sequential, "
+                                                  "Gauss-Seidel)", setter=self._fixed_attribute("master_order", str)),
+                               nested=False)
         self.register_variable(Real("irregularity_speed", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed,
                                     description="m/s, speed the rail irregularity moves under the wheels "
@@ -114,6 +122,8 @@ class VtimTrackContact(VtimTrack):
             problem = self._bad_static_load()
             if problem:
                 raise ValueError(problem)
+            if self.master_order not in MASTER_ORDERS:
+                raise ValueError(f"master_order = {self.master_order!r} is not allowed: choose {', '.join(MASTER_ORDERS)}")
             if np.any(self.wheel_static_load > 0):
                 self._start(0.0)
         except (ValueError, OSError) as exc:
@@ -203,7 +213,9 @@ class VtimTrackContact(VtimTrack):
 
     def _write_table(self, rail: dict, r: np.ndarray) -> None:
         n = self.n_contacts
-        self._table[:n] = self.force
+        # track-first: the vehicle steps after this FMU and commits its step [t − Δt, t] with the
+        # forces it gets now, so it gets the forces at t (one step late), those of a parallel master
+        self._table[:n] = self.force_before if self.master_order == "track-first" else self.force
         for b, name in enumerate(TABLE[1:4], start=1):
             self._table[b * n:(b + 1) * n] = rail[name]
         self._table[4 * n:] = r
@@ -236,18 +248,22 @@ class VtimTrackContact(VtimTrack):
             raise ValueError("a wheelset[i] input (x, z, vz, az or compliance[k]) is not finite")
         x, z, vz, az = inputs
         C_w = self.wheel_compliance.reshape(self.n_contacts, self.n_contacts)[:n, :n]
-        # The vehicle's outputs were computed with the forces before the last ones: correct them.
-        change = C_w.dot(self.force[:n] - self.force_before[:n])
-        z = z + change
-        vz = vz + (2.0 / dt) * change
-        az = az + (4.0 / dt2) * change
         x_end = np.empty(self.n_contacts)
-        x_end[:n] = 2.0 * x - self.x_before  # constant speed
+        if self.master_order == "vehicle-first":  # the vehicle stepped first: its outputs are at t + Δt,
+            x_end[:n] = x  # for the forces this FMU output last (F_t)
+            wheel_end = z
+        else:  # parallel, or track-first (which outputs its forces a step late, so the vehicle sees the same):
+            # outputs at t, made with the forces before the last ones: corrected
+            change = C_w.dot(self.force[:n] - self.force_before[:n])
+            z = z + change
+            vz = vz + (2.0 / dt) * change
+            az = az + (4.0 / dt2) * change
+            x_end[:n] = 2.0 * x - self.x_before  # constant speed
+            wheel_end = z + vz * dt + 0.5 * dt2 * az  # for the forces F_t; + C_w (F − F_t)
         x_end[n:] = x_end[:n].min()
         r = self._r(x_end, t + dt)
         model = self.model
         model.predict(x_end, dt)
-        wheel_end = z + vz * dt + 0.5 * dt2 * az  # for the forces F_t; + C_w (F − F_t)
         guess = self.force
         gap = wheel_end + self._offset - model.rail_z(guess)[:n] - r[:n]
         coupling = C_w - model.compliance[:n, :n]
