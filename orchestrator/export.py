@@ -184,8 +184,9 @@ def _exported_copy(fmu: Path, target: Path, start_values: dict, resources: dict[
             out.writestr(name, data)
 
 
-def build_system(scenario: Scenario, folder: Path) -> System:
-    """Write the two FMUs of ``scenario`` into ``folder`` and describe the system."""
+def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel") -> System:
+    """Write the two FMUs of ``scenario`` into ``folder`` and describe the system; ``master_order``
+    (the track FMU's parameter): how the engine that runs it steps the two FMUs."""
     from .run import resolve_fmu, wheelset_span
 
     if scenario.coupling == "monolithic":
@@ -216,7 +217,7 @@ def build_system(scenario: Scenario, folder: Path) -> System:
     if "direct_feedthrough" in vehicle:
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
     track_start = {**scenario.track_parameters, **contact_start_values(scenario),
-                   "irregularity_speed": scenario.irregularity_speed}
+                   "irregularity_speed": scenario.irregularity_speed, "master_order": master_order}
     _exported_copy(vehicle_src, vehicle_file, vehicle_start, {})
     _exported_copy(track_src, track_file, track_start, {"irregularity.npz": irregularity_npz(x, r)})
     return System({"vehicle": vehicle_file, "track": track_file}, {"vehicle": vehicle_start, "track": track_start},
@@ -298,7 +299,7 @@ def ssd_xml(system: System) -> str:
     return "\n".join(lines)
 
 
-def export_osp(scenario: Scenario, dest: str | Path) -> Path:
+def export_osp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """``dest``/OspSystemStructure.xml with the FMUs next to it; ``dest`` must not exist yet
     (it is written to a temporary folder first, so a failure leaves nothing behind)."""
     dest = Path(dest)
@@ -306,7 +307,7 @@ def export_osp(scenario: Scenario, dest: str | Path) -> Path:
         raise ScenarioError(f"--dest {dest} exists already; choose another folder")
     staging = Path(tempfile.mkdtemp(prefix=".vtim-export-", dir=dest.parent if dest.parent.exists() else None))
     try:
-        system = build_system(scenario, staging)
+        system = build_system(scenario, staging, master_order)
         (staging / "OspSystemStructure.xml").write_text(osp_xml(system))
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(staging), dest)
@@ -315,7 +316,7 @@ def export_osp(scenario: Scenario, dest: str | Path) -> Path:
     return dest / "OspSystemStructure.xml"
 
 
-def export_ssp(scenario: Scenario, dest: str | Path) -> Path:
+def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """The SSP 1.0 archive ``dest`` (.ssp): SystemStructure.ssd and resources/*.fmu."""
     dest = Path(dest)
     if dest.suffix != ".ssp":
@@ -323,7 +324,7 @@ def export_ssp(scenario: Scenario, dest: str | Path) -> Path:
     if dest.exists():
         raise ScenarioError(f"--dest {dest} exists already; choose another file")
     with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
-        system = build_system(scenario, Path(tmp))
+        system = build_system(scenario, Path(tmp), master_order)
         partial = Path(tmp) / "system.ssp"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("SystemStructure.ssd", ssd_xml(system))
@@ -345,6 +346,9 @@ def register(subparsers) -> None:
     export.add_argument("format", choices=("osp", "ssp"), help="osp: folder with OspSystemStructure.xml; ssp: .ssp archive")
     export.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in default scenario)")
     export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp)")
+    export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"), default="parallel",
+                        help="how the engine steps the FMUs: parallel (libcosim, Ecos, fmucontainer's default) or "
+                             "sequential, vehicle or track first (docs/reliability.md)")
     export.set_defaults(handler=_export)
 
 
@@ -352,7 +356,7 @@ def _export(args) -> int:
     from .scenario import from_toml
 
     scenario = from_toml(args.scenario) if args.scenario else Scenario()
-    written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest)
+    written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
     print(written)
     return 0
 

@@ -12,6 +12,7 @@ descriptions as start values. Reference: ``vtim run`` of the same scenario (feed
 libcosim runs in a child process that leaves with ``os._exit``.
 """
 import json
+import os
 import re
 import subprocess
 import sys
@@ -184,3 +185,69 @@ def test_a_sequential_master_runs_within_0_05_percent_when_the_track_knows_the_o
     print(f"\nsequential master, {order}, master_order = {order}: max |F - F(vtim run)| = {100 * error:.5f} % "
           "of the peak force")
     assert error <= 5e-4
+
+
+# -- Ecos (ecospy) and fmu-manipulation-toolbox's SSP import: no parameter set named ---------------------
+_ECOS = r"""
+import json, os, sys
+from ecospy import EcosSimulation
+sim = EcosSimulation(step_size=1e-4, ssp_path=sys.argv[1])
+assert sim.init()  # no parameter set named: the FMUs' own start values
+names = [f"track::wheelset[{i}].force" for i in range(1, 5)]
+rows, times = [], []
+for k in range(int(sys.argv[2])):
+    sim.step()
+    times.append(sim.get_time())
+    rows.append([sim.get_real(n) for n in names])
+print(json.dumps({"t": times, **{f"wheelset[{i + 1}].force": [r[i] for r in rows] for i in range(4)}}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+_CONTAINER = r"""
+import json, os, sys
+from fmpy import simulate_fmu
+steps = int(sys.argv[2])
+names = [f"track-contact.wheelset[{i}].force" for i in range(1, 5)]
+res = simulate_fmu(sys.argv[1], stop_time=steps * 1e-4, step_size=1e-4, output_interval=1e-4, output=names)
+print(json.dumps({"t": res["time"][1:steps + 1].tolist(),
+                  **{f"wheelset[{i}].force": res[n][1:steps + 1].tolist() for i, n in enumerate(names, 1)}}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def child(script: str, *args: str, env: dict | None = None) -> dict:
+    done = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=600,
+                          env={**os.environ, **(env or {})})
+    assert done.returncode == 0, done.stderr[-2000:]
+    return {k: np.array(v) for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}
+
+
+def test_ecos_runs_the_exported_ssp_within_0_01_percent_with_no_parameter_set_named(exported):
+    env = {"LD_LIBRARY_PATH": os.pathsep.join(filter(None, [os.path.join(sys.prefix, "lib"),
+                                                              os.environ.get("LD_LIBRARY_PATH")]))}
+    probe = subprocess.run([sys.executable, "-c", "import ecospy"], capture_output=True, text=True, env={**os.environ, **env})
+    if probe.returncode != 0:
+        pytest.skip(f"ecospy cannot be loaded here: {probe.stderr.strip().splitlines()[-1:]}")
+    folder, reference = exported
+    error = error_of(child(_ECOS, str(folder / "system.ssp"), str(STEPS), env=env), reference)
+    print(f"\nEcos: max |F - F(vtim run)| = {100 * error:.5f} % of the peak force")
+    assert error <= TOLERANCE
+
+
+def test_fmu_containers_ssp_import_runs_within_0_01_percent(exported, tmp_path):
+    """fmucontainer turns the SSP into one FMU (its default, parallel mode) and ignores the SSP's
+    parameter bindings: the FMUs' own start values carry the scenario."""
+    import shutil
+
+    if shutil.which("fmucontainer") is None:
+        pytest.skip("fmu-manipulation-toolbox is not installed")
+    folder, reference = exported
+    shutil.copyfile(folder / "system.ssp", tmp_path / "system.ssp")
+    built = subprocess.run(["fmucontainer", "-container", "system.ssp:1e-4", "-fmu-directory", str(tmp_path)],
+                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert built.returncode == 0 and (tmp_path / "system.fmu").exists(), built.stdout[-2000:] + built.stderr[-2000:]
+    error = error_of(child(_CONTAINER, str(tmp_path / "system.fmu"), str(STEPS)), reference)
+    print(f"\nfmucontainer: max |F - F(vtim run)| = {100 * error:.5f} % of the peak force")
+    assert error <= TOLERANCE
