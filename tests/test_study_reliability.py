@@ -148,3 +148,25 @@ def test_a_signal_stops_a_study_with_its_status_however_it_was_started(tmp_path,
     assert proc.returncode == 128 + signum, stderr
     assert f"vtim: interrupted ({signal.Signals(signum).name})" in stderr and "--resume" in stderr
     assert "leaked semaphore" not in stderr and "Traceback" not in stderr, stderr
+
+
+def test_every_refused_study_exits_2_with_one_line_and_writes_nothing(tmp_path):
+    """The refusals above through the command line (``vtim study``), before any cluster starts."""
+    from test_bad_input import DRIVER
+
+    cases = []
+    for i, (body, _) in enumerate(REFUSED):
+        _file(tmp_path, body, f"s{i}.toml")
+        cases.append([f"s{i}", ["study", f"s{i}.toml", "--out", f"out{i}", "--no-progress"]])
+    (tmp_path / "errs").mkdir()
+    before = set(os.listdir(tmp_path))
+    out = subprocess.run([sys.executable, "-c", DRIVER], input=json.dumps(cases), capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    failures = []
+    for (name, status, err), (_, message) in zip(json.loads(out.stdout), REFUSED):
+        lines = err.strip().splitlines()
+        if not (status == 2 and len(lines) == 1 and lines[0].startswith("vtim: error: ") and message in lines[0]):
+            failures.append(f"{name}: exit {status}, {err!r}, expected {message!r}")
+    assert not failures, "\n".join(failures)
+    assert set(os.listdir(tmp_path)) == before and not (tmp_path / "studies").exists()
