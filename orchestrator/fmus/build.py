@@ -10,6 +10,7 @@ post-processing ``modelDescription.xml``: calculated parameters (``n_contacts``,
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -177,7 +178,14 @@ def cache_dir() -> Path:
 
 
 def content_digest(path: Path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
+    """SHA-256 of a file's bytes (hex); computed once per process for a file of one size and
+    modification time (a run verifies its cached FMUs and records them in its identity)."""
+    stat = os.stat(path)
+    return _digest(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _digest(path: str, size: int, mtime_ns: int) -> str:
     with open(path, "rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
