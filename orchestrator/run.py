@@ -297,13 +297,14 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
 
 
 def run_failure(exc: BaseException, where: str) -> str | None:
-    """The one line of a fault during the steps (an OSError such as a full disk, an FMU that
-    failed), or None for what is no fault of the run (a signal, a defect of vtim: raised as it is)."""
+    """The one line of a fault during the steps that is to be raised as a RunError (an OSError
+    such as a full disk, an FMU call that failed), or None for what is raised as it is (a
+    RunError, which says where already; a signal; a defect of vtim)."""
     from .errors import FmuError
 
     if isinstance(exc, OSError):
         return describe_os_error(exc)
-    if isinstance(exc, (RunError, FmuError)):
+    if isinstance(exc, FmuError):
         return " ".join(str(exc).split())
     return None
 
