@@ -252,7 +252,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         _Signals.stepping = False
         bar.close()
         where = f"stopped at step {coupler.steps_done + 1} of {steps}"
-        failure = run_failure(exc, where)
+        failure = run_failure(exc)
         writer.close_failed(f"{where}: {failure or ' '.join(str(exc).split())}")
         if pair:
             pair.free()
@@ -296,7 +296,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     return result
 
 
-def run_failure(exc: BaseException, where: str) -> str | None:
+def run_failure(exc: BaseException) -> str | None:
     """The one line of a fault during the steps that is to be raised as a RunError (an OSError
     such as a full disk, an FMU call that failed), or None for what is raised as it is (a
     RunError, which says where already; a signal; a defect of vtim)."""
