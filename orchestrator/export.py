@@ -18,7 +18,8 @@ can describe runs there unchanged.
 The start values are written twice, so that every engine applies them: in the system file
 (OSP ``InitialValues``; SSP: one parameter set, named ``scenario``, in each component's
 bindings) and as the exported FMUs' own start values in their ``modelDescription.xml``
-(:func:`with_start_values`; vtim's FMUs apply them at instantiation), for an engine that
+(:func:`with_start_values`) and ``resources/start_values.json`` (which vtim's FMUs apply at
+instantiation, fmu_track/start_values.py), for an engine that
 ignores SSP parameter bindings. Parameters are checked as ``vtim run`` checks them
 (:func:`check_parameters`) and the bundled rail is bounded (:func:`sample_spacing`,
 :data:`MAX_SAMPLES`) before anything is written.
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import os
 import shutil
 import tempfile
@@ -45,6 +47,7 @@ from .fmus.build import ensure_built
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
+START_VALUES = "start_values.json"  # the exported FMUs' start values, exactly (fmu_track/start_values.py)
 # Vehicle outputs the track-with-contact FMU takes as inputs of the same name (INTERFACE.md)
 WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")
 SAMPLE_DX_M = 0.01  # finest grid on which the irregularity is bundled in the track FMU (sample_spacing)
@@ -150,7 +153,8 @@ def irregularity_npz(x: np.ndarray, r: np.ndarray) -> bytes:
 def with_start_values(description: bytes, start_values: dict) -> bytes:
     """``modelDescription.xml`` with ``start_values`` (name -> value) as its parameters' start
     values, so that an engine that sets no parameter runs the scenario (fmu_track/start_values.py
-    and fmu_vehicle/start_values.py apply them in vtim's FMUs)."""
+    and fmu_vehicle/start_values.py apply the same values in vtim's FMUs from
+    resources/start_values.json)."""
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(description)
@@ -218,8 +222,9 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
     track_start = {**scenario.track_parameters, **contact_start_values(scenario),
                    "irregularity_speed": scenario.irregularity_speed, "master_order": master_order}
-    _exported_copy(vehicle_src, vehicle_file, vehicle_start, {})
-    _exported_copy(track_src, track_file, track_start, {"irregularity.npz": irregularity_npz(x, r)})
+    _exported_copy(vehicle_src, vehicle_file, vehicle_start, {START_VALUES: json.dumps(vehicle_start).encode()})
+    _exported_copy(track_src, track_file, track_start, {"irregularity.npz": irregularity_npz(x, r),
+                                                        START_VALUES: json.dumps(track_start).encode()})
     return System({"vehicle": vehicle_file, "track": track_file}, {"vehicle": vehicle_start, "track": track_start},
                   connections, kinds, scenario.dt_s, scenario.steps * scenario.dt_s)
 
