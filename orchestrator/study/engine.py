@@ -196,37 +196,25 @@ def _error_line(log: str, returncode: int) -> str:
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None,
-                say: Callable[[str], None] = print, *, meanwhile: Callable[[], None] | None = None) -> Iterator:
+                say: Callable[[str], None] = print) -> Iterator:
     """A ``distributed.Client``: on ``scheduler`` (an address such as ``tcp://host:8786``) or on a
     LocalCluster of ``workers`` processes (default: the machine's cores), one case at a time
-    each. Prints the dashboard address once. The local cluster stops when the block ends.
-
-    ``meanwhile``: a function run in a thread while the cluster starts (``vtim study`` checks
-    its cases) and its workers start their case servers (:func:`forkserver.warm_up`); its
-    exception is raised before anything is printed (and before an unreachable scheduler is
-    reported: bad input first), after the cluster is stopped again."""
+    each. Prints the dashboard address once. The local cluster stops when the block ends. The
+    workers start their case servers (:func:`forkserver.warm_up`) as the cluster comes up."""
     import logging
     import warnings
-    from concurrent.futures import ThreadPoolExecutor
 
     from distributed import Client, LocalCluster
 
     n = workers or os.cpu_count() or 1
     if not scheduler and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
         raise EngineError(f"--workers = {workers!r} is not allowed: must be a whole number >= 1")
-    pending = None
-    if meanwhile is not None:
-        pool = ThreadPoolExecutor(1, thread_name_prefix="vtim-meanwhile")
-        pending = pool.submit(meanwhile)
-        pool.shutdown(wait=False)
     client = cluster = None
     try:
         if scheduler:
             try:
                 client = Client(scheduler)  # waits distributed.comm.timeouts.connect (default 30 s)
             except (OSError, TimeoutError) as exc:
-                if pending is not None:
-                    pending.result()
                 raise EngineError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there ({exc})") from None
         else:
             with _sigint_ignored(), warnings.catch_warnings():  # Ctrl-C reaches only this process
@@ -235,8 +223,6 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
                                        silence_logs=logging.ERROR, dashboard_address=":8787")
             client = Client(cluster)
         client.run(forkserver.warm_up, on_error="ignore")  # starts them: a few ms; a worker without one starts it later
-        if pending is not None:
-            pending.result()
         say(f"dask: {'scheduler ' + scheduler if scheduler else f'local cluster of {len(cluster.workers)} workers'}; "
             f"dashboard {client.dashboard_link}")
         yield client
