@@ -40,6 +40,7 @@ from fmu_track.vtim_track_slave import VtimTrack, keep_thread_state
 TABLE = ("force", "z", "vz", "az", "irregularity")  # output blocks of n: wheelset[i].force, contact[i].*
 WHEEL_INPUTS = ("x", "z", "vz", "az", "static_load")
 BUNDLED_IRREGULARITY = "irregularity.npz"
+MASTER_ORDERS = ("parallel", "vehicle-first", "track-first")  # how the master steps vehicle and track (master_order)
 PER_WHEELSET = ("wheels",)  # Hertz fields fixed by the model (two wheels per wheelset), not parameters
 
 
@@ -62,18 +63,28 @@ class VtimTrackContact(VtimTrack):
             self.register_variable(kind(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                                         description="contact law parameter (fmu_track/contact.py, Hertz)",
                                         getter=lambda name=name: self.contact[name],
-                                        setter=lambda value, name=name: self.contact.__setitem__(name, value)),
+                                        setter=lambda value, name=name: self._set_fixed(name, value,
+                                                                                        self.contact.__setitem__)),
                                    nested=False)
         self.irregularity_file = ""
         self.irregularity_speed = 0.0
+        self.master_order = "parallel"
+        self.register_variable(String("master_order", causality=Fmi2Causality.parameter,
+                                      variability=Fmi2Variability.fixed,
+                                      description="how the master steps the two FMUs: parallel (both from the same "
+                                                  "values, libcosim), vehicle-first or track-first (sequential, "
+                                                  "Gauss-Seidel)", setter=self._fixed_attribute("master_order", str)),
+                               nested=False)
         self.register_variable(Real("irregularity_speed", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed,
                                     description="m/s, speed the rail irregularity moves under the wheels "
-                                                "(fixed-point runs; 0 otherwise)"), nested=False)
+                                                "(fixed-point runs; 0 otherwise)",
+                                    setter=self._fixed_attribute("irregularity_speed")), nested=False)
         self.register_variable(String("irregularity_file", causality=Fmi2Causality.parameter,
                                       variability=Fmi2Variability.fixed,
                                       description="rail irregularity record (.npz x, r or two columns x r, "
-                                                  "in m); empty: the one bundled in resources, else none"),
+                                                  "in m); empty: the one bundled in resources, else none",
+                                      setter=self._fixed_attribute("irregularity_file", str)),
                                nested=False)
         for name in WHEEL_INPUTS:
             setattr(self, f"wheel_{name}", np.zeros(n))
@@ -108,14 +119,30 @@ class VtimTrackContact(VtimTrack):
             self._irregularity = self._read_irregularity()
             if not (math.isfinite(self.irregularity_speed)):
                 raise ValueError(f"irregularity_speed = {self.irregularity_speed!r} is not allowed: must be finite")
+            problem = self._bad_static_load()
+            if problem:
+                raise ValueError(problem)
+            if self.master_order not in MASTER_ORDERS:
+                raise ValueError(f"master_order = {self.master_order!r} is not allowed: choose {', '.join(MASTER_ORDERS)}")
             if np.any(self.wheel_static_load > 0):
                 self._start(0.0)
         except (ValueError, OSError) as exc:
             self._error(f"track-with-contact FMU initialisation failed: {exc}")
             raise
+        self._phase = "initialised"
         if not self._started:  # the master sets no inputs in initialisation (fmpy's SSP loop): start at the first step
             self.log("no wheelset[i].static_load > 0 set in initialization mode: the static start waits "
                      "for the first step", Fmi2Status.warning)
+
+    def _bad_static_load(self) -> str:
+        """What is wrong with the ``wheelset[i].static_load`` inputs ("" if nothing): each must be
+        a finite number >= 0 N (0: a spare contact)."""
+        loads = self.wheel_static_load
+        bad = np.flatnonzero(~(np.isfinite(loads) & (loads >= 0)))
+        if not bad.size:
+            return ""
+        i = int(bad[0])
+        return f"wheelset[{i + 1}].static_load = {float(loads[i])!r} N is not allowed: must be a finite number >= 0"
 
     def _read_irregularity(self):
         """(x, r) of the rail irregularity record, or None for a perfect rail."""
@@ -186,13 +213,20 @@ class VtimTrackContact(VtimTrack):
 
     def _write_table(self, rail: dict, r: np.ndarray) -> None:
         n = self.n_contacts
-        self._table[:n] = self.force
+        # track-first: the vehicle steps after this FMU and commits its step [t − Δt, t] with the
+        # forces it gets now, so it gets the forces at t (one step late), those of a parallel master
+        self._table[:n] = self.force_before if self.master_order == "track-first" else self.force
         for b, name in enumerate(TABLE[1:4], start=1):
             self._table[b * n:(b + 1) * n] = rail[name]
         self._table[4 * n:] = r
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         keep_thread_state()  # a C++ master's worker thread: keep its Python state between calls
+        problem = self._check_step_call(current_time, step_size) or (
+            "" if self._started else self._bad_static_load())
+        if problem:
+            self._error(f"step at t = {current_time} s rejected: {problem}")
+            return False
         try:
             if not self._started:
                 if not np.any(self.wheel_static_load > 0):
@@ -210,22 +244,26 @@ class VtimTrackContact(VtimTrack):
     def _step(self, t: float, dt: float) -> None:
         n, dt2 = self._n, dt * dt
         inputs = np.stack([self.wheel_x[:n], self.wheel_z[:n], self.wheel_vz[:n], self.wheel_az[:n]])
-        if not math.isfinite(float(inputs.sum())):
-            raise ValueError("a wheelset[i] input (x, z, vz or az) is not finite")
+        if not math.isfinite(float(inputs.sum()) + float(self.wheel_compliance.sum())):
+            raise ValueError("a wheelset[i] input (x, z, vz, az or compliance[k]) is not finite")
         x, z, vz, az = inputs
         C_w = self.wheel_compliance.reshape(self.n_contacts, self.n_contacts)[:n, :n]
-        # The vehicle's outputs were computed with the forces before the last ones: correct them.
-        change = C_w.dot(self.force[:n] - self.force_before[:n])
-        z = z + change
-        vz = vz + (2.0 / dt) * change
-        az = az + (4.0 / dt2) * change
         x_end = np.empty(self.n_contacts)
-        x_end[:n] = 2.0 * x - self.x_before  # constant speed
+        if self.master_order == "vehicle-first":  # the vehicle stepped first: its outputs are at t + Δt,
+            x_end[:n] = x  # for the forces this FMU output last (F_t)
+            wheel_end = z
+        else:  # parallel, or track-first (which outputs its forces a step late, so the vehicle sees the same):
+            # outputs at t, made with the forces before the last ones: corrected
+            change = C_w.dot(self.force[:n] - self.force_before[:n])
+            z = z + change
+            vz = vz + (2.0 / dt) * change
+            az = az + (4.0 / dt2) * change
+            x_end[:n] = 2.0 * x - self.x_before  # constant speed
+            wheel_end = z + vz * dt + 0.5 * dt2 * az  # for the forces F_t; + C_w (F − F_t)
         x_end[n:] = x_end[:n].min()
         r = self._r(x_end, t + dt)
         model = self.model
         model.predict(x_end, dt)
-        wheel_end = z + vz * dt + 0.5 * dt2 * az  # for the forces F_t; + C_w (F − F_t)
         guess = self.force
         gap = wheel_end + self._offset - model.rail_z(guess)[:n] - r[:n]
         coupling = C_w - model.compliance[:n, :n]

@@ -10,15 +10,25 @@ name to name, with the scenario's parameters as start values and its Δt as the 
   with the FMUs under ``resources/``.
 
 The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
-whatever ``[irregularity]`` type the scenario names), sampled every 1 cm and bundled as
+whatever ``[irregularity]`` type the scenario names), sampled every 1 cm (or a tenth of a step's travel) and bundled as
 ``resources/irregularity.npz`` in the exported track FMU; ``[contact]`` becomes the FMU's
 contact-law parameters, one per field of the law the master builds. So whatever a scenario
 can describe runs there unchanged.
+
+The start values are written twice, so that every engine applies them: in the system file
+(OSP ``InitialValues``; SSP: one parameter set, named ``scenario``, in each component's
+bindings) and as the exported FMUs' own start values in their ``modelDescription.xml``
+(:func:`with_start_values`) and ``resources/start_values.json`` (which vtim's FMUs apply at
+instantiation, fmu_track/start_values.py), for an engine that
+ignores SSP parameter bindings. Parameters are checked as ``vtim run`` checks them
+(:func:`check_parameters`) and the bundled rail is bounded (:func:`sample_spacing`,
+:data:`MAX_SAMPLES`) before anything is written.
 """
 from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import os
 import shutil
 import tempfile
@@ -32,15 +42,17 @@ from fmpy import read_model_description
 
 from fmu_track.contact import Hertz
 
-from .errors import ScenarioError
-from .excitation.records import write_native_record
+from .errors import InterfaceError, ScenarioError
+from .excitation.records import native_record_bytes
 from .fmus.native_build import NATIVE
 from .scenario import Scenario, make_irregularity
 
 TRACK_FMU = "track-contact.fmu"
+START_VALUES = "start_values.json"  # the exported FMUs' start values, exactly (fmu_track/start_values.py)
 # Vehicle outputs the track-with-contact FMU takes as inputs of the same name (INTERFACE.md)
 WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")
-SAMPLE_DX_M = 0.01  # grid on which the irregularity is bundled in the track FMU
+SAMPLE_DX_M = 0.01  # finest grid on which the irregularity is bundled in the track FMU (sample_spacing)
+MAX_SAMPLES = 20_000_000  # rail samples a system file may carry: 320 MB of x and r, 200 km at 1 cm
 
 
 @dataclass(frozen=True)
@@ -57,8 +69,53 @@ class System:
 
 def _causalities(path: Path) -> dict[str, str]:
     """Causality of every variable of an FMU, by name."""
-    md = read_model_description(str(path), validate=False)
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises bare Exceptions (and zip errors) for broken files
+        raise InterfaceError(f"{path} is not a readable FMU: {' '.join(str(exc).split())}") from None
     return {v.name: v.causality for v in md.modelVariables}
+
+
+def _types(path: Path) -> dict[str, str]:
+    """FMI type of every parameter of an FMU, by name."""
+    md = read_model_description(str(path), validate=False)
+    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+
+
+def check_parameters(scenario: Scenario, vehicle_fmu: Path, track_fmu: Path) -> None:
+    """The scenario's parameters as ``vtim run`` checks them, before anything is written: names
+    and types against the FMUs' model descriptions, values against the models' own checks (the
+    track's parameter sets; a built-in vehicle's model), so that a system file never carries
+    what ``vtim run`` refuses (``element_length = 0``, ``rail_E = -1``, ``no_such_param``)."""
+    from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+
+    from .fmus.build import SHIPPED
+    from .run import check_parameters as check_names
+
+    check_names("vehicle", scenario.vehicle_parameters, _types(vehicle_fmu))
+    check_names("track", scenario.track_parameters, _types(track_fmu))
+    for cls in (TrackParams, MeshParams, WindowParams):
+        own = {f.name: scenario.track_parameters[f.name] for f in dataclasses.fields(cls)
+               if f.name in scenario.track_parameters}
+        try:
+            cls(**own)
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(f"track.parameters: {' '.join(str(exc).split())}") from None
+    if scenario.vehicle in SHIPPED:
+        from .run import _monolithic_cores
+
+        try:  # both models built in process from the parameters, as the FMUs build them at initialisation
+            _monolithic_cores(dataclasses.replace(scenario, coupling="monolithic"))
+        except ScenarioError:
+            raise
+        except ValueError as exc:
+            raise ScenarioError(f"the scenario's parameters are refused by the models: {' '.join(str(exc).split())}") from None
+
+
+def sample_spacing(scenario: Scenario) -> float:
+    """Spacing of the bundled rail samples (m): 1 cm, or a tenth of what the rail moves under a
+    wheel in one step where that is more (the master reads the rail once per step)."""
+    return max(SAMPLE_DX_M, 0.1 * scenario.speed_m_s * scenario.dt_s)
 
 
 def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -67,10 +124,16 @@ def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarra
     object is (sampled, reconstructed, analytic), its own ``at(x)`` gives the values, and the
     FMU interpolates linearly between them (exact for a profile on a grid that divides 1 cm's
     multiples, e.g. the generated 5 cm one; O(1 cm²·r'') otherwise)."""
-    irregularity = make_irregularity(scenario, behind_m=behind_m)
     lo = -behind_m
     hi = scenario.x_start_m + scenario.run_distance + 50.0
-    x = lo + SAMPLE_DX_M * np.arange(int(np.ceil((hi - lo) / SAMPLE_DX_M)) + 1)
+    dx = sample_spacing(scenario)
+    count = int(np.ceil((hi - lo) / dx)) + 1
+    if count > MAX_SAMPLES:
+        raise ScenarioError(f"the rail over the run's {hi - lo:,.0f} m at one sample per {dx * 100:g} cm is {count:,} "
+                            f"samples ({count * 16 / 1e6:,.0f} MB), more than the limit of {MAX_SAMPLES:,} for a "
+                            "system file: export a shorter run (run.distance_m)")
+    irregularity = make_irregularity(scenario, behind_m=behind_m)
+    x = lo + dx * np.arange(count)
     return x, np.asarray(irregularity.at(x), dtype=float)
 
 
@@ -81,27 +144,54 @@ def contact_start_values(scenario: Scenario) -> dict:
     return {f.name: getattr(hertz, f.name) for f in dataclasses.fields(hertz) if f.name != "wheels"}
 
 
-def _with_irregularity(track_fmu: Path, x: np.ndarray, r: np.ndarray, target: Path, native: bool = False) -> None:
-    """Copy ``track_fmu`` to ``target`` with the record r(x) added to its resources: as
-    ``irregularity.npz`` for the pythonfmu track, ``irregularity.bin`` (``write_native_record``'s
-    format, fmu_track/native/README) for the native one."""
-    name = f"resources/{'irregularity.bin' if native else 'irregularity.npz'}"
-    if native:
-        with tempfile.TemporaryDirectory(prefix="vtim_record_") as tmp:
-            data = write_native_record(x, r, Path(tmp) / "irregularity.bin").read_bytes()
-    else:
-        buffer = io.BytesIO()
-        np.savez(buffer, x=x, r=r)
-        data = buffer.getvalue()
-    with zipfile.ZipFile(track_fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
+def irregularity_npz(x: np.ndarray, r: np.ndarray) -> bytes:
+    """The bytes of ``resources/irregularity.npz`` (arrays x, r in m)."""
+    buffer = io.BytesIO()
+    np.savez(buffer, x=x, r=r)
+    return buffer.getvalue()
+
+
+def with_start_values(description: bytes, start_values: dict) -> bytes:
+    """``modelDescription.xml`` with ``start_values`` (name -> value) as its parameters' start
+    values, so that an engine that sets no parameter runs the scenario (fmu_track/start_values.py
+    and fmu_vehicle/start_values.py apply the same values in vtim's FMUs from
+    resources/start_values.json)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(description)
+    found = set()
+    for element in root.iter("ScalarVariable"):
+        name = element.get("name")
+        if name in start_values and element.get("causality") == "parameter":
+            kind = next(iter(element))
+            value = start_values[name]
+            kind.set("start", ("true" if value else "false") if isinstance(value, bool) else
+                     repr(float(value)) if kind.tag == "Real" else str(value))
+            found.add(name)
+    missing = sorted(set(start_values) - found)
+    if missing:
+        raise ScenarioError(f"the FMU has no parameter {missing[0]!r} to start from")
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _exported_copy(fmu: Path, target: Path, start_values: dict, resources: dict[str, bytes]) -> None:
+    """Copy ``fmu`` to ``target`` with ``start_values`` in its model description and
+    ``resources`` (name -> bytes) added under resources/."""
+    added = {f"resources/{name}": data for name, data in resources.items()}
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
         for item in src.infolist():
-            if item.filename != name:
-                out.writestr(item, src.read(item.filename))
-        out.writestr(name, data)
+            if item.filename in added:
+                continue
+            data = src.read(item.filename)
+            out.writestr(item, with_start_values(data, start_values) if item.filename == "modelDescription.xml" else data)
+        for name, data in added.items():
+            out.writestr(name, data)
 
 
-def build_system(scenario: Scenario, folder: Path) -> System:
-    """Write the two FMUs of ``scenario`` into ``folder`` and describe the system."""
+def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel") -> System:
+    """Write the two FMUs of ``scenario`` into ``folder`` and describe the system; ``master_order``
+    (the track FMU's parameter): how the engine that runs it steps the two FMUs."""
     from .run import resolve_fmu, wheelset_span
 
     if scenario.coupling == "monolithic":
@@ -116,10 +206,9 @@ def build_system(scenario: Scenario, folder: Path) -> System:
         raise ScenarioError(f"vehicle FMU {vehicle_src} has no input wheelset[1].force (INTERFACE.md)")
     track_src = resolve_fmu("track-contact", {"n_contacts": n}, scenario.fmus)
     track = _causalities(track_src)
+    check_parameters(scenario, vehicle_src, track_src)
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
-    shutil.copyfile(vehicle_src, vehicle_file)
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))
-    _with_irregularity(track_src, x, r, track_file, native=scenario.fmus == "native" and "track-contact" in NATIVE)
 
     connections = []
     for i in range(1, n + 1):
@@ -132,8 +221,19 @@ def build_system(scenario: Scenario, folder: Path) -> System:
     vehicle_start = {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m, **scenario.vehicle_parameters}
     if "direct_feedthrough" in vehicle:
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
+    native_vehicle = scenario.fmus == "native" and scenario.vehicle in NATIVE
+    native_track = scenario.fmus == "native" and "track-contact" in NATIVE
     track_start = {**scenario.track_parameters, **contact_start_values(scenario),
-                   "irregularity_speed": scenario.irregularity_speed}
+                   "irregularity_speed": scenario.irregularity_speed,
+                   **({} if native_track else {"master_order": master_order})}  # (the native twin: parallel only)
+    # A native FMU's defaults are its binary's own, so its model description keeps them and the
+    # system file's start values set the scenario's (docs/native-fmus.md); a pythonfmu FMU also
+    # carries them, in its description and in resources/start_values.json.
+    _exported_copy(vehicle_src, vehicle_file, {} if native_vehicle else vehicle_start,
+                   {} if native_vehicle else {START_VALUES: json.dumps(vehicle_start).encode()})
+    _exported_copy(track_src, track_file, {} if native_track else track_start,
+                   {"irregularity.bin": native_record_bytes(x, r)} if native_track else
+                   {"irregularity.npz": irregularity_npz(x, r), START_VALUES: json.dumps(track_start).encode()})
     return System({"vehicle": vehicle_file, "track": track_file}, {"vehicle": vehicle_start, "track": track_start},
                   connections, kinds, scenario.dt_s, scenario.steps * scenario.dt_s)
 
@@ -170,6 +270,8 @@ def osp_xml(system: System) -> str:
     return "\n".join(lines)
 
 
+PARAMETER_SET = "scenario"  # the one name of every component's parameter set: an engine that applies one
+# named set (Ecos) applies them all; the same values are the FMUs' own start values (with_start_values)
 SSD_NAMESPACES = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
                   'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
                   'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
@@ -191,7 +293,7 @@ def ssd_xml(system: System) -> str:
                 lines.append(f"          <ssd:Connector name={quoteattr(variable)} kind={quoteattr(kind)}><ssc:Real/></ssd:Connector>")
         lines += ["        </ssd:Connectors>", "        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
                   "            <ssd:ParameterValues>",
-                  f'              <ssv:ParameterSet version="1.0" name={quoteattr(name + "-start-values")}>',
+                  f'              <ssv:ParameterSet version="1.0" name={quoteattr(PARAMETER_SET)}>',
                   "                <ssv:Parameters>"]
         for variable, value in system.start_values[name].items():
             kind, text = _typed(value)
@@ -211,7 +313,7 @@ def ssd_xml(system: System) -> str:
     return "\n".join(lines)
 
 
-def export_osp(scenario: Scenario, dest: str | Path) -> Path:
+def export_osp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """``dest``/OspSystemStructure.xml with the FMUs next to it; ``dest`` must not exist yet
     (it is written to a temporary folder first, so a failure leaves nothing behind)."""
     dest = Path(dest)
@@ -219,7 +321,7 @@ def export_osp(scenario: Scenario, dest: str | Path) -> Path:
         raise ScenarioError(f"--dest {dest} exists already; choose another folder")
     staging = Path(tempfile.mkdtemp(prefix=".vtim-export-", dir=dest.parent if dest.parent.exists() else None))
     try:
-        system = build_system(scenario, staging)
+        system = build_system(scenario, staging, master_order)
         (staging / "OspSystemStructure.xml").write_text(osp_xml(system))
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(staging), dest)
@@ -228,7 +330,7 @@ def export_osp(scenario: Scenario, dest: str | Path) -> Path:
     return dest / "OspSystemStructure.xml"
 
 
-def export_ssp(scenario: Scenario, dest: str | Path) -> Path:
+def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """The SSP 1.0 archive ``dest`` (.ssp): SystemStructure.ssd and resources/*.fmu."""
     dest = Path(dest)
     if dest.suffix != ".ssp":
@@ -236,7 +338,7 @@ def export_ssp(scenario: Scenario, dest: str | Path) -> Path:
     if dest.exists():
         raise ScenarioError(f"--dest {dest} exists already; choose another file")
     with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
-        system = build_system(scenario, Path(tmp))
+        system = build_system(scenario, Path(tmp), master_order)
         partial = Path(tmp) / "system.ssp"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("SystemStructure.ssd", ssd_xml(system))
@@ -260,6 +362,9 @@ def register(subparsers) -> None:
     export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp)")
     export.add_argument("--native", action="store_true", help="the built-in FMUs as native C FMUs, which need no "
                                                               "Python (docs/native-fmus.md; as run.fmus = \"native\")")
+    export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"), default="parallel",
+                        help="how the engine steps the FMUs: parallel (libcosim, Ecos, fmucontainer's default) or "
+                             "sequential, vehicle or track first (docs/reliability.md)")
     export.set_defaults(handler=_export)
 
 
@@ -269,7 +374,7 @@ def _export(args) -> int:
     scenario = from_toml(args.scenario) if args.scenario else Scenario()
     if args.native:
         scenario = replace(scenario, fmus="native")
-    written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest)
+    written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
     print(written)
     return 0
 

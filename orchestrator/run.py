@@ -1,6 +1,7 @@
 """One coupled run from a scenario to a result folder (``vtim run``)."""
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import resource
@@ -15,12 +16,12 @@ import numpy as np
 from tqdm import tqdm
 
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
-from .errors import ScenarioError
-from .fmus.build import SHIPPED, ensure_built
+from .errors import HostEnvironmentError, InterfaceError, RunError, ScenarioError, describe_os_error
+from .fmus.build import SHIPPED, content_digest, ensure_built
 from .fmus.instance import not_settable, wrong_type
 from .fmus.native_build import NATIVE, ensure_built_native
 from .interrupts import Interrupted, Signals as _Signals
-from .results import checkpoint
+from .results import checkpoint, lock
 from .results.plots import plot
 from .results.summary import excitation_attrs, summary
 from .results.writer import ResultWriter
@@ -45,6 +46,32 @@ def resolve_fmu(name: str, options: dict, kind: str = "python") -> Path:
     if not path.exists():
         raise ScenarioError(f"FMU {name!r} is neither a built-in FMU ({', '.join(SHIPPED)}) nor an existing file")
     return path
+
+
+def fmu_parameters(scenario, side: str) -> dict:
+    """{name: FMI type} of the parameters of the scenario's vehicle or track FMU (built if needed)."""
+    from fmpy import read_model_description
+
+    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus) if side == "vehicle"
+           else resolve_fmu(scenario.track, track_options(scenario), scenario.fmus))
+    try:
+        md = read_model_description(str(fmu), validate=False)
+    except Exception as exc:  # fmpy raises bare Exceptions for broken files
+        raise InterfaceError(f"{fmu} is not a readable FMU: {exc}") from None
+    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+
+
+def check_parameters(side: str, given: dict, known: dict) -> None:
+    """Refuse ``given`` parameters that the FMU does not have (``known``: name -> FMI type, from
+    :func:`fmu_parameters`) or of the wrong type, naming ``side.parameters.name``."""
+    for name, value in given.items():
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else f"; see the {side} FMU's parameters"
+            raise ScenarioError(f"{side}.parameters.{name} is not a parameter of the {side} FMU{hint}")
+        wrong = wrong_type(known[name], value)
+        if wrong:
+            raise ScenarioError(f"{side}.parameters.{name} = {value!r} is not allowed: {wrong}")
 
 
 def track_options(scenario: Scenario) -> dict:
@@ -151,20 +178,25 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     folder = Path(folder)
     if resume is None:
         _check_folder(folder)
+    else:
+        lock.hold(folder, "--resume")
     hertz = scenario.hertz()
     pair = None
+    fmus = {}
     if scenario.coupling == "monolithic":
         cores = _monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
         track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus)
+        fmus = {"vehicle": content_digest(vehicle_fmu), "track": content_digest(track_fmu)}
         pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
                          scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,
                          track_parameters=scenario.track_parameters)
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
     created = False
+    identity = checkpoint.run_identity(describe(scenario), fmus, scenario.steps)
     try:
         checked = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0.tolist())))
         irregularity = irregularity or checked
@@ -180,18 +212,20 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             except FileExistsError:  # another run took this folder since the check
                 raise ScenarioError(f"result folder {folder} exists already; choose another --out") from None
             except OSError as exc:
-                raise ScenarioError(f"--out {folder} cannot be created: {exc.strerror or exc}") from None
+                raise HostEnvironmentError(f"--out {folder} cannot be created: {exc.strerror or exc}") from None
             created = True
             writer = ResultWriter(folder / "results.h5", coupler.n,
-                                  {"scenario": describe(scenario), **excitation_attrs(irregularity)},
+                                  {"scenario": describe(scenario), checkpoint.IDENTITY_ATTR: identity,
+                                   **excitation_attrs(irregularity)},
                                   statistics_from_s=scenario.statistics_from_s)
             first = 0
         else:
+            checkpoint.check_resumable(folder, resume, identity, lambda k: recorded_rows(scenario, k))
             checkpoint.restore_coupler(coupler, resume["coupler"])
             writer = ResultWriter(folder / "results.h5", coupler.n, {}, statistics_from_s=scenario.statistics_from_s,
                                   resume=resume["writer"])
             first = resume["next_step"]
-        saver = checkpoint.Checkpointer(folder, describe(scenario), checkpoint_s)
+        saver = checkpoint.Checkpointer(folder, describe(scenario), checkpoint_s, identity)
     except BaseException:
         if pair:
             pair.free()
@@ -225,10 +259,15 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     except BaseException as exc:
         _Signals.stepping = False
         bar.close()
-        writer.close(False, note=f"stopped at step {coupler.steps_done + 1} of {steps}: {' '.join(str(exc).split())}")
+        where = f"stopped at step {coupler.steps_done + 1} of {steps}"
+        failure = run_failure(exc)
+        writer.close_failed(f"{where}: {failure or ' '.join(str(exc).split())}")
         if pair:
             pair.free()
-        raise
+        if failure is None:
+            raise
+        raise RunError(f"{where} (t = {coupler.steps_done * scenario.dt_s:.6g} s): {failure}; "
+                       f"{folder / 'results.h5'} keeps the {writer.rows} rows written before, marked incomplete") from exc
     _Signals.stepping = False
     _Signals.after_steps = done == steps
     bar.close()
@@ -241,24 +280,68 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         raise Interrupted(_Signals.requested,
                           f"interrupted ({name}) after step {done} of {steps}: {folder / 'results.h5'} holds "
                           f"every step up to it, marked incomplete; go on with: vtim run --resume {folder}")
-    writer.close(True)
+    try:
+        writer.close(True)
+    except OSError as exc:
+        writer.close_failed(f"the last rows could not be written: {describe_os_error(exc)}")
+        raise RunError(f"after step {steps} of {steps}: {folder / 'results.h5'} could not be completed: "
+                       f"{describe_os_error(exc)}; it is marked incomplete") from exc
+    finally:
+        if pair:
+            pair.free()
     saver.remove()
-    if pair:
-        pair.free()
     result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())
     result["contact_iterations_per_step"] = coupler.total_iterations / steps
     if resume is not None:
         result["resumed_at_step"] = first
-    (folder / "summary.json").write_text(json.dumps(result, indent=2))
-    if scenario.plots:
-        plot(folder)
+    try:
+        write_atomically(folder / "summary.json", json.dumps(result, indent=2))
+        if scenario.plots:
+            plot(folder)
+    except OSError as exc:
+        raise RunError(f"after the last step: {describe_os_error(exc)}; {folder / 'results.h5'} is complete, "
+                       "summary.json or the plots are missing") from exc
     return result
+
+
+def run_failure(exc: BaseException) -> str | None:
+    """The one line of a fault during the steps that is to be raised as a RunError (an OSError
+    such as a full disk, an FMU call that failed), or None for what is raised as it is (a
+    RunError, which says where already; a signal; a defect of vtim)."""
+    from .errors import FmuError
+
+    if isinstance(exc, OSError):
+        return describe_os_error(exc)
+    if isinstance(exc, FmuError):
+        return " ".join(str(exc).split())
+    return None
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``path`` through a temporary file beside it and a rename: never half a file."""
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        partial.write_text(text)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+
+
+def recorded_rows(scenario: Scenario, steps_done: int) -> int:
+    """Rows results.h5 holds after ``steps_done`` steps: every ``output.every``-th and the last."""
+    every = scenario.output_every
+    return steps_done // every + (steps_done == scenario.steps and steps_done % every != 0)
 
 
 def resume(folder: Path, *, progress: bool = True, checkpoint_s: float | None = checkpoint.DEFAULT_INTERVAL_S) -> dict:
     """Go on with the interrupted or killed run in ``folder`` from its last checkpoint."""
     state = checkpoint.load(folder)
-    return run(Scenario(**state["scenario"]), folder, progress=progress, checkpoint_s=checkpoint_s, resume=state)
+    try:
+        scenario = Scenario(**state["scenario"])
+    except (TypeError, ValueError, KeyError) as exc:
+        raise HostEnvironmentError(f"--resume {folder}: {checkpoint.FILE} holds no valid scenario ({exc}); "
+                                   "it is refused") from None
+    return run(scenario, folder, progress=progress, checkpoint_s=checkpoint_s, resume=state)
 
 
 def discard(folder: Path) -> None:
