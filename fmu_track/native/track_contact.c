@@ -21,6 +21,7 @@ struct track_contact {
     double coefficient, speed;
     record_t record;      /* n = 0: a perfect rail */
     double *force, *force_before, *x_before, *offset, *table; /* table: 5 m, the outputs */
+    int order; /* ORDER_PARALLEL, ORDER_VEHICLE_FIRST or ORDER_TRACK_FIRST */
     double *x_end, *wheel, *rail, *coupling, *step, *work, *forces_n;
 };
 
@@ -141,11 +142,15 @@ static int irregularity(track_contact_t *c, const double *x, double t, double *r
 }
 
 /* the output table: forces, the committed rail z, vz, az at the contacts, r */
+void track_contact_set_order(track_contact_t *c, int order) { c->order = order; }
+
 static void write_table(track_contact_t *c, const double *r)
 {
     const index_t m = c->m;
     track_model_response(c->track, c->force, c->rail);
-    memcpy(c->table, c->force, m * sizeof(double));
+    /* track-first: the vehicle steps after this FMU and commits its step [t - dt, t] with the forces
+     * it gets now, so it gets the forces at t (one step late), those of a parallel master */
+    memcpy(c->table, c->order == ORDER_TRACK_FIRST ? c->force_before : c->force, m * sizeof(double));
     memcpy(c->table + m, c->rail, 3 * m * sizeof(double));
     memcpy(c->table + 4 * m, r, m * sizeof(double));
 }
@@ -201,9 +206,16 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
     double sum = 0.0;
     for (index_t j = 0; j < n; ++j)
         sum += ((x[j] + z[j]) + vz[j]) + az[j];
+    if (wheel_compliance)
+        for (index_t j = 0; j < m * m; ++j)
+            sum += wheel_compliance[j];
     if (!isfinite(sum))
-        return contact_fail(c, "a wheelset[i] input (x, z, vz or az) is not finite");
+        return contact_fail(c, "a wheelset[i] input (x, z, vz, az or compliance[k]) is not finite");
     for (index_t j = 0; j < n; ++j) { /* the vehicle's outputs corrected to the last forces, then its end */
+        if (c->order == ORDER_VEHICLE_FIRST) { /* the vehicle stepped first: its outputs are at t + dt, */
+            c->wheel[j] = z[j], c->x_end[j] = x[j]; /* for the forces this FMU output last */
+            continue;
+        }
         double change = 0.0;
         if (wheel_compliance)
             for (index_t k = 0; k < n; ++k)

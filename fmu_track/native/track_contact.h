@@ -32,6 +32,10 @@ int hertz_coefficient(const hertz_t *h, double *coefficient, char *message, size
 track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h, ptrdiff_t n_contacts,
                                       const record_t *record, double speed, char *error, size_t error_size);
 void track_contact_free(track_contact_t *c);
+/* How the master steps the two FMUs (the twin's master_order): both from the same values (parallel),
+ * or sequentially, the vehicle or the track first */
+enum { ORDER_PARALLEL, ORDER_VEHICLE_FIRST, ORDER_TRACK_FIRST };
+void track_contact_set_order(track_contact_t *c, int order);
 const char *track_contact_error(const track_contact_t *c);
 int track_contact_start(track_contact_t *c, double t, const double *x, const double *z, const double *static_load);
 int track_contact_started(const track_contact_t *c);

@@ -207,16 +207,13 @@ def _verified(fmu: Path) -> bool:
         return False
 
 
-def ensure_built(name: str, **options: int) -> Path:
-    """Return a built FMU for ``name`` from the cache, verified against its recorded content
-    hash; built (again) when its package source changed or the cached file differs."""
-    options = _check_options(name, options)
-    folder = cache_dir() / f"{name}-{source_digest(name, options)}"
-    fmu = folder / f"{name}.fmu"
+def cached(fmu: Path, build) -> Path:
+    """``fmu`` from the cache, verified against the content hash recorded when it was built; made
+    by ``build(folder)`` (again) when it is absent, truncated or altered."""
     if not _verified(fmu):
         try:
-            build_fmu(name, folder, **options)
-            staging = _recorded(fmu).with_name(f".{name}.sha256.partial-{os.getpid()}")
+            build(fmu.parent)
+            staging = _recorded(fmu).with_name(f".{fmu.name}.sha256.partial-{os.getpid()}")
             staging.write_text(content_digest(fmu) + "\n")
             os.replace(staging, _recorded(fmu))
         except OSError as exc:
@@ -225,3 +222,11 @@ def ensure_built(name: str, **options: int) -> Path:
             raise HostEnvironmentError(f"the FMU cache {cache_dir()} cannot be used ({describe_os_error(exc)}); "
                                        "set VTIM_CACHE to a writable folder") from None
     return fmu
+
+
+def ensure_built(name: str, **options: int) -> Path:
+    """Return a built FMU for ``name`` from the cache (:func:`cached`), built again when its
+    package source changed or the cached file differs."""
+    options = _check_options(name, options)
+    fmu = cache_dir() / f"{name}-{source_digest(name, options)}" / f"{name}.fmu"
+    return cached(fmu, lambda folder: build_fmu(name, folder, **options))

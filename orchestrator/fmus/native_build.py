@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import BuildError
-from .build import SHIPPED, _check_options, _complete, cache_dir, ensure_built, source_digest
+from .build import SHIPPED, _check_options, cache_dir, cached, ensure_built, source_digest
 
 FRAMEWORK = Path(__file__).resolve().parent / "native"
 """The FMI layer: ``fmi2.c`` over the model interface ``model.h``."""
@@ -234,6 +234,4 @@ def ensure_built_native(name: str, **options: int) -> Path:
     """A built native FMU for ``name``, rebuilt only when its sources changed."""
     options = _check_options(name, options)
     fmu = cache_dir() / f"{name}-native-{native_digest(name, options)}" / f"{name}.fmu"
-    if not _complete(fmu):
-        build_native_fmu(name, fmu.parent, **options)
-    return fmu
+    return cached(fmu, lambda folder: build_native_fmu(name, folder, **options))

@@ -20,6 +20,7 @@ typedef struct {
     track_params_t p;                     /* the track's parameters, by TRACK_PARAMS' names and offsets */
     double wheel_radius, rail_head_radius, youngs_modulus, poisson_ratio; /* the Hertz law's (fmu_track/contact.py) */
     char law[STRING_SIZE];                /* "zhai" or "paper-eq14" */
+    char master_order[STRING_SIZE];       /* "parallel", "vehicle-first" or "track-first" */
     double irregularity_speed;            /* m/s */
     char irregularity_file[STRING_SIZE];  /* empty: resources/irregularity.bin where bundled, else a perfect rail */
     double x[NC], z[NC], vz[NC], az[NC], static_load[NC], compliance[NC * NC]; /* inputs, per wheelset */

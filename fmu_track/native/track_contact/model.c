@@ -29,6 +29,7 @@ int model_variables(Variable *t)
     model_add_variable(t, &n, "rail_head_radius", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, rail_head_radius));
     model_add_variable(t, &n, "youngs_modulus", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, youngs_modulus));
     model_add_variable(t, &n, "poisson_ratio", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, poisson_ratio));
+    model_add_variable(t, &n, "master_order", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, master_order));
     model_add_variable(t, &n, "irregularity_speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_speed));
     model_add_variable(t, &n, "irregularity_file", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_file));
     for (int i = 0; i < NC; ++i) {
@@ -61,6 +62,7 @@ void model_defaults(ModelData *m)
     m->wheel_radius = h.wheel_radius, m->rail_head_radius = h.rail_head_radius;
     m->youngs_modulus = h.youngs_modulus, m->poisson_ratio = h.poisson_ratio;
     snprintf(m->law, sizeof m->law, "zhai");
+    snprintf(m->master_order, sizeof m->master_order, "parallel");
 }
 
 void model_free(ModelData *m)
@@ -105,6 +107,29 @@ static int record_path(const ModelData *m, const char *resources, char *path, si
 
 static int started(const ModelData *m) { return m->model && track_contact_started(m->model); }
 
+static const char *const ORDERS[] = {"parallel", "vehicle-first", "track-first"}; /* ORDER_* */
+
+/* the master_order's ORDER_*, or -1 */
+static int master_order(const ModelData *m)
+{
+    for (int k = 0; k < 3; ++k)
+        if (strcmp(m->master_order, ORDERS[k]) == 0)
+            return k;
+    return -1;
+}
+
+/* what is wrong with the static_load inputs (0 if nothing): each a finite number >= 0 N (0: spare) */
+static int bad_static_load(const ModelData *m, char *message, size_t size, const char *before)
+{
+    for (int i = 0; i < NC; ++i)
+        if (!(isfinite(m->static_load[i]) && m->static_load[i] >= 0)) {
+            snprintf(message, size, "%swheelset[%d].static_load = %.17g N is not allowed: must be a finite number >= 0",
+                     before, i + 1, m->static_load[i]);
+            return 1;
+        }
+    return 0;
+}
+
 static int any_load(const ModelData *m)
 {
     for (int i = 0; i < NC; ++i)
@@ -123,6 +148,13 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
                  "of zhai, paper-eq14", m->law);
         return 1;
     }
+    if (master_order(m) < 0) {
+        snprintf(message, size, "track-with-contact FMU initialisation failed: master_order = '%s' is not allowed: "
+                 "choose parallel, vehicle-first, track-first", m->master_order);
+        return 1;
+    }
+    if (bad_static_load(m, message, size, "track-with-contact FMU initialisation failed: "))
+        return 1;
     char path[2 * STRING_SIZE + 16], error[512] = "";
     record_t record = {0, NULL, NULL};
     if (record_path(m, resources ? resources : "", path, sizeof path, error, sizeof error) ||
@@ -132,6 +164,8 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
     }
     m->model = track_contact_create(&m->p, &h, NC, &record, m->irregularity_speed, error, sizeof error);
     record_free(&record);
+    if (m->model)
+        track_contact_set_order(m->model, master_order(m));
     if (!m->model || (any_load(m) && track_contact_start(m->model, 0.0, m->x, m->z, m->static_load))) {
         snprintf(message, size, "track-with-contact FMU initialisation failed: %s",
                  m->model ? track_contact_error(m->model) : error);
@@ -150,6 +184,10 @@ void model_calculate(ModelData *m)
 int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
 {
     if (!started(m)) {
+        char before[64];
+        snprintf(before, sizeof before, "step at t = %.17g s rejected: ", t);
+        if (bad_static_load(m, message, size, before))
+            return 1;
         if (!any_load(m))
             return 0; /* (fmpy's SSP loop sets the vehicle's outputs only just before doStep: forces stay 0) */
         if (track_contact_start(m->model, t, m->x, m->z, m->static_load)) {
