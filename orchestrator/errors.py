@@ -39,3 +39,7 @@ class InterfaceError(ValueError):
 
 class CouplingError(RuntimeError):
     """A coupled run could not go on; the message says where and why."""
+
+
+class PlausibilityWarning(UserWarning):
+    """Input that runs but is likely not what was meant (orchestrator.plausibility)."""

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from . import plausibility
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
+from .coupling.schemes import PREFERRED
 from .errors import ScenarioError
 from .fmus.build import SHIPPED, ensure_built
 from .fmus.instance import not_settable, wrong_type
@@ -71,11 +73,35 @@ def wheelset_span(scenario: Scenario, vehicle_fmu: Path) -> float:
 
 
 def peak_rss_mb() -> float:
+    """The process's peak resident memory as the OS reports it (VmHWM, as ``/usr/bin/time``'s
+    maximum resident set size), in MB of 2²⁰ bytes."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def parameter_defaults(variables) -> dict:
+    """{name: start value} of the Real parameters among an FMU's (fmpy) or an in-process
+    slave's (pythonfmu; read before any is set) variables: their defaults, which
+    :mod:`plausibility` compares with."""
+    out = {}
+    for name, var in variables.items():
+        causality = getattr(var.causality, "name", var.causality)
+        kind = getattr(var, "type", type(var).__name__)
+        start = var.start if var.start is not None else getattr(var, "getter", lambda: None)()
+        if causality == "parameter" and kind == "Real" and start is not None:
+            out[name] = float(start)
+    return out
+
+
 def _monolithic_cores(scenario: Scenario):
-    """The vehicle and track cores of the built-in slaves, initialised in process."""
+    """The vehicle and track cores of the built-in slaves, initialised in process, and their
+    parameters' defaults (:func:`parameter_defaults`, vehicle and track)."""
     from fmu_track.vtim_track_slave import VtimTrack
     from fmu_vehicle.vtim_car_slave import VtimCar
     from fmu_vehicle.vtim_moving_loads_slave import VtimMovingLoads
@@ -85,19 +111,21 @@ def _monolithic_cores(scenario: Scenario):
     if scenario.vehicle not in classes or scenario.track != "track":
         raise ScenarioError("coupling = 'monolithic' needs the built-in vehicle and track models")
     vehicle, by_name = make_in_process_slave(classes[scenario.vehicle], {}, scenario.vehicle_build)
+    defaults = parameter_defaults(by_name)
     _set_parameters(by_name, "vehicle", {**scenario.vehicle_parameters, "speed": scenario.vehicle_speed,
                                          "x_start": scenario.x_start_m})
     vehicle.exit_initialization_mode()
     model = vehicle._model
     n = model.n_wheelsets
     track, names = make_in_process_slave(VtimTrack, {}, {"n_contacts": n})
+    defaults = (defaults, parameter_defaults(names))
     _set_parameters(names, "track", scenario.track_parameters)
     x = model.wheelset_x(0.0)
     for i in range(n):
         names[f"contact[{i + 1}].x"].setter(x[i])
         names[f"contact[{i + 1}].force"].setter(model.static_loads[i])
     track.exit_initialization_mode()
-    return model, track.model
+    return (model, track.model), defaults
 
 
 def _check_folder(folder: Path) -> None:
@@ -146,8 +174,9 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     hertz = scenario.hertz()
     pair = None
     if scenario.coupling == "monolithic":
-        cores = _monolithic_cores(scenario)
+        cores, defaults = _monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
+        would = []
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build)
         track_fmu = resolve_fmu(scenario.track, track_options(scenario))
@@ -156,10 +185,15 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                          track_parameters=scenario.track_parameters)
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
+        defaults = (parameter_defaults(pair.vehicle.variables), parameter_defaults(pair.track.variables))
+        would = [cls.name for cls in PREFERRED if not cls.lacks(pair.vehicle, pair.track)]
     created = False
     try:
         checked = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0.tolist())))
         irregularity = irregularity or checked
+        if resume is None:
+            plausibility.before_run(scenario, irregularity, vehicle_defaults=defaults[0], track_defaults=defaults[1],
+                                    would=would)
         if pair is None:
             coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=cores,
                               irregularity_speed=scenario.irregularity_speed)
@@ -175,7 +209,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                 raise ScenarioError(f"--out {folder} cannot be created: {exc.strerror or exc}") from None
             created = True
             writer = ResultWriter(folder / "results.h5", coupler.n,
-                                  {"scenario": describe(scenario), **excitation_attrs(irregularity)},
+                                  {"scenario": describe(scenario), **excitation_attrs(irregularity),
+                                   "statistics_from_m": scenario.statistics_start_m},
                                   statistics_from_s=scenario.statistics_from_s)
             first = 0
         else:
@@ -192,10 +227,11 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         raise
     steps = scenario.steps
     bar = tqdm(total=steps, initial=first, disable=not progress, unit="step", mininterval=0.5,
-               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}] {postfix}")
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}{postfix}]")
     started = time.perf_counter()
     done = shown = coupler.steps_done = first
     every = scenario.output_every
+    watch = plausibility.Watch(coupler.static_loads, scenario.speed_m_s)
     _Signals.stepping = True
     try:
         while done < steps:  # in stretches of STRETCH steps
@@ -203,6 +239,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             ends = np.arange(done + 1, done + count + 1)  # the steps' end indices k + 1
             coupler.advance(done, count, (ends % every == 0) | (ends == steps), writer.add)
             done += count
+            watch.check(writer.stats)
             if _Signals.requested:
                 break
             if saver.due():
@@ -213,9 +250,11 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                 bar.set_postfix_str(f"{done * scenario.dt_s * scenario.speed_m_s:.0f} m at "
                                     f"{scenario.speed_m_s * 3.6:.0f} km/h")
         wall = time.perf_counter() - started
-        bar.update(steps - shown)
+        bar.update(done - shown)  # (where it stopped: the last step, or the one a signal stopped after)
+        bar.set_postfix_str(f"{done * scenario.dt_s * scenario.speed_m_s:.0f} m at {scenario.speed_m_s * 3.6:.0f} km/h")
     except BaseException as exc:
         _Signals.stepping = False
+        bar.update(coupler.steps_done - shown)  # (the bar stops where the run did)
         bar.close()
         writer.close(False, note=f"stopped at step {coupler.steps_done + 1} of {steps}: {' '.join(str(exc).split())}")
         if pair:
@@ -234,16 +273,17 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                           f"interrupted ({name}) after step {done} of {steps}: {folder / 'results.h5'} holds "
                           f"every step up to it, marked incomplete; go on with: vtim run --resume {folder}")
     writer.close(True)
+    watch.check(writer.stats)  # (the last rows reached the statistics at the close)
     saver.remove()
     if pair:
         pair.free()
-    result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())
+    if scenario.plots:
+        plot(folder)
+    result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())  # (after the plots)
     result["contact_iterations_per_step"] = coupler.total_iterations / steps
     if resume is not None:
         result["resumed_at_step"] = first
     (folder / "summary.json").write_text(json.dumps(result, indent=2))
-    if scenario.plots:
-        plot(folder)
     return result
 
 

@@ -78,7 +78,10 @@ def test_contact_newton_stops_early_only_with_the_error_within_tolerance(couplin
     hertz, tol = Hertz(), 1e-9
     guess = np.full(4, P0)
     gap = hertz.compression(guess) * np.array([1.0, 1.01, 0.99, 1.02])
-    exact = fsolve(lambda f: f - hertz.force(gap + coupling @ (f - guess)), guess, xtol=1e-15)
+    residual = lambda f: f - hertz.force(gap + coupling @ (f - guess))  # noqa: E731
+    # full_output: fsolve reports (instead of warning) that it stopped at the rounding level
+    exact = fsolve(residual, guess, xtol=1e-15, full_output=True)[0]
+    assert np.max(np.abs(residual(exact))) <= 1e-12 * P0  # the reference is exact to rounding
     iterations = set()
     for distance in np.geomspace(1e-6, 1e-2, 17):
         for sign in (1, -1):

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmu_track.contact import Hertz, contact_step, solve_contact
+from fmu_track.contact import ContactNotConverged, Hertz, contact_step, solve_contact
 
 from ..errors import CouplingError, InterfaceError
 from ..fmus.instance import FmuInstance
@@ -192,6 +192,12 @@ def _accessors(pair: FmuPair) -> dict:
     }
 
 
+NEWTON_HINT = ("likely causes: a parameter in the wrong unit (SI: pad_stiffness in N/m, 6e7, not 60 kN/mm), "
+               "dt_s too large for the contact stiffness (try half), or an explicit run.coupling that diverged "
+               "(jacobi, gauss-seidel: use auto)")
+"""Appended to a contact Newton failure: what usually causes one."""
+
+
 # -- stepping -------------------------------------------------------------------------------------
 class Coupler:
     """Drives one coupled run step by step with the scheme named (:mod:`orchestrator.coupling.schemes`);
@@ -277,7 +283,8 @@ class Coupler:
             self.steps_done = k + 1
             return self.record(x, r, iterations) if record else None
         except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
-            raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}") from exc
+            hint = f"; {NEWTON_HINT}" if isinstance(exc, ContactNotConverged) else ""
+            raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}{hint}") from exc
 
     def advance(self, k: int, count: int, record, sink) -> None:
         """Steps k … k + count − 1 (from t_k to t_{k+count}); what the results need of those

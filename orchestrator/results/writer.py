@@ -54,7 +54,7 @@ class ResultWriter:
         # Rows are appended once and never read back: a small chunk cache keeps memory flat.
         self.file = h5py.File(self.path, "w", rdcc_nbytes=64 * 1024)
         self.file.attrs["complete"] = False
-        self.file.attrs["statistics_from_s"] = statistics_from_s  # where the summary statistics start
+        self.file.attrs["statistics_from_s"] = statistics_from_s  # where the summary statistics start (s)
         for key, value in attrs.items():
             self.file.attrs[key] = json.dumps(value) if isinstance(value, (dict, list)) else value
         self.sets = {}
@@ -111,15 +111,25 @@ def past_preliminary(t: np.ndarray, from_s: float) -> np.ndarray:
 
 class RunningStats:
     """Extremes and sums over the recorded steps from ``from_s`` on (the preliminary stage
-    before it is left out), updated per written block."""
+    before it is left out), updated per written block; and, over every recorded step (the
+    preliminary stage included: a lost contact is never a start-up effect to leave out), the
+    steps without contact per wheelset, the first of them and the largest force."""
 
     def __init__(self, from_s: float = 0.0):
         self.from_s = from_s
         self.f_max, self.f_min = -np.inf, np.inf
+        self.f_max_by_wheelset: np.ndarray | None = None
         self.az_sq, self.az_max, self.az_count = 0.0, 0.0, 0
         self.rail_max = 0.0
+        self.rail_az_sum, self.rail_az_sq, self.rail_az_max, self.rail_az_count = 0.0, 0.0, 0.0, 0
+        self.slab_max: float | None = None  # None: the track has no slab output
+        self.rows_all = 0
+        self.lost: np.ndarray | None = None  # steps without contact, per wheelset
+        self.first_loss: dict | None = None  # {"wheelset": 1-based, "x_m", "t_s"} of the first
+        self.f_peak_all = -np.inf
 
     def update(self, block: dict) -> None:
+        self._contact(block)
         if self.from_s > 0:
             kept = past_preliminary(block["t"], self.from_s)
             if not kept.any():
@@ -128,6 +138,9 @@ class RunningStats:
         force = block["force"]
         self.f_max = max(self.f_max, float(force.max()))
         self.f_min = min(self.f_min, float(force.min()))
+        by_wheelset = force.max(axis=0)
+        self.f_max_by_wheelset = (by_wheelset if self.f_max_by_wheelset is None
+                                  else np.maximum(self.f_max_by_wheelset, by_wheelset))
         az = block["carbody_az"]
         az = az[np.isfinite(az)]
         self.az_sq += float(np.sum(az**2))
@@ -135,3 +148,34 @@ class RunningStats:
         if az.size:
             self.az_max = max(self.az_max, float(np.max(np.abs(az))))
         self.rail_max = max(self.rail_max, float(np.max(block["rail_z"])))
+        rail_az = block["rail_az"]
+        rail_az = rail_az[np.isfinite(rail_az)]
+        if rail_az.size:
+            self.rail_az_sum += float(rail_az.sum())
+            self.rail_az_sq += float(np.sum(rail_az**2))
+            self.rail_az_count += rail_az.size
+            self.rail_az_max = max(self.rail_az_max, float(np.max(np.abs(rail_az))))
+        slab = block["slab_z"]
+        if np.isfinite(slab).any():
+            peak = float(np.nanmax(slab))
+            self.slab_max = peak if self.slab_max is None else max(self.slab_max, peak)
+
+    def _contact(self, block: dict) -> None:
+        """Steps without contact (force <= 0) per wheelset and the first of them."""
+        force = block["force"]
+        self.rows_all += force.shape[0]
+        self.f_peak_all = max(self.f_peak_all, float(force.max()))
+        off = force <= 0.0
+        counts = off.sum(axis=0)
+        self.lost = counts if self.lost is None else self.lost + counts
+        if self.first_loss is None and off.any():
+            row, wheelset = np.argwhere(off)[0]
+            self.first_loss = {"wheelset": int(wheelset) + 1, "x_m": float(block["x"][row, wheelset]),
+                               "t_s": float(block["t"][row])}
+
+    @property
+    def contact_loss_fraction(self) -> list[float]:
+        """Per wheelset, the part of the recorded steps without contact (0 to 1)."""
+        if self.lost is None or not self.rows_all:
+            return []
+        return [float(v) / self.rows_all for v in self.lost]

@@ -534,7 +534,7 @@ def undamped_energy_history(dt: float, duration: float, wheelset_velocity: float
                                 irregularity={"type": "none"}, vehicle_parameters={"c_p": 0.0, "c_s": 0.0},
                                 track_parameters=UNDAMPED_TRACK)
     hertz = Hertz(scenario.wheel_radius_m)
-    vehicle, track = _monolithic_cores(scenario)
+    (vehicle, track), _ = _monolithic_cores(scenario)
     coupler = Coupler("monolithic", hertz, none(), dt, cores=(vehicle, track))
     state = vehicle.get_state()
     state["v"] = wheelset_velocity * vehicle.S[0]
