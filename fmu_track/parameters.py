@@ -11,7 +11,7 @@ k_ss = 1.0e7 N/m and damper c_ss = 1.0e4 N·s/m; first fastener half a spacing a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 
 class ParameterError(ValueError):
@@ -44,34 +44,67 @@ def _is_multiple(length: float, unit: float, rel: float = 1e-9) -> bool:
     return abs(ratio - round(ratio)) <= rel * max(1.0, ratio) and round(ratio) >= 1
 
 
+def _p(default, unit: str, basis: str, allowed: str, description: str):
+    """A parameter field: its default, and in its metadata the unit ("" for true/false, "1" for
+    a pure number), the basis (per rail, per fastener, ...), the allowed values and a
+    description. docs/scenario.md's table and the FMU's unit attributes come from these
+    (:func:`parameter_table`)."""
+    return field(default=default, metadata={"unit": unit, "basis": basis, "allowed": allowed,
+                                            "description": description})
+
+
 @dataclass(frozen=True)
 class TrackParams:
     """Physical slab-track parameters (defaults: paper Table 1 plus the assumptions above)."""
 
-    rail_E: float = 2.1e11  # N/m²
-    rail_I: float = 3.09e-5  # m⁴, per rail
-    rail_mass: float = 60.8  # kg/m, per rail
-    fastener_spacing: float = 0.65  # m
-    pad_stiffness: float = 60e6  # N/m, per rail per fastener
-    pad_damping: float = 75e3  # N·s/m, per rail per fastener
-    slab_pitch: float = 6.5  # m, slab length including its share of the joint gap
-    slab_E: float = 3.5e10  # N/m²
-    slab_I: float = 6.69e-4  # m⁴
-    slab_mass: float = 2500.0  # kg/m
-    mortar_stiffness: float = 1250e6  # N/m² (per m of track)
-    mortar_damping: float = 83e3  # N·s/m²
-    csl_E: float = 4.2e10  # N/m²
-    csl_I: float = 3.2e-3  # m⁴
-    csl_mass: float = 2500.0  # kg/m
-    subgrade_stiffness: float = 60e6  # N/m²
-    subgrade_damping: float = 90e3  # N·s/m²
-    joint_gap: float = 0.07  # m
-    joint_stiffness: float = 1.0e7  # N/m, shear spring k_ss across a slab joint
-    joint_damping: float = 1.0e4  # N·s/m, c_ss
-    joint_bending_stiffness: float = 0.0  # N·m/rad across a joint (0: the paper's shear-only joint)
-    fastener_offset: float = 0.325  # m, first fastener after a slab joint
-    continuous_slab: bool = False  # True: the traditional model, one continuous slab beam
-    rigid_slab: bool = False  # True: rail on pads fixed to rigid ground (verification)
+    rail_E: float = _p(2.1e11, "N/m2", "per rail", "> 0",
+                "Young's modulus of the rail")
+    rail_I: float = _p(3.09e-5, "m4", "per rail", "> 0",
+                "second moment of area of the rail")
+    rail_mass: float = _p(60.8, "kg/m", "per rail", "> 0",
+                "rail mass per metre")
+    fastener_spacing: float = _p(0.65, "m", "along the track", "> 0",
+                "distance between fasteners")
+    pad_stiffness: float = _p(60e6, "N/m", "per rail per fastener", "> 0",
+                "rail pad stiffness")
+    pad_damping: float = _p(75e3, "N.s/m", "per rail per fastener", ">= 0",
+                "rail pad damping")
+    slab_pitch: float = _p(6.5, "m", "along the track", "a whole number of fastener_spacing",
+                "slab length including its share of the joint gap")
+    slab_E: float = _p(3.5e10, "N/m2", "whole slab", "> 0",
+                "Young's modulus of the slab")
+    slab_I: float = _p(6.69e-4, "m4", "whole slab", "> 0",
+                "second moment of area of the slab")
+    slab_mass: float = _p(2500.0, "kg/m", "whole slab", "> 0",
+                "slab mass per metre")
+    mortar_stiffness: float = _p(1250e6, "N/m2", "per metre of track", "> 0",
+                "CA mortar stiffness")
+    mortar_damping: float = _p(83e3, "N.s/m2", "per metre of track", ">= 0",
+                "CA mortar damping")
+    csl_E: float = _p(4.2e10, "N/m2", "whole layer", "> 0",
+                "Young's modulus of the concrete support layer (CSL)")
+    csl_I: float = _p(3.2e-3, "m4", "whole layer", "> 0",
+                "second moment of area of the CSL")
+    csl_mass: float = _p(2500.0, "kg/m", "whole layer", "> 0",
+                "CSL mass per metre")
+    subgrade_stiffness: float = _p(60e6, "N/m2", "per metre of track", "> 0",
+                "subgrade stiffness under the CSL")
+    subgrade_damping: float = _p(90e3, "N.s/m2", "per metre of track", ">= 0",
+                "subgrade damping under the CSL")
+    joint_gap: float = _p(0.07, "m", "per joint", ">= 0, < 2 fastener_offset",
+                "gap between two slabs")
+    joint_stiffness: float = _p(1.0e7, "N/m", "per joint", ">= 0",
+                "shear spring k_ss across a slab joint")
+    joint_damping: float = _p(1.0e4, "N.s/m", "per joint", ">= 0",
+                "shear damper c_ss across a slab joint")
+    joint_bending_stiffness: float = _p(0.0, "N.m/rad", "per joint", ">= 0",
+                "rotational spring across a slab joint (0: shear only, the paper's)")
+    fastener_offset: float = _p(0.325, "m", "from a slab joint", "> 0, < fastener_spacing",
+                "position of the first fastener after a slab joint")
+    continuous_slab: bool = _p(False, "", "", "true or false",
+                "true: one continuous slab beam (the traditional model)")
+    rigid_slab: bool = _p(False, "", "", "true or false",
+                "true: rail on pads fixed to rigid ground (verification)")
 
     def __post_init__(self):
         _positive(
@@ -111,8 +144,10 @@ class MeshParams:
     1 is the paper's Newmark average acceleration (no numerical damping), below 1 the
     generalised-α scheme of Chung & Hulbert (1993) with that ρ∞ (fmu_track.newmark)."""
 
-    element_length: float = 0.325  # m
-    rho_infinity: float = 0.8  # ρ∞ in [0, 1]; 1: the paper's Newmark average acceleration (docs/model.md)
+    element_length: float = _p(0.325, "m", "along the track", "divides fastener_spacing and fastener_offset",
+                "beam element length")
+    rho_infinity: float = _p(0.8, "1", "", "[0, 1]",
+                "spectral radius at infinite frequency of the time integrator (1: Newmark average acceleration)")
 
     @property
     def newmark(self) -> bool:
@@ -156,13 +191,20 @@ class WindowParams:
     high-frequency noise into the rail acceleration (σ 5× the fixed track's, docs/model.md).
     """
 
-    cycle_length: float = 6.5  # m (N)
-    buffer_length: float = 26.0  # m (L), converged to 0.1 % (tests/test_track.py)
-    cyclic: bool = True
-    fixed_track_length: float = 0.0  # m, only used when cyclic is False
-    absorbing_fraction: float = 0.75  # damping zone at each window end, as a part of L (0: none)
-    absorbing_damping: float = 3e5  # N·s/m² on the rail at the very ends, quadratic ramp inwards
-    absorbing_by_mass: bool = True  # slab and CSL dashpots × their mass per metre / the rail's (docs/model.md)
+    cycle_length: float = _p(6.5, "m", "along the track", "a whole number of slab_pitch",
+                "distance the window shifts by (CCM, N)")
+    buffer_length: float = _p(26.0, "m", "along the track", "> 0",
+                "track kept behind the last and ahead of the first contact (CCM, L)")
+    cyclic: bool = _p(True, "", "", "true or false",
+                "true: the CCM moving window; false: a fixed track")
+    fixed_track_length: float = _p(0.0, "m", "along the track", "> 0 when cyclic is false",
+                "length of the fixed track (cyclic = false)")
+    absorbing_fraction: float = _p(0.75, "1", "of buffer_length", "[0, 1)",
+                "length of the absorbing zone at each window end")
+    absorbing_damping: float = _p(3e5, "N.s/m2", "per metre of rail, at the window ends", ">= 0",
+                "damping to ground at the very window ends, ramped inwards")
+    absorbing_by_mass: bool = _p(True, "", "", "true or false",
+                "true: slab and CSL end dashpots scaled by their mass per metre over the rail's")
 
     @property
     def absorbing_length(self) -> float:
@@ -191,3 +233,12 @@ class WindowParams:
 def field_names(cls) -> list[str]:
     """Names of a parameter dataclass's fields, in declaration order."""
     return [f.name for f in fields(cls)]
+
+
+PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
+"""The classes whose fields are the track FMU's parameters, in the FMU's order."""
+
+
+def parameter_table(classes=PARAMETER_CLASSES) -> dict[str, dict]:
+    """{name: {default, unit, basis, allowed, description}} of every field of ``classes``."""
+    return {f.name: {"default": f.default, **f.metadata} for cls in classes for f in fields(cls)}

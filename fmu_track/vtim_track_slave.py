@@ -23,10 +23,9 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 from fmu_track.model import SlabTrack
-from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+from fmu_track.parameters import PARAMETER_CLASSES, MeshParams, TrackParams, WindowParams
 from fmu_track.threads import keep_thread_state
 
-PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 OUTPUTS = SlabTrack.RESPONSES  # per contact: z, vz, az, slab_z, csl_z
 RAIL, ALL = 1, 2  # how much of the output table a read needs: rail z, vz, az (one compiled call makes all three); all
 

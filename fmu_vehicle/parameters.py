@@ -48,11 +48,12 @@ def _whole(name: str, value, minimum: int) -> int:
     return int(value)
 
 
-_UNITS = {
-    "M_c": "kg", "M_t": "kg", "M_w": "kg", "J_c": "kg*m^2", "J_t": "kg*m^2",
-    "k_p": "N/m", "c_p": "N*s/m", "k_s": "N/m", "c_s": "N*s/m",
-    "l_c": "m", "l_t": "m", "wheel_radius": "m", "g": "m/s^2",
-}
+def _p(default, unit: str, basis: str, allowed: str, description: str):
+    """A parameter field: its default, and in its metadata the unit, the basis (per wheelset,
+    per bogie, ...), the allowed values and a description. docs/scenario.md's table and the
+    FMUs' unit attributes come from these (:func:`parameter_table`)."""
+    return field(default=default, metadata={"unit": unit, "basis": basis, "allowed": allowed,
+                                            "description": description})
 _DAMPINGS = {"c_p", "c_s"}  # zero is allowed (an undamped suspension); all else must be > 0
 
 
@@ -64,25 +65,25 @@ class CarParams:
     ``k_p``/``c_p`` are per wheelset, ``k_s``/``c_s`` per bogie, both sides lumped.
     """
 
-    M_c: float = 31994.0
-    M_t: float = 3333.0
-    M_w: float = 1650.0
-    J_c: float = 2.1e6
-    J_t: float = 3.2e3
-    k_p: float = 2.36e6
-    c_p: float = 8.0e4
-    k_s: float = 0.8e6
-    c_s: float = 1.0e5
-    l_c: float = 8.75
-    l_t: float = 1.25
-    wheel_radius: float = 0.43
-    g: float = 9.81
+    M_c: float = _p(31994.0, "kg", "whole car body", "> 0", "car-body mass")
+    M_t: float = _p(3333.0, "kg", "per bogie", "> 0", "bogie mass")
+    M_w: float = _p(1650.0, "kg", "per wheelset", "> 0", "wheelset mass")
+    J_c: float = _p(2.1e6, "kg.m2", "whole car body", "> 0", "car-body pitch inertia")
+    J_t: float = _p(3.2e3, "kg.m2", "per bogie", "> 0", "bogie pitch inertia")
+    k_p: float = _p(2.36e6, "N/m", "per wheelset, both sides", "> 0", "primary suspension stiffness")
+    c_p: float = _p(8.0e4, "N.s/m", "per wheelset, both sides", ">= 0", "primary suspension damping")
+    k_s: float = _p(0.8e6, "N/m", "per bogie, both sides", "> 0", "secondary suspension stiffness")
+    c_s: float = _p(1.0e5, "N.s/m", "per bogie, both sides", ">= 0", "secondary suspension damping")
+    l_c: float = _p(8.75, "m", "", "> l_t", "half the distance between the bogie centres")
+    l_t: float = _p(1.25, "m", "", "> 0", "half the bogie wheelbase")
+    wheel_radius: float = _p(0.43, "m", "", "> 0", "wheel radius (carried for the Hertz constant)")
+    g: float = _p(9.81, "m/s2", "", "> 0", "gravitational acceleration")
 
     def __post_init__(self):
         for f in fields(self):
             value = getattr(self, f.name)
             check = _non_negative if f.name in _DAMPINGS else _positive
-            object.__setattr__(self, f.name, check(f.name, value, _UNITS[f.name]))
+            object.__setattr__(self, f.name, check(f.name, value, f.metadata["unit"]))
         if self.l_t >= self.l_c:
             raise ValueError(
                 f"l_t = {self.l_t!r} m is not allowed with l_c = {self.l_c!r} m; the half wheelbase "
@@ -106,7 +107,7 @@ class TrainParams:
 
     car: CarParams = field(default_factory=CarParams)
     n_cars: int = 3
-    car_length: float = 25.0
+    car_length: float = _p(25.0, "m", "", "> 2 (l_c + l_t)", "distance between the centres of neighbouring cars")
 
     def __post_init__(self):
         if not isinstance(self.car, CarParams):
@@ -150,7 +151,7 @@ class MovingLoadParams:
 
     loads: tuple[float, ...] = (CarParams().static_wheelset_load,) * 4
     spacings: tuple[float, ...] = default_load_spacings(4)
-    c_soft: float = 1.0e-3
+    c_soft: float = _p(1.0e-3, "m/N", "per load", "> 0", "compliance of the massless points that carry the loads")
 
     def __post_init__(self):
         loads = tuple(_positive(f"load[{i + 1}]", p, "N") for i, p in enumerate(self.loads))
@@ -179,9 +180,31 @@ class MovingLoadParams:
 class Motion:
     """Where the vehicle starts and how fast it runs (constant speed)."""
 
-    speed: float = PAPER_SPEED
-    x_start: float = 0.0
+    speed: float = _p(PAPER_SPEED, "m/s", "", ">= 0", "running speed (set from run.speed_kmh or run.speed_m_s)")
+    x_start: float = _p(0.0, "m", "", "finite", "position of wheelset 1 at t = 0 (set from run.x_start_m)")
 
     def __post_init__(self):
         object.__setattr__(self, "speed", _non_negative("speed", self.speed, "m/s"))
         object.__setattr__(self, "x_start", _finite("x_start", self.x_start))
+
+
+LOAD = {"default": CarParams().static_wheelset_load, "unit": "N", "basis": "per wheelset (two wheels)",
+        "allowed": "> 0", "description": "moving load i (vehicle moving-loads: load[i])"}
+SPACING = {"default": None, "unit": "m", "basis": "", "allowed": "> 0",
+           "description": "distance from load i to load i + 1 (vehicle moving-loads: spacing[i]; default the car's pattern)"}
+
+
+def parameter_table(model: str = "car") -> dict[str, dict]:
+    """{name: {default, unit, basis, allowed, description}} of the parameters of the built-in
+    vehicle ``model`` (car, train, moving-loads), as its FMU names them (``load[i]``: one entry
+    per kind)."""
+    def table(cls, names=None):
+        return {f.name: {"default": f.default, **f.metadata} for f in fields(cls) if names is None or f.name in names}
+
+    motion = table(Motion)
+    if model == "moving-loads":
+        return {"load[i]": LOAD, "spacing[i]": SPACING, **table(MovingLoadParams, {"c_soft"}), **motion}
+    car = table(CarParams)
+    if model == "train":
+        return {**car, **table(TrainParams, {"car_length"}), **motion}
+    return {**car, **motion}

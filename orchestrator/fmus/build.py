@@ -4,14 +4,19 @@ Each shipped FMU is a slave script inside its own package (``fmu_track`` or ``fm
 the FMU bundles that package only, never the other one (both FMUs run in the master's
 interpreter and share ``sys.modules``, so every slave script has a unique module name).
 
-pythonfmu leaves two gaps that ``fmpy validate`` rejects, which :func:`build_fmu` closes by
-post-processing ``modelDescription.xml``: calculated parameters (``n_contacts``,
-``n_wheelsets``) must be listed in ``ModelStructure/InitialUnknowns``.
+pythonfmu leaves gaps that :func:`build_fmu` closes by post-processing ``modelDescription.xml``:
+calculated parameters (``n_contacts``, ``n_wheelsets``) must be listed in
+``ModelStructure/InitialUnknowns`` (or ``fmpy validate`` rejects the FMU), and pythonfmu's
+``Real`` has no ``unit``: every variable gets its unit and description from its package's
+``variables.table()`` (the parameters' from their dataclass fields), and the units used are
+declared in ``UnitDefinitions`` with their SI base units.
 """
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
+import re
 import os
 import shutil
 import tempfile
@@ -61,9 +66,67 @@ def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
     return merged
 
 
-def _patch_model_description(xml_text: bytes) -> bytes:
-    """List calculated parameters under ModelStructure/InitialUnknowns (FMI 2.0 §2.2.8)."""
+BASE_UNITS = {  # unit -> exponents of the SI base units (FMI 2.0 §2.2.2, BaseUnit)
+    "1": {}, "m": {"m": 1}, "kg": {"kg": 1}, "s": {"s": 1}, "rad": {"rad": 1}, "m4": {"m": 4},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+    "N/m2": {"kg": 1, "m": -1, "s": -2}, "N.s/m2": {"kg": 1, "m": -1, "s": -1}, "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "kg/m": {"kg": 1, "m": -1}, "kg.m2": {"kg": 1, "m": 2}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2},
+    "m/N": {"kg": -1, "s": 2},
+}
+
+PYTHONFMU_VARIABLES = {  # pythonfmu's own logging switches
+    "logAll": "pythonfmu: log every message", "logStatusWarning": "pythonfmu: log warnings",
+    "logStatusDiscard": "pythonfmu: log discards", "logStatusError": "pythonfmu: log errors",
+    "logStatusFatal": "pythonfmu: log fatal errors",
+}
+
+_INDEX = re.compile(r"\[\d+\]")
+
+
+def index_pattern(name: str) -> str:
+    """A variable name with its indices as ``[i]``, then ``[k]``: ``contact[2].compliance[3]`` →
+    ``contact[i].compliance[k]`` (the keys of the packages' ``variables.table()``)."""
+    marks = iter(("[i]", "[k]"))
+    return _INDEX.sub(lambda m: next(marks, "[k]"), name)
+
+
+def variable_table(package: str) -> dict[str, tuple[str, str]]:
+    """{name or pattern: (unit, description)} of an FMU package's variables."""
+    table = importlib.import_module(f"{package}.variables").table()
+    return {**{name: ("", text) for name, text in PYTHONFMU_VARIABLES.items()}, **table}
+
+
+def _describe_variables(root: ET.Element, table: dict[str, tuple[str, str]]) -> None:
+    """Each variable's description and (Reals) unit from ``table``; the units declared."""
+    used = set()
+    for var in root.find("ModelVariables"):
+        name = var.get("name")
+        entry = table.get(name) or table.get(index_pattern(name))
+        if entry is None:
+            raise BuildError(f"FMU variable {name!r} has no unit and description in the package's variables.table()")
+        unit, text = entry
+        var.set("description", text)
+        real = var.find("Real")
+        if unit and real is not None:
+            if unit not in BASE_UNITS:
+                raise BuildError(f"unit {unit!r} of FMU variable {name!r} is not in BASE_UNITS")
+            real.set("unit", unit)
+            used.add(unit)
+    if used:
+        definitions = ET.Element("UnitDefinitions")
+        for unit in sorted(used):
+            ET.SubElement(ET.SubElement(definitions, "Unit", name=unit), "BaseUnit",
+                          {k: str(v) for k, v in BASE_UNITS[unit].items()})
+        after = [i for i, child in enumerate(root) if child.tag in ("ModelExchange", "CoSimulation")]
+        root.insert(max(after) + 1 if after else 0, definitions)
+
+
+def _patch_model_description(xml_text: bytes, table: dict[str, tuple[str, str]] | None = None) -> bytes:
+    """List calculated parameters under ModelStructure/InitialUnknowns (FMI 2.0 §2.2.8); give
+    every variable its unit and description from ``table`` (:func:`variable_table`)."""
     root = ET.fromstring(xml_text)
+    if table is not None:
+        _describe_variables(root, table)
     variables = root.find("ModelVariables")
     calculated = [
         str(index + 1)
@@ -132,7 +195,7 @@ def build_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
                     continue
                 data = src.read(item.filename)
                 if item.filename == "modelDescription.xml":
-                    data = description = _patch_model_description(data)
+                    data = description = _patch_model_description(data, variable_table(shipped.package))
                 out.writestr(item, data)
             if not any(n.startswith("binaries/") for n in src.namelist()):
                 _add_wrapper_binaries(out, ET.fromstring(description))
@@ -149,6 +212,7 @@ def source_digest(name: str, options: dict[str, int]) -> str:
     """Hash of everything an FMU is built from: its package's sources and build options."""
     shipped = SHIPPED[name]
     digest = hashlib.sha256(json.dumps([name, sorted(options.items())]).encode())
+    digest.update(Path(__file__).read_bytes())  # (this module post-processes the model description)
     for path in sorted(p for p in shipped.package_dir.rglob("*") if p.suffix in (".py", ".c", ".h")):  # .c, .h: compiled kernels
         digest.update(path.relative_to(shipped.package_dir).as_posix().encode())
         digest.update(path.read_bytes())
