@@ -33,6 +33,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="vtim",
         description="Vehicle–slab track interaction as an FMI 2.0 co-simulation (Xu, Chen & Zhai 2017).",
     )
+    parser.add_argument("--version", action="version", version=f"vtim {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario (default: the paper's car and track at 350 km/h over 1 km)",
                          description="Run a coupled simulation and write results.h5, summary.json and plots "
@@ -42,7 +43,10 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     run.add_argument("--distance", type=float, help="override run.distance_m")
     run.add_argument("--coupling", help="override run.coupling (auto, feedthrough, rollback, jacobi, gauss-seidel, "
                                         "monolithic; auto: the best scheme the two FMUs support)")
-    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="settings",
+                     help="override a scenario key, typed as in TOML and checked like the file, e.g. "
+                          "--set run.speed_kmh=300 --set track.parameters.pad_stiffness=6e7 (repeatable)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar (for logs and batch jobs)")
     run.add_argument("--resume", metavar="DIR", help="go on with the interrupted or killed run in DIR from its last "
                                                      "checkpoint (bit-identical to an uninterrupted run)")
     run.add_argument("--checkpoint-every", type=float, metavar="SECONDS", default=None,
@@ -88,14 +92,15 @@ def _run(args) -> int:
     every = every or None
     if args.resume:
         given = [name for name, value in (("SCENARIO", args.scenario), ("--out", args.out), ("--distance", args.distance),
-                                          ("--coupling", args.coupling), ("--max-steps", args.max_steps)) if value is not None]
+                                          ("--coupling", args.coupling), ("--max-steps", args.max_steps),
+                                          ("--set", args.settings or None)) if value is not None]
         if given:
             raise ScenarioError(f"--resume {args.resume} takes the run's own scenario and folder; drop {', '.join(given)}")
         result = resume(Path(args.resume), progress=not args.no_progress, checkpoint_s=every)
         print(json.dumps(result, indent=2))
         print(f"results in {args.resume}/")
         return _late_signal(Path(args.resume))
-    scenario = from_toml(args.scenario) if args.scenario else Scenario()
+    scenario = _scenario(args.scenario, args.settings)
     overrides = {}
     if args.distance is not None:
         if scenario.duration_s is not None:
@@ -116,6 +121,24 @@ def _run(args) -> int:
     print(json.dumps(result, indent=2))
     print(f"results in {folder}/")
     return _late_signal(folder)
+
+
+def _scenario(path: str | None, settings: list[str]):
+    """The scenario file (or the built-in default) with the ``--set`` overrides."""
+    from .scenario import Scenario, apply_settings, from_dict, from_toml
+
+    if path:
+        return from_toml(path, settings)
+    return from_dict(apply_settings({}, settings), source="--set") if settings else Scenario()
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("vtim")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
 
 
 def _late_signal(folder: Path) -> int:
@@ -145,6 +168,7 @@ def _warning(message, category, filename, lineno, file=None, line=None) -> None:
 
 
 def _build(args) -> int:
+    from .errors import BuildError
     from .fmus.build import SHIPPED, build_fmu
 
     options = {"track": {"n_contacts": args.n_contacts}, "train": {"n_cars": args.n_cars},
@@ -155,6 +179,16 @@ def _build(args) -> int:
         if "track" not in names:
             raise ValueError("--contact hertz is a variant of the track: vtim build track --contact hertz")
         names = ["track-contact" if name == "track" else name for name in names]
+    unknown = [name for name in names if name not in SHIPPED]
+    if unknown:
+        raise BuildError(f"unknown FMU {unknown[0]!r}; the shipped FMUs are {', '.join(SHIPPED)}")
+    for option in ("n_contacts", "n_cars", "n_loads"):
+        owners = [name for name in names if option in SHIPPED[name].options]
+        if getattr(args, option) is not None and not owners:
+            flag = "--" + option.replace("_", "-")
+            has = [name for name, fmu in SHIPPED.items() if option in fmu.options and name != "track-contact"]
+            raise BuildError(f"{flag} {getattr(args, option)} is not allowed for {', '.join(names)}: it is a build "
+                             f"option of {' and '.join(has)} only")
     for name in names:
         chosen = {k: v for k, v in options.get(name, {}).items() if v is not None}
         print(build_fmu(name, args.dest, **chosen))

@@ -212,9 +212,10 @@ def _show(value) -> str:
     return repr(value)
 
 
-def from_toml(path: str | Path) -> Scenario:
+def from_toml(path: str | Path, settings: list[str] = ()) -> Scenario:
     """Read a scenario file; errors name the file and the offending key. Relative paths in it
-    (irregularity.path, vehicle.model and track.fmu as files) are taken from the file's folder."""
+    (irregularity.path, vehicle.model and track.fmu as files) are taken from the file's folder.
+    ``settings``: ``section.key=value`` overrides (:func:`apply_settings`), checked as the file."""
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -230,7 +231,45 @@ def from_toml(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario file {path} is not valid TOML: {exc}") from None
-    return from_dict(data, source=str(path), base=path.parent)
+    source = f"{path} with --set" if settings else str(path)
+    return from_dict(apply_settings(data, settings), source=source, base=path.parent)
+
+
+def parse_setting(setting: str) -> tuple[list[str], object]:
+    """``section.key=value`` (``--set``) as (the key's path, the value typed as in TOML: 300 an
+    integer, 6e7 a float, true a boolean, [1, 2] an array, "text" or a bare word a string)."""
+    key, sep, text = setting.partition("=")
+    path = key.strip().split(".")
+    if not sep or len(path) < 2 or not all(path):
+        raise ScenarioError(f"--set {setting} is not allowed: write section.key=value, e.g. --set run.speed_kmh=300")
+    try:
+        value = tomllib.loads(f"value = {text.strip()}")["value"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()  # a bare word: the string it spells (run.coupling=jacobi)
+    return path, value
+
+
+def apply_settings(data: dict, settings: list[str]) -> dict:
+    """``data`` (a parsed scenario) with each ``section.key=value`` of ``settings`` set in it; a
+    setting replaces the other spelling of the same thing (run.speed_kmh and run.speed_m_s,
+    run.distance_m and run.duration_s). Keys are checked afterwards by :func:`from_dict`."""
+    import copy
+
+    data = copy.deepcopy(data)
+    for setting in settings:
+        path, value = parse_setting(setting)
+        table = data
+        for depth, part in enumerate(path[:-1]):
+            table = table.setdefault(part, {})
+            if not isinstance(table, dict):
+                raise ScenarioError(f"--set {setting} is not allowed: {'.'.join(path[:depth + 1])} is not a table")
+        table[path[-1]] = value
+        for pair in _CONFLICTS:
+            dotted = ".".join(path)
+            if dotted in pair:
+                other = pair[1 - pair.index(dotted)].split(".")
+                data.get(other[0], {}).pop(other[1], None)
+    return data
 
 
 def _relative_to(base: Path | None, value: str) -> str:
