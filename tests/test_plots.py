@@ -30,17 +30,18 @@ def dip_run(tmp_path_factory):
 
 def test_every_axis_label_carries_a_physical_unit(dip_run):
     _, _, folder = dip_run
-    assert {p.name for p in folder.glob("*.png")} == {
-        "wheel_rail_force.png", "carbody_acceleration.png", "rail_displacement.png"}
+    names = {"wheel_rail_force", "carbody_acceleration", "rail_displacement", "rail_acceleration",
+             "slab_displacement", "irregularity"}
+    assert {p.name for p in folder.glob("*.png")} == {f"{name}.png" for name in names}
     figs = figures(folder)
-    assert set(figs) == {"wheel_rail_force", "carbody_acceleration", "rail_displacement"}
+    assert set(figs) == names
     for name, fig in figs.items():
         for ax in fig.axes:
             for label in (ax.get_xlabel(), ax.get_ylabel()):
                 assert UNIT.search(label), f"{name}: {label!r} has no [unit]"
                 assert "unit" not in label, f"{name}: {label!r}"
-        psd_label = fig.axes[1].get_ylabel()
-        assert re.search(r"\[(kN²|\(m/s²\)²|mm²)/Hz\]", psd_label), psd_label
+        psd_label = fig.axes[-1].get_ylabel()
+        assert re.search(r"\[((kN²|\(m/s²\)²|mm²)/Hz|m²/\(1/m\))\]", psd_label), (name, psd_label)
         assert "when moving" not in fig.axes[0].get_xlabel()
 
 
@@ -48,7 +49,7 @@ def test_psd_of_a_300_m_run_resolves_the_car_body_bounce(dip_run):
     """The car-body acceleration PSD the plot shows has a peak within ±0.15 Hz of the 1.07 Hz
     bounce (vehicle eigenvalues; MODEL.md §3), from the 1.9 s the statistics keep."""
     _, _, folder = dip_run
-    ax = figures(folder)["carbody_acceleration"].axes[1]
+    ax = figures(folder)["carbody_acceleration"].axes[-1]
     f, p = ax.get_lines()[0].get_xydata().T
     peaks = [f[i] for i in range(1, f.size - 1) if p[i] > p[i - 1] and p[i] >= p[i + 1] and f[i] < 5.0]
     assert any(abs(fp - 1.07) <= 0.15 for fp in peaks), peaks
@@ -58,7 +59,7 @@ def test_psd_of_a_300_m_run_resolves_the_car_body_bounce(dip_run):
 def test_psd_marks_the_excitation_band_edge_and_the_fastener_passing(tmp_path):
     scenario = Scenario(distance_m=30.0, coupling="monolithic", statistics_from_m=5.0)
     run(scenario, tmp_path / "run", progress=False)
-    ax = figures(tmp_path / "run")["wheel_rail_force"].axes[1]
+    ax = figures(tmp_path / "run")["wheel_rail_force"].axes[-1]
     labels = [line.get_label() for line in ax.get_lines()]
     v = scenario.speed_m_s
     assert f"excitation band edge v/λ_min = {v / 2.0:.4g} Hz" in labels
@@ -71,7 +72,7 @@ def test_fixed_point_plots_say_the_vehicle_stands(tmp_path):
     run(scenario, tmp_path / "fpe", progress=False)
     fig = figures(tmp_path / "fpe")["carbody_acceleration"]
     assert "standing" in fig.axes[0].get_xlabel() and UNIT.search(fig.axes[0].get_xlabel())
-    labels = [line.get_label() for line in fig.axes[1].get_lines()]
+    labels = [line.get_label() for line in fig.axes[-1].get_lines()]
     assert not any("fastener" in label for label in labels)  # nothing passes fasteners at rest
 
 
@@ -117,3 +118,27 @@ def test_envelope_keeps_every_runs_extremes_in_order():
     assert 9.0 in ye
     short = np.arange(10.0)
     assert envelope(short, short, bins=500)[1] is short
+
+
+def test_force_is_drawn_per_wheel_and_the_psds_are_trimmed(dip_run):
+    """The force trace is half the wheelset force of results.h5 (per wheel, said in the title);
+    each PSD line has neither its edge bins nor repeated values (no staircase), and its y axis
+    spans at most 6 decades below the peak (with the margins: a factor 6 more)."""
+    import h5py
+
+    _, _, folder = dip_run
+    figs = figures(folder)
+    with h5py.File(folder / "results.h5") as f:
+        per_wheel_kN = f["force"][:, 0] / 2 / 1e3
+    top = figs["wheel_rail_force"].axes[0]
+    assert "per wheel" in top.get_title()
+    assert top.get_lines()[0].get_ydata().max() == pytest.approx(per_wheel_kN.max(), rel=1e-12)
+    for name, fig in figs.items():
+        ax = fig.axes[-1]
+        psd = ax.get_lines()[0].get_ydata()
+        assert np.all(np.diff(psd) != 0), name
+        low, high = ax.get_ylim()
+        assert high / low <= 6 * 10**6 * (1 + 1e-9), name
+        fig.draw_without_rendering()  # (tick labels are made at a draw)
+        texts = [label.get_text() for label in ax.get_yticklabels() if label.get_text()]
+        assert texts and all(text.startswith("$\\mathdefault{10^{") for text in texts), (name, texts)

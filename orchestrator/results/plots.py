@@ -1,5 +1,6 @@
-"""The plots of a run (``vtim run``): force, car-body acceleration and rail displacement, each
-as a trace and a smoothed PSD, read back from ``results.h5``."""
+"""The plots of a run (``vtim run``): force per wheel, car-body acceleration, rail displacement
+and acceleration, slab displacement and the irregularity, each as a trace, a zoomed stretch and
+a smoothed PSD, read back from ``results.h5`` (docs/results.md)."""
 from __future__ import annotations
 
 import json
@@ -11,14 +12,23 @@ import numpy as np
 from .writer import past_preliminary
 
 PSD_FRACTION = 6  # PSDs in the plots: 1/6-octave smoothing (statistics.fractional_octave_psd)
+PSD_DECADES = 6  # a PSD's y axis reaches this many decades below its peak, no further
+ZOOM_M = 20.0  # the middle panel: this stretch of track after the statistics start, drawn in full
 
 PLOT_BINS = 1500  # line plots: the min and max of each of this many runs of points (envelope)
 SERIES = {
     # file name: (dataset, wheelset column or None, quantity, unit, factor SI → unit)
-    "wheel_rail_force": ("force", 0, "wheel–rail force, wheelset 1", "kN", 1e-3),
+    "wheel_rail_force": ("force", 0, "wheel–rail force per wheel (half the wheelset's), wheelset 1", "kN", 0.5e-3),
     "carbody_acceleration": ("carbody_az", None, "car-body vertical acceleration", "m/s²", 1.0),
-    "rail_displacement": ("rail_z", 0, "rail displacement under wheelset 1", "mm", 1e3),
+    "rail_displacement": ("rail_z", 0, "rail displacement under wheelset 1, downward", "mm", 1e3),
+    "rail_acceleration": ("rail_az", 0, "rail acceleration under the moving wheelset 1, downward", "m/s²", 1.0),
+    "slab_displacement": ("slab_z", 0, "slab displacement under wheelset 1, downward", "mm", 1e3),
+    "irregularity": ("irregularity", 0, "rail irregularity under wheelset 1, downward", "mm", 1e3),
 }
+P2_BAND_HZ = (60.0, 75.0)
+"""The P2 resonance (the wheelset bouncing on the track) of the built-in car on the built-in track,
+where its force PSD peaks under short-wave excitation (examples/paper-fig8.toml). Marked on the
+force and rail PSDs when the excitation band reaches it."""
 
 
 def _squared(unit: str) -> str:
@@ -68,18 +78,43 @@ def envelope(x: np.ndarray, y: np.ndarray, bins: int = PLOT_BINS) -> tuple[np.nd
     return x[keep], y[keep]
 
 
+def _psd_line(values: np.ndarray, fs: float, band: tuple[float, float]):
+    """(f, P) of the 1/6-octave PSD as drawn: the first and last bins (half outside the band)
+    dropped, and repeats of one value (bands too narrow to hold a second periodogram line)
+    kept once, so that no staircase is drawn."""
+    freq, psd, _ = response_psd(values, fs, band)
+    freq, psd = freq[1:-1], psd[1:-1]
+    keep = np.concatenate([[True], np.diff(psd) != 0]) if psd.size else np.zeros(0, bool)
+    return freq[keep], psd[keep]
+
+
+def _log_axes(ax, psd: np.ndarray) -> None:
+    """10ⁿ ticks, no minor grid, and the y range at most :data:`PSD_DECADES` below the peak."""
+    from matplotlib.ticker import LogLocator, NullLocator
+
+    positive = psd[psd > 0]
+    if positive.size:
+        top = positive.max()
+        ax.set_ylim(max(positive.min(), top * 10.0 ** -PSD_DECADES) / 2, top * 3)
+    ax.yaxis.set_major_locator(LogLocator(base=10, numticks=8))
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
 def figures(folder: Path) -> dict:
-    """Matplotlib figures of the plots (name → Figure), from ``results.h5``: each response versus
-    the track position under wheelset 1, and its PSD after the start-up stage over the band
-    of interest (from 1/T, T the record kept, to twice the highest marked frequency)."""
+    """Matplotlib figures of the plots (name → Figure), from ``results.h5``. Each has three
+    panels: the response versus the track position under wheelset 1; :data:`ZOOM_M` of it after
+    the statistics start, every step drawn; its PSD after the start-up stage over the band of
+    interest (from 1/T, T the record kept, to twice the highest marked frequency). The
+    irregularity's PSD is over spatial frequency, against the target spectrum of the scenario
+    (``irregularity_psd`` in results.h5) where it has one."""
     from matplotlib.figure import Figure  # not pyplot: no GUI backend, no figure manager to close
-    from matplotlib.ticker import NullLocator
 
     with h5py.File(folder / "results.h5", "r") as f:
         t = f["t"][:]
         scenario = json.loads(f.attrs["scenario"])
         from_s = float(f.attrs.get("statistics_from_s", 0.0))
         band_m = json.loads(f.attrs["irregularity_band_m"]) if "irregularity_band_m" in f.attrs else None
+        target = json.loads(f.attrs["irregularity_psd"]) if "irregularity_psd" in f.attrs else None
         data = {name: (f[ds][:] if col is None else f[ds][:, col]) * factor
                 for name, (ds, col, _, _, factor) in SERIES.items()}
     speed = scenario["speed_m_s"]
@@ -96,52 +131,72 @@ def figures(folder: Path) -> dict:
     lines = marks(scenario, band_m)
     f_hi = min(fs / 2, 2.0 * max(lines.values(), default=fs / 4))
     band_hz = (min(1.0 / duration, 0.5 * f_hi), f_hi) if duration > 0 else None
+    reaches_p2 = band_m is not None and speed > 0 and speed / band_m[0] >= P2_BAND_HZ[0]
     out = {}
     for name, (_, _, quantity, unit, _) in SERIES.items():
         values = data[name]
-        if not np.isfinite(values).any():
+        if not np.isfinite(values).any() or (name == "irregularity" and not np.any(values)):
             continue
-        fig = Figure(figsize=(9, 6.5))
-        ax1, ax2 = fig.subplots(2, 1)
-        # fixed margins (tight_layout would draw each figure once more to measure it)
-        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.95, hspace=0.32)
+        fig = Figure(figsize=(9, 9), layout="constrained")
+        ax1, ax_zoom, ax2 = fig.subplots(3, 1, height_ratios=(1, 1, 1.3))
         ax1.plot(*envelope(x, values), lw=0.6)
+        x0 = scenario["x_start_m"]
         if preliminary_m > 0:
-            x0 = scenario["x_start_m"]
             ax1.axvspan(x0, x0 + preliminary_m, color="grey", alpha=0.15,
                         label=f"first {preliminary_m:.4g} m: not in the summary statistics or the PSD")
-            ax1.legend(loc="upper right", fontsize=8)
-        if name == "wheel_rail_force":
-            ax1.set_title("force per wheelset (two wheels); per wheel it is half (MODEL.md §1)", fontsize=9)
+        zoom_from = x0 + preliminary_m
+        zoom = (x >= zoom_from) & (x <= zoom_from + ZOOM_M)
+        ax1.axvspan(zoom_from, min(zoom_from + ZOOM_M, x[-1]), color="C1", alpha=0.2, label="the middle panel")
+        ax1.legend(loc="upper right", fontsize=8, framealpha=0.9)
         ax1.set_xlabel(x_label)
-        ax1.set_ylabel(f"{quantity} [{unit}]")
+        ax1.set_ylabel(f"[{unit}]")
+        ax1.set_title(quantity, fontsize=10)
         ax1.grid(alpha=0.3)
-        if band_hz is not None and kept.sum() >= 16 and np.all(np.isfinite(values[kept])):
-            freq, psd, _ = response_psd(values[kept], fs, band_hz)
-            ax2.loglog(freq, psd, lw=0.8, label=f"1/{PSD_FRACTION}-octave smoothed PSD of {duration:.3g} s")
+        ax_zoom.plot(x[zoom], values[zoom], lw=0.8, color="C1")
+        ax_zoom.set_xlabel(x_label)
+        ax_zoom.set_ylabel(f"[{unit}]")
+        ax_zoom.grid(alpha=0.3)
+        if name == "irregularity":
+            _irregularity_psd(ax2, values[kept] * 1e-3, fs / speed if speed > 0 else None, target)
+        elif band_hz is not None and kept.sum() >= 16 and np.all(np.isfinite(values[kept])):
+            freq, psd = _psd_line(values[kept], fs, band_hz)
+            ax2.loglog(freq, psd, lw=0.9, label=f"1/{PSD_FRACTION}-octave smoothed PSD of {duration:.3g} s")
             for (label, value), style in zip(lines.items(), ("--", ":", "-.")):
                 if band_hz[0] <= value <= band_hz[1]:
                     ax2.axvline(value, color="k", ls=style, lw=0.8, label=label)
+            if reaches_p2 and name in ("wheel_rail_force", "rail_displacement", "rail_acceleration") \
+                    and band_hz[0] <= P2_BAND_HZ[0] and P2_BAND_HZ[1] <= band_hz[1]:
+                ax2.axvspan(*P2_BAND_HZ, color="C3", alpha=0.15, label="P2 resonance band (built-in car and track)")
             ax2.set_xlim(*band_hz)
-            ax2.legend(loc="lower left", fontsize=7)
-            _plain_log_labels(ax2)
-            # a PSD spans many decades: minor lines on its y axis are clutter (and ≈ 0.1 s to draw)
-            ax2.yaxis.set_minor_locator(NullLocator())
-        ax2.set_xlabel("frequency [Hz]")
-        ax2.set_ylabel(f"PSD of {quantity.split(',')[0]} [{_squared(unit)}/Hz]")
-        ax2.grid(alpha=0.3, which="both")
+            ax2.legend(loc="lower left", fontsize=8, framealpha=0.9)
+            _log_axes(ax2, psd)
+            ax2.set_xlabel("frequency [Hz]")
+            ax2.set_ylabel(f"PSD [{_squared(unit)}/Hz]")
+        ax2.grid(alpha=0.3, which="major")
         out[name] = fig
     return out
 
 
-def _plain_log_labels(ax) -> None:
-    """Log-axis tick labels as plain numbers (1e-05, 0.1, 10), not mathtext (10⁻⁵): the
-    mathtext parser costs the three figures of a run ≈ 0.2–0.4 s to build and parse."""
-    from matplotlib.ticker import LogFormatter
-
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_formatter(LogFormatter())
-        axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
+def _irregularity_psd(ax, r_m: np.ndarray, per_m: float | None, target: dict | None) -> None:
+    """The rail's spatial PSD (m²/(1/m)) from the record under wheelset 1 (``per_m`` samples per
+    metre), against the target spectrum ``target`` ({"n": …, "G": …}) where there is one."""
+    if per_m is None or r_m.size < 16 or not np.all(np.isfinite(r_m)):
+        return
+    length = r_m.size / per_m
+    n_lo = 1.0 / length
+    n_hi = per_m / 2
+    if target is not None:
+        n_lo, n_hi = max(n_lo, min(target["n"]) / 2), min(n_hi, 2 * max(target["n"]))
+    n, psd = _psd_line(r_m, per_m, (n_lo, n_hi))
+    ax.loglog(n, psd, lw=0.9, label=f"1/{PSD_FRACTION}-octave smoothed PSD of the {length:.4g} m kept")
+    if target is not None:
+        ax.loglog(target["n"], target["G"], "k--", lw=1.0, label="target spectrum")
+        psd = np.concatenate([psd, target["G"]])
+    ax.set_xlim(n_lo, n_hi)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    _log_axes(ax, psd)
+    ax.set_xlabel("spatial frequency [1/m]")
+    ax.set_ylabel("PSD [m²/(1/m)]")
 
 
 PNG_COMPRESSION = 1

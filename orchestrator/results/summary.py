@@ -7,12 +7,21 @@ from .writer import RunningStats
 
 
 def excitation_attrs(irregularity) -> dict:
-    """``results.h5`` attributes naming the irregularity's wavelength band (for the plots'
-    marks): {"irregularity_band_m": [λ_min, λ_max]}, or {} for a perfect rail."""
+    """``results.h5`` attributes for the plots: the irregularity's wavelength band
+    ({"irregularity_band_m": [λ_min, λ_max]}, none for a perfect rail) and, for a random rail,
+    its target spectrum ({"irregularity_psd": {"n": 1/m, "G": m²/(1/m)}})."""
     band = getattr(irregularity, "band", None)
     if band is None and hasattr(irregularity, "shortest_wavelength"):  # a measured record
         band = (irregularity.shortest_wavelength, irregularity.length)
-    return {} if band is None else {"irregularity_band_m": [float(band[0]), float(band[1])]}
+    out = {} if band is None else {"irregularity_band_m": [float(band[0]), float(band[1])]}
+    components = getattr(irregularity, "components", None)  # a random rail: its target spectrum
+    if components:
+        n = np.concatenate([np.geomspace(1 / c.band[1], 1 / c.band[0], 48) for c in components])
+        psd = np.concatenate([c.spec(np.geomspace(1 / c.band[1], 1 / c.band[0], 48)) for c in components])
+        if band is None:
+            out["irregularity_band_m"] = [float(1 / n.max()), float(1 / n.min())]
+        out["irregularity_psd"] = {"n": n.tolist(), "G": psd.tolist()}  # 1/m, m²/(1/m)
+    return out
 
 
 WHEELS_PER_WHEELSET = 2  # docs/model.md: the contact force is per wheelset (two wheels, the same δ)
