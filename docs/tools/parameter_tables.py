@@ -43,8 +43,8 @@ def tables() -> dict[str, str]:
 def fill(text: str) -> str:
     """``text`` with each ``<!-- table:NAME -->`` … ``<!-- end -->`` block regenerated."""
     for name, body in tables().items():
-        text = re.sub(rf"(<!-- table:{re.escape(name)} -->\n).*?(\n<!-- end -->)",
-                      lambda m: m.group(1) + body + m.group(2), text, flags=re.S)
+        text = re.sub(rf"(<!-- table:{re.escape(name)} -->\n)(?:[^<]*?\n)?(<!-- end -->)",
+                      lambda m: m.group(1) + body + "\n" + m.group(2), text)
     return text
 
 
