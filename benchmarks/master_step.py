@@ -96,7 +96,7 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
     hertz = scenario.hertz()
     pair = cores = None
     if coupling == "monolithic":
-        cores = run_module._monolithic_cores(scenario)
+        cores, _ = run_module._monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
     else:
         pair = open_pair(run_module.resolve_fmu("car", {}), run_module.resolve_fmu("track", {}),

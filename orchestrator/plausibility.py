@@ -70,8 +70,12 @@ def irregularity_rms(irregularity, x_start: float, distance: float) -> float:
 
 
 def rough_rail(irregularity, x_start: float, distance: float) -> list[str]:
-    """A warning if the irregularity's RMS exceeds :data:`IRREGULARITY_RMS_M`."""
-    rms = irregularity_rms(irregularity, x_start, distance)
+    """A warning if the irregularity's RMS exceeds :data:`IRREGULARITY_RMS_M` (none if the rail
+    cannot be sampled there: the run then fails at the step that reaches it, and says so)."""
+    try:
+        rms = irregularity_rms(irregularity, x_start, distance)
+    except Exception:
+        return []
     if rms <= IRREGULARITY_RMS_M:
         return []
     return [warn(f"the rail irregularity has an RMS of {rms * 1e3:.4g} mm over the first {min(distance, RMS_SPAN_M):g} m, "

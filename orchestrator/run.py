@@ -192,7 +192,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         checked = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0.tolist())))
         irregularity = irregularity or checked
         if resume is None:
-            plausibility.before_run(scenario, irregularity, vehicle_defaults=defaults[0], track_defaults=defaults[1],
+            # (the scenario's own rail: an irregularity handed in is the caller's, and may be stateful)
+            plausibility.before_run(scenario, checked, vehicle_defaults=defaults[0], track_defaults=defaults[1],
                                     would=would)
         if pair is None:
             coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=cores,

@@ -117,8 +117,9 @@ def test_summary_statistics_are_those_of_the_recorded_histories_after_the_prelim
                         statistics_from_m=statistics_from_m)
     summary = run(scenario, tmp_path / "run", progress=False)
     if statistics_from_m:  # the plots shade the preliminary stage and take the PSD after it
-        assert {p.name for p in (tmp_path / "run").glob("*.png")} == {
-            "wheel_rail_force.png", "carbody_acceleration.png", "rail_displacement.png"}
+        from orchestrator.results.plots import SERIES
+
+        assert {p.name for p in (tmp_path / "run").glob("*.png")} == {f"{name}.png" for name in SERIES}
     with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
         t, force, az, rail = f["t"][:], f["force"][:], f["carbody_az"][:], f["rail_z"][:]
     assert t.size == -(-scenario.steps // every)  # every n-th step and the last

@@ -113,7 +113,8 @@ def test_no_file_left_in_the_temp_folder_after_a_failed_run_or_bad_input(referen
     for scenario, status in (("fail.toml", 1), ("bad.toml", 2)):
         proc = _vtim(str(tmp_path / scenario), "--out", str(tmp_path / f"out-{status}"), cwd=folder, temp=temp)
         _, err = proc.communicate(timeout=300)
-        assert proc.returncode == status and len(err.strip().splitlines()) == 1, err
+        errors = [line for line in err.strip().splitlines() if not line.startswith("vtim: warning: ")]
+        assert proc.returncode == status and len(errors) == 1, err  # (pad_stiffness = 1 is also warned about)
         assert os.listdir(temp) == []
     assert (tmp_path / "out-1" / "results.h5").exists() and not (tmp_path / "out-2").exists()
 

@@ -118,13 +118,13 @@ class RunningStats:
     def __init__(self, from_s: float = 0.0):
         self.from_s = from_s
         self.f_max, self.f_min = -np.inf, np.inf
-        self.f_max_by_wheelset: np.ndarray | None = None
+        self.f_max_by_wheelset: list[float] | None = None  # (lists, not arrays: the state compares with ==)
         self.az_sq, self.az_max, self.az_count = 0.0, 0.0, 0
         self.rail_max = 0.0
         self.rail_az_sum, self.rail_az_sq, self.rail_az_max, self.rail_az_count = 0.0, 0.0, 0.0, 0
         self.slab_max: float | None = None  # None: the track has no slab output
         self.rows_all = 0
-        self.lost: np.ndarray | None = None  # steps without contact, per wheelset
+        self.lost: list[int] | None = None  # steps without contact, per wheelset
         self.first_loss: dict | None = None  # {"wheelset": 1-based, "x_m", "t_s"} of the first
         self.f_peak_all = -np.inf
 
@@ -139,8 +139,9 @@ class RunningStats:
         self.f_max = max(self.f_max, float(force.max()))
         self.f_min = min(self.f_min, float(force.min()))
         by_wheelset = force.max(axis=0)
-        self.f_max_by_wheelset = (by_wheelset if self.f_max_by_wheelset is None
-                                  else np.maximum(self.f_max_by_wheelset, by_wheelset))
+        if self.f_max_by_wheelset is not None:
+            by_wheelset = np.maximum(self.f_max_by_wheelset, by_wheelset)
+        self.f_max_by_wheelset = by_wheelset.tolist()
         az = block["carbody_az"]
         az = az[np.isfinite(az)]
         self.az_sq += float(np.sum(az**2))
@@ -167,7 +168,7 @@ class RunningStats:
         self.f_peak_all = max(self.f_peak_all, float(force.max()))
         off = force <= 0.0
         counts = off.sum(axis=0)
-        self.lost = counts if self.lost is None else self.lost + counts
+        self.lost = (counts if self.lost is None else counts + np.asarray(self.lost)).tolist()
         if self.first_loss is None and off.any():
             row, wheelset = np.argwhere(off)[0]
             self.first_loss = {"wheelset": int(wheelset) + 1, "x_m": float(block["x"][row, wheelset]),
