@@ -38,7 +38,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario (default: the paper's car and track at 350 km/h over 1 km)",
                          description="Run a coupled simulation and write results.h5, summary.json and plots "
                                      "into a new folder. Without SCENARIO the built-in default scenario runs.")
-    run.add_argument("scenario", nargs="?", help="scenario TOML file (see README, 'Scenario reference')")
+    run.add_argument("scenario", nargs="?", help="scenario TOML file (docs/scenario.md)")
     run.add_argument("--out", help="result folder to create (default: runs/<scenario>-<time>)")
     run.add_argument("--distance", type=float, help="override run.distance_m")
     run.add_argument("--coupling", help="override run.coupling (auto, feedthrough, rollback, jacobi, gauss-seidel, "

@@ -1,4 +1,4 @@
-"""Scenarios: what a run simulates, from TOML or the built-in default (README "Scenario reference").
+"""Scenarios: what a run simulates, from TOML or the built-in default (docs/scenario.md).
 
 Unknown keys are errors, so a typo never silently falls back to a default.
 """

@@ -1,4 +1,4 @@
-"""Checkpoints of a run, and resuming from one (``vtim run --resume DIR``; README "Long runs").
+"""Checkpoints of a run, and resuming from one (``vtim run --resume DIR``; docs/cli.md, "Long runs").
 
 A checkpoint is everything a run needs to go on bit for bit as if it had never stopped:
 

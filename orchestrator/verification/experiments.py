@@ -409,7 +409,7 @@ def run_scenario(scenario, folder: Path) -> dict:
 
 
 def scenario_toml(scenario) -> str:
-    """The scenario as a TOML file for ``vtim run`` (README "Scenario reference")."""
+    """The scenario as a TOML file for ``vtim run`` (docs/scenario.md)."""
     import tomli_w
 
     return tomli_w.dumps(scenario.to_dict())

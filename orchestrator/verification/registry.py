@@ -144,7 +144,7 @@ the samples' RMS against √∫G dn (±2 %).""", case_psd,
          {"seeds": 20, "length_m": 20_000.0, "dx_m": 0.25, "segment_m": 10_000.0}),
     Case("irregularity-psd-blocks", "The rail of `vtim run` (in blocks) reproduces the Chinese spectrum", """
 The same check for the rail `vtim run` uses: white noise per block shaped by the spectrum's square root
-(`BlockProfile`, README "Long runs"), read every 0.25 m; each sample spans several 13 km blocks, so
+(`BlockProfile`, docs/cli.md, "Long runs"), read every 0.25 m; each sample spans several 13 km blocks, so
 block joins are inside the ensemble. Tolerances as for irregularity-psd.""", case_psd,
          {"octave_standard_errors": 3.0, "octave_leakage": 0.01, "rms": 0.02},
          {"seeds": 10, "length_m": 30_000.0, "dx_m": 0.25, "segment_m": 5_000.0, "generator": "blocks"},
