@@ -113,3 +113,24 @@ def test_a_newton_failure_names_the_likely_causes(tmp_path, monkeypatch):
     monkeypatch.setattr(schemes.Monolithic, "step", fail)
     with pytest.raises(CouplingError, match=r"step 1 .*did not converge.*likely causes: .*unit.*dt_s.*coupling"):
         run(_dip(0.0001), tmp_path / "run", progress=False)
+
+
+def _vtim_run(tmp_path, *settings):
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "orchestrator.cli", "run", "--no-progress", "--out", str(tmp_path / "run"),
+            "--set", "run.distance_m=20", "--set", "output.plots=false", *[f"--set={s}" for s in settings]]
+    return subprocess.run(args, capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.parametrize("dt, diverges", [(1e-4, True), (8e-5, False)])
+def test_jacobi_diverges_from_the_step_the_warning_names_and_not_below(tmp_path, dt, diverges):
+    """The limit in EXPLICIT_UNSTABLE_DT_S, checked on the FMUs: at 0.1 ms the explicit jacobi
+    scheme is warned about before the first step and its force then passes 5 static loads;
+    at 80 µs neither happens."""
+    done = _vtim_run(tmp_path, "run.coupling=jacobi", f"run.dt_s={dt}")
+    assert done.returncode == 0, done.stderr
+    warned = [line for line in done.stderr.splitlines() if line.startswith("vtim: warning: ")]
+    assert any('"jacobi" is explicit' in w and "feedthrough" in w for w in warned) == diverges, warned
+    assert any("more than 5 times the static load" in w for w in warned) == diverges, warned
