@@ -27,9 +27,10 @@ OVERLOAD = 5.0
 
 EXPLICIT_UNSTABLE_DT_S = {"jacobi": 1e-4, "gauss-seidel": 1e-4}
 """The time step from which the explicit schemes diverge with the built-in car and track at
-their default parameters (Hertz stiffness 2.2 GN/m per wheelset at the static load): measured
-over 20 m at 350 km/h, both reach 0.9–1.2 MN and lose contact at Δt = 0.1 ms, and stay within
-1.5 % of feedthrough's peak at Δt = 80 µs and below (docs/scenario.md, "Coupling")."""
+their default parameters (Hertz stiffness 2.2 GN/m per wheelset at the static load), measured
+by ``benchmarks/explicit_limit.py`` over 20 m at 350 km/h: at Δt = 0.1 ms jacobi's peak force is
+9.0 and gauss-seidel's 6.7 times feedthrough's, and both lose contact; at 80 µs they stay within
+0.3 % and 1.7 % of it (tests/test_plausibility.py runs jacobi at both)."""
 
 RMS_SPAN_M = 200.0
 """The irregularity RMS is taken over the first 200 m of the run (or the whole run if shorter),

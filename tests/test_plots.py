@@ -141,4 +141,4 @@ def test_force_is_drawn_per_wheel_and_the_psds_are_trimmed(dip_run):
         assert high / low <= 6 * 10**6 * (1 + 1e-9), name
         fig.draw_without_rendering()  # (tick labels are made at a draw)
         texts = [label.get_text() for label in ax.get_yticklabels() if label.get_text()]
-        assert texts and all(text.startswith("$\\mathdefault{10^{") for text in texts), (name, texts)
+        assert texts and all(re.fullmatch(r"10[⁻]?[⁰¹²³⁴⁵⁶⁷⁸⁹]+", text) for text in texts), (name, texts)

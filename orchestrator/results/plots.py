@@ -88,9 +88,20 @@ def _psd_line(values: np.ndarray, fs: float, band: tuple[float, float]):
     return freq[keep], psd[keep]
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def power_of_ten(value: float, _position=None) -> str:
+    """A decade's tick label as 10ⁿ in Unicode superscripts (10⁻⁵, 10²): the look of
+    matplotlib's mathtext labels without their parser (≈ 0.4 s per figure)."""
+    exponent = int(round(np.log10(value))) if value > 0 else 0
+    return f"10{str(exponent).translate(_SUPERSCRIPT)}"
+
+
 def _log_axes(ax, psd: np.ndarray) -> None:
-    """10ⁿ ticks, no minor grid, and the y range at most :data:`PSD_DECADES` below the peak."""
-    from matplotlib.ticker import LogLocator, NullLocator
+    """10ⁿ ticks on both axes, no minor ticks on y, and the y range at most
+    :data:`PSD_DECADES` below the peak."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator
 
     positive = psd[psd > 0]
     if positive.size:
@@ -98,6 +109,9 @@ def _log_axes(ax, psd: np.ndarray) -> None:
         ax.set_ylim(max(positive.min(), top * 10.0 ** -PSD_DECADES) / 2, top * 3)
     ax.yaxis.set_major_locator(LogLocator(base=10, numticks=8))
     ax.yaxis.set_minor_locator(NullLocator())
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(FuncFormatter(power_of_ten))
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def figures(folder: Path) -> dict:
@@ -137,8 +151,11 @@ def figures(folder: Path) -> dict:
         values = data[name]
         if not np.isfinite(values).any() or (name == "irregularity" and not np.any(values)):
             continue
-        fig = Figure(figsize=(9, 9), layout="constrained")
+        fig = Figure(figsize=(9, 9))
         ax1, ax_zoom, ax2 = fig.subplots(3, 1, height_ratios=(1, 1, 1.3))
+        # fixed margins, wide enough for the labels (a layout engine measures every text
+        # again at each draw: 1.5 s per figure)
+        fig.subplots_adjust(left=0.11, right=0.97, bottom=0.06, top=0.96, hspace=0.36)
         ax1.plot(*envelope(x, values), lw=0.6)
         x0 = scenario["x_start_m"]
         if preliminary_m > 0:
