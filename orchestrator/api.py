@@ -31,25 +31,21 @@ from .scenario import Scenario, apply_settings, from_dict, from_toml
 @dataclass(frozen=True)
 class Result:
     """A finished run: ``summary`` (summary.json's figures), ``folder`` (the result folder, or
-    None if the run was made in a temporary one) and the time histories of results.h5:
-    ``t`` (s, recorded steps) and per wheelset (columns) ``x``, ``force``, ``wheel_z``,
-    ``rail_z``, ``rail_vz``, ``rail_az``, ``slab_z``, ``csl_z``, ``irregularity``; the car
-    body's ``carbody_z``, ``carbody_az`` (NaN where the vehicle has none)."""
+    None if the run was made in a temporary one) and ``histories``, the datasets of results.h5
+    by name, also read as attributes: ``t`` (s, the recorded steps) and per wheelset (columns)
+    ``x``, ``force``, ``wheel_z``, ``rail_z``, ``rail_vz``, ``rail_az``, ``slab_z``, ``csl_z``,
+    ``irregularity``; the car body's ``carbody_z``, ``carbody_az`` (NaN where the vehicle has
+    none); ``iterations``, the contact Newton's per step."""
 
     summary: dict
     folder: Path | None
-    t: np.ndarray
-    x: np.ndarray
-    force: np.ndarray
-    wheel_z: np.ndarray
-    rail_z: np.ndarray
-    rail_vz: np.ndarray
-    rail_az: np.ndarray
-    slab_z: np.ndarray
-    csl_z: np.ndarray
-    irregularity: np.ndarray
-    carbody_z: np.ndarray
-    carbody_az: np.ndarray
+    histories: dict
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        histories = self.__dict__.get("histories", {})
+        if name in histories:
+            return histories[name]
+        raise AttributeError(f"Result has no {name!r}; the time histories are {', '.join(histories)}")
 
     @property
     def force_per_wheel(self) -> np.ndarray:
@@ -80,8 +76,8 @@ def read(folder: str | Path, summary: dict | None = None) -> Result:
         path = folder / "summary.json"
         summary = json.loads(path.read_text()) if path.exists() else {}
     with h5py.File(folder / "results.h5", "r") as f:
-        arrays = {name: f[name][:] for name in (*RECORD_FIELDS, *SCALARS) if name != "iterations"}
-    return Result(summary=summary, folder=folder, **arrays)
+        histories = {name: f[name][:] for name in (*RECORD_FIELDS, *SCALARS)}
+    return Result(summary=summary, folder=folder, histories=histories)
 
 
 def simulate(scenario: dict | str | Path | Scenario = None, *, out: str | Path | None = None,
