@@ -28,7 +28,12 @@ def test_a_dict_gives_the_summary_and_arrays_that_agree_with_it(result):
     assert result.summary["wheel_rail_force_per_wheel_max_N"] == pytest.approx(result.force_per_wheel[kept].max())
     rms = np.sqrt(np.mean(result.rail_az[kept] ** 2))
     assert result.summary["rail_acceleration_rms_m_s2"] == pytest.approx(rms, rel=1e-9)
+    assert result.summary["rail_acceleration_max_m_s2"] == pytest.approx(np.abs(result.rail_az[kept]).max())
+    assert result.summary["rail_acceleration_mean_m_s2"] == pytest.approx(result.rail_az[kept].mean(), rel=1e-9)
     assert result.summary["slab_displacement_max_m"] == pytest.approx(result.slab_z[kept].max())
+    assert result.summary["wheel_rail_force_max_by_wheelset_N"] == pytest.approx(result.force[kept].max(axis=0).tolist())
+    assert result.summary["wheel_rail_force_per_wheel_max_by_wheelset_N"] == pytest.approx(
+        (result.force_per_wheel[kept].max(axis=0)).tolist())
     # x is wheelset 1's track position: speed × t from x_start (0)
     assert np.allclose(result.x[:, 0], result.summary["speed_m_s"] * result.t)
 
@@ -49,3 +54,13 @@ def test_a_scenario_runs_as_given_and_bad_input_is_refused_as_in_a_file():
         vtim.simulate({"run": {"sped_kmh": 300}})
     with pytest.raises(TypeError, match="a dict of TOML sections"):
         vtim.simulate(42)
+
+
+def test_peak_memory_is_what_the_os_reports_at_the_end(tmp_path):
+    """summary.json's peak_rss_mb is the kernel's peak RSS at the end of the run, plots drawn
+    (the counter of getrusage's ru_maxrss and /usr/bin/time's): read again right after, it is
+    the same."""
+    import resource
+
+    summary = vtim.simulate({**SHORT, "output": {"plots": True}}, out=tmp_path / "run").summary
+    assert summary["peak_rss_mb"] == pytest.approx(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, abs=1.0)
