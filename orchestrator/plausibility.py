@@ -96,10 +96,12 @@ def unstable_scheme(scheme: str, dt_s: float, would: list[str]) -> list[str]:
                  f"{limit:g} s (dt_s = {dt_s:g} s); {instead}")]
 
 
-def before_run(scenario, irregularity, *, vehicle_defaults: dict, track_defaults: dict, would: list[str]) -> list[str]:
-    """Every warning that can be decided before the first step (module doc)."""
-    out = far_from_default("vehicle", scenario.vehicle_parameters, vehicle_defaults)
-    out += far_from_default("track", scenario.track_parameters, track_defaults)
+def before_run(scenario, irregularity, *, defaults: tuple[dict, dict], units: tuple[dict, dict],
+               would: list[str]) -> list[str]:
+    """Every warning that can be decided before the first step (module doc); ``defaults`` and
+    ``units``: the vehicle's and the track's parameters, by name."""
+    out = far_from_default("vehicle", scenario.vehicle_parameters, defaults[0], units[0])
+    out += far_from_default("track", scenario.track_parameters, defaults[1], units[1])
     out += rough_rail(irregularity, scenario.x_start_m, scenario.run_distance)
     out += unstable_scheme(scenario.coupling, scenario.dt_s, would)
     return out

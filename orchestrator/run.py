@@ -17,7 +17,7 @@ from . import plausibility
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
 from .coupling.schemes import PREFERRED
 from .errors import ScenarioError
-from .fmus.build import SHIPPED, ensure_built
+from .fmus.build import SHIPPED, ensure_built, variable_table
 from .fmus.instance import not_settable, wrong_type
 from .interrupts import Interrupted, Signals as _Signals
 from .results import checkpoint
@@ -175,6 +175,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     pair = None
     if scenario.coupling == "monolithic":
         cores, defaults = _monolithic_cores(scenario)
+        units = tuple({name: unit for name, (unit, _) in variable_table(package).items()}
+                      for package in ("fmu_vehicle", "fmu_track"))  # (the built-in cores: the FMUs' units)
         x0 = cores[0].wheelset_x(0.0)
         would = []
     else:
@@ -186,6 +188,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
         defaults = (parameter_defaults(pair.vehicle.variables), parameter_defaults(pair.track.variables))
+        units = tuple({name: var.unit for name, var in inst.variables.items() if getattr(var, "unit", None)}
+                      for inst in (pair.vehicle, pair.track))
         would = [cls.name for cls in PREFERRED if not cls.lacks(pair.vehicle, pair.track)]
     created = False
     try:
@@ -193,8 +197,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         irregularity = irregularity or checked
         if resume is None:
             # (the scenario's own rail: an irregularity handed in is the caller's, and may be stateful)
-            plausibility.before_run(scenario, checked, vehicle_defaults=defaults[0], track_defaults=defaults[1],
-                                    would=would)
+            plausibility.before_run(scenario, checked, defaults=defaults, units=units, would=would)
         if pair is None:
             coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=cores,
                               irregularity_speed=scenario.irregularity_speed)
