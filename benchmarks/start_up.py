@@ -56,7 +56,7 @@ cli.main(sys.argv[1:])
 PHASES = ["imports", "set-up", "stepping", "writer closed", "summary", "plots", "exit"]
 LABELS = {"imports": "imports (orchestrator.run)", "set-up": "set-up before the first step (scenario, FMUs, "
           "checks, irregularity)", "stepping": "stepping", "writer closed": "results writer's close",
-          "summary": "summary.json", "plots": "plots (3 figures)", "exit": "exit (FMUs freed, unzipped files removed)"}
+          "summary": "summary.json", "plots": "plots", "exit": "exit (FMUs freed, unzipped files removed)"}
 
 
 def default_run(tree: Path, cache: Path | None, out: Path, distance: float | None) -> dict:

@@ -120,7 +120,7 @@ class Watch:
         out = []
         if "overload" not in self.given and stats.f_peak_all > OVERLOAD * self.static:
             self.given.add("overload")
-            out.append(warn(f"a wheel-rail force reached {stats.f_peak_all / 1e3:.4g} kN per wheelset, more than "
+            out.append(warn(f"a wheel-rail force reached {stats.f_peak_all / 1e3:,.0f} kN per wheelset, more than "
                             f"{OVERLOAD:g} times the static load {self.static / 1e3:.4g} kN: the coupling may diverge "
                             "(an explicit scheme at too large a dt_s?) or a parameter has the wrong unit"))
         first = stats.first_loss
