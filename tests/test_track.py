@@ -73,13 +73,12 @@ def test_rail_on_pads_over_rigid_slab_is_a_beam_on_elastic_foundation(offset_fra
     assert deflection == pytest.approx(1e5 * beta / (2 * k), rel=0.02)
 
 
-def test_default_track_static_deflection_is_about_one_millimetre(capsys):
+def test_default_track_static_deflection_is_about_one_millimetre():
+    """1.07–1.08 mm under the paper car's wheelsets (the suite prints nothing: issue 26)."""
     model = SlabTrack(100.0 + CAR_OFFSETS)
     model.static(np.full(4, P0))
     z = model.contact_response()["z"]
-    with capsys.disabled():
-        print(f"\n  static rail deflection under the paper car: {np.round(z * 1e3, 3)} mm")
-    assert np.all((0.5e-3 < z) & (z < 1.5e-3))  # paper Fig. 7(c)
+    assert np.all((0.5e-3 < z) & (z < 1.5e-3)), z  # paper Fig. 7(c)
 
 
 def test_static_start_is_at_rest_under_standing_loads():
