@@ -68,3 +68,7 @@ def describe_os_error(exc: OSError) -> str:
     where = " -> ".join(str(name) for name in (exc.filename, exc.filename2) if name)
     what = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
     return f"{where}: {what}" if where else what
+
+
+class PlausibilityWarning(UserWarning):
+    """Input that runs but is likely not what was meant (orchestrator.plausibility)."""

@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from . import plausibility
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
+from .coupling.schemes import PREFERRED
 from .errors import HostEnvironmentError, InterfaceError, RunError, ScenarioError, describe_os_error
-from .fmus.build import SHIPPED, content_digest, ensure_built
+from .fmus.build import SHIPPED, content_digest, ensure_built, variable_table
 from .fmus.instance import not_settable, wrong_type
 from .fmus.native_build import NATIVE, ensure_built_native
 from .interrupts import Interrupted, Signals as _Signals
@@ -106,11 +108,35 @@ def wheelset_span(scenario: Scenario, vehicle_fmu: Path) -> float:
 
 
 def peak_rss_mb() -> float:
+    """The process's peak resident memory as the OS reports it (VmHWM, as ``/usr/bin/time``'s
+    maximum resident set size), in MB of 2²⁰ bytes."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def parameter_defaults(variables) -> dict:
+    """{name: start value} of the Real parameters among an FMU's (fmpy) or an in-process
+    slave's (pythonfmu; read before any is set) variables: their defaults, which
+    :mod:`plausibility` compares with."""
+    out = {}
+    for name, var in variables.items():
+        causality = getattr(var.causality, "name", var.causality)
+        kind = getattr(var, "type", type(var).__name__)
+        start = var.start if var.start is not None else getattr(var, "getter", lambda: None)()
+        if causality == "parameter" and kind == "Real" and start is not None:
+            out[name] = float(start)
+    return out
+
+
 def _monolithic_cores(scenario: Scenario):
-    """The vehicle and track cores of the built-in slaves, initialised in process."""
+    """The vehicle and track cores of the built-in slaves, initialised in process, and their
+    parameters' defaults (:func:`parameter_defaults`, vehicle and track)."""
     from fmu_track.vtim_track_slave import VtimTrack
     from fmu_vehicle.vtim_car_slave import VtimCar
     from fmu_vehicle.vtim_moving_loads_slave import VtimMovingLoads
@@ -120,19 +146,21 @@ def _monolithic_cores(scenario: Scenario):
     if scenario.vehicle not in classes or scenario.track != "track":
         raise ScenarioError("coupling = 'monolithic' needs the built-in vehicle and track models")
     vehicle, by_name = make_in_process_slave(classes[scenario.vehicle], {}, scenario.vehicle_build)
+    defaults = parameter_defaults(by_name)
     _set_parameters(by_name, "vehicle", {**scenario.vehicle_parameters, "speed": scenario.vehicle_speed,
                                          "x_start": scenario.x_start_m})
     vehicle.exit_initialization_mode()
     model = vehicle._model
     n = model.n_wheelsets
     track, names = make_in_process_slave(VtimTrack, {}, {"n_contacts": n})
+    defaults = (defaults, parameter_defaults(names))
     _set_parameters(names, "track", scenario.track_parameters)
     x = model.wheelset_x(0.0)
     for i in range(n):
         names[f"contact[{i + 1}].x"].setter(x[i])
         names[f"contact[{i + 1}].force"].setter(model.static_loads[i])
     track.exit_initialization_mode()
-    return model, track.model
+    return (model, track.model), defaults
 
 
 def _check_folder(folder: Path) -> None:
@@ -184,8 +212,11 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     pair = None
     fmus = {}
     if scenario.coupling == "monolithic":
-        cores = _monolithic_cores(scenario)
+        cores, defaults = _monolithic_cores(scenario)
+        units = tuple({name: unit for name, (unit, _) in variable_table(package).items()}
+                      for package in ("fmu_vehicle", "fmu_track"))  # (the built-in cores: the FMUs' units)
         x0 = cores[0].wheelset_x(0.0)
+        would = []
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
         track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus)
@@ -195,11 +226,18 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                          track_parameters=scenario.track_parameters)
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
+        defaults = (parameter_defaults(pair.vehicle.variables), parameter_defaults(pair.track.variables))
+        units = tuple({name: var.unit for name, var in inst.variables.items() if getattr(var, "unit", None)}
+                      for inst in (pair.vehicle, pair.track))
+        would = [cls.name for cls in PREFERRED if not cls.lacks(pair.vehicle, pair.track)]
     created = False
     identity = checkpoint.run_identity(describe(scenario), fmus, scenario.steps)
     try:
         checked = check_before_run(scenario, behind_m=profile_behind_m(x0), rear_x=float(min(x0.tolist())))
         irregularity = irregularity or checked
+        if resume is None:
+            # (the scenario's own rail: an irregularity handed in is the caller's, and may be stateful)
+            plausibility.before_run(scenario, checked, defaults=defaults, units=units, would=would)
         if pair is None:
             coupler = Coupler("monolithic", hertz, irregularity, scenario.dt_s, cores=cores,
                               irregularity_speed=scenario.irregularity_speed)
@@ -216,7 +254,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             created = True
             writer = ResultWriter(folder / "results.h5", coupler.n,
                                   {"scenario": describe(scenario), checkpoint.IDENTITY_ATTR: identity,
-                                   **excitation_attrs(irregularity)},
+                                   **excitation_attrs(irregularity), "statistics_from_m": scenario.statistics_start_m},
                                   statistics_from_s=scenario.statistics_from_s)
             first = 0
         else:
@@ -234,10 +272,11 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         raise
     steps = scenario.steps
     bar = tqdm(total=steps, initial=first, disable=not progress, unit="step", mininterval=0.5,
-               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}] {postfix}")
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}{postfix}]")
     started = time.perf_counter()
     done = shown = coupler.steps_done = first
     every = scenario.output_every
+    watch = plausibility.Watch(coupler.static_loads, scenario.speed_m_s)
     _Signals.stepping = True
     try:
         while done < steps:  # in stretches of STRETCH steps
@@ -245,6 +284,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             ends = np.arange(done + 1, done + count + 1)  # the steps' end indices k + 1
             coupler.advance(done, count, (ends % every == 0) | (ends == steps), writer.add)
             done += count
+            watch.check(writer.stats)
             if _Signals.requested:
                 break
             if saver.due():
@@ -255,9 +295,11 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
                 bar.set_postfix_str(f"{done * scenario.dt_s * scenario.speed_m_s:.0f} m at "
                                     f"{scenario.speed_m_s * 3.6:.0f} km/h")
         wall = time.perf_counter() - started
-        bar.update(steps - shown)
+        bar.update(done - shown)  # (where it stopped: the last step, or the one a signal stopped after)
+        bar.set_postfix_str(f"{done * scenario.dt_s * scenario.speed_m_s:.0f} m at {scenario.speed_m_s * 3.6:.0f} km/h")
     except BaseException as exc:
         _Signals.stepping = False
+        bar.update(coupler.steps_done - shown)  # (the bar stops where the run did)
         bar.close()
         where = f"stopped at step {coupler.steps_done + 1} of {steps}"
         failure = run_failure(exc)
@@ -289,15 +331,16 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     finally:
         if pair:
             pair.free()
+    watch.check(writer.stats)  # (the last rows reached the statistics at the close)
     saver.remove()
-    result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())
-    result["contact_iterations_per_step"] = coupler.total_iterations / steps
-    if resume is not None:
-        result["resumed_at_step"] = first
     try:
-        write_atomically(folder / "summary.json", json.dumps(result, indent=2))
         if scenario.plots:
             plot(folder)
+        result = summary(scenario, steps, wall, writer.stats, coupler.static_loads, peak_rss_mb())  # (after the plots)
+        result["contact_iterations_per_step"] = coupler.total_iterations / steps
+        if resume is not None:
+            result["resumed_at_step"] = first
+        write_atomically(folder / "summary.json", json.dumps(result, indent=2))
     except OSError as exc:
         raise RunError(f"after the last step: {describe_os_error(exc)}; {folder / 'results.h5'} is complete, "
                        "summary.json or the plots are missing") from exc

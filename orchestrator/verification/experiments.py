@@ -409,7 +409,7 @@ def run_scenario(scenario, folder: Path) -> dict:
 
 
 def scenario_toml(scenario) -> str:
-    """The scenario as a TOML file for ``vtim run`` (README "Scenario reference")."""
+    """The scenario as a TOML file for ``vtim run`` (docs/scenario.md)."""
     import tomli_w
 
     return tomli_w.dumps(scenario.to_dict())
@@ -534,7 +534,7 @@ def undamped_energy_history(dt: float, duration: float, wheelset_velocity: float
                                 irregularity={"type": "none"}, vehicle_parameters={"c_p": 0.0, "c_s": 0.0},
                                 track_parameters=UNDAMPED_TRACK)
     hertz = Hertz(scenario.wheel_radius_m)
-    vehicle, track = _monolithic_cores(scenario)
+    (vehicle, track), _ = _monolithic_cores(scenario)
     coupler = Coupler("monolithic", hertz, none(), dt, cores=(vehicle, track))
     state = vehicle.get_state()
     state["v"] = wheelset_velocity * vehicle.S[0]
