@@ -37,6 +37,8 @@ INTERFACE = {
     "rail_head_radius": ("m", "rail-head crown radius (law paper-eq14)"),
     "youngs_modulus": ("N/m2", "Young's modulus of wheel and rail steel (law paper-eq14)"),
     "poisson_ratio": ("1", "Poisson's ratio of wheel and rail steel (law paper-eq14)"),
+    "master_order": ("", "how the master steps the two FMUs: parallel (both from the same values), vehicle-first "
+                         "or track-first (sequential, Gauss-Seidel)"),
 }
 
 def table() -> dict[str, tuple[str, str]]:

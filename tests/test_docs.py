@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-PENDING = {"docs/reliability.md", "docs/native-fmus.md"}  # written by other work now; linked already
+PENDING: set[str] = set()  # documents linked before they exist (none now)
 NOT_RUN = "not run by the docs test"  # a snippet's first line says so when it needs what a test lacks
 
 

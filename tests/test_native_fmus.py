@@ -425,7 +425,7 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["run", "s.toml"], 'vtim: error: run.fmus = "java" is not allowed: choose one of python, native'),
     (["build", "--native", "tram", "--dest", "out"],
-     "vtim: error: unknown FMU 'tram'; the native FMUs are track, track-contact, car, train, moving-loads"),
+     "vtim: error: unknown FMU 'tram'; the shipped FMUs are track, track-contact, car, train, moving-loads"),
 ])
 def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
     """A kind that does not exist, or a native FMU that does not exist: exit 2, one line,
