@@ -33,14 +33,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import BuildError
+from .native_units import BASE_UNITS, unit_and_description
 from .build import SHIPPED, _check_options, _complete, cache_dir, ensure_built, source_digest
 
 FRAMEWORK = Path(__file__).resolve().parent / "native"
 """The FMI layer: ``fmi2.c`` over the model interface ``model.h``."""
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99", "-fvisibility=default"]
 """setup.py's flags for the kernels (the same arithmetic), and those of a shared library."""
-PLATFORMS = {"linux": ("linux64", ".so")}
-"""sys.platform -> (FMI 2.0 binaries folder, library suffix); another platform is one entry here."""
+PLATFORMS = {"linux": ({2: "linux64", 3: "x86_64-linux"}, ".so")}
+"""sys.platform -> (binaries folder by FMI version, library suffix); another platform is one entry here."""
+CROSS = {"x86_64-w64-mingw32-gcc": ({2: "win64", 3: "x86_64-windows"}, ".dll", ["-static-libgcc"])}
+"""Cross-compilers (mingw-w64) -> (binaries folder by FMI version, library suffix, extra flags): each
+one found on PATH adds its platform's binary to every native FMU, from the same sources and flags."""
+LAYERS = {2: "fmi2.c", 3: "fmi3.c"}
+"""The FMI layer of each FMI version, over the same model.h."""
 _TYPES = ("Real", "Integer", "Boolean", "String")
 _CAUSALITIES = ("parameter", "calculatedParameter", "input", "output")
 
@@ -108,24 +114,33 @@ def _check_name(name: str) -> NativeModel:
     return NATIVE[name]
 
 
-def native_digest(name: str, options: dict[str, int]) -> str:
-    """Hash of everything a native FMU is built from: the C sources, the options, the compiler
-    and the pythonfmu twin (whose description it carries)."""
-    digest = hashlib.sha256(repr((name, sorted(options.items()), compiler(), FLAGS,
-                                  source_digest(name, options))).encode())
+def cross_compilers() -> dict[str, tuple[dict[int, str], str, list[str]]]:
+    """The cross-compilers of :data:`CROSS` found on PATH."""
+    return {cc: target for cc, target in CROSS.items() if shutil.which(cc)}
+
+
+def native_digest(name: str, options: dict[str, int], fmi: int = 2) -> str:
+    """Hash of everything a native FMU is built from: the C sources, the options, the FMI
+    version, the compilers and the pythonfmu twin (whose description it carries)."""
+    digest = hashlib.sha256(repr((name, sorted(options.items()), compiler(), FLAGS, sorted(cross_compilers()),
+                                  source_digest(name, options)) + ((fmi,) if fmi != 2 else ())).encode())
     for path in _check_name(name).sources():
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
-def _compile(name: str, options: dict[str, int], guid: str, target: Path) -> None:
+def _compile(name: str, options: dict[str, int], guid: str, target: Path, fmi: int = 2,
+             cc: list[str] | None = None, extra: tuple[str, ...] = ()) -> None:
+    """Compile FMU ``name``'s FMI ``fmi`` layer and model into the library ``target`` with ``cc``
+    (default: :func:`compiler`)."""
     model = NATIVE[name]
     package = _package_dir(model.package)
     defines = [f'-DMODEL_GUID="{guid}"', f'-DMODEL_IDENTIFIER="{model_identifier(name)}"']
     defines += [f"-D{model.macros[key]}={value}" for key, value in options.items()]
-    command = [*compiler(), *FLAGS, *defines, f"-I{fmi_headers()}", f"-I{FRAMEWORK}", f"-I{package}",
-               f"-I{package / model.folder}", str(FRAMEWORK / "fmi2.c"), str(package / model.folder / "model.c"),
+    flags = [flag for flag in FLAGS if not (cc and flag == "-fPIC")]  # (every Windows DLL is position-independent)
+    command = [*(cc or compiler()), *flags, *extra, *defines, f"-I{fmi_headers()}", f"-I{FRAMEWORK}", f"-I{package}",
+               f"-I{package / model.folder}", str(FRAMEWORK / LAYERS[fmi]), str(package / model.folder / "model.c"),
                "-o", str(target), "-lm"]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
@@ -199,41 +214,169 @@ def _model_description(twin_root: ET.Element, name: str, guid: str, native: list
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def build_native_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
-    """Build native FMU ``name`` into ``dest_dir``; return its path. Written to a temporary
-    file and moved into place: a failed build leaves nothing behind."""
+@dataclass(frozen=True)
+class Variable3:
+    """An FMI 3.0 variable of a native binary (fmi3.c's grouping of the scalars): a scalar
+    (``dims == ()``) or a 1-D or 2-D array, row-major, of the FMI 2.0 variables ``elements``
+    (their value references), whose indices start at ``origin``."""
+
+    name: str
+    type: str
+    causality: str
+    dims: tuple[int, ...]
+    origin: tuple[int, ...]
+    elements: tuple[int, ...]
+
+
+def variable3_table(library: Path) -> list[Variable3]:
+    """The FMI 3.0 variables of a native FMI 3.0 binary, by value reference."""
+    lib = ctypes.CDLL(str(library))
+    name, kind, causality, count = ctypes.c_char_p(), ctypes.c_int(), ctypes.c_int(), ctypes.c_int()
+    dims, origin, elements = (ctypes.c_int * 2)(), (ctypes.c_int * 2)(), ctypes.POINTER(ctypes.c_int)()
+    table = []
+    for vr in range(lib.vtim_variable3_count()):
+        n_dims = lib.vtim_variable3(vr, ctypes.byref(name), ctypes.byref(kind), ctypes.byref(causality), dims, origin,
+                                    ctypes.byref(count), ctypes.byref(elements))
+        table.append(Variable3(name.value.decode(), _TYPES[kind.value], _CAUSALITIES[causality.value],
+                               tuple(dims[:n_dims]), tuple(origin[:n_dims]),
+                               tuple(elements[k] for k in range(count.value))))
+    return table
+
+
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+
+
+def _model_description3(twin_root: ET.Element, name: str, guid: str, native: list, table: list[Variable3]) -> bytes:
+    """The FMI 3.0 description (FMI 3.0 §2.4) of the twin's variables grouped as ``table``:
+    names, causalities, variabilities, descriptions, units and start values (the C table's, to
+    all 17 digits) of the elements; arrays with their ``Dimension``s."""
+    scalars = list(twin_root.find("ModelVariables"))
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0", "modelName": twin_root.get("modelName"), "instantiationToken": guid,
+        "description": f"{twin_root.get('description', '')} [native C FMU, FMI 3.0, no Python at run time]",
+        "generationTool": "vtim native (orchestrator/fmus/native/fmi3.c)", "variableNamingConvention": "structured"})
+    for key in ("author", "version", "copyright", "license"):
+        if twin_root.get(key):
+            root.set(key, twin_root.get(key))
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": model_identifier(name), "needsExecutionTool": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
+        "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false",
+        "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
+        "maxOutputDerivativeOrder": "0", "providesIntermediateUpdate": "false",
+        "mightReturnEarlyFromDoStep": "false", "canReturnEarlyAfterIntermediateUpdate": "false",
+        "canHandleVariableCommunicationStepSize": "true", "hasEventMode": "false"})
+    unit_definitions = ET.SubElement(root, "UnitDefinitions")
+    for section in ("LogCategories", "DefaultExperiment"):
+        if twin_root.find(section) is not None:
+            root.append(twin_root.find(section))
+    variables = ET.SubElement(root, "ModelVariables")
+    outputs, initial_unknowns, units = [], [], {"s"}
+    for vr, var in enumerate(table):
+        first = scalars[var.elements[0]]
+        typed = next(iter(first))
+        attrib = {"name": var.name, "valueReference": str(vr), "causality": var.causality}
+        variability = first.get("variability") or ("continuous" if var.type == "Real" else "discrete")
+        attrib["variability"] = "discrete" if variability == "continuous" and var.type != "Real" else variability
+        unit, description = unit_and_description(var.name)
+        description = description or first.get("description", "")
+        if var.dims:
+            description += " (array: index " + ", ".join(f"{o} .. {o + d - 1}" for o, d in zip(var.origin, var.dims)) \
+                + " of the FMI 2.0 names)"
+        if description:
+            attrib["description"] = description.strip()
+        if unit and var.type == "Real":
+            attrib["unit"] = unit
+            units.add(unit)
+        if first.get("initial"):
+            attrib["initial"] = first.get("initial")
+        element = ET.SubElement(variables, _FMI3_TYPES[var.type], attrib)
+        if typed.get("start") is not None and first.get("initial") != "calculated":
+            starts = [native[k][3] for k in var.elements]
+            if var.type == "String":
+                for k in var.elements:
+                    ET.SubElement(element, "Start", {"value": next(iter(scalars[k])).get("start")})
+            else:
+                element.set("start", " ".join(repr(v) if var.type == "Real" else str(int(v)) if var.type == "Integer"
+                                              else "true" if v else "false" for v in starts))
+        for d in var.dims:
+            ET.SubElement(element, "Dimension", {"start": str(d)})
+        if var.causality == "output":
+            outputs.append(vr)
+        if first.get("initial") in ("calculated", "approx") and var.causality in ("output", "calculatedParameter"):
+            initial_unknowns.append(vr)
+    ET.SubElement(variables, "Float64", {"name": "time", "valueReference": str(len(table)), "causality": "independent",
+                                         "variability": "continuous", "unit": "s",
+                                         "description": "simulation time (not settable nor readable)"})
+    for unit in sorted(units):
+        ET.SubElement(ET.SubElement(unit_definitions, "Unit", {"name": unit}), "BaseUnit", BASE_UNITS[unit])
+    structure = ET.SubElement(root, "ModelStructure")
+    for vr in outputs:
+        ET.SubElement(structure, "Output", {"valueReference": str(vr)})
+    for vr in initial_unknowns:
+        ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr)})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _check_fmi(fmi: int) -> int:
+    if fmi not in LAYERS:
+        raise BuildError(f"FMI version {fmi!r} is not allowed; native FMUs are built for FMI {' or '.join(map(str, LAYERS))}")
+    return fmi
+
+
+def build_native_fmu(name: str, dest_dir: str | Path, fmi: int = 2, **options: int) -> Path:
+    """Build native FMU ``name`` for FMI ``fmi`` (2 or 3) into ``dest_dir``; return its path. It
+    holds this platform's binary and one for each cross-compiler found (:data:`CROSS`). Written
+    to a temporary file and moved into place: a failed build leaves nothing behind."""
     _check_name(name)
+    _check_fmi(fmi)
     options = _check_options(name, options)
     platform = PLATFORMS.get(sys.platform)
     if platform is None:
         raise BuildError(f"native FMUs are built for {', '.join(PLATFORMS)}; this is {sys.platform}")
-    folder, suffix = platform
+    folders, suffix = platform
     with zipfile.ZipFile(ensure_built(name, **options)) as twin:
         twin_root = ET.fromstring(twin.read("modelDescription.xml"))
-    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"vtim-native/{name}/{native_digest(name, options)}"))
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"vtim-native/{name}/{native_digest(name, options, fmi)}"))
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     target = dest_dir / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix="vtim_native_") as tmp:
         library = Path(tmp) / f"{model_identifier(name)}{suffix}"
-        _compile(name, options, guid, library)
-        native = variable_table(library)
+        _compile(name, options, guid, library, fmi)
+        native = variable_table(library) if fmi == 2 else None
+        if fmi == 3:  # the scalar table of the same model, from its FMI 2.0 build
+            scalar_library = Path(tmp) / "fmi2" / library.name
+            scalar_library.parent.mkdir()
+            _compile(name, options, guid, scalar_library, 2)
+            native = variable_table(scalar_library)
         check_against_twin(native, twin_root, name)
+        binaries = {f"binaries/{folders[fmi]}/{library.name}": library}
+        for cc, (cross_folders, cross_suffix, extra) in cross_compilers().items():
+            cross = Path(tmp) / cross_folders[fmi] / f"{model_identifier(name)}{cross_suffix}"
+            cross.parent.mkdir()
+            _compile(name, options, guid, cross, fmi, [cc], tuple(extra))
+            binaries[f"binaries/{cross_folders[fmi]}/{cross.name}"] = cross
+        description = (_model_description(twin_root, name, guid, native) if fmi == 2
+                       else _model_description3(twin_root, name, guid, native, variable3_table(library)))
         staging = dest_dir / f".{name}.fmu.partial-{os.getpid()}"
         try:
             with zipfile.ZipFile(staging, "w", zipfile.ZIP_DEFLATED) as fmu:
-                fmu.writestr("modelDescription.xml", _model_description(twin_root, name, guid, native))
-                fmu.write(library, f"binaries/{folder}/{library.name}")
+                fmu.writestr("modelDescription.xml", description)
+                for arcname, path in binaries.items():
+                    fmu.write(path, arcname)
             os.replace(staging, target)
         finally:
             staging.unlink(missing_ok=True)
     return target
 
 
-def ensure_built_native(name: str, **options: int) -> Path:
-    """A built native FMU for ``name``, rebuilt only when its sources changed."""
+def ensure_built_native(name: str, fmi: int = 2, **options: int) -> Path:
+    """A built native FMU for ``name`` and FMI ``fmi``, rebuilt only when its sources changed."""
     options = _check_options(name, options)
-    fmu = cache_dir() / f"{name}-native-{native_digest(name, options)}" / f"{name}.fmu"
+    tag = "native" if _check_fmi(fmi) == 2 else f"native-fmi{fmi}"
+    fmu = cache_dir() / f"{name}-{tag}-{native_digest(name, options, fmi)}" / f"{name}.fmu"
     if not _complete(fmu):
-        build_native_fmu(name, fmu.parent, **options)
+        build_native_fmu(name, fmu.parent, fmi, **options)
     return fmu
