@@ -1,8 +1,16 @@
-/* Loading one FMU's binary and its FMI 2.0 functions with dlopen, for the plain C masters of the
- * tests (harness.c, couple.c). No Python. */
+/* Loading one FMU's binary and its FMI 2.0 functions with dlopen (LoadLibrary on Windows: the
+ * harness cross-compiled with mingw-w64, tests/test_native_windows.py), for the plain C masters
+ * of the tests (harness.c, couple.c). No Python. */
 #ifndef VTIM_TEST_FMU_H
 #define VTIM_TEST_FMU_H
+#ifdef _WIN32
+#include <windows.h>
+#define dlopen(path, flags) ((void *)LoadLibraryA(path))
+#define dlsym(lib, name) ((void *)(size_t)GetProcAddress((HMODULE)(lib), (name)))
+static const char *dlerror(void) { return "LoadLibraryA failed"; }
+#else
 #include <dlfcn.h>
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
