@@ -91,7 +91,8 @@ def test_native_fmu_holds_no_python(name, native, tmp_path):
     names = zipfile.ZipFile(fmu).namelist()
     assert not [n for n in names if n.endswith((".py", ".pyc"))]
     binary = f"binaries/linux64/{native_build.model_identifier(name)}.so"
-    assert sorted(names) == sorted(["modelDescription.xml", binary])
+    windows = [f"binaries/win64/{native_build.model_identifier(name)}.dll"] if native_build.cross_compilers() else []
+    assert sorted(names) == sorted(["modelDescription.xml", binary, *windows])
     if shutil.which("readelf") is None:
         pytest.skip("readelf not found")
     zipfile.ZipFile(fmu).extract(binary, tmp_path)
