@@ -79,7 +79,8 @@ def _run_both(name: str, script: list[str], tmp_path: Path) -> tuple[np.ndarray,
 
 
 def _close(a: np.ndarray, b: np.ndarray, rel: float) -> bool:
-    return a.shape == b.shape and bool(np.max(np.abs(a - b), initial=0.0) <= rel * np.max(np.abs(b), initial=0.0))
+    """Each column (output) within ``rel`` of its own largest magnitude over the run."""
+    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= rel * np.max(np.abs(b), axis=0)))
 
 
 def test_native_fmus_hold_windows_binaries():
