@@ -22,46 +22,10 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
+#include "fmu_state.h"
 
 #ifndef MODEL_GUID
 #error "MODEL_GUID must be defined by the builder"
-#endif
-
-typedef enum { STATE_INSTANTIATED = 1, STATE_INITIALIZATION = 2, STATE_STEPPING = 4, STATE_TERMINATED = 8 } Phase;
-static const char *phase_name(Phase p)
-{
-    switch (p) {
-    case STATE_INSTANTIATED: return "instantiated";
-    case STATE_INITIALIZATION: return "initialization mode";
-    case STATE_STEPPING: return "step mode";
-    default: return "terminated";
-    }
-}
-
-typedef struct {
-    Phase phase;
-    int stale;       /* an input changed since the outputs were calculated */
-    ModelData data;
-} Snapshot;         /* the instance's own part of an FMU state */
-
-typedef struct {
-    Snapshot now;
-    size_t n_heap;   /* doubles of the model's heap part that follow */
-    double heap[];
-} State;            /* an FMU state */
-
-#ifndef MODEL_HAS_HEAP /* the defaults of model.h for a model held in ModelData alone */
-static void model_free(ModelData *m) { (void)m; }
-static size_t model_state_size(const ModelData *m) { (void)m; return 0; }
-static void model_get_state(const ModelData *m, double *state) { (void)m; (void)state; }
-static int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message,
-                           size_t size)
-{
-    (void)state; (void)n; (void)message; (void)size;
-    *m = *saved;
-    return 0;
-}
 #endif
 
 typedef struct {
@@ -73,9 +37,6 @@ typedef struct {
     Variable variables[MAX_VARIABLES];
     Snapshot now;
 } Instance;
-
-#define SERIAL_MAGIC 0x766d6974u /* "vtim" */
-typedef struct { unsigned magic; unsigned size; char identifier[32]; } SerialHeader;
 
 static void logf_(Instance *c, fmi2Status status, const char *category, const char *fmt, ...)
 {
@@ -101,9 +62,6 @@ static Instance *checked(fmi2Component component, const char *function, int allo
     }
     return c;
 }
-
-#define ANY_STATE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING | STATE_TERMINATED)
-#define READABLE (STATE_INITIALIZATION | STATE_STEPPING | STATE_TERMINATED)
 
 /* ---------------------------------------------------------------------------------------------
  * Common functions
@@ -226,11 +184,7 @@ fmi2Status fmi2Reset(fmi2Component component)
     Instance *c = checked(component, "fmi2Reset", ANY_STATE);
     if (!c)
         return fmi2Error;
-    model_free(&c->now.data);
-    memset(&c->now, 0, sizeof c->now);
-    model_defaults(&c->now.data);
-    c->now.phase = STATE_INSTANTIATED;
-    c->now.stale = 1;
+    snapshot_reset(&c->now);
     return fmi2OK;
 }
 
@@ -285,8 +239,6 @@ static void fresh(Instance *c)
 }
 
 #define SLOT(c, v, T) ((T *)((char *)&(c)->now.data + (v)->offset))
-
-#define SETTABLE_IN (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING)
 
 /* The instance if `function` may read (setting 0) or write (setting 1) the n variables `vr` of
  * `type` now, else NULL with the reason logged: all are checked before anything is done. */
@@ -384,15 +336,9 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
 /* A new State of the instance now, or NULL (logged). */
 static State *snapshot(Instance *c, const char *function)
 {
-    const size_t n = model_state_size(&c->now.data);
-    State *s = c->cb.allocateMemory(1, sizeof(State) + n * sizeof(double));
-    if (!s) {
+    State *s = state_of(&c->now, c->cb.allocateMemory);
+    if (!s)
         logf_(c, fmi2Error, "logStatusError", "%s: out of memory", function);
-        return NULL;
-    }
-    s->now = c->now;
-    s->n_heap = n;
-    model_get_state(&c->now.data, s->heap);
     return s;
 }
 
@@ -419,14 +365,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate state)
         logf_(c, fmi2Error, "logStatusError", "fmi2SetFMUstate: the state is NULL");
         return fmi2Error;
     }
-    const State *s = state;
     char message[512] = "";
-    if (model_set_state(&c->now.data, &s->now.data, s->heap, s->n_heap, message, sizeof message) != 0) {
+    if (state_restore(&c->now, state, message, sizeof message) != 0) {
         logf_(c, fmi2Error, "logStatusError", "fmi2SetFMUstate refused: %s", message);
         return fmi2Error;
     }
-    c->now.phase = s->now.phase;
-    c->now.stale = s->now.stale;
     return fmi2OK;
 }
 
@@ -440,8 +383,6 @@ fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *state)
     *state = NULL;
     return fmi2OK;
 }
-
-static size_t serial_size(const State *s) { return sizeof(SerialHeader) + sizeof(State) + s->n_heap * sizeof(double); }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate state, size_t *size)
 {
@@ -463,10 +404,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate state, fm
               serial_size(s));
         return fmi2Error;
     }
-    SerialHeader h = {SERIAL_MAGIC, (unsigned)sizeof(State), {0}};
-    strncpy(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1);
-    memcpy(data, &h, sizeof h);
-    memcpy(data + sizeof h, s, serial_size(s) - sizeof h);
+    state_serialize(s, (unsigned char *)data);
     return fmi2OK;
 }
 
@@ -475,25 +413,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte data[
     Instance *c = checked(component, "fmi2DeSerializeFMUstate", ANY_STATE);
     if (!c || !data || !state)
         return fmi2Error;
-    SerialHeader h;
-    State head;
-    const int framed = size >= sizeof h + sizeof head;
-    if (framed) {
-        memcpy(&h, data, sizeof h);
-        memcpy(&head, data + sizeof h, sizeof head);
-    }
-    if (!framed || h.magic != SERIAL_MAGIC || h.size != sizeof(State)
-        || strncmp(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1) != 0 || size != serial_size(&head)) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes are not a serialised state of %s",
-              size, MODEL_IDENTIFIER);
-        return fmi2Error;
-    }
-    State *s = c->cb.allocateMemory(1, size - sizeof h);
+    int refused;
+    State *s = state_deserialize((const unsigned char *)data, size, c->cb.allocateMemory, &refused);
     if (!s) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: out of memory");
+        if (refused)
+            logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes are not a serialised state of %s",
+                  size, MODEL_IDENTIFIER);
+        else
+            logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: out of memory");
         return fmi2Error;
     }
-    memcpy(s, data + sizeof h, size - sizeof h);
     if (*state)
         c->cb.freeMemory(*state);
     *state = s;

@@ -21,21 +21,12 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "model.h"
+#include "fmu_state.h"
 
 #ifndef MODEL_GUID
 #error "MODEL_GUID must be defined by the builder"
 #endif
 
-typedef enum { STATE_INSTANTIATED = 1, STATE_INITIALIZATION = 2, STATE_STEPPING = 4, STATE_TERMINATED = 8 } Phase;
-#define ANY_STATE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING | STATE_TERMINATED)
-#define SETTABLE_IN (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEPPING)
-
-static const char *phase_name(Phase p)
-{
-    return p == STATE_INSTANTIATED ? "instantiated" : p == STATE_INITIALIZATION ? "initialization mode"
-         : p == STATE_STEPPING ? "step mode" : "terminated";
-}
 
 /* ---------------------------------------------------------------------------------------------
  * The FMI 3.0 variables: scalars of model.h grouped into arrays
@@ -156,31 +147,6 @@ static void fmi3_variables(Table *t)
  * The instance
  * ------------------------------------------------------------------------------------------- */
 typedef struct {
-    Phase phase;
-    int stale;       /* an input changed since the outputs were calculated */
-    ModelData data;
-} Snapshot;
-
-typedef struct {
-    Snapshot now;
-    size_t n_heap;
-    double heap[];
-} State;
-
-#ifndef MODEL_HAS_HEAP
-static void model_free(ModelData *m) { (void)m; }
-static size_t model_state_size(const ModelData *m) { (void)m; return 0; }
-static void model_get_state(const ModelData *m, double *state) { (void)m; (void)state; }
-static int model_set_state(ModelData *m, const ModelData *saved, const double *state, size_t n, char *message,
-                           size_t size)
-{
-    (void)state; (void)n; (void)message; (void)size;
-    *m = *saved;
-    return 0;
-}
-#endif
-
-typedef struct {
     char *name;
     char *resources;
     fmi3InstanceEnvironment environment;
@@ -189,9 +155,6 @@ typedef struct {
     Table table;
     Snapshot now;
 } Instance;
-
-#define SERIAL_MAGIC 0x766d6933u /* "vmi3" */
-typedef struct { unsigned magic; unsigned size; char identifier[32]; } SerialHeader;
 
 static void logf_(Instance *c, fmi3Status status, const char *category, const char *fmt, ...)
 {
@@ -356,11 +319,7 @@ fmi3Status fmi3Reset(fmi3Instance instance)
     Instance *c = checked(instance, "fmi3Reset", ANY_STATE);
     if (!c)
         return fmi3Error;
-    model_free(&c->now.data);
-    memset(&c->now, 0, sizeof c->now);
-    model_defaults(&c->now.data);
-    c->now.phase = STATE_INSTANTIATED;
-    c->now.stale = 1;
+    snapshot_reset(&c->now);
     return fmi3OK;
 }
 
@@ -554,15 +513,9 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
  * ------------------------------------------------------------------------------------------- */
 static State *snapshot(Instance *c, const char *function)
 {
-    const size_t n = model_state_size(&c->now.data);
-    State *s = malloc(sizeof(State) + n * sizeof(double));
-    if (!s) {
+    State *s = state_of(&c->now, calloc);
+    if (!s)
         ERROR(c, "%s: out of memory", function);
-        return NULL;
-    }
-    s->now = c->now;
-    s->n_heap = n;
-    model_get_state(&c->now.data, s->heap);
     return s;
 }
 
@@ -586,14 +539,11 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
         ERROR(c, "fmi3SetFMUState: the state is NULL");
         return fmi3Error;
     }
-    const State *s = state;
     char message[512] = "";
-    if (model_set_state(&c->now.data, &s->now.data, s->heap, s->n_heap, message, sizeof message) != 0) {
+    if (state_restore(&c->now, state, message, sizeof message) != 0) {
         ERROR(c, "fmi3SetFMUState refused: %s", message);
         return fmi3Error;
     }
-    c->now.phase = s->now.phase;
-    c->now.stale = s->now.stale;
     return fmi3OK;
 }
 
@@ -605,8 +555,6 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
     *state = NULL;
     return fmi3OK;
 }
-
-static size_t serial_size(const State *s) { return sizeof(SerialHeader) + sizeof(State) + s->n_heap * sizeof(double); }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState state, size_t *size)
 {
@@ -626,10 +574,7 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3
         ERROR(c, "fmi3SerializeFMUState: %zu bytes given; %zu are required", size, serial_size(s));
         return fmi3Error;
     }
-    SerialHeader h = {SERIAL_MAGIC, (unsigned)sizeof(State), {0}};
-    strncpy(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1);
-    memcpy(data, &h, sizeof h);
-    memcpy(data + sizeof h, s, serial_size(s) - sizeof h);
+    state_serialize(s, data);
     return fmi3OK;
 }
 
@@ -638,24 +583,15 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte data[],
     Instance *c = checked(instance, "fmi3DeserializeFMUState", ANY_STATE);
     if (!c || !data || !state)
         return fmi3Error;
-    SerialHeader h;
-    State head;
-    const int framed = size >= sizeof h + sizeof head;
-    if (framed) {
-        memcpy(&h, data, sizeof h);
-        memcpy(&head, data + sizeof h, sizeof head);
-    }
-    if (!framed || h.magic != SERIAL_MAGIC || h.size != sizeof(State)
-        || strncmp(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1) != 0 || size != serial_size(&head)) {
-        ERROR(c, "fmi3DeserializeFMUState: %zu bytes are not a serialised state of %s", size, MODEL_IDENTIFIER);
-        return fmi3Error;
-    }
-    State *s = malloc(size - sizeof h);
+    int refused;
+    State *s = state_deserialize(data, size, calloc, &refused);
     if (!s) {
-        ERROR(c, "fmi3DeserializeFMUState: out of memory");
+        if (refused)
+            ERROR(c, "fmi3DeserializeFMUState: %zu bytes are not a serialised state of %s", size, MODEL_IDENTIFIER);
+        else
+            ERROR(c, "fmi3DeserializeFMUState: out of memory");
         return fmi3Error;
     }
-    memcpy(s, data + sizeof h, size - sizeof h);
     free(*state);
     *state = s;
     return fmi3OK;
