@@ -38,9 +38,9 @@ SPEED = 350 / 3.6  # m/s
 OFFSETS = np.array([0.0, 2.5, 17.5, 20.0])  # m: the car's wheelsets behind the first (CarParams)
 
 
-def _harness(target: Path, cc: list[str]) -> Path:
+def _harness(target: Path, cc: list[str], source: str = "harness.c") -> Path:
     done = subprocess.run([*cc, "-O2", "-std=c99", f"-I{native_build.fmi_headers()}",
-                           str(ROOT / "tests/native/harness.c"), "-o", str(target),
+                           str(ROOT / "tests/native" / source), "-o", str(target),
                            *(["-static-libgcc"] if cc == [MINGW] else ["-ldl"]), "-lm"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return target
@@ -54,22 +54,30 @@ def _wine_env() -> dict[str, str]:
             "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
 
 
-def _run_both(name: str, script: list[str], tmp_path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The harness on the FMU's Linux .so and, under wine, on its win64 .dll: their outputs."""
-    fmu = native_build.ensure_built_native(name)
+FOLDERS = {2: ("linux64", "win64", "guid", "harness.c"), 3: ("x86_64-linux", "x86_64-windows", "instantiationToken",
+                                                              "harness3.c")}
+"""FMI version -> (Linux and Windows binaries folders, the token's attribute, the C importer)."""
+
+
+def _run_both(name: str, script: list[str], tmp_path: Path, fmi: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """The importer on the FMU's Linux .so and, under wine, on its Windows .dll: their outputs.
+    ``{name}`` in ``script`` is the value reference of variable ``name``."""
+    linux_folder, windows_folder, token, source = FOLDERS[fmi]
+    fmu = native_build.ensure_built_native(name, fmi=fmi)
     folder = tmp_path / name
     zipfile.ZipFile(fmu).extractall(folder)
     root = ET.fromstring((folder / "modelDescription.xml").read_bytes())
-    identifier, guid = root.find("CoSimulation").get("modelIdentifier"), root.get("guid")
+    identifier, guid = root.find("CoSimulation").get("modelIdentifier"), root.get(token)
     vr = {v.get("name"): v.get("valueReference") for v in root.find("ModelVariables")}
-    named = (re.sub(r"\{([^{}]+)\}", lambda m: vr[m.group(1)], line) for line in script)  # {name} -> its vr
+    named = (re.sub(r"\{([^{}]+)\}", lambda m: vr[m.group(1)], line) for line in script)
     (tmp_path / "script.txt").write_text("\n".join(named) + "\n")
-    linux = _harness(tmp_path / "harness", native_build.compiler())
-    windows = _harness(tmp_path / "harness.exe", [MINGW])
+    linux = _harness(tmp_path / "harness", native_build.compiler(), source)
+    windows = _harness(tmp_path / "harness.exe", [MINGW], source)
     outputs = {}
     for label, command, env in (
-            ("linux", [str(linux), str(folder / "binaries/linux64" / f"{identifier}.so")], {}),
-            ("windows", [WINE, str(windows), str(folder / "binaries/win64" / f"{identifier}.dll")], _wine_env())):
+            ("linux", [str(linux), str(folder / "binaries" / linux_folder / f"{identifier}.so")], {}),
+            ("windows", [WINE, str(windows), str(folder / "binaries" / windows_folder / f"{identifier}.dll")],
+             _wine_env())):
         out = tmp_path / f"{label}.txt"
         done = subprocess.run([*command, guid, str(tmp_path / "script.txt"), str(out)], capture_output=True, text=True,
                               timeout=300, env=env)
@@ -126,3 +134,25 @@ def test_windows_track_under_wine_gives_the_linux_outputs_over_1000_steps(tmp_pa
     assert linux.shape == (STEPS, len(outputs))
     assert _close(windows, linux, 1e-12)
     assert np.ptp(linux[:, 0]) > 0
+
+
+def test_fmi3_windows_car_and_track_under_wine_give_the_linux_outputs(tmp_path):
+    """The FMI 3.0 DLLs (binaries/x86_64-windows) run by tests/native/harness3.c under wine: the
+    car's wheelset displacements and velocities and the track's rail displacements and 4 × 4
+    compliance array equal the Linux binary's within 1e-12 relative over 1,000 steps."""
+    from fmu_vehicle.parameters import CarParams
+
+    load = CarParams().static_wheelset_load
+    script = [f"real {{speed}} 1 {SPEED!r}", f"run {DT!r} {STEPS} 1 3 4 9", "{wheelset.force}",
+              "{wheelset.z} {wheelset.vz} {carbody.az}"]
+    script += [" ".join(repr(float(load * (1.0 + 0.2 * np.sin(0.05 * k + i)))) for i in range(4)) for k in range(STEPS)]
+    linux, windows = _run_both("car", script, tmp_path / "car", fmi=3)
+    assert linux.shape == (STEPS, 9) and _close(windows, linux, 1e-12) and np.ptp(linux[:, 8]) > 0
+
+    script = ["real {contact.x} 4 " + " ".join(repr(float(-x)) for x in OFFSETS), "real {contact.force} 4" + " 110000.0" * 4,
+              f"run {DT!r} {STEPS} 2 3 8 24", "{contact.x} {contact.force}", "{contact.z} {contact.vz} {contact.compliance}"]
+    script += [" ".join([repr(float(-x + SPEED * (k + 1) * DT)) for x in OFFSETS]
+                        + [repr(float(1.1e5 * (1 + 0.1 * np.sin(0.3 * k + j)))) for j in range(4)])
+               for k in range(STEPS)]
+    linux, windows = _run_both("track", script, tmp_path / "track", fmi=3)
+    assert linux.shape == (STEPS, 24) and _close(windows, linux, 1e-12) and np.ptp(linux[:, 0]) > 0
