@@ -7,6 +7,9 @@ where no C compiler is found.
 """
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -112,12 +115,18 @@ def _close(a: np.ndarray, b: np.ndarray, rel: float) -> bool:
 
 @pytest.mark.parametrize("name", list(native_build.NATIVE))
 def test_every_fmi3_fmu_passes_fmpy_validate(name):
-    """fmpy's schema and semantic checks of the FMI 3.0 description; its binaries are there."""
+    """fmpy's schema and semantic checks of the FMI 3.0 description, and fmu-manipulation-toolbox's
+    FMI 3.0 checker; its Linux binary is there, no Python file."""
     fmu = native_build.ensure_built_native(name, fmi=3)
     assert validate_fmu(str(fmu)) == []
     names = zipfile.ZipFile(fmu).namelist()
     assert f"binaries/x86_64-linux/{native_build.model_identifier(name)}.so" in names
     assert not [n for n in names if n.endswith((".py", ".pyc"))]
+    fmutool = shutil.which("fmutool", path=str(Path(sys.executable).parent)) or shutil.which("fmutool")
+    if fmutool is None:
+        pytest.skip("fmu-manipulation-toolbox not installed (pip install fmu-manipulation-toolbox)")
+    done = subprocess.run([fmutool, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "No semantic error against the FMI-3 standard" in done.stdout + done.stderr
 
 
 def test_compliance_is_one_2d_array_and_per_wheelset_quantities_1d_arrays():
