@@ -61,7 +61,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     build.add_argument("--native", action="store_true",
                        help="build native C FMUs, which need no Python at run time (docs/native-fmus.md); "
                             "default names: every model with a native build")
-    build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+    build.add_argument("--fmi", default="2", metavar="{2,3}",
                        help="with --native: the FMI version (default 2; 3: arrays for the per-wheelset and "
                             "per-contact quantities, docs/native-fmus.md)")
     build.add_argument("--contact", choices=("hertz",),
@@ -167,9 +167,11 @@ def _build(args) -> int:
         if "track" not in names:
             raise ValueError("--contact hertz is a variant of the track: vtim build track --contact hertz")
         names = ["track-contact" if name == "track" else name for name in names]
-    if args.fmi != 2 and not args.native:
+    if args.fmi not in ("2", "3"):
+        raise ValueError(f"--fmi {args.fmi} is not allowed; choose 2 or 3")
+    if args.fmi != "2" and not args.native:
         raise ValueError(f"--fmi {args.fmi} is not allowed without --native; the pythonfmu FMUs are FMI 2.0")
-    version = {"fmi": args.fmi} if args.native else {}
+    version = {"fmi": int(args.fmi)} if args.native else {}
     for name in names:
         chosen = {k: v for k, v in options.get(name, {}).items() if v is not None}
         print(builder(name, args.dest, **version, **chosen))

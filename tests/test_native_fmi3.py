@@ -307,3 +307,29 @@ def test_fmi3_bad_parameter_and_bad_calls_are_refused_with_a_message(tmp_path):
 def test_fmi_version_other_than_2_or_3_is_refused():
     with pytest.raises(BuildError, match="FMI version 4 is not allowed"):
         native_build.ensure_built_native("car", fmi=4)
+
+
+def test_train_keeps_its_lead_car_names_beside_the_per_car_ones():
+    """Where a plain name is taken (the train's carbody.z, the lead car's), the per-car outputs
+    stay scalars with their FMI 2.0 names; the wheelsets of all cars are one array of 12."""
+    train = read_model_description(str(native_build.ensure_built_native("train", fmi=3)))
+    by_name = {v.name: v for v in train.modelVariables}
+    assert not by_name["carbody.z"].dimensions and "carbody[3].z" in by_name
+    assert [d.start for d in by_name["wheelset.compliance"].dimensions] == [12, 12]
+
+
+def test_vtim_build_native_fmi3_and_its_bad_input(tmp_path):
+    """``vtim build --native --fmi 3`` writes an FMI 3.0 FMU; ``--fmi 3`` without ``--native``
+    and ``--fmi 4`` exit 2 with one line, writing nothing."""
+    def vtim(*args):
+        return subprocess.run([sys.executable, "-m", "orchestrator.cli", "build", *args], capture_output=True,
+                              text=True, cwd=tmp_path, timeout=300)
+
+    done = vtim("car", "--native", "--fmi", "3", "--dest", "out")
+    assert done.returncode == 0, done.stderr
+    assert read_model_description(str(tmp_path / "out/car.fmu")).fmiVersion == "3.0"
+    for args, message in ((["car", "--fmi", "3", "--dest", "bad"], "--fmi 3 is not allowed without --native"),
+                          (["car", "--native", "--fmi", "4", "--dest", "bad"], "vtim: error: --fmi 4 is not allowed; choose 2 or 3")):
+        done = vtim(*args)
+        assert done.returncode == 2 and message in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad").exists()
