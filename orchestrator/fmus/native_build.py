@@ -1,10 +1,14 @@
-"""Build the native FMUs: FMI 2.0 co-simulation FMUs in C, with no Python at run time.
+"""Build the native FMUs: FMI 2.0 or 3.0 co-simulation FMUs in C, with no Python at run time.
 
-Each native FMU is the FMI layer ``orchestrator/fmus/native/fmi2.c`` compiled with one model
+Each native FMU is an FMI layer (``orchestrator/fmus/native/fmi2.c``, or ``fmi3.c`` for
+FMI 3.0, over the same ``model.h``) compiled with one model
 (``fmu_vehicle/native/<model>/model.c`` and its ``config.h``) by the C compiler that builds
 the Python extensions (``sysconfig``'s ``CC``), against the FMI headers fmpy ships
 (``fmpy/c-code``). The FMU holds ``modelDescription.xml`` and
-``binaries/<platform>/<modelIdentifier>.so``, nothing else: no Python file, no libpython.
+``binaries/<platform>/<modelIdentifier>.so``, nothing else: no Python file, no libpython. Where
+mingw-w64 is installed it also holds the Windows x86-64 DLL from the same sources (:data:`CROSS`).
+The FMI 3.0 description is generated from the twin's variables as fmi3.c groups them into
+arrays (:func:`variable3_table`), with the units of :mod:`.native_units`.
 
 Its ``modelDescription.xml`` is the pythonfmu twin's (:func:`orchestrator.fmus.build.ensure_built`)
 with the native identity: the same names, causalities, variabilities, start values, units and
