@@ -3,14 +3,7 @@
  * of the tests (harness.c, couple.c). No Python. */
 #ifndef VTIM_TEST_FMU_H
 #define VTIM_TEST_FMU_H
-#ifdef _WIN32
-#include <windows.h>
-#define dlopen(path, flags) ((void *)LoadLibraryA(path))
-#define dlsym(lib, name) ((void *)(size_t)GetProcAddress((HMODULE)(lib), (name)))
-static const char *dlerror(void) { return "LoadLibraryA failed"; }
-#else
-#include <dlfcn.h>
-#endif
+#include "dl.h"
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>

@@ -17,14 +17,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#ifdef _WIN32
-#include <windows.h>
-#define dlopen(path, flags) ((void *)LoadLibraryA(path))
-#define dlsym(lib, name) ((void *)(size_t)GetProcAddress((HMODULE)(lib), (name)))
-#else
-#include <dlfcn.h>
-#endif
 
+#include "dl.h"
 #include "fmi3Functions.h"
 
 static void log_line(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message)
@@ -60,7 +54,7 @@ int main(int argc, char **argv)
     }
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
-        fprintf(stderr, "cannot load %s\n", argv[1]);
+        fprintf(stderr, "cannot load %s: %s\n", argv[1], dlerror());
         return 1;
     }
     fmi3InstantiateCoSimulationTYPE *instantiate = symbol(lib, "fmi3InstantiateCoSimulation");
