@@ -96,6 +96,8 @@ def _groups(fmu3: Path, folder: Path) -> tuple[dict[str, list[str]], list[str]]:
 
 
 def _fmi2_library(fmu3: Path, folder: Path) -> Path:
+    """Its FMI 2.0 twin's binary, unzipped into ``folder``/fmi2 (once: a loaded library must not
+    be overwritten)."""
     fmu2 = native_build.ensure_built_native(fmu3.stem)
     zipfile.ZipFile(fmu2).extractall(folder / "fmi2")
     return next((folder / "fmi2/binaries/linux64").glob("*.so"))
@@ -333,3 +335,31 @@ def test_vtim_build_native_fmi3_and_its_bad_input(tmp_path):
         done = vtim(*args)
         assert done.returncode == 2 and message in done.stderr, done.stderr
         assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("name", list(native_build.NATIVE))
+def test_array_elements_are_the_fmi2_names_row_major(name, tmp_path):
+    """Element e of an array is the FMI 2.0 variable whose indices are e's row-major position
+    plus the index origin (wheelset.compliance element 1 is wheelset[1].compliance[2]); every
+    FMI 2.0 variable is in exactly one FMI 3.0 variable; the description has each array's size."""
+    import itertools
+    import re
+
+    fmu3 = native_build.ensure_built_native(name, fmi=3)
+    groups, _ = _groups(fmu3, tmp_path)
+    scalars = [n for n, *_ in native_build.variable_table(next((tmp_path / "fmi2/binaries/linux64").glob("*.so")))]
+    table = {v.name: v for v in native_build.variable3_table(next((tmp_path / "binaries/x86_64-linux").glob("*.so")))}
+    described = {v.name: [d.start for d in v.dimensions] for v in read_model_description(str(fmu3)).modelVariables}
+    for array, elements in groups.items():
+        var = table[array]
+        assert described[array] == list(var.dims)
+        if not var.dims:
+            assert elements == [array]
+            continue
+        parts = array.split(".")  # a.b: a[i].b (1-D) or a[i].b[k] (2-D); load: load[i]
+        positions = itertools.product(*(range(o, o + d) for o, d in zip(var.origin, var.dims)))
+        rest = "".join(f".{part}" for part in parts[1:])  # (load[i]: nothing after the index)
+        expected = [f"{parts[0]}[{p[0]}]{rest}" + "".join(f"[{i}]" for i in p[1:]) for p in positions]
+        assert elements == expected
+        assert all(re.fullmatch(r"[^\[\]]+", n) for n in array.split("."))
+    assert sorted(n for e in groups.values() for n in e) == sorted(scalars)
