@@ -411,10 +411,12 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
         done = _vtim("export", "osp", *flags, "--dest", str(dest), cwd=tmp_path)
         assert done.returncode == 0, done.stderr
         if flags:
+            dll = bool(native_build.cross_compilers())  # (where mingw-w64 is installed: the Windows DLL too)
             assert zipfile.ZipFile(dest / "vehicle-car.fmu").namelist() == [
-                "modelDescription.xml", "binaries/linux64/vtim_car_native.so"]
+                "modelDescription.xml", "binaries/linux64/vtim_car_native.so"] + ["binaries/win64/vtim_car_native.dll"] * dll
             assert sorted(zipfile.ZipFile(dest / "track-contact.fmu").namelist()) == [
-                "binaries/linux64/vtim_track_contact_native.so", "modelDescription.xml", "resources/irregularity.bin"]
+                "binaries/linux64/vtim_track_contact_native.so"] + ["binaries/win64/vtim_track_contact_native.dll"] * dll + [
+                "modelDescription.xml", "resources/irregularity.bin"]
         done = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(dest / "OspSystemStructure.xml"),
                                str(dest / "out.npy")], capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
