@@ -91,7 +91,8 @@ def test_native_fmu_holds_no_python(name, native, tmp_path):
     names = zipfile.ZipFile(fmu).namelist()
     assert not [n for n in names if n.endswith((".py", ".pyc"))]
     binary = f"binaries/linux64/{native_build.model_identifier(name)}.so"
-    assert sorted(names) == sorted(["modelDescription.xml", binary])
+    windows = [f"binaries/win64/{native_build.model_identifier(name)}.dll"] if native_build.cross_compilers() else []
+    assert sorted(names) == sorted(["modelDescription.xml", binary, *windows])
     if shutil.which("readelf") is None:
         pytest.skip("readelf not found")
     zipfile.ZipFile(fmu).extract(binary, tmp_path)
@@ -410,10 +411,12 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
         done = _vtim("export", "osp", *flags, "--dest", str(dest), cwd=tmp_path)
         assert done.returncode == 0, done.stderr
         if flags:
+            dll = bool(native_build.cross_compilers())  # (where mingw-w64 is installed: the Windows DLL too)
             assert zipfile.ZipFile(dest / "vehicle-car.fmu").namelist() == [
-                "modelDescription.xml", "binaries/linux64/vtim_car_native.so"]
+                "modelDescription.xml", "binaries/linux64/vtim_car_native.so"] + ["binaries/win64/vtim_car_native.dll"] * dll
             assert sorted(zipfile.ZipFile(dest / "track-contact.fmu").namelist()) == [
-                "binaries/linux64/vtim_track_contact_native.so", "modelDescription.xml", "resources/irregularity.bin"]
+                "binaries/linux64/vtim_track_contact_native.so"] + ["binaries/win64/vtim_track_contact_native.dll"] * dll + [
+                "modelDescription.xml", "resources/irregularity.bin"]
         done = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(dest / "OspSystemStructure.xml"),
                                str(dest / "out.npy")], capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr

@@ -1,8 +1,9 @@
-/* Loading one FMU's binary and its FMI 2.0 functions with dlopen, for the plain C masters of the
- * tests (harness.c, couple.c). No Python. */
+/* Loading one FMU's binary and its FMI 2.0 functions with dlopen (LoadLibrary on Windows: the
+ * harness cross-compiled with mingw-w64, tests/test_native_windows.py), for the plain C masters
+ * of the tests (harness.c, couple.c). No Python. */
 #ifndef VTIM_TEST_FMU_H
 #define VTIM_TEST_FMU_H
-#include <dlfcn.h>
+#include "dl.h"
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
