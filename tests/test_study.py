@@ -285,12 +285,14 @@ def test_local_cluster_table_equals_each_case_run_alone(reference, tmp_path):
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """``dask scheduler`` and two ``dask worker`` processes (each with a nanny, one thread, its
-    own working folder and TMPDIR); yields (address, worker folders)."""
+    own working folder and TMPDIR, and the case gate of ``tests/study_gate.py`` in the folder
+    ``gate``); yields (address, worker folders)."""
     from distributed import Client
 
     root = tmp_path_factory.mktemp("cluster")
     dask = str(Path(sys.executable).with_name("dask"))
     info = root / "scheduler.json"
+    (root / "gate").mkdir()
     procs = [subprocess.Popen([dask, "scheduler", "--port", "0", "--no-dashboard", "--scheduler-file", str(info)],
                               cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     folders = []
@@ -304,12 +306,13 @@ def cluster(tmp_path_factory):
             (folder / "tmp").mkdir(parents=True)
             folders.append(folder)
             procs.append(subprocess.Popen(
-                [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--local-directory", str(folder)],
-                cwd=folder, env={**os.environ, "TMPDIR": str(folder / "tmp")},
+                [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--local-directory", str(folder),
+                 "--preload", str(Path(__file__).with_name("study_gate.py"))],
+                cwd=folder, env={**os.environ, "TMPDIR": str(folder / "tmp"), "VTIM_TEST_GATE": str(root / "gate")},
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
-        yield address, folders
+        yield address, folders, root / "gate"
     finally:
         for p in procs[::-1]:
             p.terminate()
@@ -325,7 +328,7 @@ def case_leftovers(folders):
 
 
 def test_a_scheduler_and_two_worker_processes_send_the_files_back_and_a_failing_case_is_isolated(cluster, tmp_path):
-    address, folders = cluster
+    address, folders, _ = cluster
     path = study_file(tmp_path, """
 [base]
 run = { distance_m = 30, coupling = "feedthrough" }
@@ -358,7 +361,7 @@ vehicle.parameters.M_c = [31994.0, -1.0, 36000.0]
 def test_a_worker_killed_mid_case_costs_only_that_attempt(cluster, tmp_path):
     from distributed import Client
 
-    address, folders = cluster
+    address, folders, _ = cluster
     path = study_file(tmp_path, """
 [base]
 run = { distance_m = 50, coupling = "monolithic" }
@@ -408,28 +411,37 @@ def _cwd(pid: str) -> str:
 
 
 def test_interrupted_study_resumes_with_only_the_missing_cases(cluster, reference, tmp_path):
-    address, folders = cluster
+    """SIGINT at a known state: case-001 is written and the other seven are held by the
+    workers' gate (tests/study_gate.py), so the study cannot have finished when the signal comes."""
+    address, folders, gate = cluster
     path, reference_out, reference_proc = reference
     assert reference_proc.returncode == 0, reference_proc.stderr
     out = tmp_path / "out"
-    study = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "study", str(path), "--out", str(out),
-                              "--scheduler", address, "--no-progress"], cwd=tmp_path, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while len(list((out / "cases").glob("case-*/case.json"))) < 2 and time.time() < deadline:
-        time.sleep(0.05)
-    study.send_signal(signal.SIGINT)
-    _, stderr = study.communicate(timeout=120)
+    (gate / "hold").write_text("case-001\n")
+    try:
+        study = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "study", str(path), "--out", str(out),
+                                  "--scheduler", address, "--no-progress"], cwd=tmp_path, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        first = out / "cases" / "case-001" / "case.json"
+        deadline = time.monotonic() + 240
+        while not first.exists() and study.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert first.exists(), f"case-001 was not written (study exit {study.poll()})"
+        study.send_signal(signal.SIGINT)
+        _, stderr = study.communicate(timeout=120)
+    finally:
+        (gate / "drop").write_text("")    # the held cases of the interrupted study return without running
+        (gate / "hold").unlink()
     assert study.returncode == 130 and "--resume" in stderr, stderr
     done = [p.parent.name for p in (out / "cases").glob("case-*/case.json")]
-    assert 2 <= len(done) < 8 and not (out / "table.csv").exists()
+    assert done == ["case-001"] and not (out / "table.csv").exists()
 
     proc = vtim("study", str(path), "--out", str(out), "--scheduler", address, "--resume", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     record = json.loads((out / "study.json").read_text())
-    assert sorted(record["skipped"]) == sorted(done)
-    assert len(record["ran"]) == 8 - len(done) and not set(record["ran"]) & set(done)
-    assert f"{len(done)} of 8 cases were complete already" in proc.stdout
+    assert sorted(record["skipped"]) == done
+    assert len(record["ran"]) == 7 and not set(record["ran"]) & set(done)
+    assert "1 of 8 cases were complete already" in proc.stdout
     # the resumed study on the external cluster has the uninterrupted local study's table
     assert reproducible(table.read_csv(out / "table.csv")) == reproducible(table.read_csv(reference_out / "table.csv"))
     assert case_leftovers(folders) == []
