@@ -132,6 +132,88 @@ def test_content_hash_follows_the_scenario_and_the_files_it_names(tmp_path):
     assert complete(tmp_path / "missing", a) is None
 
 
+def _another(value):
+    """A value of the same kind that differs from ``value`` as little as it can."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, float):
+        return math.nextafter(value, math.inf)       # the last bit: json keeps every digit
+    if isinstance(value, int):
+        return value + 1
+    if isinstance(value, str):
+        return {"car": "train", "track": "track-contact"}.get(value, value + "x")  # built-in names stay built-in
+    return {**value, "k": _another(value.get("k", 1.0))}
+
+
+SAMPLE = {"a number": 1.5, "a number > 0": 1.5, "a number >= 0": 1.5, "a whole number >= 1": 3,
+          "true or false": True, "a non-empty string": "car", "a table, e.g. { name = value }": {"k": 1.0},
+          "": 0.25, "a whole number >= 0": 3}
+
+
+def _every_scenario_key():
+    """(section, key, value) for every key a scenario may have (orchestrator/scenario.py's
+    tables: every section, every irregularity type's keys) and every parameter of the
+    built-in track and car (their dataclass fields)."""
+    import dataclasses
+
+    from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+    from fmu_vehicle import CarParams
+    from orchestrator import scenario as sc
+
+    builtin = {("vehicle", "model"): "car", ("track", "fmu"): "track"}  # (files: the next test)
+    for section, keys in sc._SECTIONS.items():
+        for key, (_, (_, allowed)) in (keys or {}).items():
+            yield section, key, builtin.get((section, key), SAMPLE[allowed])
+    for kind, keys in sc._IRREGULARITY_KEYS.items():
+        for key, (_, allowed) in keys.items():
+            if (kind, key) != ("file", "path"):
+                yield "irregularity", (kind, key), SAMPLE[allowed]
+    for cls in (TrackParams, MeshParams, WindowParams):
+        for f in dataclasses.fields(cls):
+            yield "track", ("parameters", f.name), 1.5
+    for f in dataclasses.fields(CarParams):
+        yield "vehicle", ("parameters", f.name), 1.5
+
+
+def _scenario_with(section, key, value):
+    if isinstance(key, tuple) and section == "irregularity":
+        return {"run": {"distance_m": 50}, "irregularity": {"type": key[0], key[1]: value}}
+    if isinstance(key, tuple):
+        return {"run": {"distance_m": 50}, section: {key[0]: {key[1]: value}}}
+    return {"run": {"distance_m": 50}, section: {key: value}} if section != "run" else {"run": {key: value}}
+
+
+def test_every_scenario_key_and_value_changes_the_content_hash():
+    """Identity rule, exhaustively: a case is run again when any scenario key is added or its
+    value changes, down to the last bit of a number. What must NOT change the hash: the case
+    id, the order of keys, and the path of a named file (only its content counts: below)."""
+    seen = set()
+    for section, key, value in _every_scenario_key():
+        scenario = _scenario_with(section, key, value)
+        digest = case_hash(Case("c", scenario))
+        changed = case_hash(Case("c", _scenario_with(section, key, _another(value))))
+        assert changed != digest, (section, key)
+        without = {k: v for k, v in scenario.items() if k != section} or {"run": {}}
+        assert case_hash(Case("c", without)) != digest, (section, key)
+        assert case_hash(Case("other", dict(reversed(list(scenario.items()))))) == digest, (section, key)
+        seen.add(digest)
+    assert len(seen) > 60       # each key gives its own hash (tracks, cars, irregularities, runs, outputs)
+
+
+@pytest.mark.parametrize("section, key", [("irregularity", "path"), ("vehicle", "model"), ("track", "fmu")])
+def test_every_named_file_changes_the_hash_by_content_not_by_path(tmp_path, section, key):
+    first, moved = tmp_path / "a" / "named.bin", tmp_path / "b" / "renamed.bin"
+    for path in (first, moved):
+        path.parent.mkdir()
+        path.write_bytes(b"0 0\n1 0.1\n")
+    table = {"type": "file", key: str(first)} if section == "irregularity" else {key: str(first)}
+    scenario = {"run": {"distance_m": 50}, section: table}
+    digest = case_hash(Case("c", scenario))
+    assert case_hash(Case("c", {**scenario, section: {**table, key: str(moved)}})) == digest   # same bytes
+    moved.write_bytes(b"0 0\n1 0.1\n ")
+    assert case_hash(Case("c", {**scenario, section: {**table, key: str(moved)}})) != digest   # one byte more
+
+
 BAD = [
     ("[study]\nnmae = 'x'\n", "unknown key study.nmae"),
     ("[sweep]\n'run.sped_kmh' = [300]\n", "unknown key run.sped_kmh"),

@@ -207,3 +207,40 @@ def car_matrices_by_hand(t: dict = TABLE2) -> tuple[np.ndarray, np.ndarray, np.n
 
     M = np.diag([Mc, Jc, Mt, Jt, Mt, Jt, Mw, Mw, Mw, Mw])
     return M, pattern(t["c_p"], t["c_s"]), pattern(t["k_p"], t["k_s"])
+
+
+def zhai_linear_contact_stiffness(static_load: float, wheel_radius: float) -> float:
+    """dF/dδ of Zhai's Hertz law per wheelset at ``static_load`` (N/m): two wheels, each
+    F/2 = (δ/G)^{3/2} with G = 4.57e-8·R^−0.149 m/N^{2/3} (MODEL.md §4), so δ₀ = G (P₀/2)^{2/3}
+    and k = dF/dδ = (3/2) P₀/δ₀."""
+    G = 4.57e-8 * wheel_radius ** -0.149
+    return 1.5 * static_load / (G * (static_load / 2) ** (2.0 / 3.0))
+
+
+def coupled_receptance(car: tuple, track: tuple, rails, wheels, stiffness, r_hat, frequency: float) -> np.ndarray:
+    """Steady contact-force amplitudes F̂ (complex, N) of car and track joined by linear
+    contact springs under harmonic irregularities r̂ e^{iωt}: with b_j = e_w(j) − S_jᵀ (the
+    gap's row: wheelset DOF minus rail displacement at contact j),
+
+        (K + Σ k_j b_j b_jᵀ − ω²M + iωC) Û = Σ k_j r̂_j b_j,   F̂_j = k_j (b_jᵀ Û − r̂_j),
+
+    where M, C, K hold the car's (``car`` = (M, C, K), dense) and the track's (``track``,
+    sparse) on the diagonal. ``rails``: (dofs, N) per contact, the rail DOFs and shape
+    functions; ``wheels``: the car DOF of each wheelset."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    w = 2 * math.pi * frequency
+    n_car = car[0].shape[0]
+    blocks = [sp.block_diag((sp.csr_matrix(a), b), format="csc") for a, b in zip(car, track)]
+    n = blocks[0].shape[0]
+    B = sp.lil_matrix((n, len(wheels)))
+    for j, ((dofs, N), wheel) in enumerate(zip(rails, wheels)):
+        B[wheel, j] = 1.0
+        for d, s in zip(dofs, N):
+            B[n_car + d, j] -= s
+    B = B.tocsc()
+    k = sp.diags(np.asarray(stiffness, dtype=float))
+    M, C, K = blocks
+    U = spla.spsolve((K + B @ k @ B.T - w * w * M + 1j * w * C).tocsc(), B @ (k @ np.asarray(r_hat, dtype=complex)))
+    return np.asarray(stiffness) * (B.T @ U - r_hat)

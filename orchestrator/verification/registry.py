@@ -4,7 +4,7 @@ the function that runs it (orchestrator/verification/suite.py), its tolerances, 
 from __future__ import annotations
 
 from .report import Case
-from .suite import (case_boef, case_ccm_coupled, case_ccm_fpe, case_ccm_moving_loads, case_cosim, case_energy,
+from .suite import (case_boef, case_ccm_coupled, case_coupled_frequency, case_ccm_fpe, case_ccm_moving_loads, case_cosim, case_energy,
                     case_fryba, case_layered_track, case_load_position, case_psd, case_rail_acceleration,
                     case_slab_joint, case_sleeper_passing, case_static_start, case_vehicle)
 
@@ -66,6 +66,22 @@ damping entry or Table 2 value shows). Tolerance 1e-4: achieved 2.5e-5 at 8 Hz, 
 (ω·Δt)²/12 = 5e-5 there.""", case_vehicle, {"amplitude": 1e-4},
          {"frequencies_Hz": (1.0, 3.0, 8.0), "dt_s": 5e-4, "duration_s": 8.0, "settle_s": 5.0},
          {"frequencies_Hz": (1.0, 3.0, 8.0), "dt_s": 5e-4, "duration_s": 8.0, "settle_s": 5.0}),
+    Case("coupled-frequency", "The whole coupled system: time stepping against the frequency domain", """
+The paper car standing on the paper track (fixed point: a harmonic irregularity moves under it at
+350 km/h), Hertz contact, monolithic (Newton on the contact, the default integrators), against a
+second method for the whole system: car (M, C, K typed from Table 2), track (its assembled M, C, K,
+absorbing ends included) and Zhai's contact law linearised at the static load, solved in the frequency
+domain for the steady contact forces of all four wheelsets (`references.coupled_receptance`). From the
+car-body range through the P2 resonance (about 60–80 Hz) to the contact resonance (about 1 kHz). The
+tolerance comes from the case's own convergence study: the error falls as (steps per period)⁻², order
+2 within 5 % (the integrators' period error, nothing else), and the Richardson limit of the last two
+step sizes lies within 5e-4 of the frequency domain; at 64 steps per period the largest error is
+TOLERANCE_NOTE.""", case_coupled_frequency, {"force": 1e-2, "order": 0.05, "limit": 5e-4},
+         {"frequencies_Hz": (10.0, 60.0, 300.0), "steps_per_period": (32, 64), "checked_steps_per_period": 64,
+          "amplitude_m": 1e-6, "ramp_s": 0.2, "settle_s": 0.2, "fit_periods": 20, "curve_points": 60},
+         {"frequencies_Hz": (10.0, 30.0, 60.0, 80.0, 150.0, 300.0, 800.0), "steps_per_period": (32, 64, 128),
+          "checked_steps_per_period": 64, "amplitude_m": 1e-6, "ramp_s": 0.2, "settle_s": 0.2, "fit_periods": 20,
+          "curve_points": 120}),
     Case("ccm-moving-loads", "CCM against a long fixed track: moving loads", """
 The paper car's four static wheelset loads at 350 km/h on the default slab track, from the static
 state: rail displacement under every load with the cyclic window (CCM) against one fixed track that

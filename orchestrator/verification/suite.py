@@ -594,3 +594,51 @@ def case_rail_acceleration(sizes: dict, tol: dict, ctx: Context) -> Outcome:
     a2.legend(fontsize=7)
     out.figures.append(_save(fig, ctx, "rail_acceleration"))
     return out
+
+
+def case_coupled_frequency(sizes: dict, tol: dict, ctx: Context) -> Outcome:
+    steps, checked = tuple(sizes["steps_per_period"]), sizes["checked_steps_per_period"]
+    out = Outcome()
+    rows = ["| frequency | " + " | ".join(f"error, {n} steps/period" for n in steps) +
+            " | order | Richardson limit's error | max \\|F̂\\| (frequency domain) |", "|" + "---|" * (len(steps) + 4)]
+    points = []
+    for f in sizes["frequencies_Hz"]:
+        runs = {n: vc.coupled_harmonic_response(f, steps_per_period=n, amplitude=sizes["amplitude_m"],
+                                                ramp_s=sizes["ramp_s"], settle_s=sizes["settle_s"],
+                                                fit_periods=sizes["fit_periods"]) for n in steps}
+        expected, run = runs[checked]["expected"], runs[checked]
+        scale = float(np.max(np.abs(expected)))
+        points.append((f, np.abs(run["computed"])))
+        out.checks.append(Check(f"{f:g} Hz: contact force F̂ (complex) of 4 wheelsets, Δt = T/{checked} = "
+                                f"{run['dt'] * 1e6:.4g} µs", f"frequency domain, max |F̂| = {scale:.4g} N",
+                                f"time stepping, max |F̂| = {np.max(np.abs(run['computed'])):.4g} N", run["error"],
+                                tol["force"]))
+        errors = [runs[n]["error"] for n in steps]
+        order = float(-np.polyfit(np.log(steps), np.log(errors), 1)[0])
+        out.checks.append(Check(f"{f:g} Hz: order of the error, {steps[0]} … {steps[-1]} steps per period",
+                                "2 (the integrators' period error)", f"{order:.3f}", abs(order - 2.0) / 2.0, tol["order"]))
+        fine, coarse = runs[steps[-1]]["computed"], runs[steps[-2]]["computed"]
+        limit = float(np.max(np.abs((4 * fine - coarse) / 3 - expected)) / scale)
+        out.checks.append(Check(f"{f:g} Hz: Richardson limit (Δt → 0) of the last two", "frequency domain",
+                                f"max |ΔF̂| = {limit * scale:.3g} N", limit, tol["limit"]))
+        rows.append(f"| {f:g} Hz | " + " | ".join(f"{e:.3g}" for e in errors) + f" | {order:.3f} | {limit:.2g} | "
+                    f"{scale:.4g} N |")
+    out.notes.append(f"Irregularity amplitude {sizes['amplitude_m'] * 1e6:g} µm (the Hertz law's non-linearity is "
+                     "then below 1e-5 of the force amplitude: doubling the amplitude changes the relative error by "
+                     "less than that); each wheelset's irregularity rises over "
+                     f"{sizes['ramp_s']:g} s, then {sizes['settle_s']:g} s to settle, then the fit over "
+                     f"{sizes['fit_periods']} periods. Error: max over the wheelsets of |F̂_time − F̂_freq| / max |F̂_freq| "
+                     "(amplitude and phase). Convergence:\n\n" + "\n".join(rows))
+    grid = np.geomspace(3.0, 1500.0, sizes["curve_points"])
+    curve = vc.coupled_frf(grid, amplitude=sizes["amplitude_m"])
+    fig, ax = _figure(figsize=(8, 3.8))
+    for j, colour in enumerate(("C0", "C1", "C2", "C3")):
+        ax.loglog(grid, curve[:, j] / sizes["amplitude_m"] * 1e-6, colour, lw=1.0,
+                  label=f"wheelset {j + 1}, frequency domain")
+    for f, amplitudes in points:
+        ax.loglog([f] * 4, amplitudes / sizes["amplitude_m"] * 1e-6, "ko", ms=3)
+    ax.plot([], [], "ko", ms=3, label=f"time stepping, {checked} steps per period")
+    _finish_axes(ax, "frequency [Hz]", "contact force amplitude\nper µm of irregularity [N/µm]", grid="both")
+    ax.legend(fontsize=7)
+    out.figures.append(_save(fig, ctx, "coupled_frequency"))
+    return out
