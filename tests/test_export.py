@@ -271,3 +271,125 @@ def test_export_refuses_bad_destinations(tmp_path):
     done = vtim("export", "ssp", "--dest", str(tmp_path / "system.zip"))
     assert done.returncode == 2 and "ends in .ssp" in done.stderr
     assert not (tmp_path / "system.zip").exists()
+
+
+EXPORTED = """[run]
+distance_m = 20.0
+speed_kmh = 300
+dt_s = 2e-4
+x_start_m = 4.0
+[vehicle]
+parameters = { M_c = 32500.0, k_s = 0.85e6 }
+[track]
+parameters = { pad_stiffness = 6.5e7, subgrade_damping = 9.2e4 }
+[contact]
+wheel_radius_m = 0.45
+[irregularity]
+type = "harmonic"
+amplitude_m = 1e-4
+wavelength_m = 7.0
+"""
+
+
+def _variables(fmu) -> dict:
+    from fmpy import read_model_description
+
+    return {v.name: v for v in read_model_description(str(fmu), validate=False).modelVariables}
+
+
+def _expected_connections(vehicle: dict, track: dict) -> set:
+    """INTERFACE.md: each vehicle output goes to the track input of the same name, and each
+    track output to the vehicle input of the same name; nothing else."""
+    forward = {("vehicle", n, "track", n) for n, v in vehicle.items()
+               if v.causality == "output" and n in track and track[n].causality == "input"}
+    back = {("track", n, "vehicle", n) for n, v in track.items()
+            if v.causality == "output" and n in vehicle and vehicle[n].causality == "input"}
+    return forward | back
+
+
+def _check_system(connections: list, start: dict, fmus: dict, scenario) -> None:
+    vehicle, track = _variables(fmus["vehicle"]), _variables(fmus["track"])
+    assert len(connections) == len(set(connections))                      # each once
+    assert set(connections) == _expected_connections(vehicle, track)
+    n = sum(1 for name in vehicle if name.endswith(".force") and vehicle[name].causality == "input")
+    assert n == 4
+    inputs = {(b, vb) for _, _, b, vb in connections}
+    for i in range(1, n + 1):                                            # nothing a wheelset needs is left open
+        for signal in ("x", "z", "vz", "static_load", "az", *(f"compliance[{k}]" for k in range(1, n + 1))):
+            if f"wheelset[{i}].{signal}" in vehicle:
+                assert ("track", f"wheelset[{i}].{signal}") in inputs, (i, signal)
+        assert ("vehicle", f"wheelset[{i}].force") in inputs
+    # every start value: a parameter of its FMU, with the scenario's value
+    expected = {"vehicle": {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m,
+                            **scenario.vehicle_parameters, "direct_feedthrough": True},
+                "track": {**scenario.track_parameters, "wheel_radius": scenario.wheel_radius_m,
+                          "irregularity_speed": scenario.irregularity_speed}}
+    for name, values in expected.items():
+        for variable, value in values.items():
+            assert variable in start[name], (name, variable)
+            assert start[name][variable] == pytest.approx(value, rel=1e-15, abs=0), (name, variable)
+    variables = {"vehicle": vehicle, "track": track}
+    for name, values in start.items():
+        for variable in values:
+            assert variables[name][variable].causality == "parameter", (name, variable)
+    assert set(start["vehicle"]) == set(expected["vehicle"])
+    assert set(start["track"]) - set(expected["track"]) <= {"law", "rail_head_radius", "youngs_modulus",
+                                                              "poisson_ratio"}  # the law's other fields
+
+
+def _value(text: str):
+    """A start value as written: true/false, a number, else the text."""
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def test_exported_systems_connect_every_signal_and_start_every_value_of_the_scenario(build, tmp_path):
+    """The generated files checked in full, not for loading: every connection of the OSP and
+    the SSP system against the two FMUs' own variables (name to name, each once, none missing),
+    every start value against the scenario, the step size and the stop time."""
+    import xml.etree.ElementTree as ET
+
+    from orchestrator.scenario import from_toml
+
+    build("car"), build("track")
+    path = tmp_path / "exported.toml"
+    path.write_text(EXPORTED)
+    scenario = from_toml(path)
+    assert vtim("export", "osp", str(path), "--dest", str(tmp_path / "osp")).returncode == 0
+    assert vtim("export", "ssp", str(path), "--dest", str(tmp_path / "system.ssp")).returncode == 0
+
+    ns = {"o": "http://opensimulationplatform.com/MSMI/OSPSystemStructure"}
+    root = ET.parse(tmp_path / "osp" / "OspSystemStructure.xml").getroot()
+    fmus, start = {}, {}
+    for sim in root.find("o:Simulators", ns):
+        fmus[sim.get("name")] = tmp_path / "osp" / sim.get("source")
+        start[sim.get("name")] = {v.get("variable"): _value(v[0].get("value")) for v in sim.find("o:InitialValues", ns)}
+    connections = [tuple(x for v in c.findall("o:Variable", ns) for x in (v.get("simulator"), v.get("name")))
+                   for c in root.find("o:Connections", ns)]
+    _check_system(connections, start, fmus, scenario)
+    assert float(root.find("o:BaseStepSize", ns).text) == scenario.dt_s
+
+    with zipfile.ZipFile(tmp_path / "system.ssp") as ssp:
+        ssp.extractall(tmp_path / "ssp")
+    s = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+         "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+         "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+    root = ET.parse(tmp_path / "ssp" / "SystemStructure.ssd").getroot()
+    fmus, start = {}, {}
+    for comp in root.iter(f"{{{s['ssd']}}}Component"):
+        fmus[comp.get("name")] = tmp_path / "ssp" / comp.get("source")
+        start[comp.get("name")] = {p.get("name"): _value(p[0].get("value")) for p in comp.iter(f"{{{s['ssv']}}}Parameter")}
+        connectors = {c.get("name"): c.get("kind") for c in comp.iter(f"{{{s['ssd']}}}Connector")}
+        variables = _variables(fmus[comp.get("name")])
+        assert all(variables[n].causality == kind for n, kind in connectors.items())
+    connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+                   for c in root.iter(f"{{{s['ssd']}}}Connection")]
+    _check_system(connections, start, fmus, scenario)
+    step = next(root.iter(f"{{{s['osp']}}}FixedStepAlgorithm")).get("baseStepSize")
+    assert float(step) == scenario.dt_s
+    stop = float(next(root.iter(f"{{{s['ssd']}}}DefaultExperiment")).get("stopTime"))
+    assert stop == pytest.approx(scenario.steps * scenario.dt_s, rel=1e-12)
