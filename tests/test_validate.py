@@ -149,6 +149,23 @@ def test_fast_quick_cases_pass_with_tolerances_a_few_times_the_error_achieved(tm
         assert all(f.stat().st_size > 1000 for f in r.outcome.figures), r.case.key
 
 
+def test_coupled_frequency_case_at_the_p2_resonance_converges_to_the_frequency_domain(tmp_path):
+    """The whole coupled system (car, track, Hertz contact) stepped in time against its
+    frequency-domain solution at 60 Hz (P2): error within the case's tolerance, falling as
+    Δt² (order within its tolerance of 2), the Richardson limit within its tolerance; the
+    comparison tolerances within 20 times what is achieved."""
+    sizes = {"frequencies_Hz": (60.0,), "steps_per_period": (32, 64), "fit_periods": 10, "curve_points": 4}
+    ctx = report.Context(tmp_path / "figures", tmp_path / "runs", quick=True)
+    (result,) = cli.run_cases(cli.select(["coupled-frequency"]), ctx, log=lambda s: None,
+                              overrides={"coupled-frequency": sizes})
+    checks = result.outcome.checks
+    assert result.passed, [(c.label, c.error, c.tolerance) for c in checks]
+    force, order, limit = checks
+    assert 1e-3 < force.error and force.tolerance <= 20 * force.error     # the Δt error itself, seen
+    assert limit.tolerance <= 20 * limit.error
+    assert float(order.obtained) == pytest.approx(2.0, abs=0.02)
+
+
 def test_chinese_octave_targets_add_up_to_the_band_rms():
     """The closed-form power-law integral against MODEL.md's 1.22 mm and a numerical quadrature."""
     from scipy.integrate import quad

@@ -72,11 +72,14 @@ The paper car standing on the paper track (fixed point: a harmonic irregularity 
 second method for the whole system: car (M, C, K typed from Table 2), track (its assembled M, C, K,
 absorbing ends included) and Zhai's contact law linearised at the static load, solved in the frequency
 domain for the steady contact forces of all four wheelsets (`references.coupled_receptance`). From the
-car-body range through the P2 resonance (about 60–80 Hz) to the contact resonance (about 1 kHz). The
-tolerance comes from the case's own convergence study: the error falls as (steps per period)⁻², order
-2 within 5 % (the integrators' period error, nothing else), and the Richardson limit of the last two
-step sizes lies within 5e-4 of the frequency domain; at 64 steps per period the largest error is
-TOLERANCE_NOTE.""", case_coupled_frequency, {"force": 1e-2, "order": 0.05, "limit": 5e-4},
+car-body range through the P2 resonance (about 60–80 Hz) to the contact resonance (about 1 kHz).
+The tolerances come from the case's own convergence study (full sizes: 32, 64 and 128 steps per
+period): the error falls as (steps per period)⁻², the fitted order within 0.3 % of 2 up to 300 Hz and
+4.9 % at 800 Hz (tolerance 8 %); the Richardson limit of the last two step sizes lies within 5.5e-5 of
+the frequency domain at every frequency (tolerance 5e-4, 9× that: what is left is the Hertz law's
+non-linearity and the start's transient, both far below the step's error); at 64 steps per period
+(the checked runs) the largest error is 4.9e-3, at 60 Hz (tolerance 1e-2, 2× that).""", case_coupled_frequency,
+         {"force": 1e-2, "order": 0.08, "limit": 5e-4},
          {"frequencies_Hz": (10.0, 60.0, 300.0), "steps_per_period": (32, 64), "checked_steps_per_period": 64,
           "amplitude_m": 1e-6, "ramp_s": 0.2, "settle_s": 0.2, "fit_periods": 20, "curve_points": 60},
          {"frequencies_Hz": (10.0, 30.0, 60.0, 80.0, 150.0, 300.0, 800.0), "steps_per_period": (32, 64, 128),
