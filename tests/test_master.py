@@ -287,3 +287,41 @@ def test_co_simulation_records_exactly_what_the_monolithic_reference_records(tmp
     for name, values in runs["feedthrough"].items():
         np.testing.assert_array_equal(values, runs["monolithic"][name], err_msg=name)
     assert np.ptp(runs["feedthrough"]["force"]) > 1e3  # the irregularity moves the forces
+
+
+@pytest.mark.parametrize("kernels", ["compiled", "numpy"])
+@pytest.mark.parametrize("coupling", ["monolithic", "feedthrough", "rollback", "gauss-seidel"])
+def test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_kernel_path(tmp_path, coupling,
+                                                                                          kernels):
+    """summary.json against results.h5 on every coupling path (the compiled monolithic loop and
+    the Python step, the FMUs by feedthrough, rollback and explicitly) and both kernel paths:
+    iterations per step (their mean over the history), extremes, RMS, the wheel-load reduction,
+    per-wheelset and per-wheel values (half: two wheels per wheelset), after the preliminary stage."""
+    path = tmp_path / "s.toml"
+    path.write_text(f'[run]\ndistance_m = 6.0\ncoupling = "{coupling}"\n[output]\nstatistics_from_m = 2.0\n'
+                    'plots = false\n')
+    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--out", str(tmp_path / "run"),
+                           "--no-progress"], capture_output=True, text=True, timeout=600,
+                          env={**__import__("os").environ, "VTIM_KERNELS": kernels})
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
+        t, force, az, rail, iterations = (f[n][:] for n in ("t", "force", "carbody_az", "rail_z", "iterations"))
+    assert summary["coupling"] == coupling and summary["steps"] == t.size     # every step recorded
+    kept = t * summary["speed_m_s"] >= 2.0 - 1e-9
+    assert 0 < kept.sum() < t.size
+    p0 = np.array(summary["static_wheelset_load_N"])
+    assert summary["static_wheel_load_N"] == pytest.approx(p0 / 2, rel=1e-15)
+    expected = {"wheel_rail_force_max_N": force[kept].max(), "wheel_rail_force_min_N": force[kept].min(),
+                "wheel_rail_force_per_wheel_max_N": force[kept].max() / 2,
+                "wheel_rail_force_per_wheel_min_N": force[kept].min() / 2,
+                "carbody_acceleration_rms_m_s2": np.sqrt(np.mean(az[kept] ** 2)),
+                "carbody_acceleration_max_m_s2": np.abs(az[kept]).max(),
+                "rail_displacement_max_m": rail[kept].max(),
+                "wheel_load_reduction_max": (p0.min() - force[kept].min()) / p0.min(),
+                "contact_iterations_per_step": iterations.mean()}
+    for key, value in expected.items():
+        assert summary[key] == pytest.approx(value, rel=1e-12), key
+    assert force.shape[1] == p0.size == 4 and np.ptp(force[kept], axis=0).min() > 0   # each wheelset moved
+    if coupling != "gauss-seidel":
+        assert iterations.min() >= 1
