@@ -1,13 +1,19 @@
 """Mutation check of the verification: plant one fault at a time in a temporary copy of the
 sources and run the tests on that copy; every fault must be caught (a test fails).
 
-    python benchmarks/mutation.py                 # every fault, the core subset of the suite
+    python benchmarks/mutation.py                 # every fault against the tests that should catch it
+    python benchmarks/mutation.py --suite core    # every fault against the core subset of the suite
     python benchmarks/mutation.py --suite default # the whole default suite (-m 'not slow')
     python benchmarks/mutation.py --only mortar   # faults whose name contains 'mortar'
+    python benchmarks/mutation.py --check         # only check that every fault can be planted
 
 Each fault is a single textual change (old -> new, which must occur exactly once) in one source
-file; the worktree itself is never changed. pytest runs with -x in the copy (PYTHONPATH puts
-the copy first; FMUs are built into a cache of this run), and the first failing test and the
+file; the worktree itself is never changed. In the copy, a fault in C (.c, .h) rebuilds the
+compiled extensions first (and the run stops if they do not build: the numpy paths would
+hide the fault). pytest runs with -x in the copy (PYTHONPATH puts the copy first; FMUs are
+built into a cache of this run). ``targeted`` (the default) runs each fault's own tests, the
+ones that should catch it, then the `vtim validate --quick` cases it names, if any; faults
+without their own tests run the core subset. The first failing test (or validate case) and the
 time until it failed are printed as a table. Run it before each release of the verification
 report; a fault that survives is a gap in the tests.
 """
@@ -25,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COPIED = ("fmu_track", "fmu_vehicle", "orchestrator", "tests", "pyproject.toml")
+COPIED = ("fmu_track", "fmu_vehicle", "orchestrator", "tests", "pyproject.toml", "setup.py")
 
 # The core subset: the tests with independent references for the model's physics and values
 # (no co-simulation runs), in the order that catches value faults first.
@@ -39,6 +45,8 @@ class Fault:
     path: str
     old: str
     new: str
+    tests: tuple = ()      # pytest arguments: the tests that should catch it (targeted suite)
+    validate: tuple = ()   # `vtim validate --quick` cases to run after the tests, if they pass
 
 
 FAULTS = [
@@ -84,6 +92,130 @@ FAULTS = [
           "subgrade_damping: float = 90e3", "subgrade_damping: float = 93e3"),
 ]
 
+ORIGINAL = len(FAULTS)  # the faults above were written with the core subset; the ones below with their tests
+
+K = "tests/test_kernels.py"
+STUDY_HASH = "tests/test_study.py::test_every_scenario_key_and_value_changes_the_content_hash"
+NAMED_FILES = "tests/test_study.py::test_every_named_file_changes_the_hash_by_content_not_by_path"
+EXPORT_FULL = "tests/test_export.py::test_exported_systems_connect_every_signal_and_start_every_value_of_the_scenario"
+DIAGNOSTICS = "tests/test_master.py::test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_kernel_path"
+LIBCOSIM = "tests/test_libcosim.py::test_osp_export_runs_in_libcosim_like_vtim_run"
+RESUME = "tests/test_resume.py"
+FAULTS += [
+    # -- C kernels: track, contact, rail lookup, vehicle, monolithic loop
+    Fault("C track: history product drops the lower diagonals", "fmu_track/track_core.h",
+          "out[i] += up + low;", "out[i] += up;", (K,)),
+    Fault("C track: generalised-α load of the step's start with the wrong sign", "fmu_track/track_core.h",
+          "t->load_dofs, t->load_values, t->r, NULL);", "t->load_dofs, t->load_values, -t->r, NULL);", (K,)),
+    Fault("C track: predicted contact acceleration reads the velocity block", "fmu_track/track_core.h",
+          "at[2] += w * Y[2 * n + dof];", "at[2] += w * Y[n + dof];", (K,)),
+    Fault("C contact: Newton Jacobian with 1.0 for the 3/2 of the Hertz law", "fmu_track/contact_core.h",
+          "J[i * n + k] = root[i] * (-1.5 * row[k])", "J[i * n + k] = root[i] * (-1.0 * row[k])", (K,)),
+    Fault("C contact: the irregularity added to the gap instead of subtracted", "fmu_track/contact_core.h",
+          "gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];", "gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) + r[i];",
+          (K,)),
+    Fault("C contact: Newton starts from the last force, not the extrapolated one", "fmu_track/contact_core.h",
+          "const double e = 2.0 * force[i] - force_before[i];", "const double e = force[i];", (K,)),
+    Fault("C rail lookup: interpolation from the wrong node", "fmu_track/interp.h",
+          "double value = slope * (x - xp[lo]) + fp[lo];", "double value = slope * (x - xp[lo + 1]) + fp[lo];",
+          ("tests/test_irregularity.py::test_block_rail_compiled_lookup_is_numpy_interp_per_component_summed",)),
+    Fault("C vehicle: the outputs' time-rate term dropped (wheel positions stand still)", "fmu_vehicle/affine.h",
+          "out[i] = acc + (r ? c[i] + s * r[i] : c[i]);", "out[i] = acc + c[i];", (K,)),
+    Fault("C monolithic loop: vehicle outputs recorded at the step's start time", "orchestrator/coupling/_monolithic.c",
+          "L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);", "L->Q, Y1, L->cst, L->t_vehicle, L->x_rate, base);",
+          ("tests/test_monolithic_loop.py",)),
+    Fault("C monolithic loop: the force before the last not kept", "orchestrator/coupling/_monolithic.c",
+          "memcpy(L->force_before, L->force, n * sizeof(double));", ";", ("tests/test_monolithic_loop.py",)),
+    # -- integrators and the window
+    Fault("generalised-α: α_f = 1/(ρ∞ + 1) (Chung–Hulbert: ρ∞/(ρ∞ + 1))", "fmu_track/newmark.py",
+          "alpha_f = rho_inf / (rho_inf + 1)", "alpha_f = 1 / (rho_inf + 1)", ("tests/test_track.py",)),
+    Fault("absorbing zones: linear instead of quadratic dashpot profile", "fmu_track/assembly.py",
+          "c = c_end * np.clip(1.0 - distance / length, 0.0, None) ** 2", "c = c_end * np.clip(1.0 - distance / length, 0.0, None)",
+          ("tests/test_rail_acceleration.py",)),
+    # -- the FMU adapters
+    Fault("track FMU with contact: the wheel's acceleration left out of its predicted motion",
+          "fmu_track/vtim_track_contact_slave.py", "wheel_end = z + vz * dt + 0.5 * dt2 * az", "wheel_end = z + vz * dt",
+          (LIBCOSIM,)),
+    Fault("track FMU with contact: velocity correction 1/Δt instead of 2/Δt", "fmu_track/vtim_track_contact_slave.py",
+          "vz = vz + (2.0 / dt) * change", "vz = vz + (1.0 / dt) * change", (LIBCOSIM,)),
+    Fault("track FMU with contact: spare contacts ride with the front wheelset", "fmu_track/vtim_track_contact_slave.py",
+          "x_end[n:] = x_end[:n].min()", "x_end[n:] = x_end[:n].max()",
+          ("tests/test_export.py::test_spare_contacts_ride_with_the_rear_wheelset_unloaded",)),
+    Fault("track FMU: compliance outputs transposed", "fmu_track/vtim_track_slave.py",
+          'self._register_output(f"{c}.compliance[{k + 1}]", j * n + k)',
+          'self._register_output(f"{c}.compliance[{k + 1}]", k * n + j)', ("tests/test_track_fmu.py",)),
+    # -- export, schemes, the automatic choice
+    Fault("export: wheelset vz not connected", "orchestrator/export.py",
+          'WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")', 'WHEEL_SIGNALS = ("x", "z", "az", "static_load")',
+          (EXPORT_FULL,)),
+    Fault("export: the last compliance column of each wheelset not connected", "orchestrator/export.py",
+          'f"{w}.compliance[{k}]" for k in range(1, n + 1)]', 'f"{w}.compliance[{k}]" for k in range(1, n)]', (EXPORT_FULL,)),
+    Fault("export: the track's irregularity speed set to the vehicle speed", "orchestrator/export.py",
+          '"irregularity_speed": scenario.irregularity_speed}', '"irregularity_speed": scenario.vehicle_speed}',
+          (EXPORT_FULL,)),
+    Fault("export: vehicle parameters of the scenario not started", "orchestrator/export.py",
+          'vehicle_start = {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m, **scenario.vehicle_parameters}',
+          'vehicle_start = {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m}', (EXPORT_FULL,)),
+    Fault("auto coupling: rollback preferred over feedthrough", "orchestrator/coupling/schemes.py",
+          "PREFERRED = (Feedthrough, Rollback)", "PREFERRED = (Rollback, Feedthrough)",
+          ("tests/test_master.py", "-k", "auto or every_coupling")),
+    # -- checkpoint and resume
+    Fault("checkpoint: the force before the last not saved", "orchestrator/results/checkpoint.py",
+          '_COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")',
+          '_COUPLER_FIELDS = ("force", "offset", "total_iterations", "t_end")', (RESUME,)),
+    Fault("resume: no throwaway step before the state is restored", "orchestrator/results/checkpoint.py",
+          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state", (RESUME,)),
+    # -- irregularity blocks, reconstruction, statistics
+    Fault("rail blocks: the noise of a block one sample late (a seam)", "orchestrator/excitation/blocks.py",
+          "first_noise = start - (m - 1 - m // 2)", "first_noise = start - (m - 1 - m // 2) + 1",
+          ("tests/test_irregularity.py", "-k", "block or same_seed")),
+    Fault("record reconstruction: the samples not kept exactly", "orchestrator/excitation/profiles.py",
+          "    fine[::q] = r  # the samples themselves", "    # fine[::q] = r  # the samples themselves",
+          ("tests/test_irregularity.py", "-k", "reconstructed or band_limited")),
+    Fault("statistics: Sperling's Nyquist line doubled", "orchestrator/results/statistics.py",
+          "amp[-1] *= 0.5", "amp[-1] *= 1.0", ("tests/test_statistics.py",)),
+    Fault("statistics: PDF bin centres at the left edges", "orchestrator/results/statistics.py",
+          "return 0.5 * (edges[:-1] + edges[1:]), density", "return edges[:-1], density", ("tests/test_statistics.py",)),
+    Fault("summary: per-wheel force = the wheelset's", "orchestrator/results/summary.py",
+          '"wheel_rail_force_per_wheel_max_N": stats.f_max / WHEELS_PER_WHEELSET,',
+          '"wheel_rail_force_per_wheel_max_N": stats.f_max,', (DIAGNOSTICS, "-k", "monolithic and compiled")),
+    Fault("summary: rail displacement maximum over the preliminary stage too", "orchestrator/results/writer.py",
+          '            block = {name: values[kept] for name, values in block.items()}\n',
+          '            block = {name: (values if name == "rail_z" else values[kept]) for name, values in block.items()}\n',
+          (DIAGNOSTICS, "-k", "monolithic and compiled")),
+    # -- the study engine: spec, hash, table, resume; the CLI's exit paths
+    Fault("study hash: an FMU named by path hashed by its name, not its content", "orchestrator/study/engine.py",
+          'for section, key in (("vehicle", "model"), ("track", "fmu")):', 'for section, key in (("vehicle", "model"),):',
+          (NAMED_FILES,)),
+    Fault("study hash: a named file hashed by its path", "orchestrator/study/engine.py",
+          'scenario[section][key] = "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()',
+          'scenario[section][key] = "sha256:" + hashlib.sha256(str(path).encode()).hexdigest()', (NAMED_FILES,)),
+    Fault("study hash: a number's last digits lost", "orchestrator/study/engine.py",
+          "text = json.dumps(scenario, sort_keys=True, default=repr)",
+          "text = json.dumps(json.loads(json.dumps(scenario, default=repr), parse_float=lambda v: round(float(v), 12)), sort_keys=True)",
+          (STUDY_HASH,)),
+    Fault("study resume: a failed case counts as complete", "orchestrator/study/engine.py",
+          'if record.get("digest") != digest or record.get("status") != "ok" or',
+          'if record.get("digest") != digest or', ("tests/test_study.py", "-k", "complete")),
+    Fault("study spec: a { start, stop, num } range one short at the end", "orchestrator/study/spec.py",
+          "return [start + (stop - start) * k / (num - 1) for k in range(num)]",
+          "return [start + (stop - start) * k / num for k in range(num)]", ("tests/test_study.py", "-k", "expand")),
+    Fault("study table: the ensemble's 5 % quantile is the 10 %", "orchestrator/study/table.py",
+          '"p05": float(np.percentile(v, 5))', '"p05": float(np.percentile(v, 10))',
+          ("tests/test_study.py", "-k", "ensemble_band")),
+    Fault("CLI: bad input exits 1 instead of 2", "orchestrator/cli.py",
+          "        print(f\"vtim: error: {' '.join(str(exc).split())}\", file=sys.stderr)\n        return 2",
+          "        print(f\"vtim: error: {' '.join(str(exc).split())}\", file=sys.stderr)\n        return 1",
+          ("tests/test_master.py", "-k", "bad_input")),
+    Fault("CLI: an interrupted study exits 1 instead of 130", "orchestrator/study/cli.py",
+          "continue with --resume\",\n                  file=sys.stderr)\n            return 130",
+          "continue with --resume\",\n                  file=sys.stderr)\n            return 1",
+          ("tests/test_study.py::test_interrupted_study_resumes_with_only_the_missing_cases",)),
+    # -- the whole coupled system (the second method): the contact law's constant
+    Fault("Hertz: Zhai's G exponent −0.15 instead of −0.149", "fmu_track/contact.py",
+          "-0.149", "-0.15", ("tests/test_validate.py", "-k", "coupled_frequency"), ()),
+]
+
 
 def copy_sources(dest: Path) -> None:
     for name in COPIED:
@@ -103,47 +235,86 @@ def plant(root: Path, fault: Fault) -> None:
     path.write_text(text.replace(fault.old, fault.new))
 
 
+def _env(root: Path, cache: Path) -> dict:
+    return {**os.environ, "PYTHONPATH": str(root), "VTIM_CACHE": str(cache), "PYTHONDONTWRITEBYTECODE": "1"}
+
+
+def rebuild_extensions(root: Path) -> None:
+    """Compile the C extensions of the copy again (they are optional in setup.py: a build that
+    fails would leave the numpy paths in place and hide a C fault, so that stops the run)."""
+    proc = subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace", "--force", "-q"], cwd=root,
+                          capture_output=True, text=True)
+    if proc.returncode != 0 or "failed" in proc.stderr.lower() or " error" in proc.stderr.lower():
+        raise SystemExit(f"the C extensions of {root} do not build:\n{proc.stderr[-2000:]}")
+
+
 def run_tests(root: Path, tests: list[str], cache: Path, timeout: float) -> tuple[str | None, float, str]:
     """(first failing test or None, seconds, last output line) of pytest -x in ``root``."""
-    env = {**os.environ, "PYTHONPATH": str(root), "VTIM_CACHE": str(cache), "PYTHONDONTWRITEBYTECODE": "1"}
     started = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
-                          cwd=root, env=env, capture_output=True, text=True, timeout=timeout)
+                          cwd=root, env=_env(root, cache), capture_output=True, text=True, timeout=timeout)
     elapsed = time.perf_counter() - started
     failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", proc.stdout, flags=re.M)
     last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else proc.stderr.strip()[-200:]
+    if not failed and proc.returncode not in (0, 5):  # e.g. a crash at collection
+        failed = [f"pytest exit {proc.returncode}: {last}"]
     return (failed[0] if failed else None), elapsed, last
+
+
+def run_validate(root: Path, cases: tuple, cache: Path, timeout: float) -> tuple[str | None, float]:
+    """(the first `vtim validate --quick` case that failed, or None; seconds)."""
+    started = time.perf_counter()
+    argv = [sys.executable, "-m", "orchestrator.cli", "validate", "--quick", "--out", str(root / "validate-runs")]
+    for case in cases:
+        argv += ["--case", case]
+    proc = subprocess.run(argv, cwd=root, env=_env(root, cache), capture_output=True, text=True, timeout=timeout)
+    failed = re.findall(r"^\[(\S+)\] (?:FAIL|ERROR)", proc.stdout, flags=re.M)
+    caught = None if proc.returncode == 0 else f"vtim validate --quick: {failed[0] if failed else 'exit %d' % proc.returncode}"
+    return caught, time.perf_counter() - started
+
+
+def catch(root: Path, fault: Fault, suite: str, cache: Path, timeout: float) -> tuple[str | None, float]:
+    """What caught ``fault`` planted in ``root`` (None: it survived) and the seconds it took."""
+    tests = list(fault.tests) if suite == "targeted" and fault.tests else (CORE if suite in ("core", "targeted") else [])
+    failed, seconds, _ = run_tests(root, tests, cache, timeout)
+    if failed is None and suite == "targeted" and fault.validate:
+        failed, more = run_validate(root, fault.validate, cache, timeout)
+        seconds += more
+    return failed, seconds
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--suite", choices=("core", "default"), default="core",
-                        help="core: the reference tests (%(default)s); default: the whole default suite")
+    parser.add_argument("--suite", choices=("targeted", "core", "default"), default="targeted",
+                        help="targeted: each fault's own tests (%(default)s); core: the reference tests; "
+                             "default: the whole default suite")
+    parser.add_argument("--check", action="store_true", help="only plant every fault once (each must apply)")
     parser.add_argument("--only", default="", help="run only faults whose name contains this")
     parser.add_argument("--timeout", type=float, default=1800.0, help="per fault, seconds")
     args = parser.parse_args(argv)
-    tests = CORE if args.suite == "core" else []
     faults = [f for f in FAULTS if args.only.lower() in f.name.lower()]
+    if args.check:
+        for fault in faults:
+            text = (ROOT / fault.path).read_text()
+            if text.count(fault.old) != 1:
+                raise SystemExit(f"fault {fault.name!r}: {fault.old!r} occurs {text.count(fault.old)} times in {fault.path}")
+        print(f"{len(faults)} faults, each applies once ({len(faults) - len(FAULTS[:ORIGINAL])} new)")
+        return 0
     with tempfile.TemporaryDirectory(prefix="vtim_mutation_") as tmp:
         tmp = Path(tmp)
         cache = tmp / "fmu-cache"
-        clean = tmp / "clean"
-        copy_sources(clean)
-        failed, seconds, last = run_tests(clean, tests, cache, args.timeout)
-        print(f"unmutated copy, {args.suite} suite: {last} ({seconds:.0f} s)", flush=True)
-        if failed:
-            print(f"the unmutated suite fails ({failed}): fix that first")
-            return 2
         rows = []
         for k, fault in enumerate(faults):
             root = tmp / f"fault-{k}"
             copy_sources(root)
             plant(root, fault)
-            failed, seconds, _ = run_tests(root, tests, cache, args.timeout)
+            if fault.path.endswith((".c", ".h")):
+                rebuild_extensions(root)
+            failed, seconds = catch(root, fault, args.suite, cache, args.timeout)
             rows.append((fault.name, failed or "SURVIVED", seconds))
             print(f"  {fault.name}: {failed or 'SURVIVED'} ({seconds:.1f} s)", flush=True)
             shutil.rmtree(root)
-    print(f"\n| planted fault | first test that failed ({args.suite} suite, pytest -x) | time to fail |")
+    print(f"\n| planted fault | what caught it ({args.suite} suite, pytest -x) | time to fail |")
     print("|---|---|---|")
     for name, test, seconds in rows:
         print(f"| {name} | `{test}` | {seconds:.1f} s |")

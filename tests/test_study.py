@@ -214,6 +214,27 @@ def test_every_named_file_changes_the_hash_by_content_not_by_path(tmp_path, sect
     assert case_hash(Case("c", {**scenario, section: {**table, key: str(moved)}})) != digest   # one byte more
 
 
+def test_only_an_ok_case_folder_of_the_same_hash_is_complete_for_resume(tmp_path):
+    """Resume skips a case only when its folder holds case.json (written last) for the same
+    content hash, with status ok and a summary.json; a failed case runs again."""
+    from orchestrator.study.engine import CASE_RECORD, CaseResult, write_case
+
+    case = Case("case-001", {"run": {"distance_m": 1.0}})
+    digest = case_hash(case)
+    write_case(tmp_path, case, CaseResult(case.id, digest, "ok", files={"summary.json": b"{}"}))
+    done = complete(tmp_path / case.id, digest)
+    assert done is not None and done.skipped and done.ok
+    assert complete(tmp_path / case.id, "another-digest") is None
+    write_case(tmp_path, case, CaseResult(case.id, digest, "failed", "vtim run exited 1: bad", 1,
+                                          files={"summary.json": b"{}"}))
+    assert complete(tmp_path / case.id, digest) is None
+    write_case(tmp_path, case, CaseResult(case.id, digest, "ok", files={"summary.json": b"{}"}))
+    (tmp_path / case.id / "summary.json").unlink()
+    assert complete(tmp_path / case.id, digest) is None
+    (tmp_path / case.id / CASE_RECORD).unlink()
+    assert complete(tmp_path / case.id, digest) is None
+
+
 BAD = [
     ("[study]\nnmae = 'x'\n", "unknown key study.nmae"),
     ("[sweep]\n'run.sped_kmh' = [300]\n", "unknown key run.sped_kmh"),
