@@ -104,23 +104,23 @@ RESUME = "tests/test_resume.py"
 FAULTS += [
     # -- C kernels: track, contact, rail lookup, vehicle, monolithic loop
     Fault("C track: history product drops the lower diagonals", "fmu_track/track_core.h",
-          "out[i] += up + low;", "out[i] += up;", (K,)),
+          "out[i] += up + low;", "out[i] += up;", (K, "-k", "product or compiled_steps")),
     Fault("C track: generalised-α load of the step's start with the wrong sign", "fmu_track/track_core.h",
-          "t->load_dofs, t->load_values, t->r, NULL);", "t->load_dofs, t->load_values, -t->r, NULL);", (K,)),
+          "t->load_dofs, t->load_values, t->r, NULL);", "t->load_dofs, t->load_values, -t->r, NULL);", (K, "-k", "compiled_steps")),
     Fault("C track: predicted contact acceleration reads the velocity block", "fmu_track/track_core.h",
-          "at[2] += w * Y[2 * n + dof];", "at[2] += w * Y[n + dof];", (K,)),
+          "at[2] += w * Y[2 * n + dof];", "at[2] += w * Y[n + dof];", (K, "-k", "compiled_steps")),
     Fault("C contact: Newton Jacobian with 1.0 for the 3/2 of the Hertz law", "fmu_track/contact_core.h",
-          "J[i * n + k] = root[i] * (-1.5 * row[k])", "J[i * n + k] = root[i] * (-1.0 * row[k])", (K,)),
+          "J[i * n + k] = root[i] * (-1.5 * row[k])", "J[i * n + k] = root[i] * (-1.0 * row[k])", (K, "-k", "contact")),
     Fault("C contact: the irregularity added to the gap instead of subtracted", "fmu_track/contact_core.h",
           "gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];", "gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) + r[i];",
-          (K,)),
+          (K, "-k", "contact_step")),
     Fault("C contact: Newton starts from the last force, not the extrapolated one", "fmu_track/contact_core.h",
-          "const double e = 2.0 * force[i] - force_before[i];", "const double e = force[i];", (K,)),
+          "const double e = 2.0 * force[i] - force_before[i];", "const double e = force[i];", (K, "-k", "contact_step")),
     Fault("C rail lookup: interpolation from the wrong node", "fmu_track/interp.h",
           "double value = slope * (x - xp[lo]) + fp[lo];", "double value = slope * (x - xp[lo + 1]) + fp[lo];",
           ("tests/test_irregularity.py::test_block_rail_compiled_lookup_is_numpy_interp_per_component_summed",)),
     Fault("C vehicle: the outputs' time-rate term dropped (wheel positions stand still)", "fmu_vehicle/affine.h",
-          "out[i] = acc + (r ? c[i] + s * r[i] : c[i]);", "out[i] = acc + c[i];", (K,)),
+          "out[i] = acc + (r ? c[i] + s * r[i] : c[i]);", "out[i] = acc + c[i];", (K, "-k", "vehicle_step")),
     Fault("C monolithic loop: vehicle outputs recorded at the step's start time", "orchestrator/coupling/_monolithic.c",
           "L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);", "L->Q, Y1, L->cst, L->t_vehicle, L->x_rate, base);",
           ("tests/test_monolithic_loop.py",)),
@@ -128,7 +128,8 @@ FAULTS += [
           "memcpy(L->force_before, L->force, n * sizeof(double));", ";", ("tests/test_monolithic_loop.py",)),
     # -- integrators and the window
     Fault("generalised-α: α_f = 1/(ρ∞ + 1) (Chung–Hulbert: ρ∞/(ρ∞ + 1))", "fmu_track/newmark.py",
-          "alpha_f = rho_inf / (rho_inf + 1)", "alpha_f = 1 / (rho_inf + 1)", ("tests/test_track.py",)),
+          "alpha_f = rho_inf / (rho_inf + 1)", "alpha_f = 1 / (rho_inf + 1)",
+          ("tests/test_track.py", "-k", "independent_sparse or fryba")),
     Fault("absorbing zones: linear instead of quadratic dashpot profile", "fmu_track/assembly.py",
           "c = c_end * np.clip(1.0 - distance / length, 0.0, None) ** 2", "c = c_end * np.clip(1.0 - distance / length, 0.0, None)",
           ("tests/test_rail_acceleration.py",)),
@@ -143,7 +144,7 @@ FAULTS += [
           ("tests/test_export.py::test_spare_contacts_ride_with_the_rear_wheelset_unloaded",)),
     Fault("track FMU: compliance outputs transposed", "fmu_track/vtim_track_slave.py",
           'self._register_output(f"{c}.compliance[{k + 1}]", j * n + k)',
-          'self._register_output(f"{c}.compliance[{k + 1}]", k * n + j)', ("tests/test_track_fmu.py",)),
+          'self._register_output(f"{c}.compliance[{k + 1}]", k * n + j)', ("tests/test_track_fmu.py", "-k", "compliance")),
     # -- export, schemes, the automatic choice
     Fault("export: wheelset vz not connected", "orchestrator/export.py",
           'WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")', 'WHEEL_SIGNALS = ("x", "z", "az", "static_load")',
@@ -158,7 +159,7 @@ FAULTS += [
           'vehicle_start = {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m}', (EXPORT_FULL,)),
     Fault("auto coupling: rollback preferred over feedthrough", "orchestrator/coupling/schemes.py",
           "PREFERRED = (Feedthrough, Rollback)", "PREFERRED = (Rollback, Feedthrough)",
-          ("tests/test_master.py", "-k", "auto or every_coupling")),
+          (DIAGNOSTICS, "-k", "auto and compiled")),
     # -- checkpoint and resume
     Fault("checkpoint: the force before the last not saved", "orchestrator/results/checkpoint.py",
           '_COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")',
@@ -212,8 +213,9 @@ FAULTS += [
           "continue with --resume\",\n                  file=sys.stderr)\n            return 1",
           ("tests/test_study.py::test_interrupted_study_resumes_with_only_the_missing_cases",)),
     # -- the whole coupled system (the second method): the contact law's constant
-    Fault("Hertz: Zhai's G exponent −0.15 instead of −0.149", "fmu_track/contact.py",
-          "-0.149", "-0.15", ("tests/test_validate.py", "-k", "coupled_frequency"), ()),
+    Fault("Hertz: Zhai's constant 4.75e-8 for 4.57e-8 (two digits swapped)", "fmu_track/contact.py",
+          "return (4.57e-8 * self.wheel_radius**-0.149) ** -1.5", "return (4.75e-8 * self.wheel_radius**-0.149) ** -1.5",
+          ("tests/test_validate.py", "-k", "coupled_frequency")),
 ]
 
 
@@ -242,6 +244,8 @@ def _env(root: Path, cache: Path) -> dict:
 def rebuild_extensions(root: Path) -> None:
     """Compile the C extensions of the copy again (they are optional in setup.py: a build that
     fails would leave the numpy paths in place and hide a C fault, so that stops the run)."""
+    setup = root / "setup.py"  # -O0: the same results (no fast-math, no contraction), compiled in a fraction of the time
+    setup.write_text(setup.read_text().replace('"-O3"', '"-O0"'))
     proc = subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace", "--force", "-q"], cwd=root,
                           capture_output=True, text=True)
     if proc.returncode != 0 or "failed" in proc.stderr.lower() or " error" in proc.stderr.lower():
@@ -288,11 +292,12 @@ def main(argv=None) -> int:
     parser.add_argument("--suite", choices=("targeted", "core", "default"), default="targeted",
                         help="targeted: each fault's own tests (%(default)s); core: the reference tests; "
                              "default: the whole default suite")
+    parser.add_argument("--new", action="store_true", help="only the faults added with their own tests (issue 29)")
     parser.add_argument("--check", action="store_true", help="only plant every fault once (each must apply)")
     parser.add_argument("--only", default="", help="run only faults whose name contains this")
     parser.add_argument("--timeout", type=float, default=1800.0, help="per fault, seconds")
     args = parser.parse_args(argv)
-    faults = [f for f in FAULTS if args.only.lower() in f.name.lower()]
+    faults = [f for f in (FAULTS[ORIGINAL:] if args.new else FAULTS) if args.only.lower() in f.name.lower()]
     if args.check:
         for fault in faults:
             text = (ROOT / fault.path).read_text()

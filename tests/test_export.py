@@ -211,7 +211,8 @@ def test_fmpy_simulate_ssp_runs_the_exported_car_and_track_like_vtim_run(short_s
     """fmpy's SSP loop is a plain parallel fixed-step master that sets nothing before the first
     step: the track starts statically at the first step it sees the vehicle's static loads (one
     step late, with the wheels given no force for 0.1 ms). After 0.1 s its forces are those of
-    vtim run within 0.5 % of the peak (as in libcosim; tolerance of the issue)."""
+    vtim run within 0.5 % of the peak (achieved 66 N = 0.051 %: the one step late at the start,
+    whose transient has not died out by 0.1 s; margin 10×, within issue 29's 20×)."""
     import h5py
 
     build("car"), build("track")
@@ -233,7 +234,7 @@ def test_fmpy_simulate_ssp_runs_the_exported_car_and_track_like_vtim_run(short_s
     error = np.abs(F[:n][after] - F_ref[:n][after]).max()
     print(f"\nfmpy simulate_ssp: max |F - F(vtim run)| after 0.1 s = {error:.1f} N "
           f"({100 * error / np.abs(F_ref).max():.3f} % of the peak)")
-    assert error <= 0.005 * np.abs(F_ref).max()
+    assert error <= 0.005 * np.abs(F_ref).max()   # achieved 0.051 %: margin 10×
 
 
 def test_export_maps_any_irregularity_and_the_contact_table(build, tmp_path):

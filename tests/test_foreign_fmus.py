@@ -157,7 +157,9 @@ def test_car_on_an_8_contact_track_equals_the_4_contact_track(build, tmp_path):
         runs[name] = forces(tmp_path / name)
     difference = np.abs(runs["eight"] - runs["four"]).max()
     print(f"\ncar on 8 vs 4 contacts over 100 m: max force difference {difference:.3g} N")
-    assert runs["eight"].shape == runs["four"].shape and difference <= 1.0
+    # the spare contacts carry exactly nothing: achieved 0 N, so bit for bit (issue 29: a tolerance
+    # within 20× of what is achieved; it was 1 N)
+    assert runs["eight"].shape == runs["four"].shape and difference == 0.0
 
 
 def test_train_of_8_cars_runs_from_the_default_start(build, tmp_path):

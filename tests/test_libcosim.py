@@ -4,11 +4,12 @@ Platform's fixed-step master, against ``vtim run`` (feedthrough, the implicit re
 libcosim steps both FMUs in parallel and passes values after the step, with no algebraic loop
 and no rollback; the track-with-contact FMU solves the Hertz contact inside against its own
 track and a predictor of the wheel (docs/model.md, "Track FMU with contact"). Reference: the
-same scenario by ``vtim run`` (feedthrough, implicit to the Newton tolerance). Tolerances: the
-issue's 0.5 % of the peak force after the first 0.1 s (measured 0.009 %: the predictor error is
-second order in dt), mean force = static load within 0.1 % over all wheelsets (measured 0.08 %
-on this 90 m stretch, equal to vtim run's own to 1e-6: the long-wave irregularity, not the
-coupling, sets it).
+same scenario by ``vtim run`` (feedthrough, implicit to the Newton tolerance). Tolerances within
+20 times what is achieved (issue 29): the force after the first 0.1 s within 1.4e-4 of the peak
+(achieved 1.0 N of 139 kN = 7e-6, the predictor's error, second order in dt; margin 19×), the
+mean force over all wheelsets within 2e-5 of the static load of vtim run's mean (equal to the
+printed digits, -7.54e-4 both; margin ≥ 20×), and that mean within 0.1 % of the static load
+(-0.075 %: the long-wave irregularity on this 90 m stretch, not the coupling, sets it).
 
 Each libcosim run takes ~10–20 s (10 000 steps, 1 s at 0.1 ms) in a child process that leaves
 with ``os._exit`` (pythonfmu FMUs can abort a normal interpreter exit).
@@ -91,8 +92,10 @@ def compare(result: dict, reference, static_load: float, label: str) -> None:
     mean = F[after].mean()
     print(f"\n{label}: max |F - F(vtim run)| after 0.1 s = {error:.1f} N = {100 * error / peak:.4f} % of the peak "
           f"{peak:.0f} N; mean force / static load - 1 = {mean / static_load - 1:+.2e} "
-          f"(vtim run {F_ref[after].mean() / static_load - 1:+.2e}); {result['wall_time_s']:.1f} s for {len(t)} steps")
-    assert error <= 0.005 * peak
+          f"(vtim run {F_ref[after].mean() / static_load - 1:+.2e}, difference "
+          f"{(mean - F_ref[after].mean()) / static_load:+.1e}); {result['wall_time_s']:.1f} s for {len(t)} steps")
+    assert error <= 1.4e-4 * peak                                   # achieved 7e-6: margin 19×
+    assert abs(mean - F_ref[after].mean()) <= 2e-5 * static_load    # vtim run's mean: margin >= 20×
     assert abs(mean / static_load - 1) <= 1e-3
 
 

@@ -290,13 +290,14 @@ def test_co_simulation_records_exactly_what_the_monolithic_reference_records(tmp
 
 
 @pytest.mark.parametrize("kernels", ["compiled", "numpy"])
-@pytest.mark.parametrize("coupling", ["monolithic", "feedthrough", "rollback", "gauss-seidel"])
+@pytest.mark.parametrize("coupling", ["monolithic", "feedthrough", "rollback", "gauss-seidel", "auto"])
 def test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_kernel_path(tmp_path, coupling,
                                                                                           kernels):
     """summary.json against results.h5 on every coupling path (the compiled monolithic loop and
     the Python step, the FMUs by feedthrough, rollback and explicitly) and both kernel paths:
     iterations per step (their mean over the history), extremes, RMS, the wheel-load reduction,
-    per-wheelset and per-wheel values (half: two wheels per wheelset), after the preliminary stage."""
+    per-wheelset and per-wheel values (half: two wheels per wheelset), after the preliminary stage.
+    ``auto`` picks feedthrough for the built-in car and track (both have compliance outputs)."""
     path = tmp_path / "s.toml"
     path.write_text(f'[run]\ndistance_m = 6.0\ncoupling = "{coupling}"\n[output]\nstatistics_from_m = 2.0\n'
                     'plots = false\n')
@@ -307,7 +308,8 @@ def test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_ke
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     with h5py.File(tmp_path / "run" / "results.h5", "r") as f:
         t, force, az, rail, iterations = (f[n][:] for n in ("t", "force", "carbody_az", "rail_z", "iterations"))
-    assert summary["coupling"] == coupling and summary["steps"] == t.size     # every step recorded
+    assert summary["coupling"] == ("feedthrough" if coupling == "auto" else coupling)
+    assert summary["steps"] == t.size                                          # every step recorded
     kept = t * summary["speed_m_s"] >= 2.0 - 1e-9
     assert 0 < kept.sum() < t.size
     p0 = np.array(summary["static_wheelset_load_N"])
