@@ -7,8 +7,8 @@ track and a predictor of the wheel (docs/model.md, "Track FMU with contact"). Re
 same scenario by ``vtim run`` (feedthrough, implicit to the Newton tolerance). Tolerances within
 20 times what is achieved (issue 29): the force after the first 0.1 s within 1.4e-4 of the peak
 (achieved 1.0 N of 139 kN = 7e-6, the predictor's error, second order in dt; margin 19×), the
-mean force over all wheelsets within 2e-5 of the static load of vtim run's mean (equal to the
-printed digits, -7.54e-4 both; margin ≥ 20×), and that mean within 0.1 % of the static load
+mean force over all wheelsets within 9e-8 of the static load of vtim run's mean (achieved
+4.6e-9; margin 20×), and that mean within 0.1 % of the static load
 (-0.075 %: the long-wave irregularity on this 90 m stretch, not the coupling, sets it).
 
 Each libcosim run takes ~10–20 s (10 000 steps, 1 s at 0.1 ms) in a child process that leaves
@@ -95,7 +95,7 @@ def compare(result: dict, reference, static_load: float, label: str) -> None:
           f"(vtim run {F_ref[after].mean() / static_load - 1:+.2e}, difference "
           f"{(mean - F_ref[after].mean()) / static_load:+.1e}); {result['wall_time_s']:.1f} s for {len(t)} steps")
     assert error <= 1.4e-4 * peak                                   # achieved 7e-6: margin 19×
-    assert abs(mean - F_ref[after].mean()) <= 2e-5 * static_load    # vtim run's mean: margin >= 20×
+    assert abs(mean - F_ref[after].mean()) <= 9e-8 * static_load    # vtim run's mean: achieved 4.6e-9, margin 20×
     assert abs(mean / static_load - 1) <= 1e-3
 
 

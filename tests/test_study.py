@@ -522,9 +522,12 @@ def test_interrupted_study_resumes_with_only_the_missing_cases(cluster, referenc
     out = tmp_path / "out"
     (gate / "hold").write_text("case-001\n")
     try:
+        # SIGINT as at a terminal: a process started in the background of a non-interactive shell (as
+        # this test may be) inherits SIGINT ignored, and the study would never see the signal
         study = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "study", str(path), "--out", str(out),
                                   "--scheduler", address, "--no-progress"], cwd=tmp_path, stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE, text=True)
+                                 stderr=subprocess.PIPE, text=True,
+                                 preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         first = out / "cases" / "case-001" / "case.json"
         deadline = time.monotonic() + 240
         while not first.exists() and study.poll() is None and time.monotonic() < deadline:
