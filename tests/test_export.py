@@ -106,6 +106,9 @@ def test_spare_contacts_ride_with_the_rear_wheelset_unloaded():
     assert slave._n == 4
     assert names["wheelset[5].force"].getter() == 0.0 and names["wheelset[6].force"].getter() == 0.0
     assert slave.model.geometry.x[4] == slave.model.geometry.x[5] == min(car.wheelset_x(0.0))
+    assert slave.do_step(0.0, 1e-4)                   # and through a step (the wheels stand: x_end = x)
+    assert slave.model.geometry.x[4] == slave.model.geometry.x[5] == min(car.wheelset_x(0.0))
+    assert names["wheelset[5].force"].getter() == 0.0 and names["wheelset[6].force"].getter() == 0.0
 
 
 def test_get_real_reads_any_mix_of_variables_in_one_pass():
