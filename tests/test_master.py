@@ -299,8 +299,10 @@ def test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_ke
     per-wheelset and per-wheel values (half: two wheels per wheelset), after the preliminary stage.
     ``auto`` picks feedthrough for the built-in car and track (both have compliance outputs)."""
     path = tmp_path / "s.toml"
-    path.write_text(f'[run]\ndistance_m = 6.0\ncoupling = "{coupling}"\n[output]\nstatistics_from_m = 2.0\n'
-                    'plots = false\n')
+    # a dip that wheelsets 1 and 2 cross within the preliminary stage (4.5 m; wheelsets 3 and 4 are
+    # 17.5 m and 20 m behind and never reach it): the largest responses lie before the statistics
+    path.write_text(f'[run]\ndistance_m = 6.0\ncoupling = "{coupling}"\n[output]\nstatistics_from_m = 4.5\n'
+                    'plots = false\n[irregularity]\ntype = "dip"\ndepth_m = 3e-4\nlength_m = 0.5\nposition_m = 0.3\n')
     done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(path), "--out", str(tmp_path / "run"),
                            "--no-progress"], capture_output=True, text=True, timeout=600,
                           env={**__import__("os").environ, "VTIM_KERNELS": kernels})
@@ -310,8 +312,9 @@ def test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_ke
         t, force, az, rail, iterations = (f[n][:] for n in ("t", "force", "carbody_az", "rail_z", "iterations"))
     assert summary["coupling"] == ("feedthrough" if coupling == "auto" else coupling)
     assert summary["steps"] == t.size                                          # every step recorded
-    kept = t * summary["speed_m_s"] >= 2.0 - 1e-9
+    kept = t * summary["speed_m_s"] >= 4.5 - 1e-9
     assert 0 < kept.sum() < t.size
+    assert rail[~kept].max() > rail[kept].max() and force[~kept].max() > force[kept].max()  # the dip
     p0 = np.array(summary["static_wheelset_load_N"])
     assert summary["static_wheel_load_N"] == pytest.approx(p0 / 2, rel=1e-15)
     expected = {"wheel_rail_force_max_N": force[kept].max(), "wheel_rail_force_min_N": force[kept].min(),
