@@ -43,13 +43,15 @@ def _run(kernel: str, track: TrackParams, mesh: MeshParams, steps: int):
     model = SlabTrack(x0, track, mesh, WINDOW, kernels=kernel)
     assert model.kernels == kernel
     model.static(np.full(4, P0))
-    z = []
+    z, rates = [], []
     for k in range(steps):
         F = P0 * (1 + 0.2 * np.sin(0.05 * k + np.arange(4)))
         model.predict(x0 + SPEED * DT * (k + 1), DT)
-        z.append(model.contact_response(F)["z"])
+        response = model.contact_response(F)
+        z.append(response["z"])
+        rates.append((response["vz"], response["az"]))
         model.commit(F)
-    return model, np.array(z)
+    return model, np.array(z), np.array(rates)
 
 
 @needs_compiled
@@ -57,11 +59,14 @@ def _run(kernel: str, track: TrackParams, mesh: MeshParams, steps: int):
 def test_compiled_steps_agree_with_numpy_to_round_off(variant):
     track, mesh = VARIANTS[variant]
     # 1100 steps: past a window shift and past Newmark's full step every 1000 (both branches)
-    plain, z_plain = _run("numpy", track, mesh, 1100)
-    compiled, z_compiled = _run("compiled", track, mesh, 1100)
+    plain, z_plain, rates_plain = _run("numpy", track, mesh, 1100)
+    compiled, z_compiled, rates_compiled = _run("compiled", track, mesh, 1100)
     assert plain.shifts >= 1 and plain.shifts == compiled.shifts
     # achieved ≈ 1e-13 on z, up to ≈ 3e-10 on a (the solve's round-off times K_eff's condition)
     assert np.max(np.abs(z_compiled - z_plain)) <= 1e-11 * np.max(np.abs(z_plain))
+    for j, (name, tol) in enumerate((("vz", 1e-9), ("az", 1e-8))):  # the rail's rates at the contacts too
+        ref = rates_plain[:, j]
+        assert np.max(np.abs(rates_compiled[:, j] - ref)) <= tol * np.max(np.abs(ref)), name
     for name, tol in (("u", 1e-10), ("v", 1e-9), ("a", 1e-8)):
         ref = getattr(plain, name)
         assert np.max(np.abs(getattr(compiled, name) - ref)) <= tol * np.max(np.abs(ref)), name
