@@ -47,6 +47,7 @@ class Fault:
     new: str
     tests: tuple = ()      # pytest arguments: the tests that should catch it (targeted suite)
     validate: tuple = ()   # `vtim validate --quick` cases to run after the tests, if they pass
+    reason: str = ""       # for a fault the suite cannot see: why it cannot matter, or the gap it shows
 
 
 FAULTS = [
@@ -124,7 +125,10 @@ FAULTS += [
           "out[i] = acc + (r ? c[i] + s * r[i] : c[i]);", "out[i] = acc + c[i];", (K, "-k", "vehicle_step")),
     Fault("C monolithic loop: vehicle outputs recorded at the step's start time", "orchestrator/coupling/_monolithic.c",
           "L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);", "L->Q, Y1, L->cst, L->t_vehicle, L->x_rate, base);",
-          ("tests/test_monolithic_loop.py",)),
+          ("tests/test_monolithic_loop.py",),
+          reason="cannot matter: the loop records only carbody.az and carbody.z of the vehicle's outputs "
+                 "(schemes.py, Monolithic), which have no time-rate term; the positions come from the "
+                 "precomputed X"),
     Fault("C monolithic loop: the force before the last not kept", "orchestrator/coupling/_monolithic.c",
           "memcpy(L->force_before, L->force, n * sizeof(double));", ";", ("tests/test_monolithic_loop.py",)),
     # -- integrators and the window
@@ -139,13 +143,18 @@ FAULTS += [
           "fmu_track/vtim_track_contact_slave.py", "wheel_end = z + vz * dt + 0.5 * dt2 * az", "wheel_end = z + vz * dt",
           (LIBCOSIM,)),
     Fault("track FMU with contact: velocity correction 1/Δt instead of 2/Δt", "fmu_track/vtim_track_contact_slave.py",
-          "vz = vz + (2.0 / dt) * change", "vz = vz + (1.0 / dt) * change", (LIBCOSIM,)),
+          "vz = vz + (2.0 / dt) * change", "vz = vz + (1.0 / dt) * change", (LIBCOSIM,),
+          reason="a gap: under libcosim with the built-in car the correction C_w(F − F_before) is too small "
+                 "to move the forces by 1.4e-4 of the peak; a test with a vehicle whose outputs lag the "
+                 "forces is not written yet"),
     Fault("track FMU with contact: spare contacts ride with the front wheelset", "fmu_track/vtim_track_contact_slave.py",
           "x_end[n:] = x_end[:n].min()", "x_end[n:] = x_end[:n].max()",
           ("tests/test_export.py::test_spare_contacts_ride_with_the_rear_wheelset_unloaded",)),
     Fault("track FMU: compliance outputs transposed", "fmu_track/vtim_track_slave.py",
           'self._register_output(f"{c}.compliance[{k + 1}]", j * n + k)',
-          'self._register_output(f"{c}.compliance[{k + 1}]", k * n + j)', ("tests/test_track_fmu.py", "-k", "compliance")),
+          'self._register_output(f"{c}.compliance[{k + 1}]", k * n + j)', ("tests/test_track_fmu.py", "-k", "compliance"),
+          reason="cannot matter: C_jk = S_j K_eff⁻¹ S_kᵀ is symmetric (K_eff is), so the transpose is the "
+                 "same matrix"),
     # -- export, schemes, the automatic choice
     Fault("export: wheelset vz not connected", "orchestrator/export.py",
           'WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")', 'WHEEL_SIGNALS = ("x", "z", "az", "static_load")',
@@ -166,16 +175,23 @@ FAULTS += [
           '_COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")',
           '_COUPLER_FIELDS = ("force", "offset", "total_iterations", "t_end")', (RESUME,)),
     Fault("resume: no throwaway step before the state is restored", "orchestrator/results/checkpoint.py",
-          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state", (RESUME,)),
+          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state", (RESUME,),
+          reason="a finding: the resumed runs stay bit for bit without the throwaway step, so either it is "
+                 "no longer needed or the resume tests do not reach the case it is for (not decided)"),
     # -- irregularity blocks, reconstruction, statistics
-    Fault("rail blocks: the noise of a block one sample late (a seam)", "orchestrator/excitation/blocks.py",
+    Fault("rail blocks: every block's noise one sample later (the whole rail moved by dx)",
+          "orchestrator/excitation/blocks.py",
           "first_noise = start - (m - 1 - m // 2)", "first_noise = start - (m - 1 - m // 2) + 1",
-          ("tests/test_irregularity.py", "-k", "block or same_seed")),
+          ("tests/test_irregularity.py", "-k", "block or same_seed"),
+          reason="cannot matter: every block moves alike, so the rail is the same sample moved by one dx "
+                 "(no seam; the spectrum, the RMS and the same-seed rules hold)"),
     Fault("record reconstruction: the samples not kept exactly", "orchestrator/excitation/profiles.py",
           "    fine[::q] = r  # the samples themselves", "    # fine[::q] = r  # the samples themselves",
           ("tests/test_irregularity.py", "-k", "reconstructed or band_limited")),
     Fault("statistics: Sperling's Nyquist line doubled", "orchestrator/results/statistics.py",
-          "amp[-1] *= 0.5", "amp[-1] *= 1.0", ("tests/test_statistics.py",)),
+          "amp[-1] *= 0.5", "amp[-1] *= 1.0", ("tests/test_statistics.py",),
+          reason="cannot matter for a run: the Nyquist line is inside Sperling's 0.5–40 Hz band only when "
+                 "the record is sampled at 80 Hz or less (output every 12.5 ms or more)"),
     Fault("statistics: PDF bin centres at the left edges", "orchestrator/results/statistics.py",
           "return 0.5 * (edges[:-1] + edges[1:]), density", "return edges[:-1], density", ("tests/test_statistics.py",)),
     Fault("summary: per-wheel force = the wheelset's", "orchestrator/results/summary.py",
@@ -317,14 +333,14 @@ def main(argv=None) -> int:
             if fault.path.endswith((".c", ".h")):
                 rebuild_extensions(root)
             failed, seconds = catch(root, fault, args.suite, cache, args.timeout)
-            rows.append((fault.name, failed or "SURVIVED", seconds))
+            rows.append((fault.name, failed or ("SURVIVED: " + fault.reason if fault.reason else "SURVIVED"), seconds))
             print(f"  {fault.name}: {failed or 'SURVIVED'} ({seconds:.1f} s)", flush=True)
             shutil.rmtree(root)
     print(f"\n| planted fault | what caught it ({args.suite} suite, pytest -x) | time to fail |")
     print("|---|---|---|")
     for name, test, seconds in rows:
         print(f"| {name} | `{test}` | {seconds:.1f} s |")
-    survived = [r for r in rows if r[1] == "SURVIVED"]
+    survived = [r for r in rows if r[1].startswith("SURVIVED")]
     print(f"\n{len(rows) - len(survived)} of {len(rows)} faults caught" + (f"; survived: {[r[0] for r in survived]}" if survived else ""))
     return 1 if survived else 0
 
