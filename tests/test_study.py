@@ -132,6 +132,109 @@ def test_content_hash_follows_the_scenario_and_the_files_it_names(tmp_path):
     assert complete(tmp_path / "missing", a) is None
 
 
+def _another(value):
+    """A value of the same kind that differs from ``value`` as little as it can."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, float):
+        return math.nextafter(value, math.inf)       # the last bit: json keeps every digit
+    if isinstance(value, int):
+        return value + 1
+    if isinstance(value, str):
+        return {"car": "train", "track": "track-contact"}.get(value, value + "x")  # built-in names stay built-in
+    return {**value, "k": _another(value.get("k", 1.0))}
+
+
+SAMPLE = {"a number": 1.5, "a number > 0": 1.5, "a number >= 0": 1.5, "a whole number >= 1": 3,
+          "true or false": True, "a non-empty string": "car", "a table, e.g. { name = value }": {"k": 1.0},
+          "": 0.25, "a whole number >= 0": 3}
+
+
+def _every_scenario_key():
+    """(section, key, value) for every key a scenario may have (orchestrator/scenario.py's
+    tables: every section, every irregularity type's keys) and every parameter of the
+    built-in track and car (their dataclass fields)."""
+    import dataclasses
+
+    from fmu_track.parameters import MeshParams, TrackParams, WindowParams
+    from fmu_vehicle import CarParams
+    from orchestrator import scenario as sc
+
+    builtin = {("vehicle", "model"): "car", ("track", "fmu"): "track"}  # (files: the next test)
+    for section, keys in sc._SECTIONS.items():
+        for key, (_, (_, allowed)) in (keys or {}).items():
+            yield section, key, builtin.get((section, key), SAMPLE[allowed])
+    for kind, keys in sc._IRREGULARITY_KEYS.items():
+        for key, (_, allowed) in keys.items():
+            if (kind, key) != ("file", "path"):
+                yield "irregularity", (kind, key), SAMPLE[allowed]
+    for cls in (TrackParams, MeshParams, WindowParams):
+        for f in dataclasses.fields(cls):
+            yield "track", ("parameters", f.name), 1.5
+    for f in dataclasses.fields(CarParams):
+        yield "vehicle", ("parameters", f.name), 1.5
+
+
+def _scenario_with(section, key, value):
+    if isinstance(key, tuple) and section == "irregularity":
+        return {"run": {"distance_m": 50}, "irregularity": {"type": key[0], key[1]: value}}
+    if isinstance(key, tuple):
+        return {"run": {"distance_m": 50}, section: {key[0]: {key[1]: value}}}
+    return {"run": {"distance_m": 50}, section: {key: value}} if section != "run" else {"run": {key: value}}
+
+
+def test_every_scenario_key_and_value_changes_the_content_hash():
+    """Identity rule, exhaustively: a case is run again when any scenario key is added or its
+    value changes, down to the last bit of a number. What must NOT change the hash: the case
+    id, the order of keys, and the path of a named file (only its content counts: below)."""
+    seen = set()
+    for section, key, value in _every_scenario_key():
+        scenario = _scenario_with(section, key, value)
+        digest = case_hash(Case("c", scenario))
+        changed = case_hash(Case("c", _scenario_with(section, key, _another(value))))
+        assert changed != digest, (section, key)
+        without = {k: v for k, v in scenario.items() if k != section} or {"run": {}}
+        assert case_hash(Case("c", without)) != digest, (section, key)
+        assert case_hash(Case("other", dict(reversed(list(scenario.items()))))) == digest, (section, key)
+        seen.add(digest)
+    assert len(seen) > 60       # each key gives its own hash (tracks, cars, irregularities, runs, outputs)
+
+
+@pytest.mark.parametrize("section, key", [("irregularity", "path"), ("vehicle", "model"), ("track", "fmu")])
+def test_every_named_file_changes_the_hash_by_content_not_by_path(tmp_path, section, key):
+    first, moved = tmp_path / "a" / "named.bin", tmp_path / "b" / "renamed.bin"
+    for path in (first, moved):
+        path.parent.mkdir()
+        path.write_bytes(b"0 0\n1 0.1\n")
+    table = {"type": "file", key: str(first)} if section == "irregularity" else {key: str(first)}
+    scenario = {"run": {"distance_m": 50}, section: table}
+    digest = case_hash(Case("c", scenario))
+    assert case_hash(Case("c", {**scenario, section: {**table, key: str(moved)}})) == digest   # same bytes
+    moved.write_bytes(b"0 0\n1 0.1\n ")
+    assert case_hash(Case("c", {**scenario, section: {**table, key: str(moved)}})) != digest   # one byte more
+
+
+def test_only_an_ok_case_folder_of_the_same_hash_is_complete_for_resume(tmp_path):
+    """Resume skips a case only when its folder holds case.json (written last) for the same
+    content hash, with status ok and a summary.json; a failed case runs again."""
+    from orchestrator.study.engine import CASE_RECORD, CaseResult, write_case
+
+    case = Case("case-001", {"run": {"distance_m": 1.0}})
+    digest = case_hash(case)
+    write_case(tmp_path, case, CaseResult(case.id, digest, "ok", files={"summary.json": b"{}"}))
+    done = complete(tmp_path / case.id, digest)
+    assert done is not None and done.skipped and done.ok
+    assert complete(tmp_path / case.id, "another-digest") is None
+    write_case(tmp_path, case, CaseResult(case.id, digest, "failed", "vtim run exited 1: bad", 1,
+                                          files={"summary.json": b"{}"}))
+    assert complete(tmp_path / case.id, digest) is None
+    write_case(tmp_path, case, CaseResult(case.id, digest, "ok", files={"summary.json": b"{}"}))
+    (tmp_path / case.id / "summary.json").unlink()
+    assert complete(tmp_path / case.id, digest) is None
+    (tmp_path / case.id / CASE_RECORD).unlink()
+    assert complete(tmp_path / case.id, digest) is None
+
+
 BAD = [
     ("[study]\nnmae = 'x'\n", "unknown key study.nmae"),
     ("[sweep]\n'run.sped_kmh' = [300]\n", "unknown key run.sped_kmh"),
@@ -285,12 +388,14 @@ def test_local_cluster_table_equals_each_case_run_alone(reference, tmp_path):
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """``dask scheduler`` and two ``dask worker`` processes (each with a nanny, one thread, its
-    own working folder and TMPDIR); yields (address, worker folders)."""
+    own working folder and TMPDIR, and the case gate of ``tests/study_gate.py`` in the folder
+    ``gate``); yields (address, worker folders)."""
     from distributed import Client
 
     root = tmp_path_factory.mktemp("cluster")
     dask = str(Path(sys.executable).with_name("dask"))
     info = root / "scheduler.json"
+    (root / "gate").mkdir()
     procs = [subprocess.Popen([dask, "scheduler", "--port", "0", "--no-dashboard", "--scheduler-file", str(info)],
                               cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     folders = []
@@ -304,12 +409,13 @@ def cluster(tmp_path_factory):
             (folder / "tmp").mkdir(parents=True)
             folders.append(folder)
             procs.append(subprocess.Popen(
-                [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--local-directory", str(folder)],
-                cwd=folder, env={**os.environ, "TMPDIR": str(folder / "tmp")},
+                [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--local-directory", str(folder),
+                 "--preload", str(Path(__file__).with_name("study_gate.py"))],
+                cwd=folder, env={**os.environ, "TMPDIR": str(folder / "tmp"), "VTIM_TEST_GATE": str(root / "gate")},
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
-        yield address, folders
+        yield address, folders, root / "gate"
     finally:
         for p in procs[::-1]:
             p.terminate()
@@ -325,7 +431,7 @@ def case_leftovers(folders):
 
 
 def test_a_scheduler_and_two_worker_processes_send_the_files_back_and_a_failing_case_is_isolated(cluster, tmp_path):
-    address, folders = cluster
+    address, folders, _ = cluster
     path = study_file(tmp_path, """
 [base]
 run = { distance_m = 30, coupling = "feedthrough" }
@@ -358,7 +464,7 @@ vehicle.parameters.M_c = [31994.0, -1.0, 36000.0]
 def test_a_worker_killed_mid_case_costs_only_that_attempt(cluster, tmp_path):
     from distributed import Client
 
-    address, folders = cluster
+    address, folders, _ = cluster
     path = study_file(tmp_path, """
 [base]
 run = { distance_m = 50, coupling = "monolithic" }
@@ -408,28 +514,40 @@ def _cwd(pid: str) -> str:
 
 
 def test_interrupted_study_resumes_with_only_the_missing_cases(cluster, reference, tmp_path):
-    address, folders = cluster
+    """SIGINT at a known state: case-001 is written and the other seven are held by the
+    workers' gate (tests/study_gate.py), so the study cannot have finished when the signal comes."""
+    address, folders, gate = cluster
     path, reference_out, reference_proc = reference
     assert reference_proc.returncode == 0, reference_proc.stderr
     out = tmp_path / "out"
-    study = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "study", str(path), "--out", str(out),
-                              "--scheduler", address, "--no-progress"], cwd=tmp_path, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while len(list((out / "cases").glob("case-*/case.json"))) < 2 and time.time() < deadline:
-        time.sleep(0.05)
-    study.send_signal(signal.SIGINT)
-    _, stderr = study.communicate(timeout=120)
+    (gate / "hold").write_text("case-001\n")
+    try:
+        # SIGINT as at a terminal: a process started in the background of a non-interactive shell (as
+        # this test may be) inherits SIGINT ignored, and the study would never see the signal
+        study = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "study", str(path), "--out", str(out),
+                                  "--scheduler", address, "--no-progress"], cwd=tmp_path, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True,
+                                 preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        first = out / "cases" / "case-001" / "case.json"
+        deadline = time.monotonic() + 240
+        while not first.exists() and study.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert first.exists(), f"case-001 was not written (study exit {study.poll()})"
+        study.send_signal(signal.SIGINT)
+        _, stderr = study.communicate(timeout=120)
+    finally:
+        (gate / "drop").write_text("")    # the held cases of the interrupted study return without running
+        (gate / "hold").unlink()
     assert study.returncode == 130 and "--resume" in stderr, stderr
     done = [p.parent.name for p in (out / "cases").glob("case-*/case.json")]
-    assert 2 <= len(done) < 8 and not (out / "table.csv").exists()
+    assert done == ["case-001"] and not (out / "table.csv").exists()
 
     proc = vtim("study", str(path), "--out", str(out), "--scheduler", address, "--resume", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     record = json.loads((out / "study.json").read_text())
-    assert sorted(record["skipped"]) == sorted(done)
-    assert len(record["ran"]) == 8 - len(done) and not set(record["ran"]) & set(done)
-    assert f"{len(done)} of 8 cases were complete already" in proc.stdout
+    assert sorted(record["skipped"]) == done
+    assert len(record["ran"]) == 7 and not set(record["ran"]) & set(done)
+    assert "1 of 8 cases were complete already" in proc.stdout
     # the resumed study on the external cluster has the uninterrupted local study's table
     assert reproducible(table.read_csv(out / "table.csv")) == reproducible(table.read_csv(reference_out / "table.csv"))
     assert case_leftovers(folders) == []
