@@ -338,7 +338,8 @@ def _check_system(connections: list, start: dict, fmus: dict, scenario) -> None:
             assert variables[name][variable].causality == "parameter", (name, variable)
     assert set(start["vehicle"]) == set(expected["vehicle"])
     assert set(start["track"]) - set(expected["track"]) <= {"law", "rail_head_radius", "youngs_modulus",
-                                                              "poisson_ratio"}  # the law's other fields
+                                                              "poisson_ratio", "master_order"}  # the law's other fields
+    assert start["track"]["master_order"] == "parallel"  # the master vtim export writes for (--master-order)
 
 
 def _value(text: str):

@@ -671,7 +671,7 @@ def _standing_car_on_track(dt: float):
     from .references import car_matrices_by_hand, zhai_linear_contact_stiffness
 
     scenario = coupled_scenario(speed_m_s=0.0, duration_s=1.0, dt_s=dt, x_start_m=30.0, irregularity={"type": "none"})
-    vehicle, track = _monolithic_cores(scenario)
+    (vehicle, track), _ = _monolithic_cores(scenario)
     geo, fem = track.geometry, track.fem
     n = vehicle.n_wheelsets
     model = {"car": car_matrices_by_hand(), "track": (fem.M, fem.C, fem.K),
