@@ -284,12 +284,20 @@ static PyObject *py_contact_step(PyObject *self, PyObject *const *args, Py_ssize
         return NULL;
     const Py_ssize_t n = a.n;
     const Py_buffer *b = a.b;
-    int ok = b[10].len >= n * (2 * n + 5) * D;
+    /* the compliances n x n (dense), or n x w with w = 2 b + 1 < n (banded, contact_step_band_c) */
+    const Py_ssize_t w = n > 0 ? b[4].len / (n * D) : 0, band = w < n ? (w - 1) / 2 : -1;
+    int ok = n > 0 && w <= n && b[4].len == n * w * D && (band < 0 || w % 2 == 1) &&
+             b[10].len >= n * (band < 0 ? 2 * n + 5 : 2 * w + 5) * D;
     for (int k = 0; k < 10; ++k)
-        ok = ok && b[k].len == (k == 4 || k == 5 ? n * n : n) * D;
-    const index_t result = ok ? contact_step_c((index_t)n, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[4].buf,
-                                               b[5].buf, b[6].buf, b[7].buf, a.tol, a.max_iter, b[8].buf, b[9].buf,
-                                               b[10].buf) : 0;
+        ok = ok && b[k].len == (k == 4 || k == 5 ? n * w : n) * D;
+    index_t result = 0;
+    if (ok && band < 0)
+        result = contact_step_c((index_t)n, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[4].buf, b[5].buf,
+                                b[6].buf, b[7].buf, a.tol, a.max_iter, b[8].buf, b[9].buf, b[10].buf);
+    else if (ok)
+        result = contact_step_band_c((index_t)n, (index_t)band, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf,
+                                     b[4].buf, b[5].buf, b[6].buf, b[7].buf, a.tol, a.max_iter, b[8].buf, b[9].buf,
+                                     b[10].buf);
     return newton_result("contact_step", &a, ok, result);
 }
 

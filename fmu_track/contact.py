@@ -131,12 +131,29 @@ def contact_step(hertz: Hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, forc
     """A step's contact in one compiled call (contact_core.h ``contact_step``): the gap
     δ = ((z_wheel + offset) − z_rail) − r at the last forces ``force``, the coupling
     C_wheel − C_rail, and :func:`solve_contact` from max(2 F − F_before, 0); the same numbers
-    as those steps in numpy (each elementwise) with the compiled solve. Contiguous float arrays."""
+    as those steps in numpy (each elementwise) with the compiled solve. Contiguous float arrays;
+    the compliances n × n, or banded n × (2b + 1) with 2b + 1 < n (``contact_step_band``, the
+    band LU of contact_core.h)."""
     F = np.empty(len(force))
     step, scratch = work
     iterations = _kernels.contact_step(hertz.coefficient, wheel_z, offset, rail_z, r, wheel_C, rail_C, force,
                                        force_before, tol, max_iter, F, step, scratch)
     return F, _converged(iterations, step, max_iter)
+
+
+def dense_from_band(coupling: np.ndarray) -> np.ndarray:
+    """An n × n coupling from banded storage n × (2b + 1) (row i holds columns i − b … i + b,
+    contact_core.h ``contact_newton_band_c``), or ``coupling`` itself if it is n × n."""
+    n, w = coupling.shape
+    if w == n:
+        return coupling
+    b = (w - 1) // 2
+    dense = np.zeros((n, n))
+    i = np.arange(n)
+    for d in range(-b, b + 1):
+        inside = (i + d >= 0) & (i + d < n)
+        dense[i[inside], i[inside] + d] = coupling[i[inside], d + b]
+    return dense
 
 
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,

@@ -126,4 +126,111 @@ static index_t contact_step_c(index_t n, double c, const double *wheel_z, const 
     return contact_solve_c(n, c, gap, coupling, force, F, tol, max_iter, step, coupling + n * n);
 }
 
+/* The same Newton for a banded coupling (contact_newton_c's method and tests; issue 25): row i of
+ * the coupling holds entries k = i - b .. i + b at coupling[i w + (k - i + b)], w = 2 b + 1, the
+ * entries outside the band being zero (absent compliance entries, ../shared/INTERFACE.md). The
+ * Jacobian I - 1.5 diag(c sqrt(delta)) coupling is I + D P with D >= 0 diagonal and P = -1.5
+ * coupling positive definite, so every leading minor is det(I + D_k^1/2 P_k D_k^1/2) > 0 and
+ * Gaussian elimination needs no pivoting (Golub & Van Loan 2013, sec. 4.3, band LU): it keeps
+ * the band, O(n b^2) a solve. work: n (w + 3) doubles. */
+static index_t contact_newton_band_c(index_t n, index_t b, double c, const double *offset, const double *coupling,
+                                     double *F, double limit, double force_scale, index_t max_iter, double *step,
+                                     double *work)
+{
+    const index_t w = 2 * b + 1;
+    double *J = work, *root = work + n * w, *delta = root + n, *change = delta + n;
+    for (index_t it = 1; it <= max_iter; ++it) {
+        for (index_t i = 0; i < n; ++i) {
+            const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
+            const double *row = coupling + i * w - i + b; /* row[k] = coupling (i, k) */
+            double acc = 0.0;
+            for (index_t k = lo; k <= hi; ++k)
+                acc += row[k] * F[k];
+            double d = acc + offset[i];
+            d = d > 0.0 ? d : 0.0;
+            delta[i] = d;
+            root[i] = sqrt(d) * c;
+            step[i] = F[i] - d * root[i]; /* residual, solved in place */
+            double *Ji = J + i * w - i + b;
+            for (index_t k = 0; k < w; ++k)
+                J[i * w + k] = 0.0;
+            for (index_t k = lo; k <= hi; ++k)
+                Ji[k] = root[i] * (-1.5 * row[k]) + (i == k ? 1.0 : 0.0);
+        }
+        for (index_t k = 0; k < n; ++k) { /* band LU without pivoting, applied to the residual */
+            double *Jk = J + k * w - k + b;
+            if (Jk[k] == 0.0)
+                return -2;
+            const double rp = 1.0 / Jk[k];
+            const index_t last = k + b < n - 1 ? k + b : n - 1;
+            for (index_t i = k + 1; i <= last; ++i) {
+                double *Ji = J + i * w - i + b;
+                const double l = Ji[k] * rp;
+                for (index_t m = k + 1; m <= last; ++m)
+                    Ji[m] -= l * Jk[m];
+                step[i] -= l * step[k];
+            }
+        }
+        for (index_t k = n - 1; k >= 0; --k) {
+            const double *Jk = J + k * w - k + b;
+            const index_t last = k + b < n - 1 ? k + b : n - 1;
+            double acc = step[k];
+            for (index_t m = k + 1; m <= last; ++m)
+                acc -= Jk[m] * step[m];
+            step[k] = acc / Jk[k];
+        }
+        double size = 0.0, least_root = INFINITY;
+        for (index_t i = 0; i < n; ++i) {
+            F[i] -= step[i];
+            size += step[i] * step[i];
+            least_root = root[i] < least_root ? root[i] : least_root;
+        }
+        if (size <= limit)
+            return it;
+        if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
+            double left = 0.0;
+            for (index_t i = 0; i < n; ++i) {
+                const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
+                const double *row = coupling + i * w - i + b;
+                double ch = 0.0;
+                for (index_t k = lo; k <= hi; ++k)
+                    ch += row[k] * step[k];
+                change[i] = 0.375 * c * c * (ch * ch / root[i]);
+                left += change[i] * change[i];
+            }
+            if (left <= 1e-2 * limit)
+                return it;
+        }
+    }
+    return -1;
+}
+
+/* contact_step_c for banded compliances (wheel_C, rail_C: n x w, w = 2 b + 1, as
+ * contact_newton_band_c): the same gap, start and force scale. work: n (2 w + 5). */
+static index_t contact_step_band_c(index_t n, index_t b, double c, const double *wheel_z, const double *offset,
+                                   const double *rail_z, const double *r, const double *wheel_C, const double *rail_C,
+                                   const double *force, const double *force_before, double tol, index_t max_iter,
+                                   double *F, double *step, double *work)
+{
+    const index_t w = 2 * b + 1;
+    double *offs = work, *coupling = offs + n, *newton = coupling + n * w, scale = 0.0;
+    for (index_t i = 0; i < n * w; ++i)
+        coupling[i] = wheel_C[i] - rail_C[i];
+    for (index_t i = 0; i < n; ++i) {
+        const double e = 2.0 * force[i] - force_before[i];
+        F[i] = (e >= 0.0 || e != e) ? e : 0.0;
+        scale += F[i] * F[i];
+    }
+    scale = scale > 1.0 ? scale : 1.0;
+    for (index_t i = 0; i < n; ++i) { /* delta(F) = gap + coupling (F - force) = offs + coupling F */
+        const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
+        const double *row = coupling + i * w - i + b;
+        double acc = 0.0;
+        for (index_t k = lo; k <= hi; ++k)
+            acc += row[k] * force[k];
+        offs[i] = (((wheel_z[i] + offset[i]) - rail_z[i]) - r[i]) - acc;
+    }
+    return contact_newton_band_c(n, b, c, offs, coupling, F, tol * tol * scale, scale, max_iter, step, newton);
+}
+
 #endif

@@ -47,7 +47,7 @@ class _Track(ctypes.Structure):
                 ("shape", _ptr), ("table", _ptr), ("gain_rows", _ptr), ("support", _ptr), ("G", _ptr), ("Y", _ptr), ("d_free", _ptr),
                 ("load_response", _ptr), ("x", _ptr), ("element", _ptr), ("N", _ptr), ("free_", _ptr),
                 ("compliance", _ptr), ("prev_x", _ptr), ("prev_F", _ptr), ("prev_element", _ptr),
-                ("load_dofs", _ptr), ("load_values", _ptr)]
+                ("load_dofs", _ptr), ("load_values", _ptr), ("reach", _index)]
 
 
 def available() -> bool:
@@ -164,7 +164,8 @@ class CompiledTrack:
     ``track_response``; the first two also as one, ``track_step``) on arrays held here: the
     state Y (updated in place), the pending step's contacts (``x``, ``element``, ``N``), free
     rail response (``free``, 3 × m) and ``compliance`` (m × m), and the committed load
-    (``prev_x``, ``prev_F``).
+    (``prev_x``, ``prev_F``). ``reach``: the compliance entries computed, |j − k| ≤ reach (None:
+    all); the others stay zero (the banded interface, docs/model.md "Sparse compliance").
 
     ``table`` has a row per element: the rows of ``gain_rows`` (K_eff⁻¹ at the rail DOFs) of its
     four rail DOFs, then its rail, slab and CSL DOFs; ``shape`` the Hermite coefficients
@@ -174,7 +175,7 @@ class CompiledTrack:
     """
 
     def __init__(self, system: CompiledSystem, stepper, m: int, Y: np.ndarray, table: np.ndarray,
-                 gain_rows: np.ndarray, shape: np.ndarray, per_element: float, x0: float):
+                 gain_rows: np.ndarray, shape: np.ndarray, per_element: float, x0: float, reach: int | None = None):
         n = system.n
         if Y.shape != (3 * n,) or not Y.flags.c_contiguous or Y.dtype != np.float64:
             raise ValueError(f"state Y must be a contiguous float array of {3 * n}")
@@ -199,7 +200,7 @@ class CompiledTrack:
         self.struct = _Track(system.struct, _address(self.coef),
                              None if self.coef_equilibrium is None else _address(self.coef_equilibrium), 0, m,
                              self.table.shape[0], x0, per_element, getattr(stepper, "previous_load_factor", 0.0),
-                             *map(_address, arrays))
+                             *map(_address, arrays), m - 1 if reach is None else min(int(reach), m - 1))
         self._rail, self._all = np.zeros(3 * m), np.zeros(5 * m)
 
     def predict(self, x: np.ndarray) -> None:

@@ -83,9 +83,12 @@ class SlabTrack:
         mesh: MeshParams = MeshParams(),
         window: WindowParams = WindowParams(),
         kernels: str | None = None,
+        reach: int | None = None,
     ):
         """``kernels``: ``compiled``, ``numpy`` or ``auto`` (None: ``$VTIM_KERNELS``), see
-        :mod:`fmu_track.kernels`; the path taken is ``self.kernels``."""
+        :mod:`fmu_track.kernels`; the path taken is ``self.kernels``. ``reach``: the
+        compliance entries kept, |j − k| ≤ reach (None: all; the others are zero, and the
+        rail response uses only those kept: docs/model.md "Sparse compliance")."""
         self.kernels = _kernels.choose(kernels)
         contact_x = _finite_array("contact x", contact_x)
         mesh.check_against(track)
@@ -130,6 +133,11 @@ class SlabTrack:
         self._static_solver: BandedSolver | None = None
         self._track: _kernels.CompiledTrack | None = None  # the compiled step, built with the stepper
         self._m = contact_x.size
+        if reach is not None and (isinstance(reach, bool) or not isinstance(reach, int) or reach < 0):
+            raise ParameterError(f"compliance_reach = {reach!r} is not allowed; a whole number >= 0 is required")
+        self.reach = self._m - 1 if reach is None else min(reach, self._m - 1)
+        j = np.arange(self._m)
+        self._band = np.abs(j[:, None] - j[None, :]) <= self.reach  # the compliance entries kept
         self._geo = self.locate(contact_x)
         self._compliance = np.zeros((self._m, self._m))
         # The committed contact forces and where they act (generalised-α needs f_n); on the
@@ -281,7 +289,7 @@ class SlabTrack:
                 forces, at = self._committed_load()
                 self._track = _kernels.CompiledTrack(self._stepper.compiled, self._stepper, self._m, self.Y,
                                                      self._elem_table, self._gain_rows, self._shape_coefficients,
-                                                     self._per_element, self.x0)
+                                                     self._per_element, self.x0, self.reach)
                 self._track.prev_F[:], self._track.prev_x[:] = forces, at
                 self._plain_window = (self.shift_limit, self.fem.length)  # CompiledTrack.step's bounds
         return self._stepper
@@ -358,6 +366,8 @@ class SlabTrack:
         at = np.einsum("jp,ijp->ij", N, np.concatenate([self.Y.take(gains.state_index), d_free.take(geo.dofs)[None]]))
         free = stepper.free_from_contacts.dot(at)  # (ndarray.dot: half the call cost of @ on arrays this small)
         self._compliance = np.einsum("jp,jpkq,kq->jk", N, gains.rail, N)
+        if self.reach < self._m - 1:
+            self._compliance *= self._band
         self._geo = geo
         self._pending = (geo, gains, d_free, free)
         self._increment = (None, None, None)

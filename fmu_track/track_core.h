@@ -413,6 +413,7 @@ typedef struct {
     index_t *prev_element;             /* m scratch: their elements now */
     index_t *load_dofs;                /* 4 m scratch: the DOFs of the previous load */
     double *load_values;            /* 4 m scratch: its values */
+    index_t reach;                  /* compliance entries kept: |j - k| <= reach (m - 1: all; issue 25) */
 } track_t;
 
 /* elements and Hermite shape functions at positions x (checked by the caller to lie in the window) */
@@ -468,9 +469,10 @@ static void track_predict_c(track_t *t, const double *x)
         for (index_t r = 0; r < 3; ++r)
             t->free_[r * m + j] = G[4 * r] * at[0] + G[4 * r + 1] * at[1] + G[4 * r + 2] * at[2] + G[4 * r + 3] * at[3];
     }
-    for (index_t j = 0; j < m; ++j) { /* N_j . K_eff^-1 . N_k over the rail DOFs */
+    for (index_t j = 0; j < m; ++j) { /* N_j . K_eff^-1 . N_k over the rail DOFs, within the reach */
         const index_t *rj = t->table + 16 * t->element[j];
-        for (index_t k = 0; k < m; ++k) {
+        const index_t k_lo = j - t->reach > 0 ? j - t->reach : 0, k_hi = j + t->reach < m - 1 ? j + t->reach : m - 1;
+        for (index_t k = k_lo; k <= k_hi; ++k) {
             const index_t *rk = t->table + 16 * t->element[k];
             double acc = 0.0;
             for (index_t p = 0; p < 4; ++p) {
@@ -550,8 +552,9 @@ static void track_response_c(const track_t *t, const double *F, int layers, doub
 {
     const index_t m = t->m, n = t->s.n;
     for (index_t j = 0; j < m; ++j) {
+        const index_t k_lo = j - t->reach > 0 ? j - t->reach : 0, k_hi = j + t->reach < m - 1 ? j + t->reach : m - 1;
         double cf = 0.0;
-        for (index_t k = 0; k < m; ++k)
+        for (index_t k = k_lo; k <= k_hi; ++k)
             cf += t->compliance[j * m + k] * F[k];
         for (index_t r = 0; r < 3; ++r)
             out[r * m + j] = t->free_[r * m + j] + t->G[4 * r + 3] * cf;
@@ -566,8 +569,11 @@ static void track_response_c(const track_t *t, const double *F, int layers, doub
                 double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF */
                 for (index_t k = 0; k < m; ++k) {
                     const index_t *rk = t->table + 16 * t->element[k];
-                    for (index_t q = 0; q < 4; ++q)
-                        lr += F[k] * t->N[4 * k + q] * t->gain_rows[rk[q] * n + dofs[p]];
+                    for (index_t q = 0; q < 4; ++q) {
+                        const index_t *range = t->support + 2 * rk[q]; /* zero beyond (track_commit_c) */
+                        if (dofs[p] >= range[0] && dofs[p] < range[1])
+                            lr += F[k] * t->N[4 * k + q] * t->gain_rows[rk[q] * n + dofs[p]];
+                    }
                 }
                 acc += t->N[4 * j + p] * (t->Y[dofs[p]] + (t->d_free[dofs[p]] + lr));
             }

@@ -2,7 +2,9 @@
 
 Variables (../shared/INTERFACE.md): ``n_contacts``; inputs ``contact[j].x`` and
 ``contact[j].force``; outputs ``contact[j].z``, ``.vz``, ``.az``, ``.slab_z``, ``.csl_z`` and
-``contact[j].compliance[k]``; every parameter of TrackParams, MeshParams and WindowParams
+``contact[j].compliance[k]`` for |j − k| ≤ ``compliance_reach`` (a build option, default 3:
+the four contacts of one car; absent entries are zero, docs/model.md "Sparse compliance");
+every parameter of TrackParams, MeshParams and WindowParams
 under its field name; ``direct_feedthrough``.
 
 Stepping (MODEL.md §5): with ``direct_feedthrough`` (default) doStep first commits the
@@ -46,10 +48,12 @@ def _taker(indices: list[int]):
 
 class VtimTrack(Fmi2Slave):
     author = "vtim developers"
-    description = "Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017)"
+    description = ("Slab track FE model with the cyclic calculation method (Xu, Chen & Zhai 2017); "
+                   "contact[j].compliance[k] only for |j - k| <= compliance_reach, absent entries are zero")
 
-    def __init__(self, n_contacts: int = 4, **kwargs):
+    def __init__(self, n_contacts: int = 4, compliance_reach: int = 3, **kwargs):
         super().__init__(**kwargs)
+        self.compliance_reach = min(int(compliance_reach), int(n_contacts) - 1)  # (a build option)
         self._register_parameters(n_contacts)
         self._register_interface()
 
@@ -79,8 +83,14 @@ class VtimTrack(Fmi2Slave):
                 self._register_input(f"{c}.{name}", "inputs", index, setter=lambda v, j=j, setter=setter: setter(j, v))
             for i, out in enumerate(OUTPUTS):
                 self._register_output(f"{c}.{out}", n * n + i * n + j)
-            for k in range(n):
+            # the banded compliance (docs/model.md "Sparse compliance"): |j − k| <= compliance_reach
+            for k in range(max(0, j - self.compliance_reach), min(n, j + self.compliance_reach + 1)):
                 self._register_output(f"{c}.compliance[{k + 1}]", j * n + k)
+        self.register_variable(Integer("compliance_reach", causality=Fmi2Causality.calculatedParameter,
+                                       variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
+                                       getter=lambda: self.compliance_reach,
+                                       description="contact[j].compliance[k] exists for |j - k| <= compliance_reach; "
+                                                   "an absent entry is zero (a build option)"), nested=False)
         self.register_variable(Real("window_start", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
                                     start=0.0, getter=lambda: self.model.x0 if self.model else 0.0), nested=False)
 
@@ -246,7 +256,7 @@ class VtimTrack(Fmi2Slave):
     # -- life cycle --------------------------------------------------------------------------
     def exit_initialization_mode(self):
         try:
-            self.model = SlabTrack(self.x.copy(), *self._parameter_sets())
+            self.model = SlabTrack(self.x.copy(), *self._parameter_sets(), reach=self.compliance_reach)
             self.log(f"track stepping kernels: {self.model.kernels}", Fmi2Status.ok)
             self.model.static(self.forces)
         except ValueError as exc:

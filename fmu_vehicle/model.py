@@ -154,10 +154,11 @@ class LinearVehicle:
     Y or known beforehand, so outputs(F) = base + (Q D) F with a selection matrix Q.
     """
 
-    def __init__(self, M, C, K, S, static_loads, offsets, motion: Motion, named_dofs):
+    def __init__(self, M, C, K, S, static_loads, offsets, motion: Motion, named_dofs, reach: int | None = None):
         self._newmark = Newmark(M, C, K)
         self.S = np.ascontiguousarray(S, dtype=float)
         self.n_wheelsets, self.n_dof = self.S.shape
+        self.reach = self.n_wheelsets - 1 if reach is None else min(int(reach), self.n_wheelsets - 1)
         self._no_offset = np.zeros(self.n_wheelsets)
         self.static_loads = np.asarray(static_loads, dtype=float)
         self.offsets = np.asarray(offsets, dtype=float)
@@ -202,8 +203,10 @@ class LinearVehicle:
         x_pos = list(range(n))
         names += [f"{w}.x" for w in wheelsets]; rows += [None] * n
         names += [f"{w}.z" for w in wheelsets]; rows += [kinds["u"] + dof for dof in ws_dofs]
-        comp_pos = list(range(len(names), len(names) + n * n))
-        names += [f"{w}.compliance[{k + 1}]" for w in wheelsets for k in range(n)]; rows += [None] * (n * n)
+        # the compliance entries |i − k| <= reach (all by default; docs/model.md "Sparse compliance")
+        self._comp_entries = [(i, k) for i in range(n) for k in range(max(0, i - self.reach), min(n, i + self.reach + 1))]
+        comp_pos = list(range(len(names), len(names) + len(self._comp_entries)))
+        names += [f"{wheelsets[i]}.compliance[{k + 1}]" for i, k in self._comp_entries]; rows += [None] * len(comp_pos)
         for suffix, kind in ((".vz", "v"), (".az", "a")):
             names += [w + suffix for w in wheelsets]; rows += [kinds[kind] + dof for dof in ws_dofs]
         load_pos = list(range(len(names), len(names) + n))
@@ -233,7 +236,7 @@ class LinearVehicle:
             D = -B @ self.S.T
             compliance = self.S @ D[: self.n_dof]
             const = self._const.copy()
-            const[self._comp_pos] = compliance.ravel()
+            const[self._comp_pos] = [compliance[i, k] for i, k in self._comp_entries]
             ops = self._ops[dt] = {name: np.ascontiguousarray(value) for name, value in (
                 ("A", A), ("b", B @ self._f_static), ("D", D), ("compliance", compliance), ("const", const),
                 ("gain", self._Q @ D))}
@@ -365,21 +368,43 @@ class Car(LinearVehicle):
                          params.wheelset_offsets, motion, named)
 
 
-class Train(LinearVehicle):
-    """``n_cars`` identical cars one behind the other, **without inter-car coupling**.
+def coupler_incidence(n_cars: int, car_length: float) -> np.ndarray:
+    """Coupler elongations e = B q ((n_cars − 1) × 10 n_cars): coupler c joins car c's body at
+    its rear end (car_length/2 behind its centre: Z_c − (L/2) β_c) to car c + 1's at its front
+    end (Z_c+1 + (L/2) β_c+1); e = front of c + 1 − rear of c."""
+    half = 0.5 * car_length
+    B = np.zeros((n_cars - 1, 10 * n_cars))
+    for c in range(n_cars - 1):
+        B[c, 10 * c: 10 * c + 2] = (-1.0, half)
+        B[c, 10 * (c + 1): 10 * (c + 1) + 2] = (1.0, half)
+    return B
 
-    The cars do not interact (no couplers, no shared bogies): M, C, K are block-diagonal with
-    one 10-DOF car block per car, DOFs car by car. Wheelsets are numbered from the front over
-    the whole train (4 per car), bogies likewise (2 per car); car c's centre is at
-    x_centre_1 − (c − 1)·car_length. Outputs: ``carbody[c].z/.az/.pitch``, ``bogie[j].z/.az``,
-    and ``carbody.z/.az/.pitch`` of the leading car.
+
+def train_matrices(params: TrainParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M, C, K (10 n_cars square) of a train: one car block per car (its own parameters), DOFs
+    car by car, plus the couplers' Bᵀ k B and Bᵀ c B (:func:`coupler_incidence`)."""
+    M, C, K = (block_diag(*blocks) for blocks in zip(*(car_matrices(car) for car in params.each_car)))
+    if params.n_cars > 1 and (params.coupler_k > 0.0 or params.coupler_c > 0.0):
+        B = coupler_incidence(params.n_cars, params.car_length)
+        K, C = K + params.coupler_k * B.T @ B, C + params.coupler_c * B.T @ B
+    return M, C, K
+
+
+class Train(LinearVehicle):
+    """``n_cars`` cars one behind the other, each with its own parameters, joined by vertical
+    couplers or not (:func:`train_matrices`; with coupler_k = coupler_c = 0 the cars do not
+    interact and M, C, K are block-diagonal).
+
+    Wheelsets are numbered from the front over the whole train (4 per car), bogies likewise (2
+    per car); car c's centre is at x_centre_1 − (c − 1)·car_length. Outputs:
+    ``carbody[c].z/.az/.pitch``, ``bogie[j].z/.az``, and ``carbody.z/.az/.pitch`` of the
+    leading car. ``reach``: the compliance outputs exposed (:class:`LinearVehicle`).
     """
 
-    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion()):
+    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion(), reach: int | None = None):
         self.params = params
         n = params.n_cars
-        M1, C1, K1 = car_matrices(params.car)
-        M, C, K = (block_diag(*[m] * n) for m in (M1, C1, K1))
+        M, C, K = train_matrices(params)
         S = np.eye(10 * n)[[10 * c + d for c in range(n) for d in CAR_WHEELSET_DOFS]]
         named = [("carbody.z", "u", 0), ("carbody.az", "a", 0), ("carbody.pitch", "u", 1)]
         for c in range(n):
@@ -389,8 +414,8 @@ class Train(LinearVehicle):
             for j, dof in ((1, 2), (2, 4)):
                 b = 2 * c + j
                 named += [(f"bogie[{b}].z", "u", 10 * c + dof), (f"bogie[{b}].az", "a", 10 * c + dof)]
-        super().__init__(M, C, K, S, np.full(4 * n, params.car.static_wheelset_load),
-                         params.wheelset_offsets, motion, named)
+        loads = [car.static_wheelset_load for car in params.each_car for _ in CAR_WHEELSET_DOFS]
+        super().__init__(M, C, K, S, loads, params.wheelset_offsets, motion, named, reach)
 
 
 # ---------------------------------------------------------------------------------------------

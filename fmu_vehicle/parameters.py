@@ -100,13 +100,28 @@ class CarParams:
         return (0.0, 2.0 * self.l_t, 2.0 * self.l_c, 2.0 * (self.l_c + self.l_t))
 
 
+PER_CAR = ("M_c", "M_t", "M_w", "J_c", "J_t", "k_p", "c_p", "k_s", "c_s")
+"""The CarParams fields that each car of a train may have of its own (motor and trailer cars
+differ in these); the geometry (l_c, l_t), wheel radius and g are the train's."""
+
+
 @dataclass(frozen=True)
 class TrainParams:
-    """``n_cars`` identical cars one behind the other, car centres ``car_length`` apart."""
+    """``n_cars`` cars one behind the other, car centres ``car_length`` apart.
+
+    ``car`` is every car's parameters unless ``cars`` (one CarParams per car, front first) gives
+    each its own; those must share ``car``'s geometry (l_c, l_t), wheel radius and g. An
+    optional vertical coupler joins the rear end of each car body (``car_length``/2 behind its
+    centre) to the front end of the next: stiffness ``coupler_k`` (N/m) and damping
+    ``coupler_c`` (N·s/m), default 0 (uncoupled cars).
+    """
 
     car: CarParams = field(default_factory=CarParams)
     n_cars: int = 3
     car_length: float = 25.0
+    cars: tuple[CarParams, ...] | None = None
+    coupler_k: float = 0.0
+    coupler_c: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.car, CarParams):
@@ -120,6 +135,25 @@ class TrainParams:
                 f"2(l_c + l_t) = {span!r} m, or neighbouring cars would overlap"
             )
         object.__setattr__(self, "car_length", length)
+        object.__setattr__(self, "coupler_k", _non_negative("coupler_k", self.coupler_k, "N/m"))
+        object.__setattr__(self, "coupler_c", _non_negative("coupler_c", self.coupler_c, "N*s/m"))
+        if self.cars is not None:
+            cars = tuple(self.cars)
+            if len(cars) != self.n_cars:
+                raise ValueError(f"cars has {len(cars)} entries; {self.n_cars} are required (n_cars)")
+            for c, car in enumerate(cars):
+                if not isinstance(car, CarParams):
+                    raise ValueError(f"cars[{c + 1}] = {car!r} is not allowed; a CarParams is required")
+                for name in ("l_c", "l_t", "wheel_radius", "g"):
+                    if getattr(car, name) != getattr(self.car, name):
+                        raise ValueError(f"car[{c + 1}].{name} = {getattr(car, name)!r} is not allowed; every "
+                                         f"car of a train has the train's {name} = {getattr(self.car, name)!r}")
+            object.__setattr__(self, "cars", cars)
+
+    @property
+    def each_car(self) -> tuple[CarParams, ...]:
+        """The parameters of car 1 … n_cars."""
+        return self.cars if self.cars is not None else (self.car,) * self.n_cars
 
     @property
     def wheelset_offsets(self) -> tuple[float, ...]:

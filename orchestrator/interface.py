@@ -2,6 +2,10 @@
 contact ``prefix[i].field`` and the compliance matrix ``prefix[i].compliance[k]``, i, k from 1."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
+
 
 def wheelset_names(prefix: str, n: int, field_: str) -> list[str]:
     """``prefix[1].field_`` … ``prefix[n].field_``."""
@@ -11,3 +15,42 @@ def wheelset_names(prefix: str, n: int, field_: str) -> list[str]:
 def matrix_names(prefix: str, n: int) -> list[str]:
     """The n × n compliance names ``prefix[i].compliance[k]``, row by row."""
     return [f"{prefix}[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n)]
+
+
+def diagonal_names(prefix: str, n: int) -> list[str]:
+    """``prefix[i].compliance[i]``: the compliance entries a master requires (INTERFACE.md)."""
+    return [f"{prefix}[{i + 1}].compliance[{i + 1}]" for i in range(n)]
+
+
+def band_names(prefix: str, n: int, reach: int) -> list[str]:
+    """The compliance names with |i − k| ≤ ``reach``, row by row (what a banded FMU exposes)."""
+    return [f"{prefix}[{i + 1}].compliance[{k + 1}]" for i in range(n)
+            for k in range(max(0, i - reach), min(n, i + reach + 1))]
+
+
+@dataclass(frozen=True)
+class CompliancePattern:
+    """The compliance entries an FMU has (INTERFACE.md: absent entries are zero): their names,
+    row by row, and their row i and column k (from 0); ``reach`` = max |i − k|."""
+
+    names: list[str]
+    rows: np.ndarray
+    cols: np.ndarray
+
+    @property
+    def reach(self) -> int:
+        return int(np.max(np.abs(self.rows - self.cols))) if self.rows.size else 0
+
+    @classmethod
+    def of(cls, has, prefix: str, n: int) -> "CompliancePattern":
+        """The pattern of the entries for which ``has(name)`` holds, probing each name once."""
+        entries = [(i, k) for i in range(n) for k in range(n) if has(f"{prefix}[{i + 1}].compliance[{k + 1}]")]
+        rows = np.array([i for i, _ in entries], dtype=np.intp)
+        cols = np.array([k for _, k in entries], dtype=np.intp)
+        return cls([f"{prefix}[{i + 1}].compliance[{k + 1}]" for i, k in entries], rows, cols)
+
+    def positions(self, n: int, reach: int) -> np.ndarray:
+        """Where the entries go in the coupling's storage for ``reach``: band storage n × (2 reach + 1),
+        entry (i, k) at i·w + k − i + reach, when 2 reach + 1 < n; else dense n × n, at i·n + k."""
+        w = 2 * reach + 1
+        return self.rows * w + self.cols - self.rows + reach if w < n else self.rows * n + self.cols

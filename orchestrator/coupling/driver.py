@@ -11,11 +11,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmu_track.contact import Hertz, contact_step, solve_contact
+from fmu_track.contact import Hertz, contact_step, dense_from_band, solve_contact
 
 from ..errors import CouplingError, InterfaceError
 from ..fmus.instance import FmuInstance
-from ..interface import matrix_names, wheelset_names
+from ..interface import CompliancePattern, diagonal_names, wheelset_names
 from ..results.record import StepData
 from .schemes import AUTO, REGISTRY, choose_scheme, scheme_class
 
@@ -34,6 +34,7 @@ class FmuPair:
     carbody: str | None = None
     accessors: dict = field(default_factory=dict)
     scheme: str | None = None  # the coupling scheme the pair was checked for
+    patterns: tuple = ()  # (vehicle, track) CompliancePattern: the compliance entries each has
 
     def contact_x(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Track contact positions for wheelset positions ``x``: spare contacts (a track with
@@ -68,8 +69,8 @@ def check_interface(vehicle: FmuInstance, track: FmuInstance, need_compliance: b
                                              for name in wheelset_names("wheelset", n, f)],
             track: [name for f in ("x", "force", "z") for name in wheelset_names("contact", n, f)]}
     if need_compliance:
-        need[vehicle] += matrix_names("wheelset", n)
-        need[track] += matrix_names("contact", n)
+        need[vehicle] += diagonal_names("wheelset", n)  # (entries beyond the diagonal may be absent)
+        need[track] += diagonal_names("contact", n)
     for inst, names in need.items():
         missing = [name for name in names if not inst.has(name)]
         if missing:
@@ -121,6 +122,8 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
         track.real_setter(wheelset_names("contact", n_track, "x"))(pair.contact_x(x))
         track.real_setter(wheelset_names("contact", n_track, "force"))(np.concatenate([loads, np.zeros(pad)]))
         track.exit_initialization()
+        if feedthrough:
+            pair.patterns = (CompliancePattern.of(vehicle.has, "wheelset", n), CompliancePattern.of(track.has, "contact", n))
         pair.accessors = _accessors(pair)
         pair.scheme = scheme
         return pair
@@ -174,12 +177,12 @@ def _present(inst: FmuInstance, names: list[str]) -> list[str]:
 def _accessors(pair: FmuPair) -> dict:
     """The few vectorised reads and writes of a step: after doStep and after setting forces."""
     v, t, n = pair.vehicle, pair.track, pair.n
-    compliance = pair.feedthrough
+    vehicle_C, track_C = (p.names for p in pair.patterns) if pair.patterns else ([], [])
     return {
         "veh_step": Reader(v, {"x": wheelset_names("wheelset", n, "x"), "z": wheelset_names("wheelset", n, "z"),
-                               "C": matrix_names("wheelset", n) if compliance else []}),
+                               "C": vehicle_C}),
         # (the compliance first: vtim's track FMU holds it before z, so that the read is one slice)
-        "trk_step": Reader(t, {"C": matrix_names("contact", n) if compliance else [],
+        "trk_step": Reader(t, {"C": track_C,
                                "z": wheelset_names("contact", n, "z")}),
         "veh_rec": Reader(v, {"z": wheelset_names("wheelset", n, "z"),
                               "carbody_az": _present(v, ["carbody.az"]), "carbody_z": _present(v, ["carbody.z"])}),
@@ -256,11 +259,12 @@ class Coupler:
         """(end-of-step forces, Newton iterations) from the wheel and rail heights at the
         current forces, the irregularity and the two compliances: :meth:`solve` of the gap
         :meth:`gap` and the coupling C_wheel − C_rail, in one compiled call where built
-        (:func:`~fmu_track.contact.contact_step`, the same numbers)."""
+        (:func:`~fmu_track.contact.contact_step`, the same numbers). The compliances are
+        n × n, or banded n × (2b + 1) (:func:`~fmu_track.contact.dense_from_band`)."""
         if self.kernels == "compiled":
             return contact_step(self.hertz, wheel_z, self.offset, rail_z, r, wheel_C, rail_C, self.force,
                                 self.force_before, self.tol, self.max_iter, self.contact_work)
-        return self.solve(self.gap(wheel_z, rail_z, r), wheel_C - rail_C)
+        return self.solve(self.gap(wheel_z, rail_z, r), dense_from_band(wheel_C - rail_C))
 
     def held_force(self) -> np.ndarray:
         """The force the explicit schemes hold over a step."""

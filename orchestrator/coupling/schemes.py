@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import CouplingError, InterfaceError
 from ..fmus.instance import FmuInstance
-from ..interface import matrix_names
+from ..interface import diagonal_names
 
 
 class Scheme:
@@ -51,7 +51,7 @@ class Scheme:
         if cls.needs_compliance:
             n = int(vehicle.get_value("n_wheelsets"))
             for inst, prefix in ((vehicle, "wheelset"), (track, "contact")):
-                absent = [name for name in matrix_names(prefix, n) if not inst.has(name)]
+                absent = [name for name in diagonal_names(prefix, n) if not inst.has(name)]
                 if absent:
                     missing.append(f"{inst.name} FMU {inst.path.name} has no {absent[0]} (compliance outputs)")
         if cls.needs_state:
@@ -152,8 +152,13 @@ class Feedthrough(Scheme):
         self._step_vehicle, self._step_track = pair.vehicle.stepper(coupler.dt), pair.track.stepper(coupler.dt)
         self._read_vehicle, self._read_track = a["veh_step"].read, a["trk_step"].read
         view = a["veh_step"].view
-        self._wheel_z, self._wheel_x, self._wheel_C = view["z"], view["x"], view["C"].reshape(n, n)
-        self._rail_z, self._rail_C = a["trk_step"].view["z"], a["trk_step"].view["C"].reshape(n, n)
+        self._wheel_z, self._wheel_x = view["z"], view["x"]
+        self._rail_z = a["trk_step"].view["z"]
+        # The compliances as read (all n × n entries, row by row), or scattered into banded or
+        # dense storage for the reach of the two (absent entries zero, INTERFACE.md)
+        reach = max(p.reach for p in pair.patterns)
+        self._wheel_C, self._wheel_put = _coupling_store(view["C"], pair.patterns[0], n, reach)
+        self._rail_C, self._rail_put = _coupling_store(a["trk_step"].view["C"], pair.patterns[1], n, reach)
         fx = a["trk_fx"]  # [forces (n); contact x (n_track)]
         self._write_fx, self._fx_force, self._fx_x = fx.write, fx.values[:n], fx.values[n:]
         self._contact_x = pair.contact_x
@@ -174,6 +179,10 @@ class Feedthrough(Scheme):
         if not self._step_track(t):
             self._rejected(c.pair.track)
         self._read_track()
+        if self._wheel_put is not None:
+            self._wheel_C.put(*self._wheel_put)
+        if self._rail_put is not None:
+            self._rail_C.put(*self._rail_put)
         r = c.r(x)
         force, iterations = c.contact(self._wheel_z, self._rail_z, r, self._wheel_C, self._rail_C)
         self._vehicle_forces(force)
@@ -181,6 +190,17 @@ class Feedthrough(Scheme):
             self._track_forces(force)
         c.force_before, c.force = c.force, force
         return x, r, iterations
+
+
+def _coupling_store(values: np.ndarray, pattern, n: int, reach: int):
+    """(the compliance array the contact Newton takes, None or the (positions, values) to put
+    into it after each read): the read values themselves where they are the whole n × n matrix
+    and the band is not narrower; else a zeroed array, banded n × (2 reach + 1) where that is
+    narrower than n, else n × n (:meth:`~orchestrator.interface.CompliancePattern.positions`)."""
+    w = 2 * reach + 1
+    if w >= n and pattern.rows.size == n * n:
+        return values.reshape(n, n), None
+    return np.zeros((n, w if w < n else n)), (pattern.positions(n, reach), values)
 
 
 class Rollback(Scheme):
