@@ -156,6 +156,21 @@ def dense_from_band(coupling: np.ndarray) -> np.ndarray:
     return dense
 
 
+def band_of(dense: np.ndarray, reach: int) -> np.ndarray:
+    """The entries |i − k| ≤ ``reach`` of an n × n matrix in banded storage n × (2 reach + 1)
+    (:func:`dense_from_band`'s inverse), or ``dense`` itself where the band is not narrower."""
+    n = dense.shape[0]
+    w = 2 * reach + 1
+    if w >= n:
+        return dense
+    band = np.zeros((n, w))
+    i = np.arange(n)
+    for d in range(-reach, reach + 1):
+        inside = (i + d >= 0) & (i + d < n)
+        band[i[inside], d + reach] = dense[i[inside], i[inside] + d]
+    return band
+
+
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
                   start=None, kernels: str | None = None, work=None) -> tuple[np.ndarray, int]:
     """Solve F = Hertz(δ(F)) with δ affine in F: δ(F) = gap_at_guess + coupling·(F − guess).

@@ -43,19 +43,41 @@ static int parse(const char *name, PyObject *const *args, Py_ssize_t nargs, Py_s
     return 0;
 }
 
-/* affine(M, x, c, s, r | None, out) */
+/* A ranges argument (rows x 2 index_t), or None: 0, 1 (held in *b), or -1 with the exception set */
+static int ranges_arg(PyObject *arg, Py_ssize_t rows, Py_buffer *b)
+{
+    if (arg == Py_None)
+        return 0;
+    if (PyObject_GetBuffer(arg, b, PyBUF_C_CONTIGUOUS) != 0)
+        return -1;
+    if (b->len == 2 * rows * (Py_ssize_t)sizeof(ptrdiff_t))
+        return 1;
+    PyBuffer_Release(b);
+    PyErr_SetString(PyExc_ValueError, "ranges: one [first, last + 1) pair per row is required");
+    return -1;
+}
+
+/* affine(M, x, c, s, r | None, out[, ranges | None]) */
 static PyObject *py_affine(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    Py_buffer b[5];
+    Py_buffer b[5], rb;
     int used[5];
     double s;
-    if (parse("affine", args, nargs, 6, 5, 4, &s, b, used) < 0)
+    if (parse("affine", args, nargs == 7 ? 6 : nargs, 6, 5, 4, &s, b, used) < 0)
         return NULL;
     const Py_ssize_t rows = b[4].len / D, cols = b[1].len / D;
+    const int has_ranges = nargs == 7 ? ranges_arg(args[6], rows, &rb) : 0;
+    if (has_ranges < 0) {
+        release(b, used, 5);
+        return NULL;
+    }
     const int ok = b[0].len == rows * cols * D && b[2].len == rows * D && (!used[3] || b[3].len == rows * D) &&
                    b[4].len % D == 0;
     if (ok)
-        affine_c(rows, cols, b[0].buf, b[1].buf, b[2].buf, s, used[3] ? b[3].buf : NULL, b[4].buf);
+        affine_c(rows, cols, b[0].buf, b[1].buf, b[2].buf, s, used[3] ? b[3].buf : NULL, b[4].buf,
+                 has_ranges ? rb.buf : NULL);
+    if (has_ranges)
+        PyBuffer_Release(&rb);
     release(b, used, 5);
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "affine: buffer sizes do not match");
@@ -64,20 +86,33 @@ static PyObject *py_affine(PyObject *self, PyObject *const *args, Py_ssize_t nar
     Py_RETURN_NONE;
 }
 
-/* vehicle_step(ops, F, Y1, t_end, Y, Y1_next, base) -> whether it stepped (vehicle_step_c; sizes from
- * Y (ny), F (n) and base (n_out)) */
+/* vehicle_step(ops, F, Y1, t_end, Y, Y1_next, base, ranges) -> whether it stepped (vehicle_step_c;
+ * sizes from Y (ny), F (n) and base (n_out)) */
 static PyObject *py_vehicle_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    Py_buffer b[6];
+    Py_buffer b[6], rb;
     int used[6];
     double t_end;
-    if (parse("vehicle_step", args, nargs, 7, 4, -1, &t_end, b, used) < 0)
+    if (parse("vehicle_step", args, nargs == 8 ? 7 : nargs, 7, 4, -1, &t_end, b, used) < 0)
         return NULL;
+    if (nargs != 8) {
+        release(b, used, 6);
+        PyErr_SetString(PyExc_TypeError, "vehicle_step takes 8 arguments");
+        return NULL;
+    }
     const Py_ssize_t ny = b[3].len / D, n = b[1].len / D, n_out = b[5].len / D;
+    const int has_ranges = ranges_arg(args[7], 2 * ny + n_out, &rb);
+    if (has_ranges <= 0) {
+        release(b, used, 6);
+        if (has_ranges == 0)
+            PyErr_SetString(PyExc_ValueError, "vehicle_step: ranges are required");
+        return NULL;
+    }
     const int ok = b[0].len == (ny * ny + ny + ny * n + n_out * ny + 2 * n_out) * D && b[2].len == ny * D &&
                    b[4].len == ny * D;
-    const int stepped = ok && vehicle_step_c(ny, n, n_out, b[0].buf, b[1].buf, b[2].buf, t_end, b[3].buf, b[4].buf,
-                                             b[5].buf);
+    const int stepped = ok && vehicle_step_c(ny, n, n_out, b[0].buf, rb.buf, b[1].buf, b[2].buf, t_end, b[3].buf,
+                                             b[4].buf, b[5].buf);
+    PyBuffer_Release(&rb);
     release(b, used, 6);
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "vehicle_step: buffer sizes do not match");
@@ -88,9 +123,9 @@ static PyObject *py_vehicle_step(PyObject *self, PyObject *const *args, Py_ssize
 
 static PyMethodDef methods[] = {
     {"vehicle_step", (PyCFunction)(void (*)(void))py_vehicle_step, METH_FASTCALL,
-     "vehicle_step(ops, F, Y1, t_end, Y, Y1_next, base): commit the pending step for F, predict the next"},
+     "vehicle_step(ops, F, Y1, t_end, Y, Y1_next, base, ranges): commit the pending step for F, predict the next"},
     {"affine", (PyCFunction)(void (*)(void))py_affine, METH_FASTCALL,
-     "affine(M, x, c, s, r, out): out = M x + (c + s r), r may be None"},
+     "affine(M, x, c, s, r, out[, ranges]): out = M x + (c + s r), r may be None; rows summed over ranges"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernels", "Compiled step of the linear vehicle models.",

@@ -7,6 +7,9 @@
  * end-of-step forces' part Y1 + D F and the outputs' part base + gain F, each in one call where
  * numpy takes two to four. Rows are summed in order, so every machine gives the same bits. The
  * vehicle package has its own library: a vehicle FMU never bundles the track's (fmu_track).
+ * `ranges` (rows x 2, or NULL for whole rows): row i sums only columns [ranges[2i], ranges[2i+1]),
+ * where the row's entries are not zero (fmu_vehicle/model.py row_ranges): a train's operators
+ * are block-banded, so a step costs O(cars), not O(cars^2) (issue 25).
  * Included by fmu_vehicle/_kernels.c (the Python binding) and orchestrator/coupling/_monolithic.c.
  */
 #ifndef VTIM_AFFINE_H
@@ -15,12 +18,14 @@
 #include <stddef.h>
 
 static void affine_c(ptrdiff_t rows, ptrdiff_t cols, const double *restrict M, const double *restrict x,
-                     const double *restrict c, double s, const double *restrict r, double *restrict out)
+                     const double *restrict c, double s, const double *restrict r, double *restrict out,
+                     const ptrdiff_t *restrict ranges)
 {
     for (ptrdiff_t i = 0; i < rows; ++i) {
         const double *row = M + i * cols;
+        const ptrdiff_t lo = ranges ? ranges[2 * i] : 0, hi = ranges ? ranges[2 * i + 1] : cols;
         double acc = 0.0;
-        for (ptrdiff_t j = 0; j < cols; ++j)
+        for (ptrdiff_t j = lo; j < hi; ++j)
             acc += row[j] * x[j];
         out[i] = acc + (r ? c[i] + s * r[i] : c[i]);
     }
@@ -30,11 +35,12 @@ static void affine_c(ptrdiff_t rows, ptrdiff_t cols, const double *restrict M, c
  * the pending step Y1 committed for end-of-step forces F, Y = Y1 + D F, and the next one
  * predicted, Y1_next = A Y + b with the outputs' base Q Y1_next + const + t_end x_rate; the same
  * three affine maps as commit and predict. `ops`: one step size's operators packed as
- * [A (ny x ny), b (ny), D (ny x n), Q (n_out x ny), const (n_out), x_rate (n_out)]. 0, and
+ * [A (ny x ny), b (ny), D (ny x n), Q (n_out x ny), const (n_out), x_rate (n_out)], `ranges` the
+ * row ranges of A, D and Q in that order (2 ny + 2 ny + 2 n_out). 0, and
  * nothing written, if F is not finite (commit then names the bad force). */
 __attribute__((unused)) static int vehicle_step_c(ptrdiff_t ny, ptrdiff_t n, ptrdiff_t n_out, const double *ops,
-                                                  const double *F, const double *Y1, double t_end, double *Y,
-                                                  double *Y1_next, double *base)
+                                                  const ptrdiff_t *ranges, const double *F, const double *Y1,
+                                                  double t_end, double *Y, double *Y1_next, double *base)
 {
     double sum = 0.0;
     for (ptrdiff_t i = 0; i < n; ++i)
@@ -42,9 +48,9 @@ __attribute__((unused)) static int vehicle_step_c(ptrdiff_t ny, ptrdiff_t n, ptr
     if (!isfinite(sum))
         return 0;
     const double *A = ops, *b = A + ny * ny, *D = b + ny, *Q = D + ny * n, *cst = Q + n_out * ny, *x_rate = cst + n_out;
-    affine_c(ny, n, D, F, Y1, 0.0, NULL, Y);                  /* commit */
-    affine_c(ny, ny, A, Y, b, 0.0, NULL, Y1_next);            /* predict */
-    affine_c(n_out, ny, Q, Y1_next, cst, t_end, x_rate, base);
+    affine_c(ny, n, D, F, Y1, 0.0, NULL, Y, ranges + 2 * ny);                   /* commit */
+    affine_c(ny, ny, A, Y, b, 0.0, NULL, Y1_next, ranges);                      /* predict */
+    affine_c(n_out, ny, Q, Y1_next, cst, t_end, x_rate, base, ranges + 4 * ny);
     return 1;
 }
 

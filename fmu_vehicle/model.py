@@ -44,6 +44,31 @@ def compiled_affine():
     return _kernels.affine if _kernels is not None and os.environ.get("VTIM_KERNELS") != "numpy" else None
 
 
+NEGLIGIBLE = 1e-20
+"""An operator entry below this part of its row's largest magnitude is dropped (set to zero):
+far below a sum's round-off (1.1e-16), as the track's K_eff⁻¹ rows (fmu_track/kernels.py
+numerical_support). A train's cars interact only through couplers, so its operators' rows
+decay from car to car; without couplers they are zero beyond a car exactly."""
+
+
+def row_ranges(M: np.ndarray) -> np.ndarray:
+    """[first, last + 1) of each row's non-zero entries (rows × 2, intp; [0, 0) for a zero row):
+    what affine.h ``affine_c`` sums over."""
+    nonzero = M != 0.0
+    any_ = nonzero.any(axis=1)
+    first = np.where(any_, np.argmax(nonzero, axis=1), 0)
+    last = np.where(any_, M.shape[1] - np.argmax(nonzero[:, ::-1], axis=1), 0)
+    return np.ascontiguousarray(np.stack([first, last], axis=1), dtype=np.intp)
+
+
+def negligible_dropped(M: np.ndarray) -> np.ndarray:
+    """``M`` with the entries below :data:`NEGLIGIBLE` of their row's largest magnitude set to zero."""
+    M = np.array(M, dtype=float)
+    peak = np.max(np.abs(M), axis=1, keepdims=True)
+    M[np.abs(M) <= NEGLIGIBLE * peak] = 0.0
+    return M
+
+
 @runtime_checkable
 class VehicleModel(Protocol):
     """The step protocol shared by every vehicle model (see the module docstring).
@@ -170,6 +195,7 @@ class LinearVehicle:
         self._affine = compiled_affine()
         self._step = _kernels.vehicle_step if self._affine is not None else None  # commit_and_predict in one call
         self._force_shape = (self.n_wheelsets,)
+        self._ranges = {"Q": row_ranges(self._Q), "S": row_ranges(self.S)}  # (the step's: _operators)
         self._pending = None  # (dt, Y_free, output base vector, step operators) of a predicted step
         self._ops: dict[float, dict] = {}
 
@@ -233,7 +259,7 @@ class LinearVehicle:
             if len(self._ops) >= 4:
                 self._ops.pop(next(iter(self._ops)))
             A, B = self._newmark.propagator(dt)
-            D = -B @ self.S.T
+            A, D = negligible_dropped(A), negligible_dropped(-B @ self.S.T)
             compliance = self.S @ D[: self.n_dof]
             const = self._const.copy()
             const[self._comp_pos] = [compliance[i, k] for i, k in self._comp_entries]
@@ -243,6 +269,8 @@ class LinearVehicle:
             ops["dt"] = dt
             ops["packed"] = np.concatenate([ops[name].ravel() for name in ("A", "b", "D")]
                                            + [self._Q.ravel(), const, self._x_rate])  # (affine.h vehicle_step_c)
+            ops["ranges"] = {name: row_ranges(ops[name]) for name in ("A", "D", "compliance", "gain")}
+            ops["ranges"]["packed"] = np.concatenate([ops["ranges"]["A"], ops["ranges"]["D"], self._ranges["Q"]])
         return ops
 
     # -- protocol -----------------------------------------------------------------------------
@@ -254,8 +282,8 @@ class LinearVehicle:
         dt = ops["dt"]
         if self._affine is not None:  # the same sums, one call each
             Y, base = np.empty(self.Y.size), np.empty(self._Q.shape[0])
-            self._affine(ops["A"], self.Y, ops["b"], 0.0, None, Y)
-            self._affine(self._Q, Y, ops["const"], self.t + dt, self._x_rate, base)
+            self._affine(ops["A"], self.Y, ops["b"], 0.0, None, Y, ops["ranges"]["A"])
+            self._affine(self._Q, Y, ops["const"], self.t + dt, self._x_rate, base, self._ranges["Q"])
         else:
             Y = ops["A"].dot(self.Y)  # (ndarray.dot: half the call cost of @ on arrays this small)
             Y += ops["b"]
@@ -272,7 +300,7 @@ class LinearVehicle:
                 and getattr(F, "dtype", None) is _FLOAT and F.shape == self._force_shape):
             _, Y1, _, ops = pending
             Y, Y1_next, base = np.empty(Y1.size), np.empty(Y1.size), np.empty(self._Q.shape[0])
-            if self._step(ops["packed"], F, Y1, t + dt, Y, Y1_next, base):
+            if self._step(ops["packed"], F, Y1, t + dt, Y, Y1_next, base, ops["ranges"]["packed"]):
                 self.Y, self.t, self._pending = Y, float(t), (dt, Y1_next, base, ops)
                 return
         self.commit(F)
@@ -289,26 +317,29 @@ class LinearVehicle:
         if self._pending is None:
             return self.Y.copy()
         _, Y, _, ops = self._pending
-        return self._plus(Y, ops["D"], F)
+        return self._plus(Y, ops["D"], F, ops["ranges"]["D"])
 
-    def _plus(self, c: np.ndarray, M: np.ndarray, x) -> np.ndarray:
-        """c + M x: one call of the compiled affine map, or numpy's product and sum."""
+    def _plus(self, c: np.ndarray, M: np.ndarray, x, ranges: np.ndarray | None = None) -> np.ndarray:
+        """c + M x: one call of the compiled affine map (over the rows' ``ranges``,
+        :func:`row_ranges`, if given), or numpy's product and sum."""
         if self._affine is None:
             return c + M.dot(np.asarray(x, dtype=float))
         out = np.empty(c.size)
         if getattr(x, "dtype", None) is not _FLOAT:  # (a float array is passed as it is, if contiguous)
             x = np.asarray(x, dtype=float)
         try:
-            self._affine(M, x, c, 0.0, None, out)
+            self._affine(M, x, c, 0.0, None, out, ranges)
         except ValueError:  # not contiguous (or not of the size: then raised again)
-            self._affine(M, np.ascontiguousarray(x), c, 0.0, None, out)
+            self._affine(M, np.ascontiguousarray(x), c, 0.0, None, out, ranges)
         return out
 
     def wheelset_z(self, F) -> np.ndarray:
         if self._pending is None:
             return self.S @ self.u
         _, Y, _, ops = self._pending
-        return self._plus(self._plus(self._no_offset, ops["compliance"], F), self.S, Y[: self.n_dof])  # S Y + C F
+        ranges = ops["ranges"]
+        return self._plus(self._plus(self._no_offset, ops["compliance"], F, ranges["compliance"]), self.S,
+                          Y[: self.n_dof], self._ranges["S"])  # S Y + C F
 
     def wheelset_vz(self, F) -> np.ndarray:
         return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]
@@ -317,7 +348,7 @@ class LinearVehicle:
         if self._pending is None:
             return self._const + self.t * self._x_rate + self._Q @ self.Y
         _, _, base, ops = self._pending
-        return self._plus(base, ops["gain"], F)
+        return self._plus(base, ops["gain"], F, ops["ranges"]["gain"])
 
     def outputs(self, F) -> dict[str, float]:
         return dict(zip(self.output_names, self.output_vector(F).tolist()))

@@ -50,15 +50,26 @@ typedef struct {
     double *record_rail;        /* capacity x 5 n: its rail z, vz, az, slab z, CSL z (rows of n) */
     double *record_vehicle;     /* capacity x n_out: its vehicle outputs */
     double *record_wheel_z;     /* capacity x n: its wheelset z */
-    double *work;               /* ny + n_out + 2 n (n + 6) doubles of scratch (7 n + n (2 n + 5)) */
+    double *work;               /* ny + n_out + 2 n (2 n + 6) doubles of scratch (7 n + n (2 n + 5) + 2 n^2) */
+    const index_t *A_ranges, *S_ranges, *Cv_ranges, *Dv_ranges, *Q_ranges, *gain_ranges; /* row ranges (affine.h) */
+    index_t reach;              /* compliance entries |j - k| <= reach; banded contact Newton where 2 reach + 1 < n */
 } loop_t;
 
 /* the vehicle's wheelset z for forces F in the pending state Y1: S Y1 + (Cv F + 0) (wheelset_z) */
 static void wheelset_z(const loop_t *L, const double *Y1, const double *F, double *tmp, double *out)
 {
     static const double zero[64] = {0.0};
-    affine_c(L->n, L->n, L->Cv, F, zero, 0.0, NULL, tmp);
-    affine_c(L->n, L->nd, L->S, Y1, tmp, 0.0, NULL, out);
+    affine_c(L->n, L->n, L->Cv, F, zero, 0.0, NULL, tmp, L->Cv_ranges);
+    affine_c(L->n, L->nd, L->S, Y1, tmp, 0.0, NULL, out, L->S_ranges);
+}
+
+/* the entries |j - k| <= b of an n x n matrix in band storage n x (2 b + 1) (fmu_track/contact.py band_of) */
+static void band_of(index_t n, index_t b, const double *dense, double *band)
+{
+    const index_t w = 2 * b + 1;
+    for (index_t j = 0; j < n; ++j)
+        for (index_t d = -b; d <= b; ++d)
+            band[j * w + d + b] = (j + d >= 0 && j + d < n) ? dense[j * n + j + d] : 0.0;
 }
 
 /* Steps with positions X and irregularity R (count x n each), those with record[s] recorded
@@ -69,7 +80,8 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
 {
     const index_t n = L->n;
     double *Y1 = L->work, *wz = Y1 + L->ny, *start = wz + n, *step = start + n, *tmp = step + n, *rail = tmp + n,
-           *contact = rail + 3 * n, *base = contact + n * (2 * n + 5);
+           *contact = rail + 3 * n, *base = contact + n * (2 * n + 5), *bands = base + L->n_out;
+    const index_t b = L->reach, w = 2 * b + 1;
     L->rows = 0;
     for (index_t s = 0; s < count; ++s) {
         const double *x = X + s * n, *r = R + s * n;
@@ -78,13 +90,21 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
             sum += r[i];
         if (!isfinite(sum) || !track_plain_positions(T, x, L->shift_limit, L->length))
             return s; /* a window shift, or an error the Python step names */
-        affine_c(L->ny, L->ny, L->A, L->Yv, L->b, 0.0, NULL, Y1);          /* vehicle.predict */
+        affine_c(L->ny, L->ny, L->A, L->Yv, L->b, 0.0, NULL, Y1, L->A_ranges); /* vehicle.predict */
         T->use_equilibrium = L->use_equilibrium;
         track_predict_c(T, x);                                             /* track.predict */
         wheelset_z(L, Y1, L->force, tmp, wz);
         track_response_c(T, L->force, 0, rail);                            /* track.rail_z(guess) */
-        const index_t it = contact_step_c(n, L->hertz, wz, L->offset, rail, r, L->Cv, T->compliance, L->force,
-                                          L->force_before, L->tol, L->max_iter, start, step, contact); /* Coupler.contact */
+        index_t it;
+        if (w < n) { /* Coupler.contact with the compliances' band (Monolithic.step) */
+            band_of(n, b, L->Cv, bands);
+            band_of(n, b, T->compliance, bands + n * w);
+            it = contact_step_band_c(n, b, L->hertz, wz, L->offset, rail, r, bands, bands + n * w, L->force,
+                                     L->force_before, L->tol, L->max_iter, start, step, contact);
+        } else {
+            it = contact_step_c(n, L->hertz, wz, L->offset, rail, r, L->Cv, T->compliance, L->force,
+                                L->force_before, L->tol, L->max_iter, start, step, contact); /* Coupler.contact */
+        }
         double total = 0.0;
         for (index_t i = 0; i < n; ++i)
             total += start[i];
@@ -97,11 +117,12 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
             L->record_iterations[row] = it;
             memcpy(L->record_force + row * n, F, n * sizeof(double));
             track_response_c(T, F, (int)L->layers, L->record_rail + row * 5 * n);
-            affine_c(L->n_out, L->ny, L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);
-            affine_c(L->n_out, n, L->gain, F, base, 0.0, NULL, L->record_vehicle + row * L->n_out); /* output_vector */
+            affine_c(L->n_out, L->ny, L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base, L->Q_ranges);
+            affine_c(L->n_out, n, L->gain, F, base, 0.0, NULL, L->record_vehicle + row * L->n_out,
+                     L->gain_ranges); /* output_vector */
             wheelset_z(L, Y1, F, tmp, L->record_wheel_z + row * n);
         }
-        affine_c(L->ny, n, L->Dv, F, Y1, 0.0, NULL, L->Yv);                /* vehicle.commit */
+        affine_c(L->ny, n, L->Dv, F, Y1, 0.0, NULL, L->Yv, L->Dv_ranges);  /* vehicle.commit */
         L->t_vehicle += L->dt_vehicle;
         track_commit_c(T, F);                                              /* track.commit */
         L->t_track += L->dt_track;

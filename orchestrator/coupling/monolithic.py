@@ -40,7 +40,9 @@ class _Loop(ctypes.Structure):
                 ("in_equilibrium", _index), ("equilibrium_every", _index), ("use_equilibrium", _index),
                 ("iterations", _index), ("layers", _index), ("capacity", _index), ("rows", _index),
                 ("record_step", _ptr), ("record_iterations", _ptr), ("record_force", _ptr), ("record_rail", _ptr),
-                ("record_vehicle", _ptr), ("record_wheel_z", _ptr), ("work", _ptr)]
+                ("record_vehicle", _ptr), ("record_wheel_z", _ptr), ("work", _ptr),
+                ("A_ranges", _ptr), ("S_ranges", _ptr), ("Cv_ranges", _ptr), ("Dv_ranges", _ptr), ("Q_ranges", _ptr),
+                ("gain_ranges", _ptr), ("reach", _index)]
 
 
 class CompiledLoop:
@@ -61,7 +63,7 @@ class CompiledLoop:
         self.record_vehicle, self.record_wheel_z = np.zeros((rows, n_out)), np.zeros((rows, n))
         self.rail_names = ("z", "vz", "az", "slab_z", "csl_z")[: 5 if track._layered else 3]
         self._offset = np.ascontiguousarray(coupler.offset, dtype=float)
-        self._work = np.zeros(ny + n_out + 2 * n * (n + 6))
+        self._work = np.zeros(ny + n_out + 2 * n * (2 * n + 6))
         self._keep = ops  # the operators' arrays stay alive while the structure points at them
         self._arrays: tuple = ()  # the vehicle state and the forces the structure points at, updated in place
         self.struct = _Loop(
@@ -72,7 +74,10 @@ class CompiledLoop:
             track.shift_limit, track.fem.length,
             0, FULL_STEP_EVERY, 0, 0, int(track._layered), rows, 0,
             *map(_address, (self.record_step, self.record_iterations, self.record_force, self.record_rail,
-                            self.record_vehicle, self.record_wheel_z, self._work)))
+                            self.record_vehicle, self.record_wheel_z, self._work)),
+            *map(_address, (ops["ranges"]["A"], vehicle._ranges["S"], ops["ranges"]["compliance"], ops["ranges"]["D"],
+                            vehicle._ranges["Q"], ops["ranges"]["gain"])),
+            max(track.reach, vehicle.reach))
 
     def steps(self, X: np.ndarray, R: np.ndarray, record: np.ndarray) -> int:
         """Steps to positions X with irregularity R (count × n), those where ``record`` (count

@@ -27,6 +27,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from fmu_track.contact import band_of
+
 from ..errors import CouplingError, InterfaceError
 from ..fmus.instance import FmuInstance
 from ..interface import diagonal_names
@@ -376,8 +378,10 @@ class Monolithic(Scheme):
         track.predict(x, dt)
         r = c.r(x)
         guess = c.force
-        force, iterations = c.contact(vehicle.wheelset_z(guess), track.rail_z(guess), r, vehicle.compliance,
-                                      track.compliance)
+        # the entries the FMUs expose, in the same storage (so that co-simulation gives the same bits)
+        reach = max(track.reach, getattr(vehicle, "reach", vehicle.n_wheelsets - 1))
+        force, iterations = c.contact(vehicle.wheelset_z(guess), track.rail_z(guess), r,
+                                      band_of(vehicle.compliance, reach), band_of(track.compliance, reach))
         if c.recording:  # read while the step is pending, as the FMUs' outputs are
             self._last = (track.contact_response(force), vehicle.output_vector(force), vehicle.wheelset_z(force))
         vehicle.commit(force)
