@@ -43,14 +43,17 @@ static int parse(const char *name, PyObject *const *args, Py_ssize_t nargs, Py_s
     return 0;
 }
 
-/* A ranges argument (rows x 2 index_t), or None: 0, 1 (held in *b), or -1 with the exception set */
-static int ranges_arg(PyObject *arg, Py_ssize_t rows, Py_buffer *b)
+/* A ranges argument (rows x segments x 2 index_t), or None: 0, 1 (held in *b, the segments per row
+ * in *segments), or -1 with the exception set */
+static int ranges_arg(PyObject *arg, Py_ssize_t rows, Py_buffer *b, Py_ssize_t *segments)
 {
     if (arg == Py_None)
         return 0;
     if (PyObject_GetBuffer(arg, b, PyBUF_C_CONTIGUOUS) != 0)
         return -1;
-    if (b->len == 2 * rows * (Py_ssize_t)sizeof(ptrdiff_t))
+    const Py_ssize_t pair = 2 * (Py_ssize_t)sizeof(ptrdiff_t);
+    *segments = rows > 0 ? b->len / (rows * pair) : 0;
+    if (*segments > 0 && b->len == *segments * rows * pair)
         return 1;
     PyBuffer_Release(b);
     PyErr_SetString(PyExc_ValueError, "ranges: one [first, last + 1) pair per row is required");
@@ -66,7 +69,8 @@ static PyObject *py_affine(PyObject *self, PyObject *const *args, Py_ssize_t nar
     if (parse("affine", args, nargs == 7 ? 6 : nargs, 6, 5, 4, &s, b, used) < 0)
         return NULL;
     const Py_ssize_t rows = b[4].len / D, cols = b[1].len / D;
-    const int has_ranges = nargs == 7 ? ranges_arg(args[6], rows, &rb) : 0;
+    Py_ssize_t segments = 0;
+    const int has_ranges = nargs == 7 ? ranges_arg(args[6], rows, &rb, &segments) : 0;
     if (has_ranges < 0) {
         release(b, used, 5);
         return NULL;
@@ -75,7 +79,7 @@ static PyObject *py_affine(PyObject *self, PyObject *const *args, Py_ssize_t nar
                    b[4].len % D == 0;
     if (ok)
         affine_c(rows, cols, b[0].buf, b[1].buf, b[2].buf, s, used[3] ? b[3].buf : NULL, b[4].buf,
-                 has_ranges ? rb.buf : NULL);
+                 has_ranges ? rb.buf : NULL, segments);
     if (has_ranges)
         PyBuffer_Release(&rb);
     release(b, used, 5);
@@ -101,11 +105,14 @@ static PyObject *py_vehicle_step(PyObject *self, PyObject *const *args, Py_ssize
         return NULL;
     }
     const Py_ssize_t ny = b[3].len / D, n = b[1].len / D, n_out = b[5].len / D;
-    const int has_ranges = ranges_arg(args[7], 2 * ny + n_out, &rb);
-    if (has_ranges <= 0) {
+    Py_ssize_t segments = 0;
+    const int has_ranges = ranges_arg(args[7], 4 * ny + n_out, &rb, &segments); /* (A's 3 segments, D's, Q's) */
+    if (has_ranges <= 0 || segments != 1) {
+        if (has_ranges > 0)
+            PyBuffer_Release(&rb);
         release(b, used, 6);
-        if (has_ranges == 0)
-            PyErr_SetString(PyExc_ValueError, "vehicle_step: ranges are required");
+        if (has_ranges >= 0)
+            PyErr_SetString(PyExc_ValueError, "vehicle_step: ranges of A (3 per row), D and Q are required");
         return NULL;
     }
     const int ok = b[0].len == (ny * ny + ny + ny * n + n_out * ny + 2 * n_out) * D && b[2].len == ny * D &&

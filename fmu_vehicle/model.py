@@ -51,14 +51,18 @@ numerical_support). A train's cars interact only through couplers, so its operat
 decay from car to car; without couplers they are zero beyond a car exactly."""
 
 
-def row_ranges(M: np.ndarray) -> np.ndarray:
-    """[first, last + 1) of each row's non-zero entries (rows × 2, intp; [0, 0) for a zero row):
-    what affine.h ``affine_c`` sums over."""
-    nonzero = M != 0.0
-    any_ = nonzero.any(axis=1)
-    first = np.where(any_, np.argmax(nonzero, axis=1), 0)
-    last = np.where(any_, M.shape[1] - np.argmax(nonzero[:, ::-1], axis=1), 0)
-    return np.ascontiguousarray(np.stack([first, last], axis=1), dtype=np.intp)
+def row_ranges(M: np.ndarray, segments: int = 1) -> np.ndarray:
+    """[first, last + 1) of each row's non-zero entries in each of ``segments`` equal blocks of
+    columns (rows × segments × 2, intp, columns of M; an empty range where a block is zero):
+    what affine.h ``affine_c`` sums over. A state Y = [u; v; a] has 3 blocks."""
+    width = M.shape[1] // segments
+    out = np.zeros((M.shape[0], segments, 2), dtype=np.intp)
+    for g in range(segments):
+        nonzero = M[:, g * width:(g + 1) * width] != 0.0
+        any_ = nonzero.any(axis=1)
+        out[:, g, 0] = np.where(any_, g * width + np.argmax(nonzero, axis=1), g * width)
+        out[:, g, 1] = np.where(any_, (g + 1) * width - np.argmax(nonzero[:, ::-1], axis=1), g * width)
+    return np.ascontiguousarray(out)
 
 
 def negligible_dropped(M: np.ndarray) -> np.ndarray:
@@ -269,8 +273,10 @@ class LinearVehicle:
             ops["dt"] = dt
             ops["packed"] = np.concatenate([ops[name].ravel() for name in ("A", "b", "D")]
                                            + [self._Q.ravel(), const, self._x_rate])  # (affine.h vehicle_step_c)
-            ops["ranges"] = {name: row_ranges(ops[name]) for name in ("A", "D", "compliance", "gain")}
-            ops["ranges"]["packed"] = np.concatenate([ops["ranges"]["A"], ops["ranges"]["D"], self._ranges["Q"]])
+            ops["ranges"] = {name: row_ranges(ops[name]) for name in ("D", "compliance", "gain")}
+            ops["ranges"]["A"] = row_ranges(ops["A"], 3)  # (columns of u, v, a)
+            ops["ranges"]["packed"] = np.concatenate([ops["ranges"][name].ravel() for name in ("A", "D")]
+                                                     + [self._ranges["Q"].ravel()])
         return ops
 
     # -- protocol -----------------------------------------------------------------------------

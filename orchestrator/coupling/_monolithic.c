@@ -51,7 +51,7 @@ typedef struct {
     double *record_vehicle;     /* capacity x n_out: its vehicle outputs */
     double *record_wheel_z;     /* capacity x n: its wheelset z */
     double *work;               /* ny + n_out + 2 n (2 n + 6) doubles of scratch (7 n + n (2 n + 5) + 2 n^2) */
-    const index_t *A_ranges, *S_ranges, *Cv_ranges, *Dv_ranges, *Q_ranges, *gain_ranges; /* row ranges (affine.h) */
+    const index_t *A_ranges, *S_ranges, *Cv_ranges, *Dv_ranges, *Q_ranges, *gain_ranges; /* row ranges (affine.h; A's 3 segments a row) */
     index_t reach;              /* compliance entries |j - k| <= reach; banded contact Newton where 2 reach + 1 < n */
 } loop_t;
 
@@ -59,8 +59,8 @@ typedef struct {
 static void wheelset_z(const loop_t *L, const double *Y1, const double *F, double *tmp, double *out)
 {
     static const double zero[64] = {0.0};
-    affine_c(L->n, L->n, L->Cv, F, zero, 0.0, NULL, tmp, L->Cv_ranges);
-    affine_c(L->n, L->nd, L->S, Y1, tmp, 0.0, NULL, out, L->S_ranges);
+    affine_c(L->n, L->n, L->Cv, F, zero, 0.0, NULL, tmp, L->Cv_ranges, 1);
+    affine_c(L->n, L->nd, L->S, Y1, tmp, 0.0, NULL, out, L->S_ranges, 1);
 }
 
 /* the entries |j - k| <= b of an n x n matrix in band storage n x (2 b + 1) (fmu_track/contact.py band_of) */
@@ -90,7 +90,7 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
             sum += r[i];
         if (!isfinite(sum) || !track_plain_positions(T, x, L->shift_limit, L->length))
             return s; /* a window shift, or an error the Python step names */
-        affine_c(L->ny, L->ny, L->A, L->Yv, L->b, 0.0, NULL, Y1, L->A_ranges); /* vehicle.predict */
+        affine_c(L->ny, L->ny, L->A, L->Yv, L->b, 0.0, NULL, Y1, L->A_ranges, 3); /* vehicle.predict */
         T->use_equilibrium = L->use_equilibrium;
         track_predict_c(T, x);                                             /* track.predict */
         wheelset_z(L, Y1, L->force, tmp, wz);
@@ -117,12 +117,12 @@ static index_t steps_c(loop_t *L, track_t *T, const double *X, const double *R, 
             L->record_iterations[row] = it;
             memcpy(L->record_force + row * n, F, n * sizeof(double));
             track_response_c(T, F, (int)L->layers, L->record_rail + row * 5 * n);
-            affine_c(L->n_out, L->ny, L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base, L->Q_ranges);
+            affine_c(L->n_out, L->ny, L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base, L->Q_ranges, 1);
             affine_c(L->n_out, n, L->gain, F, base, 0.0, NULL, L->record_vehicle + row * L->n_out,
-                     L->gain_ranges); /* output_vector */
+                     L->gain_ranges, 1); /* output_vector */
             wheelset_z(L, Y1, F, tmp, L->record_wheel_z + row * n);
         }
-        affine_c(L->ny, n, L->Dv, F, Y1, 0.0, NULL, L->Yv, L->Dv_ranges);  /* vehicle.commit */
+        affine_c(L->ny, n, L->Dv, F, Y1, 0.0, NULL, L->Yv, L->Dv_ranges, 1);  /* vehicle.commit */
         L->t_vehicle += L->dt_vehicle;
         track_commit_c(T, F);                                              /* track.commit */
         L->t_track += L->dt_track;
