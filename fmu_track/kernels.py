@@ -14,6 +14,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -47,7 +48,7 @@ class _Track(ctypes.Structure):
                 ("shape", _ptr), ("table", _ptr), ("gain_rows", _ptr), ("support", _ptr), ("G", _ptr), ("Y", _ptr), ("d_free", _ptr),
                 ("load_response", _ptr), ("x", _ptr), ("element", _ptr), ("N", _ptr), ("free_", _ptr),
                 ("compliance", _ptr), ("prev_x", _ptr), ("prev_F", _ptr), ("prev_element", _ptr),
-                ("load_dofs", _ptr), ("load_values", _ptr), ("reach", _index)]
+                ("load_dofs", _ptr), ("load_values", _ptr), ("reach", _index), ("gain_offset", _ptr)]
 
 
 def available() -> bool:
@@ -159,6 +160,44 @@ def numerical_support(rows: np.ndarray, part: float) -> np.ndarray:
     return support
 
 
+@dataclass(frozen=True)
+class GainRows:
+    """The rows of K_eff⁻¹ at the rail DOFs, each kept over its numerical support only
+    (:func:`numerical_support`; zero beyond it): row r's entry at DOF i, lo ≤ i < hi with
+    (lo, hi) = ``support[r]``, is ``packed[offset[r] + i − lo]``. The support is a few hundred
+    DOFs whatever the window's length, so memory grows with the window, not with its square
+    (issue 25: a 16-car train's window)."""
+
+    packed: np.ndarray  # the rows' supported entries, row after row
+    support: np.ndarray  # (n_rail, 2) intp
+    offset: np.ndarray  # (n_rail,) intp
+    n: int  # DOFs of a whole row
+
+    @classmethod
+    def solve(cls, solver, rail_dofs: np.ndarray, n: int, block: int = 64) -> "GainRows":
+        """K_eff⁻¹ e_k for the rail DOFs k (K_eff symmetric: its rows), ``block`` at a time, so
+        that no n × n_rail table is ever held."""
+        values, support = [], np.empty((rail_dofs.size, 2), dtype=np.intp)
+        for start in range(0, rail_dofs.size, block):
+            dofs = rail_dofs[start:start + block]
+            unit = np.zeros((n, dofs.size), order="F")
+            unit[dofs, np.arange(dofs.size)] = 1.0
+            rows = np.ascontiguousarray(solver.solve(unit, overwrite=True).T)
+            support[start:start + dofs.size] = numerical_support(rows, SUPPORT)
+            values += [row[lo:hi] for row, (lo, hi) in zip(rows, support[start:start + dofs.size])]
+        lengths = support[:, 1] - support[:, 0]
+        offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.intp)
+        return cls(np.ascontiguousarray(np.concatenate(values)), support, offset, n)
+
+    def dense(self, rows) -> np.ndarray:
+        """Rows ``rows`` as a dense table (len(rows) × n), zero beyond their support."""
+        out = np.zeros((len(rows), self.n))
+        for j, r in enumerate(np.asarray(rows).tolist()):
+            lo, hi = self.support[r]
+            out[j, lo:hi] = self.packed[self.offset[r]:self.offset[r] + hi - lo]
+        return out
+
+
 class CompiledTrack:
     """A whole track step in three calls (_kernels.c ``track_predict``, ``track_commit``,
     ``track_response``; the first two also as one, ``track_step``) on arrays held here: the
@@ -167,7 +206,8 @@ class CompiledTrack:
     (``prev_x``, ``prev_F``). ``reach``: the compliance entries computed, |j − k| ≤ reach (None:
     all); the others stay zero (the banded interface, docs/model.md "Sparse compliance").
 
-    ``table`` has a row per element: the rows of ``gain_rows`` (K_eff⁻¹ at the rail DOFs) of its
+    ``table`` has a row per element: the rows of ``gain_rows`` (K_eff⁻¹ at the rail DOFs, a
+    :class:`GainRows`) of its
     four rail DOFs, then its rail, slab and CSL DOFs; ``shape`` the Hermite coefficients
     (N = [1, ξ, ξ², ξ³] @ shape). ``x0`` (window origin) and ``use_equilibrium`` (Newmark: the
     committed state is in equilibrium and ``load_response`` holds K_eff⁻¹ f of its forces) are
@@ -175,7 +215,7 @@ class CompiledTrack:
     """
 
     def __init__(self, system: CompiledSystem, stepper, m: int, Y: np.ndarray, table: np.ndarray,
-                 gain_rows: np.ndarray, shape: np.ndarray, per_element: float, x0: float, reach: int | None = None):
+                 gain_rows: GainRows, shape: np.ndarray, per_element: float, x0: float, reach: int | None = None):
         n = system.n
         if Y.shape != (3 * n,) or not Y.flags.c_contiguous or Y.dtype != np.float64:
             raise ValueError(f"state Y must be a contiguous float array of {3 * n}")
@@ -184,8 +224,7 @@ class CompiledTrack:
         equilibrium = getattr(stepper, "coef_equilibrium", None)
         self.coef_equilibrium = None if equilibrium is None else np.ascontiguousarray(equilibrium, dtype=float)
         self.table = np.ascontiguousarray(table, dtype=np.intp)
-        self.gain_rows = np.ascontiguousarray(gain_rows, dtype=float)
-        self.support = numerical_support(self.gain_rows, SUPPORT)
+        self.gain_rows, self.support, self.gain_offset = gain_rows.packed, gain_rows.support, gain_rows.offset
         self.shape = np.ascontiguousarray(shape, dtype=float)
         self.G = np.ascontiguousarray(stepper.free_from_contacts, dtype=float)
         self.d_free, self.load_response = np.zeros(n), np.zeros(n)
@@ -200,7 +239,8 @@ class CompiledTrack:
         self.struct = _Track(system.struct, _address(self.coef),
                              None if self.coef_equilibrium is None else _address(self.coef_equilibrium), 0, m,
                              self.table.shape[0], x0, per_element, getattr(stepper, "previous_load_factor", 0.0),
-                             *map(_address, arrays), m - 1 if reach is None else min(int(reach), m - 1))
+                             *map(_address, arrays), m - 1 if reach is None else min(int(reach), m - 1),
+                             _address(self.gain_offset))
         self._rail, self._all = np.zeros(3 * m), np.zeros(5 * m)
 
     def predict(self, x: np.ndarray) -> None:

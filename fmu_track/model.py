@@ -12,7 +12,8 @@ A step is split for implicit coupling (MODEL.md §5, "direct feedthrough"): :met
 computes the free response u_free for zero contact force at the end of the step; the
 displacement for end-of-step forces F is u_free + Σ F_j g_j with g_j = K_eff⁻¹ S_jᵀ (S_j the
 shape-function row of contact j); :meth:`commit` accepts the step for given F. The g_j come
-from the rows of K_eff⁻¹ for all rail DOFs, precomputed once (``n_rail × n_dof`` doubles).
+from the rows of K_eff⁻¹ for all rail DOFs, precomputed once over their numerical support (a
+few hundred doubles each, :class:`fmu_track.kernels.GainRows`).
 """
 from __future__ import annotations
 
@@ -125,7 +126,7 @@ class SlabTrack:
         self.t = 0.0
         self.shifts = 0
         self._stepper: NewmarkStepper | GeneralizedAlphaStepper | None = None
-        self._gain_rows: np.ndarray | None = None
+        self._gain_rows: _kernels.GainRows | None = None
         self._gains: ContactGains | None = None
         self._increment = (None, None, None)  # (forces as bytes, end-of-step increment d, its load part)
         self._load_response = None  # K_eff⁻¹ f of the committed state's forces while in equilibrium
@@ -281,9 +282,7 @@ class SlabTrack:
             self._stepper = (NewmarkStepper(M, C, K, dt, self.kernels) if self.mesh.newmark
                              else GeneralizedAlphaStepper(M, C, K, dt, self.mesh.rho_infinity, self.kernels))
             self._load_response = None
-            unit = np.zeros((self.n_dof, self.rail_dofs.size), order="F")  # solved in place: one n × n_rail table
-            unit[self.rail_dofs, np.arange(self.rail_dofs.size)] = 1.0
-            self._gain_rows = np.ascontiguousarray(self._stepper.solver.solve(unit, overwrite=True).T)
+            self._gain_rows = _kernels.GainRows.solve(self._stepper.solver, self.rail_dofs, self.n_dof)
             self._gains = None
             if self._stepper.compiled is not None:
                 forces, at = self._committed_load()
@@ -299,7 +298,7 @@ class SlabTrack:
         key = geo.element.tobytes()
         if self._gains is None or self._gains.elements != key:
             n, nd = geo.x.size, self.n_dof
-            rows = self._gain_rows[geo.rows.ravel()]
+            rows = self._gain_rows.dense(geo.rows.ravel())
             rail = rows[:, geo.dofs.ravel()].reshape(n, 4, n, 4).transpose(2, 3, 0, 1)
             self._gains = ContactGains(key, rows, np.ascontiguousarray(rail),
                                        np.stack([geo.dofs, geo.dofs + nd, geo.dofs + 2 * nd]),
@@ -399,7 +398,7 @@ class SlabTrack:
             self._require_pending()
             if self._track is not None:  # (not on the compiled step's path: for end_state)
                 geo, d_free = self.geometry, self._track.d_free
-                rows = self._gain_rows[geo.rows.ravel()]
+                rows = self._gain_rows.dense(geo.rows.ravel())
             else:
                 geo, gains, d_free, _ = self._pending
                 rows = gains.rows

@@ -398,7 +398,7 @@ typedef struct {
     double r;                       /* factor of the previous load (generalised-alpha), 0 for Newmark */
     const double *shape;            /* 4 x 4: N_p = sum_q xi^q shape[4 q + p] (Hermite) */
     const index_t *table;              /* n_elements x 16: rail rows of gain_rows, rail, slab, CSL DOFs */
-    const double *gain_rows;        /* n_rail x n: the rows of K_eff^-1 at the rail DOFs */
+    const double *gain_rows;        /* the rows of K_eff^-1 at the rail DOFs over their support (gain_row) */
     const index_t *support;            /* n_rail x 2: where each row is above 1e-20 of its largest entry */
     const double *G;                /* 3 x 4 update of (u, v, a) from (u0, v0, a0, d) */
     double *Y;                      /* 3 n: the committed state [u, v, a] */
@@ -414,7 +414,21 @@ typedef struct {
     index_t *load_dofs;                /* 4 m scratch: the DOFs of the previous load */
     double *load_values;            /* 4 m scratch: its values */
     index_t reach;                  /* compliance entries kept: |j - k| <= reach (m - 1: all; issue 25) */
+    const index_t *gain_offset;     /* n_rail: where each row's supported entries start in gain_rows */
 } track_t;
+
+/* Row r of K_eff^-1 at the rail DOFs as a pointer g with g[i] its entry at DOF i, valid for i in
+ * its support [support[2r], support[2r + 1]) (fmu_track/kernels.py GainRows; zero beyond it) */
+static inline const double *gain_row(const track_t *t, index_t r)
+{
+    return t->gain_rows + t->gain_offset[r] - t->support[2 * r];
+}
+
+/* entry i of row r: zero outside its support */
+static inline double gain_at(const track_t *t, index_t r, index_t i)
+{
+    return (i >= t->support[2 * r] && i < t->support[2 * r + 1]) ? gain_row(t, r)[i] : 0.0;
+}
 
 /* elements and Hermite shape functions at positions x (checked by the caller to lie in the window) */
 static void locate(const track_t *t, const double *x, index_t *element, double *N)
@@ -454,7 +468,7 @@ static void track_predict_c(track_t *t, const double *x)
     } else {
         free_increment_c(&t->s, t->coef, t->Y, t->d_free, 0, NULL, NULL, 0.0, NULL);
     }
-    const double *Y = t->Y, *d = t->d_free, *G = t->G, *N = t->N, *K = t->gain_rows;
+    const double *Y = t->Y, *d = t->d_free, *G = t->G, *N = t->N;
     for (index_t j = 0; j < m; ++j) {
         const index_t *row = t->table + 16 * t->element[j];
         double at[4] = {0.0, 0.0, 0.0, 0.0};
@@ -476,9 +490,9 @@ static void track_predict_c(track_t *t, const double *x)
             const index_t *rk = t->table + 16 * t->element[k];
             double acc = 0.0;
             for (index_t p = 0; p < 4; ++p) {
-                const double *g = K + rj[p] * n;
-                acc += N[4 * j + p] * (g[rk[4]] * N[4 * k] + g[rk[5]] * N[4 * k + 1] + g[rk[6]] * N[4 * k + 2] +
-                                       g[rk[7]] * N[4 * k + 3]);
+                const index_t g = rj[p];
+                acc += N[4 * j + p] * (gain_at(t, g, rk[4]) * N[4 * k] + gain_at(t, g, rk[5]) * N[4 * k + 1] +
+                                       gain_at(t, g, rk[6]) * N[4 * k + 2] + gain_at(t, g, rk[7]) * N[4 * k + 3]);
             }
             t->compliance[j * m + k] = acc;
         }
@@ -495,18 +509,25 @@ STREAMING static void track_commit_c(track_t *t, const double *F)
     memset(lr, 0, n * sizeof(double));
     for (index_t j = 0; j < m; ++j) {
         const index_t *row = t->table + 16 * t->element[j];
-        index_t lo = n, hi = 0;
+        index_t lo = n, hi = 0, common_lo = 0, common_hi = n; /* the union and the intersection of the supports */
         for (index_t p = 0; p < 4; ++p) {
             const index_t *range = t->support + 2 * row[p];
             lo = range[0] < lo ? range[0] : lo;
             hi = range[1] > hi ? range[1] : hi;
+            common_lo = range[0] > common_lo ? range[0] : common_lo;
+            common_hi = range[1] < common_hi ? range[1] : common_hi;
         }
-        const double *restrict g0 = t->gain_rows + row[0] * n, *restrict g1 = t->gain_rows + row[1] * n,
-                     *restrict g2 = t->gain_rows + row[2] * n, *restrict g3 = t->gain_rows + row[3] * n;
+        common_hi = common_hi > common_lo ? common_hi : common_lo;
+        const double *restrict g0 = gain_row(t, row[0]), *restrict g1 = gain_row(t, row[1]),
+                     *restrict g2 = gain_row(t, row[2]), *restrict g3 = gain_row(t, row[3]);
         const double c0 = F[j] * t->N[4 * j], c1 = F[j] * t->N[4 * j + 1], c2 = F[j] * t->N[4 * j + 2],
                      c3 = F[j] * t->N[4 * j + 3];
-        for (index_t i = lo; i < hi; ++i)
+        for (index_t i = common_lo; i < common_hi; ++i) /* inside all four supports */
             lr[i] += (c0 * g0[i] + c1 * g1[i]) + (c2 * g2[i] + c3 * g3[i]);
+        for (index_t i = lo; i < hi; ++i) /* the ends: a row is zero outside its support */
+            if (i < common_lo || i >= common_hi)
+                lr[i] += (c0 * gain_at(t, row[0], i) + c1 * gain_at(t, row[1], i)) +
+                         (c2 * gain_at(t, row[2], i) + c3 * gain_at(t, row[3], i));
     }
     advance_in_place(n, t->G, t->Y, t->Y + n, t->Y + 2 * n, t->d_free, lr); /* the step for d = d_free + lr */
     memcpy(t->prev_x, t->x, m * sizeof(double));
@@ -550,7 +571,7 @@ __attribute__((unused)) static int track_step_c(track_t *t, const double *F, con
  * pending step for forces F: the free response plus the scheme's dY/dd times the compliance F */
 static void track_response_c(const track_t *t, const double *F, int layers, double *out)
 {
-    const index_t m = t->m, n = t->s.n;
+    const index_t m = t->m;
     for (index_t j = 0; j < m; ++j) {
         const index_t k_lo = j - t->reach > 0 ? j - t->reach : 0, k_hi = j + t->reach < m - 1 ? j + t->reach : m - 1;
         double cf = 0.0;
@@ -569,11 +590,8 @@ static void track_response_c(const track_t *t, const double *F, int layers, doub
                 double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF */
                 for (index_t k = 0; k < m; ++k) {
                     const index_t *rk = t->table + 16 * t->element[k];
-                    for (index_t q = 0; q < 4; ++q) {
-                        const index_t *range = t->support + 2 * rk[q]; /* zero beyond (track_commit_c) */
-                        if (dofs[p] >= range[0] && dofs[p] < range[1])
-                            lr += F[k] * t->N[4 * k + q] * t->gain_rows[rk[q] * n + dofs[p]];
-                    }
+                    for (index_t q = 0; q < 4; ++q)
+                        lr += F[k] * t->N[4 * k + q] * gain_at(t, rk[q], dofs[p]);
                 }
                 acc += t->N[4 * j + p] * (t->Y[dofs[p]] + (t->d_free[dofs[p]] + lr));
             }

@@ -306,7 +306,12 @@ def test_numerical_support_keeps_every_entry_above_its_part_of_the_peak():
     model = SlabTrack(100.0 + CAR_OFFSETS)
     model.static(np.full(4, P0))
     model.stepper(DT)
-    g = model._gain_rows
+    g = model._gain_rows.dense(np.arange(model.rail_dofs.size))  # (kept over its support: zero outside)
+    unit = np.zeros((model.n_dof, model.rail_dofs.size), order="F")
+    unit[model.rail_dofs, np.arange(model.rail_dofs.size)] = 1.0
+    full = model.stepper(DT).solver.solve(unit).T  # the whole rows, for the part left out
+    np.testing.assert_array_equal(model._gain_rows.support, kernels.numerical_support(full, kernels.SUPPORT))
+    assert np.max(np.abs(full - g)) <= kernels.SUPPORT * np.max(np.abs(full))
     span = kernels.numerical_support(g, kernels.SUPPORT)
     outside = np.ones_like(g, dtype=bool)
     for r, (lo, hi) in enumerate(span):
