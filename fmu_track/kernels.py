@@ -184,7 +184,7 @@ class GainRows:
             unit[dofs, np.arange(dofs.size)] = 1.0
             rows = np.ascontiguousarray(solver.solve(unit, overwrite=True).T)
             support[start:start + dofs.size] = numerical_support(rows, SUPPORT)
-            values += [row[lo:hi] for row, (lo, hi) in zip(rows, support[start:start + dofs.size])]
+            values += [row[lo:hi].copy() for row, (lo, hi) in zip(rows, support[start:start + dofs.size])]  # (not views: each block goes)
         lengths = support[:, 1] - support[:, 0]
         offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.intp)
         return cls(np.ascontiguousarray(np.concatenate(values)), support, offset, n)

@@ -1,0 +1,68 @@
+"""Cost of whole train sets (issue 25): `vtim run` with the built-in train of 1, 2, 4, 8 and 16
+cars, co-simulated (direct feedthrough through the FMUs) and monolithic, in one run of this
+script. It prints µs per step, µs per wheelset-step and peak RSS, the ratio of each to one car,
+and co-simulation over monolithic.
+
+    python benchmarks/train_scaling.py [--cars 1 2 4 8 16] [--distance 30] [--repeat 3]
+
+Each run is its own `vtim run` process (peak RSS is ru_maxrss of that process) on the default
+scenario (Chinese ballastless spectrum, Δt = 0.1 ms, 350 km/h), every 10th step recorded, no
+plots. The time is the stepping's (summary.json ``wall_time_s``: no start-up). The machine this
+runs on is shared and loaded, so each case is run ``--repeat`` times and the least time is kept
+(the least is the least disturbed; the spread is printed beside it).
+"""
+from __future__ import annotations
+
+import argparse
+
+from _runs import vtim_run, workdir
+
+TARGET_SCALING = 16.0  # 16 cars co-simulated at no more than 16 x one car
+TARGET_MONOLITHIC = 1.5  # at 16 cars co-simulation within 1.5 x of monolithic
+
+
+def case(cars: int, coupling: str, distance: float, tmp, repeat: int) -> dict:
+    """The least µs/step of ``repeat`` runs, their spread, and the peak RSS (MB) of the last."""
+    times, rss = [], 0.0
+    for k in range(repeat):
+        summary, _ = vtim_run({"vehicle": {"model": "train", "build": {"n_cars": cars}},
+                               "run": {"distance_m": distance, "coupling": coupling},
+                               "output": {"plots": False, "every": 10}}, tmp, f"{coupling}-{cars}-{k}")
+        times.append(summary["wall_time_s"] / summary["steps"] * 1e6)
+        rss = max(rss, summary["peak_rss_mb"])
+    return {"us": min(times), "spread": max(times) / min(times) - 1.0, "rss": rss, "wheelsets": 4 * cars}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cars", type=int, nargs="+", default=[1, 2, 4, 8, 16])
+    parser.add_argument("--distance", type=float, default=30.0, help="m run per case")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per case (the least time is kept)")
+    args = parser.parse_args()
+    tmp = workdir()
+    results = {(c, mode): case(c, mode, args.distance, tmp, args.repeat)
+               for c in args.cars for mode in ("feedthrough", "monolithic")}
+    base = {mode: results[(args.cars[0], mode)] for mode in ("feedthrough", "monolithic")}
+    print(f"train scaling, {args.distance:g} m per run, least of {args.repeat} runs (spread: slowest/least - 1)")
+    print(f"{'cars':>4} {'ws':>3} | {'co-sim us/step':>14} {'us/ws-step':>10} {'x 1 car':>7} {'spread':>6} "
+          f"{'RSS MB':>7} | {'mono us/step':>12} {'us/ws-step':>10} {'x 1 car':>7} {'RSS MB':>7} | {'co/mono':>7}")
+    for c in args.cars:
+        co, mono = results[(c, "feedthrough")], results[(c, "monolithic")]
+        print(f"{c:>4} {co['wheelsets']:>3} | {co['us']:>14.0f} {co['us'] / co['wheelsets']:>10.1f} "
+              f"{co['us'] / base['feedthrough']['us']:>7.2f} {co['spread']:>6.0%} {co['rss']:>7.0f} | "
+              f"{mono['us']:>12.0f} {mono['us'] / mono['wheelsets']:>10.1f} {mono['us'] / base['monolithic']['us']:>7.2f} "
+              f"{mono['rss']:>7.0f} | {co['us'] / mono['us']:>7.2f}")
+    last, first = args.cars[-1], args.cars[0]
+    co, mono = results[(last, "feedthrough")], results[(last, "monolithic")]
+    scale = co["us"] / base["feedthrough"]["us"]
+    print(f"co-simulated, {last} cars / {first} car: {scale:.2f} x (target <= {TARGET_SCALING:g} x for 16 / 1)")
+    print(f"{last} cars, co-simulated / monolithic: {co['us'] / mono['us']:.2f} (target <= {TARGET_MONOLITHIC:g})")
+    for mode in ("feedthrough", "monolithic"):  # memory: what each wheelset adds, between consecutive sizes
+        steps = [(results[(b, mode)]["rss"] - results[(a, mode)]["rss"]) / (4 * (b - a))
+                 for a, b in zip(args.cars, args.cars[1:])]
+        print(f"{mode}: peak RSS added per wheelset between consecutive sizes (MB): "
+              + ", ".join(f"{s:.2f}" for s in steps) + " (linear memory: no growth along the row)")
+
+
+if __name__ == "__main__":
+    main()
