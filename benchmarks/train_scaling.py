@@ -3,11 +3,12 @@ cars, co-simulated (direct feedthrough through the FMUs) and monolithic, in one 
 script. It prints µs per step, µs per wheelset-step and peak RSS, the ratio of each to one car,
 and co-simulation over monolithic.
 
-    python benchmarks/train_scaling.py [--cars 1 2 4 8 16] [--distance 30] [--repeat 3]
+    python benchmarks/train_scaling.py [--cars 1 2 4 8 16] [--distance 40] [--repeat 3]
 
 Each run is its own `vtim run` process (peak RSS is ru_maxrss of that process) on the default
 scenario (Chinese ballastless spectrum, Δt = 0.1 ms, 350 km/h), every 10th step recorded, no
-plots. The time is the stepping's (summary.json ``wall_time_s``: no start-up). The machine this
+plots. The time per step is that of the steps a long run makes beyond a short one (summary.json
+``wall_time_s``, the stepping's; the set-up of the first step cancels). The machine this
 runs on is shared and loaded, so each case is run ``--repeat`` times and the least time is kept
 (the least is the least disturbed; the spread is printed beside it).
 """
@@ -21,29 +22,39 @@ TARGET_SCALING = 16.0  # 16 cars co-simulated at no more than 16 x one car
 TARGET_MONOLITHIC = 1.5  # at 16 cars co-simulation within 1.5 x of monolithic
 
 
+SHORT_M = 3.0  # the short run of each pair: its time holds the first step's set-up (K_eff⁻¹ rows), as the long one's
+
+
 def case(cars: int, coupling: str, distance: float, tmp, repeat: int) -> dict:
-    """The least µs/step of ``repeat`` runs, their spread, and the peak RSS (MB) of the last."""
+    """µs per step: the difference of the stepping times of a run of ``distance`` and one of
+    :data:`SHORT_M` over the difference of their steps (what the first step sets up cancels),
+    the least of ``repeat`` such pairs, their spread, and the peak RSS (MB) of the long runs."""
     times, rss = [], 0.0
     for k in range(repeat):
-        summary, _ = vtim_run({"vehicle": {"model": "train", "build": {"n_cars": cars}},
-                               "run": {"distance_m": distance, "coupling": coupling},
-                               "output": {"plots": False, "every": 10}}, tmp, f"{coupling}-{cars}-{k}")
-        times.append(summary["wall_time_s"] / summary["steps"] * 1e6)
-        rss = max(rss, summary["peak_rss_mb"])
+        runs = []
+        for length in (SHORT_M, distance):
+            summary, _ = vtim_run({"vehicle": {"model": "train", "build": {"n_cars": cars}},
+                                   "run": {"distance_m": length, "coupling": coupling},
+                                   "output": {"plots": False, "every": 10}}, tmp, f"{coupling}-{cars}-{length:g}-{k}")
+            runs.append(summary)
+        short, long_ = runs
+        times.append((long_["wall_time_s"] - short["wall_time_s"]) / (long_["steps"] - short["steps"]) * 1e6)
+        rss = max(rss, long_["peak_rss_mb"])
     return {"us": min(times), "spread": max(times) / min(times) - 1.0, "rss": rss, "wheelsets": 4 * cars}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cars", type=int, nargs="+", default=[1, 2, 4, 8, 16])
-    parser.add_argument("--distance", type=float, default=30.0, help="m run per case")
+    parser.add_argument("--distance", type=float, default=40.0, help="m of the long run of each case")
     parser.add_argument("--repeat", type=int, default=3, help="runs per case (the least time is kept)")
     args = parser.parse_args()
     tmp = workdir()
     results = {(c, mode): case(c, mode, args.distance, tmp, args.repeat)
                for c in args.cars for mode in ("feedthrough", "monolithic")}
     base = {mode: results[(args.cars[0], mode)] for mode in ("feedthrough", "monolithic")}
-    print(f"train scaling, {args.distance:g} m per run, least of {args.repeat} runs (spread: slowest/least - 1)")
+    print(f"train scaling: steps of {args.distance:g} m beyond {SHORT_M:g} m, least of {args.repeat} pairs of runs "
+          "(spread: slowest/least - 1)")
     print(f"{'cars':>4} {'ws':>3} | {'co-sim us/step':>14} {'us/ws-step':>10} {'x 1 car':>7} {'spread':>6} "
           f"{'RSS MB':>7} | {'mono us/step':>12} {'us/ws-step':>10} {'x 1 car':>7} {'RSS MB':>7} | {'co/mono':>7}")
     for c in args.cars:

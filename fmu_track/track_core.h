@@ -582,13 +582,25 @@ static void track_response_c(const track_t *t, const double *F, int layers, doub
     }
     if (!layers)
         return;
+    index_t *reach_of = t->load_dofs; /* (scratch, 2 m) the union of each contact's four rows' supports */
+    for (index_t k = 0; k < m; ++k) {
+        const index_t *rk = t->table + 16 * t->element[k];
+        reach_of[2 * k] = t->s.n, reach_of[2 * k + 1] = 0;
+        for (index_t q = 0; q < 4; ++q) {
+            const index_t *range = t->support + 2 * rk[q];
+            reach_of[2 * k] = range[0] < reach_of[2 * k] ? range[0] : reach_of[2 * k];
+            reach_of[2 * k + 1] = range[1] > reach_of[2 * k + 1] ? range[1] : reach_of[2 * k + 1];
+        }
+    }
     for (index_t layer = 0; layer < 2; ++layer)
         for (index_t j = 0; j < m; ++j) {
             const index_t *dofs = t->table + 16 * t->element[j] + 8 + 4 * layer;
             double acc = 0.0;
             for (index_t p = 0; p < 4; ++p) {
-                double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF */
+                double lr = 0.0; /* K_eff^-1 sum F S^T at this DOF (contacts whose rows reach it) */
                 for (index_t k = 0; k < m; ++k) {
+                    if (dofs[p] < reach_of[2 * k] || dofs[p] >= reach_of[2 * k + 1])
+                        continue;
                     const index_t *rk = t->table + 16 * t->element[k];
                     for (index_t q = 0; q < 4; ++q)
                         lr += F[k] * t->N[4 * k + q] * gain_at(t, rk[q], dofs[p]);
