@@ -160,14 +160,21 @@ def _train_run(tmp_path, name, **changes):
 
 def test_eight_car_forces_banded_equal_full_and_co_simulation_equals_monolithic(build, tmp_path):
     """The train and track FMUs with the banded interface (reach 3, the default) against the
-    same FMUs built with every entry (reach 31): forces within 1e-9 of the peak; and the banded
-    co-simulation against the monolithic reference, as for one car (test_master: 1e-8)."""
+    same FMUs built with every entry (reach 31), on a train with stiff couplers (so that the
+    vehicle's entries beyond a car are not zero): forces within 1e-9 of the peak; and the
+    banded co-simulation against the monolithic reference, as for one car (test_master: 1e-8)."""
+    import re
+    import zipfile
+
     full_vehicle = build("train", n_cars=8, compliance_reach=31)
     full_track = build("track", n_contacts=32, compliance_reach=31)
-    banded = _train_run(tmp_path, "banded", coupling="feedthrough")
+    for fmu in (full_vehicle, full_track):  # every entry is there
+        assert len(re.findall(rb'name="[a-z]+\[\d+\]\.compliance\[', zipfile.ZipFile(fmu).read("modelDescription.xml"))) == 32 * 32
+    coupled = {"vehicle_parameters": {"coupler_k": 1e7, "coupler_c": 1e6}}  # entries beyond a car: not zero
+    banded = _train_run(tmp_path, "banded", coupling="feedthrough", **coupled)
     full = _train_run(tmp_path, "full", coupling="feedthrough", vehicle=str(full_vehicle), vehicle_build={},
-                      track=str(full_track))
-    mono = _train_run(tmp_path, "mono", coupling="monolithic")
+                      track=str(full_track), **coupled)
+    mono = _train_run(tmp_path, "mono", coupling="monolithic", **coupled)
     peak = np.max(np.abs(full))
     print(f"\n8 cars: banded - full {np.max(np.abs(banded - full)) / peak:.2g}, banded - monolithic "
           f"{np.max(np.abs(banded - mono)) / peak:.2g} of the peak force")
