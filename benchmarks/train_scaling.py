@@ -7,14 +7,17 @@ and co-simulation over monolithic.
 
 Each run is its own `vtim run` process (peak RSS is ru_maxrss of that process) on the default
 scenario (Chinese ballastless spectrum, Δt = 0.1 ms, 350 km/h), every 10th step recorded, no
-plots. The time per step is that of the steps a long run makes beyond a short one (summary.json
-``wall_time_s``, the stepping's; the set-up of the first step cancels). The machine this
-runs on is shared and loaded, so each case is run ``--repeat`` times and the least time is kept
-(the least is the least disturbed; the spread is printed beside it).
+plots, one BLAS thread. The time per step is the CPU time (user + system, of the run's process)
+of the steps a long run makes beyond a short one, so that the start-up and the first step's
+set-up cancel. CPU time rather than wall time: the machine this runs on is shared and loaded,
+and CPU time does not count the time other processes hold the cores (it still feels their
+load on caches and memory). Each case is run ``--repeat`` times and the least time is kept
+(the least disturbed; the spread is printed beside it).
 """
 from __future__ import annotations
 
 import argparse
+import resource
 
 from _runs import vtim_run, workdir
 
@@ -25,20 +28,32 @@ TARGET_MONOLITHIC = 1.5  # at 16 cars co-simulation within 1.5 x of monolithic
 SHORT_M = 3.0  # the short run of each pair: its time holds the first step's set-up (K_eff⁻¹ rows), as the long one's
 
 
+ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+def _cpu_s() -> float:
+    """CPU time (user + system, s) of the child processes waited for so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def case(cars: int, coupling: str, distance: float, tmp, repeat: int) -> dict:
-    """µs per step: the difference of the stepping times of a run of ``distance`` and one of
-    :data:`SHORT_M` over the difference of their steps (what the first step sets up cancels),
-    the least of ``repeat`` such pairs, their spread, and the peak RSS (MB) of the long runs."""
+    """µs per step: the difference of the CPU times of a run of ``distance`` and one of
+    :data:`SHORT_M` over the difference of their steps (what the start-up and the first step
+    set up cancels; CPU time, not wall time, as other processes load the machine), the least
+    of ``repeat`` such pairs, their spread, and the peak RSS (MB) of the long runs."""
     times, rss = [], 0.0
     for k in range(repeat):
         runs = []
         for length in (SHORT_M, distance):
+            before = _cpu_s()
             summary, _ = vtim_run({"vehicle": {"model": "train", "build": {"n_cars": cars}},
                                    "run": {"distance_m": length, "coupling": coupling},
-                                   "output": {"plots": False, "every": 10}}, tmp, f"{coupling}-{cars}-{length:g}-{k}")
-            runs.append(summary)
-        short, long_ = runs
-        times.append((long_["wall_time_s"] - short["wall_time_s"]) / (long_["steps"] - short["steps"]) * 1e6)
+                                   "output": {"plots": False, "every": 10}}, tmp, f"{coupling}-{cars}-{length:g}-{k}",
+                                  env=ONE_THREAD)
+            runs.append((summary, _cpu_s() - before))
+        (short, short_cpu), (long_, long_cpu) = runs
+        times.append((long_cpu - short_cpu) / (long_["steps"] - short["steps"]) * 1e6)
         rss = max(rss, long_["peak_rss_mb"])
     return {"us": min(times), "spread": max(times) / min(times) - 1.0, "rss": rss, "wheelsets": 4 * cars}
 

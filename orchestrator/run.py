@@ -40,9 +40,11 @@ def resolve_fmu(name: str, options: dict) -> Path:
 
 
 def track_options(scenario: Scenario) -> dict:
-    """Build options of the built-in track: enough contacts for the vehicle's wheelsets."""
+    """Build options of the built-in track: enough contacts for the vehicle's wheelsets (and the
+    train's compliance reach, docs/model.md "Sparse compliance")."""
     if scenario.vehicle == "train":
-        return {"n_contacts": 4 * scenario.vehicle_build.get("n_cars", SHIPPED["train"].options["n_cars"])}
+        reach = {k: v for k, v in scenario.vehicle_build.items() if k == "compliance_reach"}
+        return {"n_contacts": 4 * scenario.vehicle_build.get("n_cars", SHIPPED["train"].options["n_cars"]), **reach}
     if scenario.vehicle == "moving-loads":
         return {"n_contacts": scenario.vehicle_build.get("n_loads", SHIPPED["moving-loads"].options["n_loads"])}
     return {}
@@ -90,7 +92,8 @@ def _monolithic_cores(scenario: Scenario):
     vehicle.exit_initialization_mode()
     model = vehicle._model
     n = model.n_wheelsets
-    track, names = make_in_process_slave(VtimTrack, {}, {"n_contacts": n})
+    track, names = make_in_process_slave(VtimTrack, {}, {"n_contacts": n, **{
+        k: v for k, v in track_options(scenario).items() if k == "compliance_reach"}})
     _set_parameters(names, "track", scenario.track_parameters)
     x = model.wheelset_x(0.0)
     for i in range(n):

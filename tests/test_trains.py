@@ -240,3 +240,28 @@ def test_sixteen_cars_run_1_km_and_every_wheelset_carries_its_static_load(tmp_pa
     print(f"\n16 cars, 1 km: mean force / static load in [{np.min(mean / summary['static_wheelset_load_N']):.4f}, "
           f"{np.max(mean / summary['static_wheelset_load_N']):.4f}]")
     assert np.max(np.abs(mean / np.array(summary["static_wheelset_load_N"]) - 1.0)) <= 0.03
+
+
+def test_the_8_car_example_runs_with_its_motor_and_trailer_cars(tmp_path):
+    """examples/train-set-8-cars.toml over 2 m (of its 1 km): 32 wheelsets, the motor cars'
+    wheelsets carrying their heavier static load, every force near its static load."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from orchestrator.scenario import from_toml
+
+    example = from_toml(Path(__file__).parent.parent / "examples" / "train-set-8-cars.toml")
+    summary = run(replace(example, distance_m=2.0, coupling="monolithic", plots=False), tmp_path / "emu",
+                  progress=False)
+    loads = np.array(summary["static_wheelset_load_N"]).reshape(8, 4)
+    motor = [1, 2, 5, 6]
+    assert loads[motor].min() > loads[[0, 3, 4, 7]].max()
+    trailer = CarParams()
+    np.testing.assert_allclose(loads[0], trailer.static_wheelset_load, rtol=1e-12)
+    motor_car = CarParams(M_c=36000.0, M_t=4800.0)
+    np.testing.assert_allclose(loads[1], motor_car.static_wheelset_load, rtol=1e-12)
+    import h5py
+
+    with h5py.File(tmp_path / "emu" / "results.h5", "r") as f:
+        force = f["force"][:]
+    assert force.shape[1] == 32 and np.all(np.abs(force / loads.ravel() - 1) < 0.3)
