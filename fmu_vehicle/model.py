@@ -435,10 +435,11 @@ class Train(LinearVehicle):
     Wheelsets are numbered from the front over the whole train (4 per car), bogies likewise (2
     per car); car c's centre is at x_centre_1 − (c − 1)·car_length. Outputs:
     ``carbody[c].z/.az/.pitch``, ``bogie[j].z/.az``, and ``carbody.z/.az/.pitch`` of the
-    leading car. ``reach``: the compliance outputs exposed (:class:`LinearVehicle`).
+    leading car. ``reach``: the compliance outputs exposed (:class:`LinearVehicle`; 3, as the
+    train FMU: one car's wheelsets; None: all).
     """
 
-    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion(), reach: int | None = None):
+    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion(), reach: int | None = 3):
         self.params = params
         n = params.n_cars
         M, C, K = train_matrices(params)
@@ -467,7 +468,9 @@ class MovingLoads:
     contact then settles where F_i ≈ P_i while z follows the rail: a rail offset Δ changes the
     force by only Δ·k_H/(1 + k_H c_soft) ≈ Δ/c_soft (≈ 1 N per mm for the default), and that
     residual is removed at the next step. Static start: z = 0. ``vz`` is the finite difference
-    (z(F) − z_prev)/dt. Outputs: ``wheelset[i].x/.z/.vz/.static_load/.compliance[k]``.
+    (z(F) − z_prev)/dt. Outputs: ``wheelset[i].x/.z/.vz/.static_load`` and the diagonal
+    ``wheelset[i].compliance[i]`` (the others are zero and absent: docs/model.md "Sparse
+    compliance").
     """
 
     def __init__(self, params: MovingLoadParams = MovingLoadParams(), motion: Motion = Motion()):
@@ -477,20 +480,19 @@ class MovingLoads:
         self.offsets = np.array(params.offsets)
         self.speed, self.x_start = motion.speed, motion.x_start
         self._c = params.c_soft
+        self.reach = 0  # the compliance is diagonal: only wheelset[i].compliance[i] is exposed
         names = []
         for i in range(n):
             w = f"wheelset[{i + 1}]"
-            names += [f"{w}.x", f"{w}.z", f"{w}.vz", f"{w}.static_load"]
-            names += [f"{w}.compliance[{k + 1}]" for k in range(n)]
+            names += [f"{w}.x", f"{w}.z", f"{w}.vz", f"{w}.static_load", f"{w}.compliance[{i + 1}]"]
         self.output_names = names
-        stride = 4 + n
+        stride = 5
         self._pos = {key: np.arange(n) * stride + j for j, key in enumerate(("x", "z", "vz", "load"))}
-        self._comp_pos = (np.arange(n)[:, None] * stride + 4 + np.arange(n)[None, :]).ravel()
+        self._comp_pos = np.arange(n) * stride + 4
         self.t = 0.0
         self.z = np.zeros(n)
         self.vz = np.zeros(n)
         self._dt = None  # step size of the pending prediction
-        self._gain = np.zeros((len(names), n))
 
     def wheelset_x(self, t: float) -> np.ndarray:
         return self.x_start - self.offsets + self.speed * t
@@ -499,9 +501,6 @@ class MovingLoads:
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"step size dt = {dt!r} s is not allowed; it must be finite and > 0")
         self._dt = dt
-        self._gain[:] = 0.0
-        self._gain[self._pos["z"], np.arange(self.n_wheelsets)] = -self._c
-        self._gain[self._pos["vz"], np.arange(self.n_wheelsets)] = -self._c / dt
 
     @property
     def compliance(self) -> np.ndarray:
@@ -523,7 +522,7 @@ class MovingLoads:
         t = self.t if self._dt is None else self.t + self._dt
         out[self._pos["x"]] = self.wheelset_x(t)
         out[self._pos["load"]] = self.static_loads
-        out[self._comp_pos] = self.compliance.ravel()
+        out[self._comp_pos] = 0.0 if self._dt is None else -self._c
         out[self._pos["z"]] = self.wheelset_z(F)
         out[self._pos["vz"]] = self.wheelset_vz(F)
         return out

@@ -15,7 +15,8 @@ from fmu_vehicle.slave_base import VehicleSlave
 
 
 class VtimMovingLoads(VehicleSlave):
-    description = "vtim: constant moving point loads at fixed spacing (no vehicle dynamics)"
+    description = ("vtim: constant moving point loads at fixed spacing (no vehicle dynamics); only the "
+                   "diagonal wheelset[i].compliance[i] is exposed, the other entries are zero")
 
     def __init__(self, n_loads: int = 4, **kwargs):
         super().__init__(**kwargs)
@@ -25,7 +26,7 @@ class VtimMovingLoads(VehicleSlave):
         self._register_all()
 
     def _integers(self):
-        return {"n_loads": self._n_loads}
+        return {"n_loads": self._n_loads, "compliance_reach": 0}  # (the compliance is diagonal)
 
     def _defaults(self):
         n = self._n_loads
