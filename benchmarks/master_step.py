@@ -79,7 +79,10 @@ def _timers(coupler, writer, totals: dict) -> None:
     writer.add = timed("results writer", writer.add)
 
 
-def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, profile: bool = False) -> dict:
+def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, profile: bool = False,
+          cars: int = 0) -> dict:
+    """The loop measured in this process; ``cars``: the built-in train of that many cars instead
+    of the car (benchmarks/train_scaling.py), from x = 50 m plus the train's length."""
     import numpy as np
 
     import fmu_track.model  # noqa: F401  (the FMUs share these modules: imported before they start)
@@ -91,15 +94,17 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
 
     total = warmup + steps
     # from x = 50 m: all four wheelsets on the rail's first block, as over nearly all of a long run
+    vehicle = {"vehicle": "train", "vehicle_build": {"n_cars": cars}} if cars else {}
     scenario = Scenario(coupling=coupling, distance_m=(total + 1) * 1e-4 * 350 / 3.6, plots=False, output_every=every,
-                        x_start_m=50.0)
+                        x_start_m=50.0 + 25.0 * max(cars - 1, 0), **vehicle)
     hertz = scenario.hertz()
     pair = cores = None
     if coupling == "monolithic":
         cores = run_module._monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
     else:
-        pair = open_pair(run_module.resolve_fmu("car", {}), run_module.resolve_fmu("track", {}),
+        pair = open_pair(run_module.resolve_fmu(scenario.vehicle, scenario.vehicle_build),
+                         run_module.resolve_fmu("track", run_module.track_options(scenario)),
                          speed=scenario.vehicle_speed, x_start=scenario.x_start_m, scheme=coupling,
                          vehicle_parameters={}, track_parameters={})
         x0 = pair.accessors["veh_step"]()["x"]
@@ -155,7 +160,10 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
     writer.close(True)
     if pair is not None:
         pair.free()
+    import resource
+
     return {"us_per_step": wall / steps * 1e6, "best_us_per_step": float(full.min()) / CHUNK * 1e6,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "cpu_us_per_step": cpu / steps * 1e6, "breakdown": {k: v / steps * 1e6 for k, v in totals.items()},
             "forces": hashlib.sha256(np.array(recorded).tobytes()).hexdigest(), "module": str(Path(run_module.__file__).parent)}
 
@@ -182,7 +190,8 @@ def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, bre
         env["VTIM_CACHE"] = str(cache)
     prefix = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"] if valgrind else []
     proc = subprocess.run(prefix + [sys.executable, __file__, "--child", coupling, "--steps", str(steps or args.steps),
-                                    "--warmup", str(args.warmup), "--every", str(every)]
+                                    "--warmup", str(args.warmup), "--every", str(every),
+                                    "--cars", str(getattr(args, "cars", 0))]
                           + (["--breakdown"] if breakdown else []), cwd=tree, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{coupling} in {tree} failed ({proc.returncode}): {proc.stderr.strip()[-800:]}")
@@ -216,6 +225,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, nargs="+", default=[1, 10], help="record every n-th step")
     parser.add_argument("--baseline", default="30559ca", help="git commit to run beside this tree")
     parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--cars", type=int, default=0, help=argparse.SUPPRESS)  # (train_scaling.py's trains)
     parser.add_argument("--breakdown", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--profile", action="store_true",
                         help="with --child: print cProfile's top functions of the timed loop to stderr")
@@ -224,7 +234,8 @@ def main() -> None:
                              "minutes per run; exact on a shared machine)")
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown, args.profile)))
+        print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown, args.profile,
+                               args.cars)))
         sys.stdout.flush()
         os._exit(0)  # pythonfmu FMUs with numpy can abort at interpreter exit (tests/conftest.py)
     print(f"one coupled step, default scenario (car, Δt = 0.1 ms), {args.steps} steps after {args.warmup} of "
