@@ -8,6 +8,48 @@
 #define VTIM_CONTACT_CORE_H
 #include "track_core.h"
 
+/* Row i of a coupling times x over the row's band [i - b, i + b] (within 0 .. n - 1), entry (i, k)
+ * at coupling[i rs + off + k]: dense storage is b = n - 1, rs = n, off = 0; band storage
+ * (contact_newton_band_c) rs = 2 b, off = b. The terms in column order, from 0. */
+static double coupling_row_times(index_t n, index_t b, index_t rs, index_t off, const double *coupling,
+                                 const double *x, index_t i)
+{
+    const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
+    const double *row = coupling + i * rs + off;
+    double acc = 0.0;
+    for (index_t k = lo; k <= hi; ++k)
+        acc += row[k] * x[k];
+    return acc;
+}
+
+/* The end of an iteration of either Newton: F -= step, then whether it has converged (the tests
+ * of fmu_track/contact.py solve_contact: the update within limit, or, near the solution with
+ * every wheel in contact, the error quadratic convergence predicts after it); the coupling as
+ * coupling_row_times takes it. change: n doubles of scratch. */
+static int newton_finish(index_t n, index_t b, index_t rs, index_t off, double c, const double *coupling, double *F,
+                         const double *step, const double *root, double limit, double force_scale, double *change)
+{
+    double size = 0.0, least_root = INFINITY;
+    for (index_t i = 0; i < n; ++i) {
+        F[i] -= step[i];
+        size += step[i] * step[i];
+        least_root = root[i] < least_root ? root[i] : least_root;
+    }
+    if (size <= limit)
+        return 1;
+    if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
+        double left = 0.0;
+        for (index_t i = 0; i < n; ++i) {
+            const double ch = coupling_row_times(n, b, rs, off, coupling, step, i);
+            change[i] = 0.375 * c * c * (ch * ch / root[i]);
+            left += change[i] * change[i];
+        }
+        if (left <= 1e-2 * limit)
+            return 1;
+    }
+    return 0;
+}
+
 /* Hertz contact Newton of fmu_track/contact.py solve_contact (its docstring has the method):
  * F = c max(delta, 0)^{3/2}, delta = offset + coupling F, Jacobian I - 1.5 c sqrt(delta) coupling,
  * solved by Gaussian elimination with partial pivoting (as LAPACK dgesv). Returns the
@@ -63,26 +105,8 @@ static index_t contact_newton_c(index_t n, double c, const double *offset, const
                 acc -= J[k * n + m] * step[m];
             step[k] = acc / J[k * n + k];
         }
-        double size = 0.0, least_root = INFINITY;
-        for (index_t i = 0; i < n; ++i) {
-            F[i] -= step[i];
-            size += step[i] * step[i];
-            least_root = root[i] < least_root ? root[i] : least_root;
-        }
-        if (size <= limit)
+        if (newton_finish(n, n - 1, n, 0, c, coupling, F, step, root, limit, force_scale, change))
             return it;
-        if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
-            double left = 0.0;
-            for (index_t i = 0; i < n; ++i) {
-                double ch = 0.0;
-                for (index_t k = 0; k < n; ++k)
-                    ch += coupling[i * n + k] * step[k];
-                change[i] = 0.375 * c * c * (ch * ch / root[i]);
-                left += change[i] * change[i];
-            }
-            if (left <= 1e-2 * limit)
-                return it;
-        }
     }
     return -1;
 }
@@ -143,10 +167,7 @@ static index_t contact_newton_band_c(index_t n, index_t b, double c, const doubl
         for (index_t i = 0; i < n; ++i) {
             const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
             const double *row = coupling + i * w - i + b; /* row[k] = coupling (i, k) */
-            double acc = 0.0;
-            for (index_t k = lo; k <= hi; ++k)
-                acc += row[k] * F[k];
-            double d = acc + offset[i];
+            double d = coupling_row_times(n, b, w - 1, b, coupling, F, i) + offset[i];
             d = d > 0.0 ? d : 0.0;
             delta[i] = d;
             root[i] = sqrt(d) * c;
@@ -179,28 +200,8 @@ static index_t contact_newton_band_c(index_t n, index_t b, double c, const doubl
                 acc -= Jk[m] * step[m];
             step[k] = acc / Jk[k];
         }
-        double size = 0.0, least_root = INFINITY;
-        for (index_t i = 0; i < n; ++i) {
-            F[i] -= step[i];
-            size += step[i] * step[i];
-            least_root = root[i] < least_root ? root[i] : least_root;
-        }
-        if (size <= limit)
+        if (newton_finish(n, b, w - 1, b, c, coupling, F, step, root, limit, force_scale, change))
             return it;
-        if (size <= 1e-6 * force_scale && least_root > 0.0) { /* asymptotic, all wheels in contact */
-            double left = 0.0;
-            for (index_t i = 0; i < n; ++i) {
-                const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
-                const double *row = coupling + i * w - i + b;
-                double ch = 0.0;
-                for (index_t k = lo; k <= hi; ++k)
-                    ch += row[k] * step[k];
-                change[i] = 0.375 * c * c * (ch * ch / root[i]);
-                left += change[i] * change[i];
-            }
-            if (left <= 1e-2 * limit)
-                return it;
-        }
     }
     return -1;
 }
@@ -222,14 +223,8 @@ static index_t contact_step_band_c(index_t n, index_t b, double c, const double 
         scale += F[i] * F[i];
     }
     scale = scale > 1.0 ? scale : 1.0;
-    for (index_t i = 0; i < n; ++i) { /* delta(F) = gap + coupling (F - force) = offs + coupling F */
-        const index_t lo = i - b > 0 ? i - b : 0, hi = i + b < n - 1 ? i + b : n - 1;
-        const double *row = coupling + i * w - i + b;
-        double acc = 0.0;
-        for (index_t k = lo; k <= hi; ++k)
-            acc += row[k] * force[k];
-        offs[i] = (((wheel_z[i] + offset[i]) - rail_z[i]) - r[i]) - acc;
-    }
+    for (index_t i = 0; i < n; ++i) /* delta(F) = gap + coupling (F - force) = offs + coupling F */
+        offs[i] = (((wheel_z[i] + offset[i]) - rail_z[i]) - r[i]) - coupling_row_times(n, b, w - 1, b, coupling, force, i);
     return contact_newton_band_c(n, b, c, offs, coupling, F, tol * tol * scale, scale, max_iter, step, newton);
 }
 
