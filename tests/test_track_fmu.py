@@ -19,6 +19,7 @@ from fmu_track.newmark import generalized_alpha
 from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 from orchestrator.errors import FmuError
 from orchestrator.fmus.instance import FmuInstance
+from orchestrator.interface import CompliancePattern
 from test_track import CAR_OFFSETS, P0, SPEED
 
 DT = 1e-4
@@ -60,7 +61,9 @@ class Track:
             self.set_x = inst.real_setter([f"{p}.x" for p in c])
             self.set_F = inst.real_setter([f"{p}.force" for p in c])
             self._out = inst.real_getter([f"{p}.{o}" for o in OUTPUTS for p in c])
-            self._C = inst.real_getter([f"{p}.compliance[{k + 1}]" for p in c for k in range(n)])
+            # the compliance entries the FMU has (|j - k| <= compliance_reach; absent ones are zero)
+            self._pattern = CompliancePattern.of(inst.has, "contact", n)
+            self._C = inst.real_getter(self._pattern.names)
             self.z = inst.real_getter([f"{p}.z" for p in c])
             self.window_start = inst.real_getter(["window_start"])
             if x is None:
@@ -81,7 +84,9 @@ class Track:
         return dict(zip(OUTPUTS, self._out().reshape(len(OUTPUTS), self.n)))
 
     def compliance(self) -> np.ndarray:
-        return self._C().reshape(self.n, self.n)
+        C = np.zeros((self.n, self.n))
+        C[self._pattern.rows, self._pattern.cols] = self._C()
+        return C
 
     def step(self, k, x, F=None) -> bool:
         self.set_x(x)
@@ -129,7 +134,7 @@ for path in sys.argv[2:]:
             x, F = track.x0, track.F0 * (1 + 0.01 * np.arange(32))
             track.set_F(F)
             track.start()
-            model = SlabTrack(x)
+            model = SlabTrack(x, reach=int(track.inst.get_value("compliance_reach")))  # (contacts 0.61 m apart)
             model.static(F)
             rel = lambda a, b: float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
             row["static"] = rel(track.z(), model.contact_response()["z"])
