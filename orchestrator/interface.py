@@ -1,5 +1,6 @@
 """The FMU variable names the coupling reads and writes (../shared/INTERFACE.md): per wheelset or
-contact ``prefix[i].field`` and the compliance matrix ``prefix[i].compliance[k]``, i, k from 1."""
+contact ``prefix[i].field`` and the compliance entries ``prefix[i].compliance[k]``, i, k from 1, of which
+an FMU may leave out those that are zero (:class:`CompliancePattern`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,20 +13,11 @@ def wheelset_names(prefix: str, n: int, field_: str) -> list[str]:
     return [f"{prefix}[{i + 1}].{field_}" for i in range(n)]
 
 
-def matrix_names(prefix: str, n: int) -> list[str]:
-    """The n × n compliance names ``prefix[i].compliance[k]``, row by row."""
-    return [f"{prefix}[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n)]
 
 
 def diagonal_names(prefix: str, n: int) -> list[str]:
     """``prefix[i].compliance[i]``: the compliance entries a master requires (INTERFACE.md)."""
     return [f"{prefix}[{i + 1}].compliance[{i + 1}]" for i in range(n)]
-
-
-def band_names(prefix: str, n: int, reach: int) -> list[str]:
-    """The compliance names with |i − k| ≤ ``reach``, row by row (what a banded FMU exposes)."""
-    return [f"{prefix}[{i + 1}].compliance[{k + 1}]" for i in range(n)
-            for k in range(max(0, i - reach), min(n, i + reach + 1))]
 
 
 @dataclass(frozen=True)
