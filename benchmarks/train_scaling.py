@@ -1,0 +1,87 @@
+"""Cost of whole train sets (issue 25): the built-in train of 1, 2, 4, 8 and 16 cars,
+co-simulated (direct feedthrough through the FMUs) and monolithic, in one run of this script.
+It prints µs per step, µs per wheelset-step and peak RSS, the ratio of each to one car, and
+co-simulation over monolithic.
+
+    python benchmarks/train_scaling.py [--cars 1 2 4 8 16] [--steps 1500] [--warmup 200] [--instructions 200]
+
+Each case is a child process running the loop of :func:`orchestrator.run.run`
+(benchmarks/master_step.py's child: the default scenario, Δt = 0.1 ms, 350 km/h, Chinese
+ballastless spectrum, every 10th step recorded with the results writer) for ``--warmup``
+steps, then ``--steps`` more in chunks of 250. The machine this runs on is shared and loaded
+(load average 11 on 2 cores while this was written): the figure kept is the CPU time per step
+of the child (it does not count the time other processes hold the cores), with the fastest
+chunk's wall time beside it. ``--instructions N`` also counts instructions per step under valgrind (the difference of
+runs of 100 and 100 + N steps): a figure that the machine's load does not change. Peak RSS is
+the child's ru_maxrss.
+"""
+from __future__ import annotations
+
+import argparse
+
+from master_step import ROOT, instructions_per_step, measure
+
+TARGET_SCALING = 16.0  # 16 cars co-simulated at no more than 16 x one car
+TARGET_MONOLITHIC = 1.5  # at 16 cars co-simulation within 1.5 x of monolithic
+EVERY = 10
+MODES = ("feedthrough", "monolithic")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cars", type=int, nargs="+", default=[1, 2, 4, 8, 16])
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--instructions", type=int, default=0, metavar="STEPS",
+                        help="also count instructions per step under valgrind (minutes per case)")
+    args = parser.parse_args()
+    results = {}
+    for cars in args.cars:
+        for mode in MODES:
+            results[cars, mode] = run_case(args, cars, mode)
+    first, last = args.cars[0], args.cars[-1]
+    print(f"train scaling: {args.steps} steps after {args.warmup} of warm-up, every {EVERY}th recorded; CPU µs "
+          "per step (the fastest chunk of 250 steps in wall time in brackets: what the load leaves)")
+    head = f"{'cars':>4} {'ws':>3} |"
+    for mode in MODES:
+        head += f" {mode + ' us/step':>24} {'us/ws-step':>10} {'x 1 car':>7} {'RSS MB':>7} |"
+    print(head + f" {'co/mono':>7}")
+    for cars in args.cars:
+        line = f"{cars:>4} {4 * cars:>3} |"
+        for mode in MODES:
+            r, base = results[cars, mode], results[first, mode]
+            line += (f" {r['cpu_us_per_step']:>11.0f} ({r['best_us_per_step']:>9.0f}) "
+                     f"{r['cpu_us_per_step'] / (4 * cars):>10.1f} {r['cpu_us_per_step'] / base['cpu_us_per_step']:>7.2f} "
+                     f"{r['peak_rss_mb']:>7.0f} |")
+        co, mono = results[cars, "feedthrough"], results[cars, "monolithic"]
+        print(line + f" {co['cpu_us_per_step'] / mono['cpu_us_per_step']:>7.2f}")
+    scale = results[last, "feedthrough"]["cpu_us_per_step"] / results[first, "feedthrough"]["cpu_us_per_step"]
+    ratio = results[last, "feedthrough"]["cpu_us_per_step"] / results[last, "monolithic"]["cpu_us_per_step"]
+    print(f"co-simulated, {last} cars / {first} car: {scale:.2f} x (target <= {TARGET_SCALING:g} x for 16 / 1)")
+    print(f"{last} cars, co-simulated / monolithic: {ratio:.2f} (target <= {TARGET_MONOLITHIC:g})")
+    for mode in MODES:  # memory: what each wheelset adds, between consecutive sizes
+        added = [(results[b, mode]["peak_rss_mb"] - results[a, mode]["peak_rss_mb"]) / (4 * (b - a))
+                 for a, b in zip(args.cars, args.cars[1:])]
+        print(f"{mode}: peak RSS added per wheelset between consecutive sizes (MB): "
+              + ", ".join(f"{s:.2f}" for s in added) + " (linear memory: about constant along the row)")
+    if args.instructions:
+        print(f"\ninstructions per step (valgrind, {args.instructions} steps beyond 100)")
+        counts = {}
+        for cars in args.cars:
+            counts[cars] = [instructions_per_step(ROOT, None, mode, _with_cars(args, cars), EVERY) for mode in MODES]
+            co, mono = counts[cars]
+            print(f"{cars:>4} cars: feedthrough {co:>12,.0f} ({co / counts[first][0]:.2f} x 1 car), "
+                  f"monolithic {mono:>12,.0f} ({mono / counts[first][1]:.2f} x), co/mono {co / mono:.2f}", flush=True)
+
+
+def _with_cars(args, cars: int):
+    """master_step's arguments for a child with ``cars`` cars."""
+    return argparse.Namespace(steps=args.steps, warmup=args.warmup, instructions=args.instructions, cars=cars)
+
+
+def run_case(args, cars: int, mode: str) -> dict:
+    return measure(ROOT, None, mode, _with_cars(args, cars), EVERY)
+
+
+if __name__ == "__main__":
+    main()
