@@ -101,7 +101,8 @@ _SIGNATURES = {
     "track_model_shifts": (_I, [_P]),
     "track_model_band": (_I, [_P, ctypes.c_char, _D]),
     "track_model_factor": (_I, [_P, ctypes.c_char, _D]),
-    "track_model_gain_rows": (_D, [_P]),
+    "track_model_gain_rows": (None, [_P, _D]),
+    "track_model_set_reach": (ctypes.c_int, [_P, _I]),
 }
 
 
@@ -153,8 +154,9 @@ class NativeTrack(_Handle):
     prefix = "track_model"
 
     def __init__(self, lib: ctypes.CDLL, contact_x, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
-                 params: Params | None = None):
-        """``params``: the C parameters as they are (unchecked by the dataclasses), else from track, mesh, window."""
+                 params: Params | None = None, reach: int | None = None):
+        """``params``: the C parameters as they are (unchecked by the dataclasses), else from track, mesh, window.
+        ``reach``: the compliance entries kept, |j − k| ≤ reach (None: all; SlabTrack's ``reach``)."""
         self.lib = lib
         self.handle = None
         x = np.ascontiguousarray(contact_x, dtype=float)
@@ -165,6 +167,8 @@ class NativeTrack(_Handle):
         if not self.handle:
             raise NativeError(error.value.decode())
         self.n = lib.track_model_n_dof(self.handle)
+        if reach is not None:
+            self._check(lib.track_model_set_reach(self.handle, reach))
 
     def static(self, F) -> None:
         self._check(self.lib.track_model_static(self.handle, _ptr(_doubles(F, self.m))))
@@ -223,9 +227,9 @@ class NativeTrack(_Handle):
         return out.reshape(kd + 1, self.n)
 
     def gain_rows(self) -> np.ndarray:
-        rows = self.lib.track_model_gain_rows(self.handle)
-        n_rail = self.lib.track_model_n_rail(self.handle)
-        return np.ctypeslib.as_array(rows, (n_rail, self.n)).copy()
+        out = np.empty((self.lib.track_model_n_rail(self.handle), self.n))
+        self.lib.track_model_gain_rows(self.handle, _ptr(out))
+        return out
 
 
 def parameter_table(lib: ctypes.CDLL) -> list[tuple[str, str]]:

@@ -53,11 +53,14 @@ def test_build_options_beyond_their_limits_are_refused_naming_the_limit():
     from orchestrator.errors import BuildError
     from orchestrator.fmus.build import LIMITS, _check_options
 
-    for name, key in (("track", "n_contacts"), ("train", "n_cars"), ("moving-loads", "n_loads")):
-        assert _check_options(name, {key: LIMITS[key]})[key] == LIMITS[key]
-        with pytest.raises(BuildError, match=rf"build option {key} = {LIMITS[key] + 1} of FMU '{name}' is not allowed: "
-                                             rf"must be a whole number from 1 to {LIMITS[key]}"):
-            _check_options(name, {key: LIMITS[key] + 1})
+    for name, key in (("track", "n_contacts"), ("train", "n_cars"), ("moving-loads", "n_loads"),
+                      ("track", "compliance_reach"), ("train", "compliance_reach")):
+        least, most = LIMITS[key]
+        assert _check_options(name, {key: least})[key] == least and _check_options(name, {key: most})[key] == most
+        for bad in (least - 1, most + 1):
+            with pytest.raises(BuildError, match=rf"build option {key} = {bad} of FMU '{name}' is not allowed: "
+                                                 rf"must be a whole number from {least} to {most}"):
+                _check_options(name, {key: bad})
 
 
 def test_an_unusable_cache_is_one_line_naming_it(tmp_path, monkeypatch):

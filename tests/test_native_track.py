@@ -84,10 +84,11 @@ def test_matrices_factors_and_gain_rows_equal_python_to_round_off(lib, variant):
     assert band.shape[0] - 1 == stepper.solver.kd
     assert _relative(band, upper_diagonals(K_eff, stepper.solver.kd)) < 1e-15
     assert _relative(native.factor("E"), stepper.solver.factor) < 1e-14  # achieved: the same bits
-    assert _relative(native.gain_rows(), python._gain_rows) < 1e-14  # achieved: the same bits
+    rows = python._gain_rows  # (kernels.py GainRows: packed over each row's numerical support)
+    assert _relative(native.gain_rows(), rows.dense(np.arange(rows.support.shape[0]))) < 1e-14  # achieved: the same bits
 
 
-def _moving_loads(python: SlabTrack, native: NativeTrack, steps: int):
+def _moving_loads(python: SlabTrack, native: NativeTrack, steps: int, P0=P0, WHEELS=WHEELS):
     """Both models from the static start under P0, then ``steps`` feedthrough steps (commit the
     forces of the last step, predict the next) at 350 km/h with forces varying at 30 Hz; each
     step's responses (5 × m: z, vz, az, slab z, CSL z) and compliances, Python then native."""
@@ -106,6 +107,27 @@ def _moving_loads(python: SlabTrack, native: NativeTrack, steps: int):
         responses.append((python.write_response(forces, out).reshape(5, -1).copy(), native.response(forces)))
         compliances.append((python.compliance, native.compliance))
     return np.array(responses), np.array(compliances)
+
+
+def test_compliance_within_the_reach_equals_python_and_is_zero_beyond(lib):
+    """Two cars (8 wheels) with reach 1 (docs/model.md "Sparse compliance"): the compliance
+    kept, |j − k| ≤ 1, and the responses (which use only those) within 1e-12 of SlabTrack's with
+    the same reach over 300 steps; the entries beyond the reach exactly zero while the full
+    model has some there (the test would see a reach ignored)."""
+    wheels, loads = np.concatenate([WHEELS, WHEELS - 25.0]), np.concatenate([P0, P0[::-1]])
+    python = SlabTrack(wheels, TrackParams(), MeshParams(), reach=1)
+    native = NativeTrack(lib, wheels, TrackParams(), MeshParams(), reach=1)
+    responses, compliances = _moving_loads(python, native, 300, loads, wheels)
+    for row in range(5):
+        assert _relative(responses[:, 1, row], responses[:, 0, row]) < 1e-12, SlabTrack.RESPONSES[row]
+    assert _relative(compliances[:, 1], compliances[:, 0]) < 1e-12
+    j = np.arange(wheels.size)
+    beyond = np.abs(j[:, None] - j[None, :]) > 1
+    assert np.all(compliances[:, 1][:, beyond] == 0.0)
+    full = NativeTrack(lib, wheels, TrackParams(), MeshParams())
+    _, every = _moving_loads(SlabTrack(wheels, TrackParams(), MeshParams()), full, 2, loads, wheels)
+    assert np.count_nonzero(every[-1, 1][beyond]) > 0
+    assert np.array_equal(every[-1, 1][~beyond], compliances[1, 1][~beyond])  # the band itself is unchanged
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

@@ -91,8 +91,8 @@ struct track_model {
     factor_t static_factor, step_factor;
     double coef[9], coef_equilibrium[9], G[12], shape[16], r;
     int newmark;
-    double *gain_rows;
-    index_t *support;
+    double *gain_rows;                            /* packed over each row's support (kernels.py GainRows) */
+    index_t *support, *gain_offset, reach;        /* reach: compliance entries |j - k| <= reach */
     double *Y, *d_free, *load_response, *x, *N, *free_, *compliance, *prev_x, *prev_F, *load_values, *scratch;
     index_t *element, *prev_element, *load_dofs;
     track_t core;
@@ -722,7 +722,7 @@ void track_model_free(track_model_t *t)
         return;
     free_factor(&t->static_factor), free_factor(&t->step_factor);
     void *arrays[] = {t->rail, t->slab_left, t->slab_right, t->csl, t->table, t->shift_source, t->M.d, t->C.d,
-                      t->K.d, t->E.d, t->gain_rows, t->support, t->Y, t->d_free, t->load_response, t->x, t->N,
+                      t->K.d, t->E.d, t->gain_rows, t->support, t->gain_offset, t->Y, t->d_free, t->load_response, t->x, t->N,
                       t->free_, t->compliance, t->prev_x, t->prev_F, t->load_values, t->scratch, t->element,
                       t->prev_element, t->load_dofs, t->triplets};
     for (size_t i = 0; i < sizeof arrays / sizeof arrays[0]; ++i)
@@ -857,7 +857,9 @@ track_model_t *track_model_create(const track_params_t *p, ptrdiff_t m, const do
                         .shape = t->shape, .table = t->table, .Y = t->Y, .d_free = t->d_free,
                         .load_response = t->load_response, .x = t->x, .element = t->element, .N = t->N,
                         .free_ = t->free_, .compliance = t->compliance, .prev_x = t->prev_x, .prev_F = t->prev_F,
-                        .prev_element = t->prev_element, .load_dofs = t->load_dofs, .load_values = t->load_values};
+                        .prev_element = t->prev_element, .load_dofs = t->load_dofs, .load_values = t->load_values,
+                        .reach = m - 1};
+    t->reach = m - 1;
     locate(&t->core, t->x, t->element, t->N);
     return t;
 }
@@ -881,6 +883,52 @@ int track_model_static(track_model_t *t, const double *F)
     memcpy(t->prev_x, t->x, t->m * sizeof(double));
     t->pending = 0;
     t->load_valid = 0;
+    return 0;
+}
+
+/* The K_eff^-1 rows of the rail DOFs (columns, by symmetry), each kept over its numerical support
+ * only and packed row after row (fmu_track/kernels.py GainRows.solve): row r's entry at DOF i,
+ * support[2r] <= i < support[2r + 1], is gain_rows[gain_offset[r] + i - support[2r]]. Memory
+ * grows with the window, not with its square (issue 25). 0, or -1 with the message set. */
+static int gain_rows(track_model_t *t)
+{
+    const index_t n = t->n, n_rail = t->n_rail;
+    free(t->gain_rows), free(t->support), free(t->gain_offset);
+    t->gain_rows = NULL, t->support = NULL, t->gain_offset = NULL;
+    double *g = malloc(n * sizeof(double));
+    index_t capacity = 4 * n, used = 0;
+    if (!g || ALLOC(gain_rows, capacity) || ALLOC(support, 2 * n_rail) || ALLOC(gain_offset, n_rail)) {
+        free(g);
+        return fail(t, "out of memory");
+    }
+    for (index_t r = 0; r < n_rail; ++r) {
+        double big = 0.0;
+        memset(g, 0, n * sizeof(double));
+        g[t->rail[r]] = 1.0; /* rail row r is DOF rail[r] (rail DOFs of node r / 2) */
+        solve_lapack_order(t, &t->step_factor, g, t->rail[r]); /* (the unit vector's first nonzero) */
+        for (index_t i = 0; i < n; ++i)
+            big = fmax(big, fabs(g[i]));
+        index_t lo = 0, hi = n;
+        while (lo < n && !(fabs(g[lo]) > SUPPORT * big))
+            ++lo;
+        while (hi > lo && !(fabs(g[hi - 1]) > SUPPORT * big))
+            --hi;
+        lo = lo < n ? lo : 0; /* (kernels.py numerical_support of a zero row: all of it) */
+        t->support[2 * r] = lo, t->support[2 * r + 1] = hi;
+        if (used + (hi - lo) > capacity) {
+            capacity = 2 * (used + (hi - lo));
+            double *grown = realloc(t->gain_rows, capacity * sizeof(double));
+            if (!grown) {
+                free(g);
+                return fail(t, "out of memory");
+            }
+            t->gain_rows = grown;
+        }
+        memcpy(t->gain_rows + used, g + lo, (hi - lo) * sizeof(double));
+        t->gain_offset[r] = used;
+        used += hi - lo;
+    }
+    free(g);
     return 0;
 }
 
@@ -926,30 +974,15 @@ int track_model_prepare(track_model_t *t, double dt)
     if (cholesky_band(t, &t->E, band_kd(t, &t->E), &t->step_factor, "the effective stiffness K_eff") ||
         history_band(t, &t->step_factor))
         return -1;
-    const index_t n_rail = t->n_rail;
-    free(t->gain_rows), free(t->support);
-    t->gain_rows = NULL, t->support = NULL;
-    if (ALLOC(gain_rows, n_rail * n) || ALLOC(support, 2 * n_rail))
-        return fail(t, "out of memory");
-    for (index_t r = 0; r < n_rail; ++r) {
-        double *g = t->gain_rows + r * n, big = 0.0;
-        g[t->rail[r]] = 1.0; /* rail row r is DOF rail[r] (rail DOFs of node r / 2) */
-        solve_lapack_order(t, &t->step_factor, g, t->rail[r]); /* (the unit vector's first nonzero) */
-        for (index_t i = 0; i < n; ++i)
-            big = fmax(big, fabs(g[i]));
-        index_t lo = 0, hi = n;
-        while (lo < n && !(fabs(g[lo]) > SUPPORT * big))
-            ++lo;
-        while (hi > lo && !(fabs(g[hi - 1]) > SUPPORT * big))
-            --hi;
-        t->support[2 * r] = lo < n ? lo : 0, t->support[2 * r + 1] = lo < n ? hi : n;
-    }
+    if (gain_rows(t))
+        return -1;
     t->core.s = t->step_factor.s;
     t->core.coef = t->coef;
     t->core.coef_equilibrium = t->newmark ? t->coef_equilibrium : NULL;
     t->core.r = t->r;
     t->core.gain_rows = t->gain_rows;
     t->core.support = t->support;
+    t->core.gain_offset = t->gain_offset;
     t->core.G = t->G;
     t->dt = dt;
     t->prepared = 1;
@@ -1134,7 +1167,22 @@ ptrdiff_t track_model_n_elements(const track_model_t *t) { return t->n_elements;
 double track_model_x0(const track_model_t *t) { return t->x0; }
 double track_model_time(const track_model_t *t) { return t->t; }
 ptrdiff_t track_model_shifts(const track_model_t *t) { return t->shifts; }
-const double *track_model_gain_rows(const track_model_t *t) { return t->gain_rows; }
+void track_model_gain_rows(const track_model_t *t, double *out)
+{
+    memset(out, 0, t->n_rail * t->n * sizeof(double));
+    for (index_t r = 0; r < t->n_rail; ++r) {
+        const index_t lo = t->support[2 * r], hi = t->support[2 * r + 1];
+        memcpy(out + r * t->n + lo, t->gain_rows + t->gain_offset[r], (hi - lo) * sizeof(double));
+    }
+}
+
+int track_model_set_reach(track_model_t *t, ptrdiff_t reach)
+{
+    if (reach < 0)
+        return fail(t, "compliance_reach = %td is not allowed: must be a whole number >= 0", reach);
+    t->reach = t->core.reach = reach < t->m - 1 ? reach : t->m - 1;
+    return 0;
+}
 
 ptrdiff_t track_model_band(const track_model_t *t, char which, double *out)
 {

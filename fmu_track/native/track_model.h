@@ -54,6 +54,10 @@ void track_params_default(track_params_t *p);
 track_model_t *track_model_create(const track_params_t *p, ptrdiff_t m, const double *x, char *error,
                                   size_t error_size);
 void track_model_free(track_model_t *t);
+/* Keep only the compliance entries |j - k| <= reach (at most m - 1: all, the default); the others
+ * are zero and the rail response uses only those kept (docs/model.md "Sparse compliance"). 0, or
+ * -1 with the message set for a reach < 0. */
+int track_model_set_reach(track_model_t *t, ptrdiff_t reach);
 const char *track_model_error(const track_model_t *t);
 
 /* Static equilibrium K u = sum_j F_j S_j^T at the contacts' current positions; no step pending after. */
@@ -96,7 +100,8 @@ ptrdiff_t track_model_band(const track_model_t *t, char which, double *out);
 /* The Cholesky factor U (A = U^T U) of 'K' (static) or 'E' (K_eff) in LAPACK dpbtrf's upper
  * band storage, out[(kd + i - j) n + j] = U[i, j]; its kd (-1 if not there). */
 ptrdiff_t track_model_factor(const track_model_t *t, char which, double *out);
-/* the K_eff^-1 rows of the rail DOFs (n_rail x n), NULL before prepare */
-const double *track_model_gain_rows(const track_model_t *t);
+/* the K_eff^-1 rows of the rail DOFs into out (n_rail x n, zero beyond each row's support);
+ * after prepare only */
+void track_model_gain_rows(const track_model_t *t, double *out);
 
 #endif

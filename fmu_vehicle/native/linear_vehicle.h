@@ -213,6 +213,40 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
     return 0;
 }
 
+/* Entries of each row of M (rows x cols) at most NEGLIGIBLE of the row's largest magnitude set to
+ * zero (fmu_vehicle/model.py negligible_dropped). */
+#define NEGLIGIBLE 1e-20
+static void negligible_dropped(int rows, int cols, double *M)
+{
+    for (int i = 0; i < rows; ++i) {
+        double peak = 0.0, *row = M + i * cols;
+        for (int j = 0; j < cols; ++j)
+            peak = fmax(peak, fabs(row[j]));
+        for (int j = 0; j < cols; ++j)
+            row[j] = fabs(row[j]) <= NEGLIGIBLE * peak ? 0.0 : row[j];
+    }
+}
+
+/* [first, last + 1) of each row's non-zero entries in each of `segments` equal blocks of columns
+ * (an empty range at the block's start where it is zero), rows x segments x 2: what affine.h
+ * affine_c sums over (fmu_vehicle/model.py row_ranges). */
+static void row_ranges(int rows, int cols, const double *M, int segments, ptrdiff_t *out)
+{
+    const int width = cols / segments;
+    for (int i = 0; i < rows; ++i)
+        for (int g = 0; g < segments; ++g) {
+            const double *row = M + i * cols;
+            int lo = (g + 1) * width, hi = g * width;
+            for (int j = g * width; j < (g + 1) * width; ++j)
+                if (row[j] != 0.0) {
+                    lo = j < lo ? j : lo;
+                    hi = j + 1;
+                }
+            ptrdiff_t *range = out + 2 * (i * segments + g);
+            range[0] = lo < hi ? lo : g * width, range[1] = lo < hi ? hi : g * width;
+        }
+}
+
 /* The step operators for step size dt, packed as affine.h vehicle_step_c wants them, and the
  * outputs' gain Q D (fmu_vehicle/model.py LinearVehicle._operators). 0, or 1 with a message. */
 static int build_operators(ModelData *m, double dt, char *message, size_t size)
@@ -227,10 +261,11 @@ static int build_operators(ModelData *m, double dt, char *message, size_t size)
     memset(f_static, 0, sizeof f_static); /* f = Sᵀ P₀ (S selects the wheelset DOFs) */
     for (int i = 0; i < NW; ++i)
         f_static[10 * (i / 4) + WS_DOFS[i % 4]] = m->static_load[i];
-    affine_c(NY, NDOF, B, f_static, zeros, 0.0, NULL, b); /* b = B Sᵀ P₀, as LinearVehicle._operators */
+    affine_c(NY, NDOF, B, f_static, zeros, 0.0, NULL, b, NULL, 0); /* b = B Sᵀ P₀, as LinearVehicle._operators */
     for (int r = 0; r < NY; ++r) /* D = −B Sᵀ */
         for (int i = 0; i < NW; ++i)
             D[r * NW + i] = -B[r * NDOF + 10 * (i / 4) + WS_DOFS[i % 4]];
+    negligible_dropped(NY, NY, A), negligible_dropped(NY, NW, D); /* (as LinearVehicle._operators) */
     memset(Q, 0, sizeof(double) * N_OUT * NY);
     memcpy(cst, m->const0, sizeof m->const0);
     memcpy(x_rate, m->x_rate, sizeof m->x_rate);
@@ -243,6 +278,9 @@ static int build_operators(ModelData *m, double dt, char *message, size_t size)
     for (int j = 0; j < N_OUT; ++j) /* gain = Q D */
         for (int k = 0; k < NW; ++k)
             m->gain[j * NW + k] = m->row[j] >= 0 ? D[m->row[j] * NW + k] : 0.0;
+    row_ranges(NY, NY, A, 3, m->ranges); /* vehicle_step_c's: A (u, v, a columns), D, Q */
+    row_ranges(NY, NW, D, 1, m->ranges + 6 * NY);
+    row_ranges(N_OUT, NY, Q, 1, m->ranges + 8 * NY);
     m->ops_dt = dt;
     return 0;
 }
@@ -250,7 +288,7 @@ static int build_operators(ModelData *m, double dt, char *message, size_t size)
 void model_calculate(ModelData *m)
 {
     if (m->pending) { /* outputs(F) = base + (Q D) F */
-        affine_c(N_OUT, NW, m->gain, m->force, m->base, 0.0, NULL, m->out);
+        affine_c(N_OUT, NW, m->gain, m->force, m->base, 0.0, NULL, m->out, NULL, 0);
         return;
     }
     for (int j = 0; j < N_OUT; ++j)
@@ -280,12 +318,12 @@ int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
     const double *D = m->ops + NY * NY + NY;
     double Y[NY];
     if (m->pending && m->ops_dt > 0.0 && h == m->ops_dt) { /* commit and predict, one call (affine.h) */
-        vehicle_step_c(NY, NW, N_OUT, m->ops, m->force, m->Y1, t + h, m->Y, m->Y1, m->base);
+        vehicle_step_c(NY, NW, N_OUT, m->ops, m->ranges, m->force, m->Y1, t + h, m->Y, m->Y1, m->base);
         m->t = t;
         return 0;
     }
     if (m->pending) { /* commit with the pending step's operators */
-        affine_c(NY, NW, D, m->force, m->Y1, 0.0, NULL, Y);
+        affine_c(NY, NW, D, m->force, m->Y1, 0.0, NULL, Y, m->ranges + 6 * NY, 1);
         memcpy(m->Y, Y, sizeof Y);
         m->pending = 0;
     }
@@ -293,13 +331,13 @@ int model_do_step(ModelData *m, double t, double h, char *message, size_t size)
         return 1;
     const double dt = m->ops_dt;
     m->t = t;
-    affine_c(NY, NY, m->ops, m->Y, m->ops + NY * NY, 0.0, NULL, m->Y1); /* predict */
+    affine_c(NY, NY, m->ops, m->Y, m->ops + NY * NY, 0.0, NULL, m->Y1, m->ranges, 3); /* predict */
     affine_c(N_OUT, NY, m->ops + NY * NY + NY + NY * NW, m->Y1, m->ops + NY * NY + NY + NY * NW + N_OUT * NY, t + dt,
-             m->x_rate, m->base);
+             m->x_rate, m->base, m->ranges + 8 * NY, 1);
     if (m->feedthrough) {
         m->pending = 1;
     } else { /* commit at once with the forces set before the step */
-        affine_c(NY, NW, D, m->force, m->Y1, 0.0, NULL, Y);
+        affine_c(NY, NW, D, m->force, m->Y1, 0.0, NULL, Y, m->ranges + 6 * NY, 1);
         memcpy(m->Y, Y, sizeof Y);
         m->t = t + dt;
     }

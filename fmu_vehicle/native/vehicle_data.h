@@ -2,6 +2,7 @@
  * N_CARS cars of 10 DOFs, 4 wheelsets each; N_NAMED model-specific outputs. */
 #ifndef VTIM_VEHICLE_DATA_H
 #define VTIM_VEHICLE_DATA_H
+#include <stddef.h>
 
 #define N_CAR_PARAMETERS 13
 #define NDOF (10 * N_CARS)
@@ -24,6 +25,7 @@ typedef struct {
     double ops_dt;                       /* the step size of ops, 0 before the first step */
     double ops[NY * NY + NY + NY * NW + N_OUT * NY + 2 * N_OUT]; /* [A, b, D, Q, const, x_rate] (affine.h) */
     double gain[N_OUT * NW];             /* Q D */
+    ptrdiff_t ranges[8 * NY + 2 * N_OUT]; /* the row ranges of A (3 per row), D and Q (affine.h vehicle_step_c) */
     /* the state */
     double t, Y[NY], Y1[NY], base[N_OUT];
     int pending;                         /* a predicted step Y1 waits for its end-of-step forces */

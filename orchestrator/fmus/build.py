@@ -57,7 +57,9 @@ SHIPPED: dict[str, ShippedFmu] = {
 MAX_CONTACTS = 64
 """Contact points (wheelsets) an FMU may be built with: 16 cars of 4 wheelsets. The FMUs carry
 n² compliance variables, so 10,000 contacts would be 10⁸ variables (gigabytes)."""
-LIMITS = {"n_contacts": MAX_CONTACTS, "n_cars": MAX_CONTACTS // 4, "n_loads": MAX_CONTACTS}
+LIMITS = {"n_contacts": (1, MAX_CONTACTS), "n_cars": (1, MAX_CONTACTS // 4), "n_loads": (1, MAX_CONTACTS),
+          "compliance_reach": (0, MAX_CONTACTS - 1)}
+"""Each build option's allowed range, (least, most); compliance_reach 0 keeps the diagonal only."""
 
 
 def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
@@ -68,9 +70,10 @@ def _check_options(name: str, options: dict[str, int]) -> dict[str, int]:
     for key, value in options.items():
         if key not in allowed:
             raise BuildError(f"FMU {name!r} has no build option {key!r}; allowed: {', '.join(allowed) or 'none'}")
-        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= LIMITS[key]:
+        least, most = LIMITS[key]
+        if not isinstance(value, int) or isinstance(value, bool) or not least <= value <= most:
             raise BuildError(f"build option {key} = {value!r} of FMU {name!r} is not allowed: must be a whole number "
-                             f"from 1 to {LIMITS[key]} (at most {MAX_CONTACTS} wheelsets: each FMU has n² "
+                             f"from {least} to {most} (at most {MAX_CONTACTS} wheelsets: each FMU has n² "
                              "compliance variables)")
         merged[key] = value
     return merged

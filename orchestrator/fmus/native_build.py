@@ -67,7 +67,7 @@ def _package_dir(package: str) -> Path:
 
 
 NATIVE: dict[str, NativeModel] = {
-    "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS"}),
+    "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS", "compliance_reach": "COMPLIANCE_REACH"}),
     "track-contact": NativeModel("fmu_track", "native/track_contact", {"n_contacts": "N_CONTACTS"}),
     "car": NativeModel("fmu_vehicle", "native/car", {}),
     "train": NativeModel("fmu_vehicle", "native/train", {"n_cars": "N_CARS"}),

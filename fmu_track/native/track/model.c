@@ -27,11 +27,13 @@ int model_variables(Variable *t)
             snprintf(name, sizeof name, "contact[%d].%s", j + 1, RESPONSES[i]);
             model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (NC * NC + i * NC + j) * D);
         }
-        for (int k = 0; k < NC; ++k) {
+        for (int k = j - REACH > 0 ? j - REACH : 0; k < NC && k <= j + REACH; ++k) { /* the band (twin's) */
             snprintf(name, sizeof name, "contact[%d].compliance[%d]", j + 1, k + 1);
             model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D);
         }
     }
+    model_add_variable(t, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER,
+                       offsetof(ModelData, compliance_reach));
     model_add_variable(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start));
     return n;
 }
@@ -40,6 +42,7 @@ void model_defaults(ModelData *m)
 {
     memset(m, 0, sizeof *m);
     m->n_contacts = NC;
+    m->compliance_reach = REACH;
     track_params_default(&m->p);
     m->feedthrough = 1;
 }
@@ -61,6 +64,7 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
         snprintf(message, size, "track FMU initialisation failed: %s", error);
         return 1;
     }
+    track_model_set_reach(m->model, REACH); /* (REACH >= 0) */
     if (track_model_static(m->model, m->force) != 0) {
         snprintf(message, size, "track FMU initialisation failed: %s", track_model_error(m->model));
         model_free(m);
