@@ -240,5 +240,5 @@ def parameter_table(model: str = "car") -> dict[str, dict]:
         return {"load[i]": LOAD, "spacing[i]": SPACING, **table(MovingLoadParams, {"c_soft"}), **motion}
     car = table(CarParams)
     if model == "train":
-        return {**car, **table(TrainParams, {"car_length"}), **motion}
+        return {**car, **table(TrainParams, {"car_length", "coupler_k", "coupler_c"}), **motion}
     return {**car, **motion}

@@ -6,12 +6,14 @@ wheelset (or car, bogie) index and ``[k]`` for the second index. Signs: z positi
 """
 from __future__ import annotations
 
-from .parameters import parameter_table
+from .parameters import PER_CAR, parameter_table
 
 INTERFACE = {
     "n_wheelsets": ("", "number of wheelsets"),
     "n_cars": ("", "number of cars (build option n_cars)"),
     "n_loads": ("", "number of loads (build option n_loads)"),
+    "compliance_reach": ("", "wheelset[i].compliance[k] exists for |i - k| <= compliance_reach; an absent entry is "
+                             "zero (build option of the train; 0 for moving loads: the diagonal)"),
     "direct_feedthrough": ("", "true: outputs after doStep depend on forces set after it"),
     "wheelset[i].force": ("N", "contact force on wheelset i, per wheelset (two wheels), pushing it up (input)"),
     "wheelset[i].x": ("m", "track position of wheelset i"),
@@ -35,4 +37,6 @@ def table() -> dict[str, tuple[str, str]]:
     entries = {**parameter_table("train"), **parameter_table("moving-loads")}
     params = {name: (e["unit"], e["description"] + (f", {e['basis']}" if e["basis"] else ""))
               for name, e in entries.items()}
-    return {**INTERFACE, **params}
+    per_car = {f"car[i].{name}": (params[name][0], f"car i's own {name} ({params[name][1]}); -1: the train's {name}")
+               for name in PER_CAR}
+    return {**INTERFACE, **params, **per_car}

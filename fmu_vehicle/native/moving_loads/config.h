@@ -6,13 +6,13 @@
 #define N_LOADS 4
 #endif
 #define NW N_LOADS
-#define STRIDE (4 + NW) /* per load: x, z, vz, static_load, compliance[1..n] */
+#define STRIDE 5 /* per load i: x, z, vz, static_load, compliance[i] (diagonal: the others are zero and absent) */
 #define N_OUT (NW * STRIDE)
-#define MAX_VARIABLES (2 * NW + 6 + NW + N_OUT)
+#define MAX_VARIABLES (2 * NW + 7 + NW + N_OUT)
 
 typedef struct {
     double load[NW], spacing[NW > 1 ? NW - 1 : 1], c_soft, speed, x_start; /* parameters */
-    int feedthrough, n_wheelsets, n_loads;
+    int feedthrough, n_wheelsets, n_loads, compliance_reach; /* compliance_reach: 0, the diagonal */
     double force[NW], out[N_OUT];
     double offset[NW];                             /* of each load behind load 1, m */
     double t, dt, z[NW], vz[NW];                   /* the state; dt > 0: a step is pending */

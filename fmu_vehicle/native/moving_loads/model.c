@@ -1,6 +1,7 @@
 /* The native moving loads, after fmu_vehicle/model.py MovingLoads: constant loads P_i on
  * massless points whose position after a step is z_i(F) = z_i − c_soft (F_i − P_i), with
- * vz = (z(F) − z)/Δt; compliance −c_soft on the diagonal while a step is pending. */
+ * vz = (z(F) − z)/Δt; compliance −c_soft on the diagonal while a step is pending (only the
+ * diagonal entries wheelset[i].compliance[i] exist, as the twin's). */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -34,15 +35,15 @@ int model_variables(Variable *t)
     add(t, &n, TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough), "direct_feedthrough", 0, 0);
     add(t, &n, TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_wheelsets), "n_wheelsets", 0, 0);
     add(t, &n, TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_loads), "n_loads", 0, 0);
+    add(t, &n, TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, compliance_reach), "compliance_reach", 0, 0);
     for (int i = 0; i < NW; ++i)
         add(t, &n, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + i * D, "wheelset[%d].force", i + 1, 0);
     static const char *const QUANTITY[4] = {"wheelset[%d].x", "wheelset[%d].z", "wheelset[%d].vz", "wheelset[%d].static_load"};
     for (int i = 0; i < NW; ++i) {
         for (int q = 0; q < 4; ++q)
             add(t, &n, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (i * STRIDE + q) * D, QUANTITY[q], i + 1, 0);
-        for (int k = 0; k < NW; ++k)
-            add(t, &n, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (i * STRIDE + 4 + k) * D,
-                "wheelset[%d].compliance[%d]", i + 1, k + 1);
+        add(t, &n, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (i * STRIDE + 4) * D,
+            "wheelset[%d].compliance[%d]", i + 1, i + 1);
     }
     return n;
 }
@@ -114,8 +115,7 @@ void model_calculate(ModelData *m)
         o[1] = z;
         o[2] = m->dt > 0.0 ? (z - m->z[i]) / m->dt : m->vz[i];
         o[3] = m->load[i];
-        for (int k = 0; k < NW; ++k)
-            o[4 + k] = m->dt > 0.0 && k == i ? -m->c_soft : 0.0;
+        o[4] = m->dt > 0.0 ? -m->c_soft : 0.0; /* compliance[i]: diagonal */
     }
 }
 
