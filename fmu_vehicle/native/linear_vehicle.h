@@ -44,8 +44,11 @@ static int output_map(char names[][48], int *rows)
 #define WS_DOF(i) (10 * ((i) / 4) + WS_DOFS[(i) % 4])
     for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].x", i + 1); rows[j] = -1; }
     for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].z", i + 1); rows[j] = WS_DOF(i); }
-    for (int i = 0; i < NW; ++i)
-        for (int k = 0; k < NW; ++k, ++j) { snprintf(names[j], 48, "wheelset[%d].compliance[%d]", i + 1, k + 1); rows[j] = -1; }
+    for (int i = 0; i < NW; ++i) /* the band |i - k| <= REACH (LinearVehicle._comp_entries) */
+        for (int k = i - REACH > 0 ? i - REACH : 0; k < NW && k <= i + REACH; ++k, ++j) {
+            snprintf(names[j], 48, "wheelset[%d].compliance[%d]", i + 1, k + 1);
+            rows[j] = -1;
+        }
     for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].vz", i + 1); rows[j] = NDOF + WS_DOF(i); }
     for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].az", i + 1); rows[j] = 2 * NDOF + WS_DOF(i); }
     for (int i = 0; i < NW; ++i, ++j) { snprintf(names[j], 48, "wheelset[%d].static_load", i + 1); rows[j] = -1; }
@@ -64,7 +67,16 @@ int model_variables(Variable *table)
     for (int k = 0; k < N_CAR_PARAMETERS; ++k)
         model_add_variable(table, &n, CAR_NAMES[k], TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car) + k * sizeof(double));
 #if IS_TRAIN
+    char own[48];
+    for (int c = 0; c < N_CARS; ++c)
+        for (int k = 0; k < N_PER_CAR; ++k) {
+            snprintf(own, sizeof own, "car[%d].%s", c + 1, CAR_NAMES[k]);
+            model_add_variable(table, &n, own, TYPE_REAL, CAUSALITY_PARAMETER,
+                               offsetof(ModelData, own) + (c * N_PER_CAR + k) * sizeof(double));
+        }
     model_add_variable(table, &n, "car_length", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, car_length));
+    model_add_variable(table, &n, "coupler_k", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, coupler_k));
+    model_add_variable(table, &n, "coupler_c", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, coupler_c));
 #endif
     model_add_variable(table, &n, "speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, speed));
     model_add_variable(table, &n, "x_start", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, x_start));
@@ -72,6 +84,8 @@ int model_variables(Variable *table)
     model_add_variable(table, &n, "n_wheelsets", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_wheelsets));
 #if IS_TRAIN
     model_add_variable(table, &n, "n_cars", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, n_cars));
+    model_add_variable(table, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER,
+                       offsetof(ModelData, compliance_reach));
 #endif
     char name[48];
     for (int i = 0; i < NW; ++i) {
@@ -97,21 +111,29 @@ static void wheelset_offsets(const ModelData *m, double *offsets)
         offsets[i] = N_CARS == 1 ? car[i] : (i / 4) * m->car_length + car[i % 4];
 }
 
+/* Car c's parameters: the train's, with the car's own where set (not -1; vtim_train_slave.py). */
+static void car_parameters(const ModelData *m, int c, double *p)
+{
+    memcpy(p, m->car, sizeof m->car);
+    for (int k = 0; k < N_PER_CAR; ++k)
+        p[k] = m->own[c][k] == -1.0 ? p[k] : m->own[c][k];
+}
+
 /* Constants of the outputs without a step pending: x = x_start − offset (+ speed·t), the static loads. */
 static void output_constants(ModelData *m)
 {
-    char names[N_OUT][48];
+    static char names[N_OUT][48];
     output_map(names, m->row);
-    double offsets[NW];
+    double offsets[NW], p[N_CAR_PARAMETERS];
     wheelset_offsets(m, offsets);
-    const double p0 = static_wheelset_load(m->car);
     memset(m->const0, 0, sizeof m->const0);
     memset(m->x_rate, 0, sizeof m->x_rate);
     for (int i = 0; i < NW; ++i) {
+        car_parameters(m, i / 4, p);
         m->const0[i] = m->x_start - offsets[i];
         m->x_rate[i] = m->speed;
-        m->const0[NW + NW * NW + 3 * NW + i] = p0;
-        m->static_load[i] = p0;
+        m->const0[4 * NW + N_COMP + i] = static_wheelset_load(p); /* (x, z, compliance, vz, az, then these) */
+        m->static_load[i] = static_wheelset_load(p);
     }
 }
 
@@ -125,28 +147,59 @@ void model_defaults(ModelData *m)
     m->feedthrough = 1;
     m->n_wheelsets = NW;
     m->n_cars = N_CARS;
+    m->compliance_reach = REACH;
+    for (int c = 0; c < N_CARS; ++c)
+        for (int k = 0; k < N_PER_CAR; ++k)
+            m->own[c][k] = -1.0;
     output_constants(m);
     for (int i = 0; i < NW; ++i)
         m->force[i] = m->static_load[i];
     model_calculate(m);
 }
 
+/* Car parameter k = v: CarParams' check with its message (prefix: "" or "car[c]."); 1 if refused. */
+static int car_parameter_problem(const char *prefix, int k, double v, char *message, size_t size)
+{
+    const int damping = k == C_P || k == C_S;
+    if (!isfinite(v)) {
+        snprintf(message, size, "%s%s = %.17g is not allowed; a finite real number is required", prefix, CAR_NAMES[k], v);
+        return 1;
+    }
+    if (damping ? v < 0.0 : v <= 0.0) {
+        snprintf(message, size, "%s%s = %.17g %s is not allowed; it must be %s", prefix, CAR_NAMES[k], v, CAR_UNITS[k],
+                 damping ? ">= 0" : "> 0");
+        return 1;
+    }
+    return 0;
+}
+
 /* fmu_vehicle/parameters.py's checks, with its messages. */
 static int check_parameters(const ModelData *m, char *message, size_t size)
 {
-    for (int k = 0; k < N_CAR_PARAMETERS; ++k) {
-        const double v = m->car[k];
-        const int damping = k == C_P || k == C_S;
-        if (!isfinite(v)) {
-            snprintf(message, size, "%s = %.17g is not allowed; a finite real number is required", CAR_NAMES[k], v);
+    for (int k = 0; k < N_CAR_PARAMETERS; ++k)
+        if (car_parameter_problem("", k, m->car[k], message, size))
+            return 1;
+#if IS_TRAIN
+    for (int c = 0; c < N_CARS; ++c) { /* each car's own (vtim_train_slave.py: "car[c]." and CarParams' message) */
+        char prefix[24];
+        snprintf(prefix, sizeof prefix, "car[%d].", c + 1);
+        for (int k = 0; k < N_PER_CAR; ++k)
+            if (m->own[c][k] != -1.0 && car_parameter_problem(prefix, k, m->own[c][k], message, size))
+                return 1;
+    }
+    const double coupler[2] = {m->coupler_k, m->coupler_c};
+    static const char *const COUPLER[2][2] = {{"coupler_k", "N/m"}, {"coupler_c", "N*s/m"}};
+    for (int q = 0; q < 2; ++q) {
+        if (!isfinite(coupler[q])) {
+            snprintf(message, size, "%s = %.17g is not allowed; a finite real number is required", COUPLER[q][0], coupler[q]);
             return 1;
         }
-        if (damping ? v < 0.0 : v <= 0.0) {
-            snprintf(message, size, "%s = %.17g %s is not allowed; it must be %s", CAR_NAMES[k], v, CAR_UNITS[k],
-                     damping ? ">= 0" : "> 0");
+        if (coupler[q] < 0.0) {
+            snprintf(message, size, "%s = %.17g %s is not allowed; it must be >= 0", COUPLER[q][0], coupler[q], COUPLER[q][1]);
             return 1;
         }
     }
+#endif
     if (m->car[L_T] >= m->car[L_C]) {
         snprintf(message, size, "l_t = %.17g m is not allowed with l_c = %.17g m; the half wheelbase l_t must be smaller "
                  "than the half bogie spacing l_c (bogies would overlap)", m->car[L_T], m->car[L_C]);
@@ -194,6 +247,29 @@ static void car_matrices(const double *p, int at, double *M, double *C, double *
     }
 }
 
+/* The couplers (fmu_vehicle/model.py coupler_incidence, train_matrices): coupler c's elongation
+ * e = (Z_c+1 + (L/2) beta_c+1) - (Z_c - (L/2) beta_c), K += (k B^T) B, C += (c B^T) B. */
+static void add_couplers(ModelData *m)
+{
+    const double half = 0.5 * m->car_length;
+    static double B[(N_CARS > 1 ? N_CARS - 1 : 1) * NDOF];
+    memset(B, 0, sizeof B);
+    for (int c = 0; c < N_CARS - 1; ++c) {
+        B[c * NDOF + 10 * c] = -1.0, B[c * NDOF + 10 * c + 1] = half;
+        B[c * NDOF + 10 * (c + 1)] = 1.0, B[c * NDOF + 10 * (c + 1) + 1] = half;
+    }
+    for (int i = 0; i < NDOF; ++i)
+        for (int j = 0; j < NDOF; ++j) {
+            double k = 0.0, d = 0.0;
+            for (int c = 0; c < N_CARS - 1; ++c) {
+                k += (m->coupler_k * B[c * NDOF + i]) * B[c * NDOF + j];
+                d += (m->coupler_c * B[c * NDOF + i]) * B[c * NDOF + j];
+            }
+            m->K[i * NDOF + j] += k;
+            m->C[i * NDOF + j] += d;
+        }
+}
+
 int model_initialize(ModelData *m, const char *resources, char *message, size_t size)
 {
     (void)resources;
@@ -202,8 +278,13 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
     memset(m->M, 0, sizeof m->M);
     memset(m->C, 0, sizeof m->C);
     memset(m->K, 0, sizeof m->K);
-    for (int car = 0; car < N_CARS; ++car)
-        car_matrices(m->car, 10 * car, m->M, m->C, m->K);
+    for (int car = 0; car < N_CARS; ++car) {
+        double p[N_CAR_PARAMETERS];
+        car_parameters(m, car, p);
+        car_matrices(p, 10 * car, m->M, m->C, m->K);
+    }
+    if (N_CARS > 1 && (m->coupler_k > 0.0 || m->coupler_c > 0.0))
+        add_couplers(m);
     output_constants(m);
     m->ops_dt = 0.0; /* the step operators follow at the first step */
     m->t = 0.0;
@@ -272,9 +353,10 @@ static int build_operators(ModelData *m, double dt, char *message, size_t size)
     for (int j = 0; j < N_OUT; ++j)
         if (m->row[j] >= 0)
             Q[j * NY + m->row[j]] = 1.0;
-    for (int i = 0; i < NW; ++i) /* the compliance S D[:n_dof], in the outputs' constants */
-        for (int k = 0; k < NW; ++k)
-            cst[NW + NW + i * NW + k] = D[(10 * (i / 4) + WS_DOFS[i % 4]) * NW + k];
+    int entry = 2 * NW; /* the compliance S D[:n_dof] over the band, in the outputs' constants */
+    for (int i = 0; i < NW; ++i)
+        for (int k = i - REACH > 0 ? i - REACH : 0; k < NW && k <= i + REACH; ++k)
+            cst[entry++] = D[(10 * (i / 4) + WS_DOFS[i % 4]) * NW + k];
     for (int j = 0; j < N_OUT; ++j) /* gain = Q D */
         for (int k = 0; k < NW; ++k)
             m->gain[j * NW + k] = m->row[j] >= 0 ? D[m->row[j] * NW + k] : 0.0;

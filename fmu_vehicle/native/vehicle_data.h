@@ -5,17 +5,24 @@
 #include <stddef.h>
 
 #define N_CAR_PARAMETERS 13
+#define N_PER_CAR 9 /* the first 9 car parameters (M_c .. c_s), each car's own in a train (parameters.py PER_CAR) */
 #define NDOF (10 * N_CARS)
 #define NW (4 * N_CARS)
 #define NY (3 * NDOF)
-#define N_OUT (5 * NW + NW * NW + N_NAMED)
-#define MAX_VARIABLES (N_CAR_PARAMETERS + 6 + NW + N_OUT)
+#ifndef REACH
+#define REACH (NW - 1) /* the compliance outputs wheelset[i].compliance[k]: |i - k| <= REACH */
+#endif
+#define N_COMP (NW * (2 * REACH + 1) - REACH * (REACH + 1)) /* how many there are */
+#define N_OUT (5 * NW + N_COMP + N_NAMED)
+#define MAX_VARIABLES (N_CAR_PARAMETERS + N_CARS * N_PER_CAR + 9 + NW + N_OUT)
 enum { KIND_U = 0, KIND_V = 1, KIND_A = 2 };
 
 typedef struct {
     /* parameters (fmu_vehicle/parameters.py CarParams, car_length of TrainParams, Motion) */
     double car[N_CAR_PARAMETERS], car_length, speed, x_start;
-    int feedthrough, n_wheelsets, n_cars;
+    double own[N_CARS][N_PER_CAR]; /* car[c].<field> of a train: -1 (the start value) takes the train's */
+    double coupler_k, coupler_c;   /* N/m, N*s/m (a train's couplers; parameters.py TrainParams) */
+    int feedthrough, n_wheelsets, n_cars, compliance_reach;
     /* inputs and outputs */
     double force[NW], out[N_OUT];
     /* the set-up */
