@@ -344,12 +344,20 @@ def test_vtim_run_all_native_equals_python(default_runs):
         assert _close(ours[name], python[name], 1e-12), name
 
 
-@pytest.mark.parametrize("vehicle, contacts", [("train", 12), ("moving-loads", 4)])
-def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts, tmp_path):
-    """The train of 3 cars and the moving loads, native, on the pythonfmu track: as the car,
-    over 300 steps."""
+MIXED_TRAIN = ('[vehicle.parameters]\ncoupler_k = 2.0e5\ncoupler_c = 2.0e4\n"car[2].M_c" = 36000.0\n'
+               '"car[2].M_t" = 4800.0\n"car[2].J_t" = 4.2e3\n"car[2].k_p" = 2.8e6\n"car[3].c_s" = 1.2e5\n')
+"""A train of three different cars (a motor car between trailers) joined by couplers (docs/trains.md)."""
+
+
+@pytest.mark.parametrize("vehicle, contacts, parameters", [("train", 12, ""), ("train", 12, MIXED_TRAIN),
+                                                           ("moving-loads", 4, "")],
+                         ids=["train", "mixed-coupled-train", "moving-loads"])
+def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts, parameters, tmp_path):
+    """The train of 3 cars (identical and uncoupled; different cars with couplers, banded
+    compliance of reach 3) and the moving loads (diagonal compliance), native, on the pythonfmu
+    track: as the car, over 300 steps."""
     track = ensure_built("track", n_contacts=contacts)
-    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n[track]\nfmu = "{track}"\n'
+    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n{parameters}[track]\nfmu = "{track}"\n'
                                      f'[run]\ndistance_m = {300 * DT * 350 / 3.6!r}\n[output]\nplots = false\n')
     results = {}
     for kind in ("python", "native"):
@@ -358,6 +366,12 @@ def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts,
         results[kind] = _datasets(tmp_path / kind)
     for name in results["python"]:
         assert _close(results["native"][name], results["python"][name], 1e-12), name
+    if parameters:  # (the cars' own parameters and the couplers act: the comparison means something)
+        (tmp_path / "plain.toml").write_text((tmp_path / "s.toml").read_text().replace(parameters, ""))
+        done = _vtim("run", "plain.toml", "--fmus", "native", "--no-progress", "--out", "plain", cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        plain = _datasets(tmp_path / "plain")
+        assert not _close(results["native"]["force"], plain["force"], 1e-6)
 
 
 def test_native_track_state_round_trips_bit_for_bit(native):
