@@ -197,9 +197,10 @@ def _build(args) -> int:
         if "track" not in names:
             raise ValueError("--contact hertz is a variant of the track: vtim build track --contact hertz")
         names = ["track-contact" if name == "track" else name for name in names]
-    unknown = [name for name in names if name not in SHIPPED]
+    known, kind = (NATIVE, "native") if args.native else (SHIPPED, "shipped")
+    unknown = [name for name in names if name not in known]
     if unknown:
-        raise BuildError(f"unknown FMU {unknown[0]!r}; the shipped FMUs are {', '.join(SHIPPED)}")
+        raise BuildError(f"unknown FMU {unknown[0]!r}; the {kind} FMUs are {', '.join(known)}")
     for option in ("n_contacts", "n_cars", "n_loads"):
         owners = [name for name in names if option in SHIPPED[name].options]
         if getattr(args, option) is not None and not owners:

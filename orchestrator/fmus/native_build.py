@@ -232,6 +232,7 @@ def build_native_fmu(name: str, dest_dir: str | Path, **options: int) -> Path:
 
 def ensure_built_native(name: str, **options: int) -> Path:
     """A built native FMU for ``name``, rebuilt only when its sources changed."""
+    _check_name(name)  # (a name without a native build says so, before its options are looked at)
     options = _check_options(name, options)
     fmu = cache_dir() / f"{name}-native-{native_digest(name, options)}" / f"{name}.fmu"
     return cached(fmu, lambda folder: build_native_fmu(name, folder, **options))
