@@ -374,6 +374,53 @@ def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts,
         assert not _close(results["native"]["force"], plain["force"], 1e-6)
 
 
+_TWINS = """
+import os, sys
+import numpy as np
+from orchestrator.fmus.build import ensure_built
+from orchestrator.fmus.instance import FmuInstance
+from orchestrator.fmus.native_build import ensure_built_native
+options, parameters = dict(n_cars=3, compliance_reach=int(sys.argv[2])), eval(sys.argv[3])
+runs = []
+for path in (ensure_built("train", **options), ensure_built_native("train", **options)):
+    with FmuInstance(path, "train") as inst:
+        outputs = [v.name for v in inst.model_description.modelVariables if v.causality == "output"]
+        inst.initialize(**parameters)
+        inst.exit_initialization()
+        write, read = inst.real_setter([f"wheelset[{i}].force" for i in range(1, 13)]), inst.real_getter(outputs)
+        rows = [read()]
+        for k in range(300):
+            assert inst.do_step(k * 1e-4, 1e-4)
+            write(1.1e5 * (1 + 0.1 * np.sin(0.05 * k + np.arange(12))))
+            rows.append(read())
+        runs.append(np.array(rows))
+np.save(sys.argv[1], np.array(runs))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+@pytest.mark.parametrize("reach", [3, 1])
+def test_native_train_of_different_coupled_cars_equals_its_twin_output_by_output(reach, tmp_path):
+    """The native train and the pythonfmu train (3 cars, car 2 a heavier motor car, car 3 with
+    stiffer secondary damping, couplers; compliance_reach 3 and 1): every output (wheelset z,
+    vz, az, static loads, the banded compliance, car bodies, bogies) at the start and over 300
+    steps with forces varying per wheelset within 1e-12 of the output's peak (in a subprocess:
+    the pythonfmu FMU runs numpy)."""
+    parameters = {"coupler_k": 2.0e5, "coupler_c": 2.0e4, "car[2].M_c": 36000.0, "car[2].M_t": 4800.0,
+                  "car[2].J_t": 4.2e3, "car[2].k_p": 2.8e6, "car[3].c_s": 1.2e5}
+    done = subprocess.run([sys.executable, "-c", _TWINS, str(tmp_path / "runs.npy"), str(reach), repr(parameters)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    python, ours = np.load(tmp_path / "runs.npy")
+    band = 12 * (2 * reach + 1) - reach * (reach + 1)  # compliance entries |i - k| <= reach
+    assert python.shape[1] == 24 + band + 36 + 24  # x, z, the band, vz, az, static loads, car bodies and bogies
+    peak = np.maximum(np.max(np.abs(python), axis=0), 1e-300)
+    assert np.max(np.abs(ours - python) / peak) <= 1e-12
+    static = python[0, 48 + band:60 + band]  # (the comparison means something: car 2's own masses act, and it moves)
+    assert static[4] > static[0] == static[8] and np.ptp(python[:, 12:24]) > 1e-6
+
+
 def test_native_track_state_round_trips_bit_for_bit(native):
     """The native track (its window on the heap): get/set/serialise state, across CCM shifts."""
     with FmuInstance(native("track"), "track") as inst:
