@@ -71,6 +71,9 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     build.add_argument("--n-contacts", type=int, help="track: number of contacts (default 4)")
     build.add_argument("--n-cars", type=int, help="train: number of cars (default 3)")
     build.add_argument("--n-loads", type=int, help="moving-loads: number of loads (default 4)")
+    build.add_argument("--compliance-reach", type=int,
+                       help="track, train: the compliance outputs exist for |j - k| <= it (default 3; "
+                            "docs/model.md \"Sparse compliance\")")
     build.add_argument("--native", action="store_true",
                        help="build native C FMUs, which need no Python at run time (docs/native-fmus.md); "
                             "default names: every model with a native build")
@@ -188,9 +191,10 @@ def _build(args) -> int:
     from .fmus.build import SHIPPED, build_fmu
     from .fmus.native_build import NATIVE, build_native_fmu
 
-    options = {"track": {"n_contacts": args.n_contacts}, "train": {"n_cars": args.n_cars},
+    reach = {"compliance_reach": args.compliance_reach}
+    options = {"track": {"n_contacts": args.n_contacts, **reach}, "train": {"n_cars": args.n_cars, **reach},
                "moving-loads": {"n_loads": args.n_loads}}
-    options["track-contact"] = options["track"]
+    options["track-contact"] = {"n_contacts": args.n_contacts}
     names = args.names or [name for name in (NATIVE if args.native else SHIPPED) if name != "track-contact"]
     builder = build_native_fmu if args.native else build_fmu
     if args.contact:  # vtim build track --contact hertz
@@ -201,7 +205,7 @@ def _build(args) -> int:
     unknown = [name for name in names if name not in known]
     if unknown:
         raise BuildError(f"unknown FMU {unknown[0]!r}; the {kind} FMUs are {', '.join(known)}")
-    for option in ("n_contacts", "n_cars", "n_loads"):
+    for option in ("n_contacts", "n_cars", "n_loads", "compliance_reach"):
         owners = [name for name in names if option in SHIPPED[name].options]
         if getattr(args, option) is not None and not owners:
             flag = "--" + option.replace("_", "-")
