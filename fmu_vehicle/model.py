@@ -44,6 +44,35 @@ def compiled_affine():
     return _kernels.affine if _kernels is not None and os.environ.get("VTIM_KERNELS") != "numpy" else None
 
 
+NEGLIGIBLE = 1e-20
+"""An operator entry below this part of its row's largest magnitude is dropped (set to zero):
+far below a sum's round-off (1.1e-16), as the track's K_eff⁻¹ rows (fmu_track/kernels.py
+numerical_support). A train's cars interact only through couplers, so its operators' rows
+decay from car to car; without couplers they are zero beyond a car exactly."""
+
+
+def row_ranges(M: np.ndarray, segments: int = 1) -> np.ndarray:
+    """[first, last + 1) of each row's non-zero entries in each of ``segments`` equal blocks of
+    columns (rows × segments × 2, intp, columns of M; an empty range where a block is zero):
+    what affine.h ``affine_c`` sums over. A state Y = [u; v; a] has 3 blocks."""
+    width = M.shape[1] // segments
+    out = np.zeros((M.shape[0], segments, 2), dtype=np.intp)
+    for g in range(segments):
+        nonzero = M[:, g * width:(g + 1) * width] != 0.0
+        any_ = nonzero.any(axis=1)
+        out[:, g, 0] = np.where(any_, g * width + np.argmax(nonzero, axis=1), g * width)
+        out[:, g, 1] = np.where(any_, (g + 1) * width - np.argmax(nonzero[:, ::-1], axis=1), g * width)
+    return np.ascontiguousarray(out)
+
+
+def negligible_dropped(M: np.ndarray) -> np.ndarray:
+    """``M`` with the entries below :data:`NEGLIGIBLE` of their row's largest magnitude set to zero."""
+    M = np.array(M, dtype=float)
+    peak = np.max(np.abs(M), axis=1, keepdims=True)
+    M[np.abs(M) <= NEGLIGIBLE * peak] = 0.0
+    return M
+
+
 @runtime_checkable
 class VehicleModel(Protocol):
     """The step protocol shared by every vehicle model (see the module docstring).
@@ -154,10 +183,11 @@ class LinearVehicle:
     Y or known beforehand, so outputs(F) = base + (Q D) F with a selection matrix Q.
     """
 
-    def __init__(self, M, C, K, S, static_loads, offsets, motion: Motion, named_dofs):
+    def __init__(self, M, C, K, S, static_loads, offsets, motion: Motion, named_dofs, reach: int | None = None):
         self._newmark = Newmark(M, C, K)
         self.S = np.ascontiguousarray(S, dtype=float)
         self.n_wheelsets, self.n_dof = self.S.shape
+        self.reach = self.n_wheelsets - 1 if reach is None else min(int(reach), self.n_wheelsets - 1)
         self._no_offset = np.zeros(self.n_wheelsets)
         self.static_loads = np.asarray(static_loads, dtype=float)
         self.offsets = np.asarray(offsets, dtype=float)
@@ -169,6 +199,7 @@ class LinearVehicle:
         self._affine = compiled_affine()
         self._step = _kernels.vehicle_step if self._affine is not None else None  # commit_and_predict in one call
         self._force_shape = (self.n_wheelsets,)
+        self._ranges = {"Q": row_ranges(self._Q), "S": row_ranges(self.S)}  # (the step's: _operators)
         self._pending = None  # (dt, Y_free, output base vector, step operators) of a predicted step
         self._ops: dict[float, dict] = {}
 
@@ -202,8 +233,10 @@ class LinearVehicle:
         x_pos = list(range(n))
         names += [f"{w}.x" for w in wheelsets]; rows += [None] * n
         names += [f"{w}.z" for w in wheelsets]; rows += [kinds["u"] + dof for dof in ws_dofs]
-        comp_pos = list(range(len(names), len(names) + n * n))
-        names += [f"{w}.compliance[{k + 1}]" for w in wheelsets for k in range(n)]; rows += [None] * (n * n)
+        # the compliance entries |i − k| <= reach (all by default; docs/model.md "Sparse compliance")
+        self._comp_entries = [(i, k) for i in range(n) for k in range(max(0, i - self.reach), min(n, i + self.reach + 1))]
+        comp_pos = list(range(len(names), len(names) + len(self._comp_entries)))
+        names += [f"{wheelsets[i]}.compliance[{k + 1}]" for i, k in self._comp_entries]; rows += [None] * len(comp_pos)
         for suffix, kind in ((".vz", "v"), (".az", "a")):
             names += [w + suffix for w in wheelsets]; rows += [kinds[kind] + dof for dof in ws_dofs]
         load_pos = list(range(len(names), len(names) + n))
@@ -230,16 +263,20 @@ class LinearVehicle:
             if len(self._ops) >= 4:
                 self._ops.pop(next(iter(self._ops)))
             A, B = self._newmark.propagator(dt)
-            D = -B @ self.S.T
+            A, D = negligible_dropped(A), negligible_dropped(-B @ self.S.T)
             compliance = self.S @ D[: self.n_dof]
             const = self._const.copy()
-            const[self._comp_pos] = compliance.ravel()
+            const[self._comp_pos] = [compliance[i, k] for i, k in self._comp_entries]
             ops = self._ops[dt] = {name: np.ascontiguousarray(value) for name, value in (
                 ("A", A), ("b", self._plus(np.zeros(B.shape[0]), B, self._f_static)), ("D", D), ("compliance", compliance), ("const", const),
                 ("gain", self._Q @ D))}
             ops["dt"] = dt
             ops["packed"] = np.concatenate([ops[name].ravel() for name in ("A", "b", "D")]
                                            + [self._Q.ravel(), const, self._x_rate])  # (affine.h vehicle_step_c)
+            ops["ranges"] = {name: row_ranges(ops[name]) for name in ("D", "compliance", "gain")}
+            ops["ranges"]["A"] = row_ranges(ops["A"], 3)  # (columns of u, v, a)
+            ops["ranges"]["packed"] = np.concatenate([ops["ranges"][name].ravel() for name in ("A", "D")]
+                                                     + [self._ranges["Q"].ravel()])
         return ops
 
     # -- protocol -----------------------------------------------------------------------------
@@ -251,8 +288,8 @@ class LinearVehicle:
         dt = ops["dt"]
         if self._affine is not None:  # the same sums, one call each
             Y, base = np.empty(self.Y.size), np.empty(self._Q.shape[0])
-            self._affine(ops["A"], self.Y, ops["b"], 0.0, None, Y)
-            self._affine(self._Q, Y, ops["const"], self.t + dt, self._x_rate, base)
+            self._affine(ops["A"], self.Y, ops["b"], 0.0, None, Y, ops["ranges"]["A"])
+            self._affine(self._Q, Y, ops["const"], self.t + dt, self._x_rate, base, self._ranges["Q"])
         else:
             Y = ops["A"].dot(self.Y)  # (ndarray.dot: half the call cost of @ on arrays this small)
             Y += ops["b"]
@@ -269,7 +306,7 @@ class LinearVehicle:
                 and getattr(F, "dtype", None) is _FLOAT and F.shape == self._force_shape):
             _, Y1, _, ops = pending
             Y, Y1_next, base = np.empty(Y1.size), np.empty(Y1.size), np.empty(self._Q.shape[0])
-            if self._step(ops["packed"], F, Y1, t + dt, Y, Y1_next, base):
+            if self._step(ops["packed"], F, Y1, t + dt, Y, Y1_next, base, ops["ranges"]["packed"]):
                 self.Y, self.t, self._pending = Y, float(t), (dt, Y1_next, base, ops)
                 return
         self.commit(F)
@@ -286,26 +323,29 @@ class LinearVehicle:
         if self._pending is None:
             return self.Y.copy()
         _, Y, _, ops = self._pending
-        return self._plus(Y, ops["D"], F)
+        return self._plus(Y, ops["D"], F, ops["ranges"]["D"])
 
-    def _plus(self, c: np.ndarray, M: np.ndarray, x) -> np.ndarray:
-        """c + M x: one call of the compiled affine map, or numpy's product and sum."""
+    def _plus(self, c: np.ndarray, M: np.ndarray, x, ranges: np.ndarray | None = None) -> np.ndarray:
+        """c + M x: one call of the compiled affine map (over the rows' ``ranges``,
+        :func:`row_ranges`, if given), or numpy's product and sum."""
         if self._affine is None:
             return c + M.dot(np.asarray(x, dtype=float))
         out = np.empty(c.size)
         if getattr(x, "dtype", None) is not _FLOAT:  # (a float array is passed as it is, if contiguous)
             x = np.asarray(x, dtype=float)
         try:
-            self._affine(M, x, c, 0.0, None, out)
+            self._affine(M, x, c, 0.0, None, out, ranges)
         except ValueError:  # not contiguous (or not of the size: then raised again)
-            self._affine(M, np.ascontiguousarray(x), c, 0.0, None, out)
+            self._affine(M, np.ascontiguousarray(x), c, 0.0, None, out, ranges)
         return out
 
     def wheelset_z(self, F) -> np.ndarray:
         if self._pending is None:
             return self.S @ self.u
         _, Y, _, ops = self._pending
-        return self._plus(self._plus(self._no_offset, ops["compliance"], F), self.S, Y[: self.n_dof])  # S Y + C F
+        ranges = ops["ranges"]
+        return self._plus(self._plus(self._no_offset, ops["compliance"], F, ranges["compliance"]), self.S,
+                          Y[: self.n_dof], self._ranges["S"])  # S Y + C F
 
     def wheelset_vz(self, F) -> np.ndarray:
         return self.S @ self._state_at_end(F)[self.n_dof: 2 * self.n_dof]
@@ -314,7 +354,7 @@ class LinearVehicle:
         if self._pending is None:
             return self._const + self.t * self._x_rate + self._Q @ self.Y
         _, _, base, ops = self._pending
-        return self._plus(base, ops["gain"], F)
+        return self._plus(base, ops["gain"], F, ops["ranges"]["gain"])
 
     def outputs(self, F) -> dict[str, float]:
         return dict(zip(self.output_names, self.output_vector(F).tolist()))
@@ -365,21 +405,44 @@ class Car(LinearVehicle):
                          params.wheelset_offsets, motion, named)
 
 
-class Train(LinearVehicle):
-    """``n_cars`` identical cars one behind the other, **without inter-car coupling**.
+def coupler_incidence(n_cars: int, car_length: float) -> np.ndarray:
+    """Coupler elongations e = B q ((n_cars − 1) × 10 n_cars): coupler c joins car c's body at
+    its rear end (car_length/2 behind its centre: Z_c − (L/2) β_c) to car c + 1's at its front
+    end (Z_c+1 + (L/2) β_c+1); e = front of c + 1 − rear of c."""
+    half = 0.5 * car_length
+    B = np.zeros((n_cars - 1, 10 * n_cars))
+    for c in range(n_cars - 1):
+        B[c, 10 * c: 10 * c + 2] = (-1.0, half)
+        B[c, 10 * (c + 1): 10 * (c + 1) + 2] = (1.0, half)
+    return B
 
-    The cars do not interact (no couplers, no shared bogies): M, C, K are block-diagonal with
-    one 10-DOF car block per car, DOFs car by car. Wheelsets are numbered from the front over
-    the whole train (4 per car), bogies likewise (2 per car); car c's centre is at
-    x_centre_1 − (c − 1)·car_length. Outputs: ``carbody[c].z/.az/.pitch``, ``bogie[j].z/.az``,
-    and ``carbody.z/.az/.pitch`` of the leading car.
+
+def train_matrices(params: TrainParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M, C, K (10 n_cars square) of a train: one car block per car (its own parameters), DOFs
+    car by car, plus the couplers' Bᵀ k B and Bᵀ c B (:func:`coupler_incidence`)."""
+    M, C, K = (block_diag(*blocks) for blocks in zip(*(car_matrices(car) for car in params.each_car)))
+    if params.n_cars > 1 and (params.coupler_k > 0.0 or params.coupler_c > 0.0):
+        B = coupler_incidence(params.n_cars, params.car_length)
+        K, C = K + params.coupler_k * B.T @ B, C + params.coupler_c * B.T @ B
+    return M, C, K
+
+
+class Train(LinearVehicle):
+    """``n_cars`` cars one behind the other, each with its own parameters, joined by vertical
+    couplers or not (:func:`train_matrices`; with coupler_k = coupler_c = 0 the cars do not
+    interact and M, C, K are block-diagonal).
+
+    Wheelsets are numbered from the front over the whole train (4 per car), bogies likewise (2
+    per car); car c's centre is at x_centre_1 − (c − 1)·car_length. Outputs:
+    ``carbody[c].z/.az/.pitch``, ``bogie[j].z/.az``, and ``carbody.z/.az/.pitch`` of the
+    leading car. ``reach``: the compliance outputs exposed (:class:`LinearVehicle`; 3, as the
+    train FMU: one car's wheelsets; None: all).
     """
 
-    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion()):
+    def __init__(self, params: TrainParams = TrainParams(), motion: Motion = Motion(), reach: int | None = 3):
         self.params = params
         n = params.n_cars
-        M1, C1, K1 = car_matrices(params.car)
-        M, C, K = (block_diag(*[m] * n) for m in (M1, C1, K1))
+        M, C, K = train_matrices(params)
         S = np.eye(10 * n)[[10 * c + d for c in range(n) for d in CAR_WHEELSET_DOFS]]
         named = [("carbody.z", "u", 0), ("carbody.az", "a", 0), ("carbody.pitch", "u", 1)]
         for c in range(n):
@@ -389,8 +452,8 @@ class Train(LinearVehicle):
             for j, dof in ((1, 2), (2, 4)):
                 b = 2 * c + j
                 named += [(f"bogie[{b}].z", "u", 10 * c + dof), (f"bogie[{b}].az", "a", 10 * c + dof)]
-        super().__init__(M, C, K, S, np.full(4 * n, params.car.static_wheelset_load),
-                         params.wheelset_offsets, motion, named)
+        loads = [car.static_wheelset_load for car in params.each_car for _ in CAR_WHEELSET_DOFS]
+        super().__init__(M, C, K, S, loads, params.wheelset_offsets, motion, named, reach)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -405,7 +468,9 @@ class MovingLoads:
     contact then settles where F_i ≈ P_i while z follows the rail: a rail offset Δ changes the
     force by only Δ·k_H/(1 + k_H c_soft) ≈ Δ/c_soft (≈ 1 N per mm for the default), and that
     residual is removed at the next step. Static start: z = 0. ``vz`` is the finite difference
-    (z(F) − z_prev)/dt. Outputs: ``wheelset[i].x/.z/.vz/.static_load/.compliance[k]``.
+    (z(F) − z_prev)/dt. Outputs: ``wheelset[i].x/.z/.vz/.static_load`` and the diagonal
+    ``wheelset[i].compliance[i]`` (the others are zero and absent: docs/model.md "Sparse
+    compliance").
     """
 
     def __init__(self, params: MovingLoadParams = MovingLoadParams(), motion: Motion = Motion()):
@@ -415,20 +480,19 @@ class MovingLoads:
         self.offsets = np.array(params.offsets)
         self.speed, self.x_start = motion.speed, motion.x_start
         self._c = params.c_soft
+        self.reach = 0  # the compliance is diagonal: only wheelset[i].compliance[i] is exposed
         names = []
         for i in range(n):
             w = f"wheelset[{i + 1}]"
-            names += [f"{w}.x", f"{w}.z", f"{w}.vz", f"{w}.static_load"]
-            names += [f"{w}.compliance[{k + 1}]" for k in range(n)]
+            names += [f"{w}.x", f"{w}.z", f"{w}.vz", f"{w}.static_load", f"{w}.compliance[{i + 1}]"]
         self.output_names = names
-        stride = 4 + n
+        stride = 5
         self._pos = {key: np.arange(n) * stride + j for j, key in enumerate(("x", "z", "vz", "load"))}
-        self._comp_pos = (np.arange(n)[:, None] * stride + 4 + np.arange(n)[None, :]).ravel()
+        self._comp_pos = np.arange(n) * stride + 4
         self.t = 0.0
         self.z = np.zeros(n)
         self.vz = np.zeros(n)
         self._dt = None  # step size of the pending prediction
-        self._gain = np.zeros((len(names), n))
 
     def wheelset_x(self, t: float) -> np.ndarray:
         return self.x_start - self.offsets + self.speed * t
@@ -437,9 +501,6 @@ class MovingLoads:
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"step size dt = {dt!r} s is not allowed; it must be finite and > 0")
         self._dt = dt
-        self._gain[:] = 0.0
-        self._gain[self._pos["z"], np.arange(self.n_wheelsets)] = -self._c
-        self._gain[self._pos["vz"], np.arange(self.n_wheelsets)] = -self._c / dt
 
     @property
     def compliance(self) -> np.ndarray:
@@ -461,7 +522,7 @@ class MovingLoads:
         t = self.t if self._dt is None else self.t + self._dt
         out[self._pos["x"]] = self.wheelset_x(t)
         out[self._pos["load"]] = self.static_loads
-        out[self._comp_pos] = self.compliance.ravel()
+        out[self._comp_pos] = 0.0 if self._dt is None else -self._c
         out[self._pos["z"]] = self.wheelset_z(F)
         out[self._pos["vz"]] = self.wheelset_vz(F)
         return out

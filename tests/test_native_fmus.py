@@ -345,12 +345,20 @@ def test_vtim_run_all_native_equals_python(default_runs):
         assert _close(ours[name], python[name], 1e-12), name
 
 
-@pytest.mark.parametrize("vehicle, contacts", [("train", 12), ("moving-loads", 4)])
-def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts, tmp_path):
-    """The train of 3 cars and the moving loads, native, on the pythonfmu track: as the car,
-    over 300 steps."""
+MIXED_TRAIN = ('[vehicle.parameters]\ncoupler_k = 2.0e5\ncoupler_c = 2.0e4\n"car[2].M_c" = 36000.0\n'
+               '"car[2].M_t" = 4800.0\n"car[2].J_t" = 4.2e3\n"car[2].k_p" = 2.8e6\n"car[3].c_s" = 1.2e5\n')
+"""A train of three different cars (a motor car between trailers) joined by couplers (docs/trains.md)."""
+
+
+@pytest.mark.parametrize("vehicle, contacts, parameters", [("train", 12, ""), ("train", 12, MIXED_TRAIN),
+                                                           ("moving-loads", 4, "")],
+                         ids=["train", "mixed-coupled-train", "moving-loads"])
+def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts, parameters, tmp_path):
+    """The train of 3 cars (identical and uncoupled; different cars with couplers, banded
+    compliance of reach 3) and the moving loads (diagonal compliance), native, on the pythonfmu
+    track: as the car, over 300 steps."""
     track = ensure_built("track", n_contacts=contacts)
-    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n[track]\nfmu = "{track}"\n'
+    (tmp_path / "s.toml").write_text(f'[vehicle]\nmodel = "{vehicle}"\n{parameters}[track]\nfmu = "{track}"\n'
                                      f'[run]\ndistance_m = {300 * DT * 350 / 3.6!r}\n[output]\nplots = false\n')
     results = {}
     for kind in ("python", "native"):
@@ -359,6 +367,59 @@ def test_vtim_run_native_equals_python_for_the_other_vehicles(vehicle, contacts,
         results[kind] = _datasets(tmp_path / kind)
     for name in results["python"]:
         assert _close(results["native"][name], results["python"][name], 1e-12), name
+    if parameters:  # (the cars' own parameters and the couplers act: the comparison means something)
+        (tmp_path / "plain.toml").write_text((tmp_path / "s.toml").read_text().replace(parameters, ""))
+        done = _vtim("run", "plain.toml", "--fmus", "native", "--no-progress", "--out", "plain", cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        plain = _datasets(tmp_path / "plain")
+        assert not _close(results["native"]["force"], plain["force"], 1e-6)
+
+
+_TWINS = """
+import os, sys
+import numpy as np
+from orchestrator.fmus.build import ensure_built
+from orchestrator.fmus.instance import FmuInstance
+from orchestrator.fmus.native_build import ensure_built_native
+options, parameters = dict(n_cars=3, compliance_reach=int(sys.argv[2])), eval(sys.argv[3])
+runs = []
+for path in (ensure_built("train", **options), ensure_built_native("train", **options)):
+    with FmuInstance(path, "train") as inst:
+        outputs = [v.name for v in inst.model_description.modelVariables if v.causality == "output"]
+        inst.initialize(**parameters)
+        inst.exit_initialization()
+        write, read = inst.real_setter([f"wheelset[{i}].force" for i in range(1, 13)]), inst.real_getter(outputs)
+        rows = [read()]
+        for k in range(300):
+            assert inst.do_step(k * 1e-4, 1e-4)
+            write(1.1e5 * (1 + 0.1 * np.sin(0.05 * k + np.arange(12))))
+            rows.append(read())
+        runs.append(np.array(rows))
+np.save(sys.argv[1], np.array(runs))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+@pytest.mark.parametrize("reach", [3, 1])
+def test_native_train_of_different_coupled_cars_equals_its_twin_output_by_output(reach, tmp_path):
+    """The native train and the pythonfmu train (3 cars, car 2 a heavier motor car, car 3 with
+    stiffer secondary damping, couplers; compliance_reach 3 and 1): every output (wheelset z,
+    vz, az, static loads, the banded compliance, car bodies, bogies) at the start and over 300
+    steps with forces varying per wheelset within 1e-12 of the output's peak (in a subprocess:
+    the pythonfmu FMU runs numpy)."""
+    parameters = {"coupler_k": 2.0e5, "coupler_c": 2.0e4, "car[2].M_c": 36000.0, "car[2].M_t": 4800.0,
+                  "car[2].J_t": 4.2e3, "car[2].k_p": 2.8e6, "car[3].c_s": 1.2e5}
+    done = subprocess.run([sys.executable, "-c", _TWINS, str(tmp_path / "runs.npy"), str(reach), repr(parameters)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    python, ours = np.load(tmp_path / "runs.npy")
+    band = 12 * (2 * reach + 1) - reach * (reach + 1)  # compliance entries |i - k| <= reach
+    assert python.shape[1] == 24 + band + 36 + 24  # x, z, the band, vz, az, static loads, car bodies and bogies
+    peak = np.maximum(np.max(np.abs(python), axis=0), 1e-300)
+    assert np.max(np.abs(ours - python) / peak) <= 1e-12
+    static = python[0, 48 + band:60 + band]  # (the comparison means something: car 2's own masses act, and it moves)
+    assert static[4] > static[0] == static[8] and np.ptp(python[:, 12:24]) > 1e-6
 
 
 def test_native_track_state_round_trips_bit_for_bit(native):
@@ -428,7 +489,7 @@ def test_exported_native_system_runs_in_libcosim_as_the_pythonfmu_one(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["run", "s.toml"], 'vtim: error: run.fmus = "java" is not allowed: choose one of python, native'),
     (["build", "--native", "tram", "--dest", "out"],
-     "vtim: error: unknown FMU 'tram'; the shipped FMUs are track, track-contact, car, train, moving-loads"),
+     "vtim: error: unknown FMU 'tram'; the native FMUs are track, track-contact, car, train, moving-loads"),
 ])
 def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
     """A kind that does not exist, or a native FMU that does not exist: exit 2, one line,

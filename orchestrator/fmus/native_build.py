@@ -77,10 +77,10 @@ def _package_dir(package: str) -> Path:
 
 
 NATIVE: dict[str, NativeModel] = {
-    "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS"}),
+    "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS", "compliance_reach": "COMPLIANCE_REACH"}),
     "track-contact": NativeModel("fmu_track", "native/track_contact", {"n_contacts": "N_CONTACTS"}),
     "car": NativeModel("fmu_vehicle", "native/car", {}),
-    "train": NativeModel("fmu_vehicle", "native/train", {"n_cars": "N_CARS"}),
+    "train": NativeModel("fmu_vehicle", "native/train", {"n_cars": "N_CARS", "compliance_reach": "COMPLIANCE_REACH"}),
     "moving-loads": NativeModel("fmu_vehicle", "native/moving_loads", {"n_loads": "N_LOADS"}),
 }
 """The shipped FMUs with a native build. The track's and the track with contact's are part B's C
@@ -378,6 +378,7 @@ def build_native_fmu(name: str, dest_dir: str | Path, fmi: int = 2, **options: i
 
 def ensure_built_native(name: str, fmi: int = 2, **options: int) -> Path:
     """A built native FMU for ``name`` and FMI ``fmi``, rebuilt only when its sources changed."""
+    _check_name(name)  # (a name without a native build says so, before its options are looked at)
     options = _check_options(name, options)
     tag = "native" if _check_fmi(fmi) == 2 else f"native-fmi{fmi}"
     fmu = cache_dir() / f"{name}-{tag}-{native_digest(name, options, fmi)}" / f"{name}.fmu"
