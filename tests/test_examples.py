@@ -21,7 +21,8 @@ SHORT = {"train.toml": ["run.distance_m=15"], "moving-loads.toml": ["run.distanc
 
 
 def test_every_example_is_covered():
-    assert {p.name for p in EXAMPLES.glob("*.toml")} == set(SHORT) | {"slab-joint-study.toml"}
+    assert {p.name for p in EXAMPLES.glob("*.toml")} == set(SHORT) | {"slab-joint-study.toml",
+                                                                      "train-set-8-cars.toml"}  # (tests/test_trains.py)
 
 
 @pytest.mark.parametrize("name", sorted(SHORT))

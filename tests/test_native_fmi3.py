@@ -313,11 +313,16 @@ def test_fmi_version_other_than_2_or_3_is_refused():
 
 def test_train_keeps_its_lead_car_names_beside_the_per_car_ones():
     """Where a plain name is taken (the train's carbody.z, the lead car's), the per-car outputs
-    stay scalars with their FMI 2.0 names; the wheelsets of all cars are one array of 12."""
+    stay scalars with their FMI 2.0 names; the wheelsets of all cars are one array of 12; the
+    banded compliance (|i - k| <= compliance_reach, no rectangle) stays scalars, and no part of
+    it is taken for an array (its last rows alone would be a rectangle)."""
     train = read_model_description(str(native_build.ensure_built_native("train", fmi=3)))
     by_name = {v.name: v for v in train.modelVariables}
     assert not by_name["carbody.z"].dimensions and "carbody[3].z" in by_name
-    assert [d.start for d in by_name["wheelset.compliance"].dimensions] == [12, 12]
+    assert [d.start for d in by_name["wheelset.x"].dimensions] == [12]
+    assert "wheelset.compliance" not in by_name
+    band = {(i, k) for i in range(1, 13) for k in range(1, 13) if abs(i - k) <= 3}
+    assert {(i, k) for i, k in band if f"wheelset[{i}].compliance[{k}]" in by_name} == band
 
 
 def test_vtim_build_native_fmi3_and_its_bad_input(tmp_path):

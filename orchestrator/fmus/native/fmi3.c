@@ -85,9 +85,12 @@ static int group(Table *t, int from, const char *base, int n_index, int used[], 
     int lo[2] = {1 << 30, 1 << 30}, hi[2] = {-1, -1}, members = 0;
     char other[48];
     int index[2];
-    for (int s = from; s < t->n_scalars; ++s) {
-        if (used[s] || split_name(t->scalars[s].name, other, index) != n_index || strcmp(other, base) != 0)
+    for (int s = 0; s < t->n_scalars; ++s) {
+        if (split_name(t->scalars[s].name, other, index) != n_index || strcmp(other, base) != 0)
             continue;
+        if (used[s]) /* a scalar of `base` placed already: its rest is no array either (the last rows of
+                      * a banded matrix alone would be a rectangle) */
+            return 0;
         if (t->scalars[s].type != a.type || t->scalars[s].causality != a.causality)
             return 0;
         for (int d = 0; d < n_index; ++d) {
@@ -105,7 +108,7 @@ static int group(Table *t, int from, const char *base, int n_index, int used[], 
     a.first = *next;
     for (int k = 0; k < members; ++k)
         t->element[a.first + k] = -1;
-    for (int s = from; s < t->n_scalars; ++s) {
+    for (int s = 0; s < t->n_scalars; ++s) {
         if (used[s] || split_name(t->scalars[s].name, other, index) != n_index || strcmp(other, base) != 0)
             continue;
         int at = index[0] - lo[0];
