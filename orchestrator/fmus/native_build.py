@@ -8,7 +8,7 @@ the Python extensions (``sysconfig``'s ``CC``), against the FMI headers fmpy shi
 ``binaries/<platform>/<modelIdentifier>.so``, nothing else: no Python file, no libpython. Where
 mingw-w64 is installed it also holds the Windows x86-64 DLL from the same sources (:data:`CROSS`).
 The FMI 3.0 description is generated from the twin's variables as fmi3.c groups them into
-arrays (:func:`variable3_table`), with the units of :mod:`.native_units`.
+arrays (:func:`variable3_table`), with the units and descriptions of the pythonfmu twin (:mod:`.build`).
 
 Its ``modelDescription.xml`` is the pythonfmu twin's (:func:`orchestrator.fmus.build.ensure_built`)
 with the native identity: the same names, causalities, variabilities, start values, units and
@@ -37,8 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import BuildError
-from .build import SHIPPED, _check_options, cache_dir, cached, ensure_built, source_digest
-from .native_units import BASE_UNITS, unit_and_description
+from .build import BASE_UNITS, SHIPPED, _check_options, cache_dir, cached, ensure_built, source_digest
 
 FRAMEWORK = Path(__file__).resolve().parent / "native"
 """The FMI layer: ``fmi2.c`` over the model interface ``model.h``."""
@@ -128,6 +127,7 @@ def native_digest(name: str, options: dict[str, int], fmi: int = 2) -> str:
     version, the compilers and the pythonfmu twin (whose description it carries)."""
     digest = hashlib.sha256(repr((name, sorted(options.items()), compiler(), FLAGS, sorted(cross_compilers()),
                                   source_digest(name, options)) + ((fmi,) if fmi != 2 else ())).encode())
+    digest.update(Path(__file__).read_bytes())  # (this module writes the model descriptions)
     for path in _check_name(name).sources():
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
@@ -282,8 +282,7 @@ def _model_description3(twin_root: ET.Element, name: str, guid: str, native: lis
         attrib = {"name": var.name, "valueReference": str(vr), "causality": var.causality}
         variability = first.get("variability") or ("continuous" if var.type == "Real" else "discrete")
         attrib["variability"] = "discrete" if variability == "continuous" and var.type != "Real" else variability
-        unit, description = unit_and_description(var.name)
-        description = description or first.get("description", "")
+        unit, description = typed.get("unit", ""), first.get("description", "")  # the twin's (build.py)
         if var.dims:
             description += " (array: index " + ", ".join(f"{o} .. {o + d - 1}" for o, d in zip(var.origin, var.dims)) \
                 + " of the FMI 2.0 names)"
@@ -313,7 +312,8 @@ def _model_description3(twin_root: ET.Element, name: str, guid: str, native: lis
                                          "variability": "continuous", "unit": "s",
                                          "description": "simulation time (not settable nor readable)"})
     for unit in sorted(units):
-        ET.SubElement(ET.SubElement(unit_definitions, "Unit", {"name": unit}), "BaseUnit", BASE_UNITS[unit])
+        ET.SubElement(ET.SubElement(unit_definitions, "Unit", {"name": unit}), "BaseUnit",
+                      {k: str(v) for k, v in BASE_UNITS[unit].items()})
     structure = ET.SubElement(root, "ModelStructure")
     for vr in outputs:
         ET.SubElement(structure, "Output", {"valueReference": str(vr)})
