@@ -23,6 +23,7 @@ import h5py
 import numpy as np
 import pytest
 
+from fmpy_master import run_master
 from test_libcosim import FORCES, libcosim, vtim
 
 pytest.importorskip("libcosimpy")
@@ -103,71 +104,12 @@ def test_libcosim_runs_the_exported_ssp_within_0_01_percent_of_vtim_run(exported
 
 
 # -- sequential (Gauss-Seidel) masters: the track with contact told the master's order ------------------
-_SEQUENTIAL = r"""
-import json, os, sys
-import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-
-folder, order, steps, dt = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
-
-def load(name):
-    path = os.path.join(folder, name)
-    md = read_model_description(path, validate=False)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName=name.split("-")[0])
-    fmu.instantiate(loggingOn=True)
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    return fmu, {v.name: v for v in md.modelVariables}
-
-vehicle, vv = load("vehicle-car.fmu")
-track, tv = load("track-contact.fmu")
-track.setString([tv["master_order"].valueReference], [order])
-signals = [n for n, v in vv.items() if v.causality == "output" and n in tv and tv[n].causality == "input"]
-out_v = [vv[n].valueReference for n in signals]
-in_t = [tv[n].valueReference for n in signals]
-forces = [n for n, v in tv.items() if v.causality == "output" and n.endswith(".force")]
-out_t = [tv[n].valueReference for n in forces]
-in_v = [vv[n].valueReference for n in forces]
-
-def vehicle_to_track():
-    track.setReal(in_t, vehicle.getReal(out_v))
-
-def track_to_vehicle():
-    vehicle.setReal(in_v, track.getReal(out_t))
-
-vehicle.exitInitializationMode()
-vehicle_to_track()  # the static start
-track.exitInitializationMode()
-track_to_vehicle()
-F = []
-for k in range(steps):
-    t = k * dt
-    if order == "vehicle-first":
-        vehicle.doStep(t, dt); vehicle_to_track(); track.doStep(t, dt); track_to_vehicle()
-    else:
-        track.doStep(t, dt); track_to_vehicle(); vehicle.doStep(t, dt); vehicle_to_track()
-    F.append(track.getReal(out_t))
-print(json.dumps({"t": [(k + 1) * dt for k in range(steps)], **{n: [row[j] for row in F] for j, n in enumerate(forces)}}))
-sys.stdout.flush()
-os._exit(0)
-"""
-
-
 @pytest.fixture(scope="module")
 def osp(exported):
     folder, _ = exported
     done = vtim("export", "osp", "s.toml", "--dest", "osp", cwd=folder)
     assert done.returncode == 0, done.stderr[-2000:]
     return folder / "osp"
-
-
-def sequential(osp: Path, order: str) -> dict:
-    done = subprocess.run([sys.executable, "-c", _SEQUENTIAL, str(osp), order, str(STEPS), "1e-4"],
-                          capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return {k: np.array(v) for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}
 
 
 @pytest.mark.parametrize("order", ["vehicle-first", "track-first"])
@@ -177,7 +119,7 @@ def test_a_sequential_master_runs_within_0_05_percent_when_the_track_knows_the_o
     track outputs each force a step late, so that the vehicle commits its step with the force at
     its end; the track predicts the wheel as under a parallel master."""
     _, reference = exported
-    result = sequential(osp, order)
+    result = run_master(osp, order, STEPS, 1e-4)
     if order == "track-first":  # its forces at t + Δt come out after the next step (the vehicle's are then right)
         result = {key: values[1:] if key != "t" else values[:-1] for key, values in result.items()}
         reference = tuple(values[:-1] for values in reference)

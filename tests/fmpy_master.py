@@ -1,0 +1,78 @@
+"""A plain fixed-step master on fmpy for an exported OSP folder (vehicle + track with contact),
+run in a child process that leaves with ``os._exit`` (pythonfmu FMUs can abort a normal exit).
+
+``order``: ``parallel`` (both FMUs step from the same communication point, then exchange their
+outputs: libcosim's way), ``vehicle-first`` or ``track-first`` (sequential, Gauss-Seidel). For a
+sequential order the track FMU's ``master_order`` is set to it (the native twin has none).
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ORDERS = ("parallel", "vehicle-first", "track-first")
+
+_SCRIPT = r"""
+import json, os, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+folder, order, steps, dt = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+
+def load(name):
+    path = os.path.join(folder, name)
+    md = read_model_description(path, validate=False)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name.split("-")[0])
+    fmu.instantiate(loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    return fmu, {v.name: v for v in md.modelVariables}
+
+vehicle, vv = load("vehicle-car.fmu")
+track, tv = load("track-contact.fmu")
+if order != "parallel":
+    track.setString([tv["master_order"].valueReference], [order])
+signals = [n for n, v in vv.items() if v.causality == "output" and n in tv and tv[n].causality == "input"]
+out_v = [vv[n].valueReference for n in signals]
+in_t = [tv[n].valueReference for n in signals]
+forces = [n for n, v in tv.items() if v.causality == "output" and n.endswith(".force")]
+out_t = [tv[n].valueReference for n in forces]
+in_v = [vv[n].valueReference for n in forces]
+
+def vehicle_to_track():
+    track.setReal(in_t, vehicle.getReal(out_v))
+
+def track_to_vehicle():
+    vehicle.setReal(in_v, track.getReal(out_t))
+
+vehicle.exitInitializationMode()
+vehicle_to_track()  # the static start
+track.exitInitializationMode()
+track_to_vehicle()
+F = []
+for k in range(steps):
+    t = k * dt
+    if order == "vehicle-first":
+        vehicle.doStep(t, dt); vehicle_to_track(); track.doStep(t, dt); track_to_vehicle()
+    elif order == "track-first":
+        track.doStep(t, dt); track_to_vehicle(); vehicle.doStep(t, dt); vehicle_to_track()
+    else:  # parallel: both from the values of the last communication point, then exchange
+        vehicle.doStep(t, dt); track.doStep(t, dt); vehicle_to_track(); track_to_vehicle()
+    F.append(track.getReal(out_t))
+print(json.dumps({"t": [(k + 1) * dt for k in range(steps)], **{n: [row[j] for row in F] for j, n in enumerate(forces)}}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def run_master(osp: Path, order: str, steps: int, dt: float) -> dict:
+    """{"t": end of each step (s), "wheelset[i].force": the track's force output after it (N)}."""
+    done = subprocess.run([sys.executable, "-c", _SCRIPT, str(osp), order, str(steps), repr(dt)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return {k: np.array(v) for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}
