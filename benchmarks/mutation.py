@@ -180,9 +180,8 @@ FAULTS += [
           '_COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")',
           '_COUPLER_FIELDS = ("force", "offset", "total_iterations", "t_end")', (RESUME,)),
     Fault("resume: no throwaway step before the state is restored", "orchestrator/results/checkpoint.py",
-          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state", (RESUME,),
-          reason="a finding: the resumed runs stay bit for bit without the throwaway step, so either it is "
-                 "no longer needed or the resume tests do not reach the case it is for (not decided)"),
+          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state",
+          (RESUME, "-k", "equilibrium")),
     # -- irregularity blocks, reconstruction, statistics
     Fault("rail blocks: every block's noise one sample later (the whole rail moved by dx)",
           "orchestrator/excitation/blocks.py",

@@ -90,3 +90,65 @@ def test_checkpoint_encoding_round_trips_exactly_and_loads_no_pickle():
         checkpoint.encode({"f": print})
     with pytest.raises(ValueError):
         checkpoint.decode(pickle.dumps({"next_step": 7}))
+
+
+_RESTORE = r"""
+import json, os, sys
+import numpy as np
+from orchestrator.coupling.driver import Coupler, open_pair
+from orchestrator.results import checkpoint
+from orchestrator.run import _monolithic_cores, resolve_fmu, track_options
+from orchestrator.scenario import from_dict, make_irregularity
+
+coupling, first, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+scenario = from_dict({"track": {"parameters": {"rho_infinity": 1.0}}, "run": {"coupling": coupling}})
+rail = make_irregularity(scenario, behind_m=30.0)
+vehicle_fmu = track_fmu = None
+if coupling != "monolithic":
+    vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
+    track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus)
+
+def coupler():
+    if coupling == "monolithic":
+        return Coupler(coupling, scenario.hertz(), rail, scenario.dt_s, cores=_monolithic_cores(scenario)[0])
+    pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m, scheme=coupling,
+                     vehicle_parameters=scenario.vehicle_parameters, track_parameters=scenario.track_parameters)
+    return Coupler(coupling, scenario.hertz(), rail, scenario.dt_s, pair=pair)
+
+def steps(c, k, n):
+    rows = []
+    c.advance(k, n, np.ones(n, dtype=bool), lambda data: rows.append(np.concatenate([data.force, data.rail_z, data.wheel_z])))
+    return np.array(rows)
+
+whole = coupler()
+steps(whole, 0, first)
+saved = checkpoint.decode(checkpoint.encode(checkpoint.coupler_state(whole)))  # through the file format
+equilibrium = saved["scheme"]["models"][1]["load_response"] is not None if coupling == "monolithic" else None
+expected = steps(whole, first, count)
+resumed = coupler()
+checkpoint.restore_coupler(resumed, saved)
+got = steps(resumed, first, count)
+print(json.dumps({"equal": bool(np.array_equal(expected, got)), "difference": float(np.abs(expected - got).max()),
+                  "equilibrium": equilibrium}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+@pytest.mark.parametrize("coupling", ["monolithic", "feedthrough"])
+def test_restored_state_steps_bit_for_bit_from_an_equilibrium_step_of_a_newmark_track(coupling, build):
+    """The throwaway step of ``checkpoint.restore_coupler``: a Newmark track (rho_infinity = 1)
+    steps from equilibrium with K_eff⁻¹·f of its committed forces kept from the last step; a
+    model that has not stepped yet has no stepper to keep it for, so a state restored into it
+    would make the next step a full one (the same up to round-off, not bit for bit). Saved after
+    step 500 (a step from equilibrium: no window shift, not a 1000th full step), through the
+    checkpoint's file format, restored into a fresh coupler and stepped 300 more: forces, rail
+    and wheel heights equal the uninterrupted coupler's bit for bit. (The default
+    generalised-alpha track takes no such shortcut; the killed-run test above covers it.)"""
+    build("car"), build("track")
+    done = subprocess.run([sys.executable, "-c", _RESTORE, coupling, "500", "300"], capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["equilibrium"] in (True, None)  # the case the throwaway step is for (monolithic: checked)
+    assert result["equal"], f"max difference {result['difference']:.3g}"

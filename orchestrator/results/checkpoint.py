@@ -149,9 +149,12 @@ def coupler_state(coupler) -> dict:
 
 
 def restore_coupler(coupler, state: dict) -> None:
-    """Put a freshly started coupler into a checkpoint's state. One throwaway step first: the
-    models keep what a step with the same Δt reuses (the track's K_eff⁻¹·f) only once they
-    have stepped, so a restored state then steps bit for bit as the original did."""
+    """Put a freshly started coupler into a checkpoint's state. One throwaway step first: a
+    Newmark track (``rho_infinity`` = 1) steps from equilibrium with K_eff⁻¹·f of its committed
+    forces kept from its last step, and ``SlabTrack.set_state`` keeps that only for the step
+    size of a stepper the model has, which a model that has not stepped lacks; without the
+    step the first resumed step would be a full one, equal only to round-off
+    (tests/test_resume.py, ``..._from_an_equilibrium_step_of_a_newmark_track``)."""
     coupler.step(0, record=False)
     for name, value in state["fields"].items():
         setattr(coupler, name, _copy(value))
