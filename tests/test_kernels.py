@@ -276,6 +276,34 @@ def test_compiled_contact_step_is_the_gap_and_the_solve_in_numpy():
 
 
 @needs_compiled
+def test_compiled_contact_step_on_banded_compliances_is_the_dense_one():
+    """contact_step with banded compliances (a train's wheelsets, n × (2b + 1), the band LU of
+    contact_core.h) against the same step on the dense matrices that band fills
+    (dense_from_band): the same gap, the same extrapolated start max(2 F − F_before, 0), so the
+    same iterations and forces to round-off (1e-12 of the force; elimination orders differ)."""
+    from fmu_track.contact import Hertz, contact_step, contact_work, dense_from_band
+
+    hertz = Hertz()
+    rng = np.random.default_rng(7)
+    n, b = 8, 1
+    rail_band = np.zeros((n, 2 * b + 1))
+    rail_band[:, b] = rng.uniform(1.5e-9, 2.5e-9, n)
+    rail_band[1:, 0] = rail_band[:-1, 2] = rng.uniform(1e-10, 3e-10, n - 1)  # symmetric
+    wheel_band = np.zeros((n, 2 * b + 1))
+    wheel_band[:, b] = -rng.uniform(1e-9, 2e-9, n)
+    force, before = np.full(n, 1.1e5) + rng.uniform(-1e4, 1e4, n), np.full(n, 1.1e5)
+    before[5] = 3e5  # (a negative extrapolated start: clipped to 0)
+    wheel_z, rail_z, r = (rng.uniform(-1e-3, 1e-3, n) for _ in range(3))
+    offset = hertz.compression(force) + rail_z + r - wheel_z + rng.uniform(-2e-5, 2e-5, n)
+    args = (wheel_z, offset, rail_z, r)
+    F, iterations = contact_step(hertz, *args, wheel_band, rail_band, force, before, 1e-9, 30, contact_work(n))
+    ref, ref_iterations = contact_step(hertz, *args, dense_from_band(wheel_band), dense_from_band(rail_band), force,
+                                       before, 1e-9, 30, contact_work(n))
+    np.testing.assert_allclose(F, ref, rtol=1e-12, atol=0)
+    assert iterations == ref_iterations and F.min() > 0
+
+
+@needs_compiled
 def test_kernels_refuse_arrays_that_do_not_fit():
     """A mis-sized or non-contiguous array is a ValueError, never a read past the end."""
     from fmu_track import _kernels as lib
