@@ -28,3 +28,21 @@ def versions() -> dict:
         except PackageNotFoundError:
             found[name] = None
     return found
+
+
+def machine() -> dict:
+    """What the machine is: its processor (as /proc/cpuinfo names it, where there is one), the
+    cores this process may use, the system and the Python implementation."""
+    import os
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cpu": cpu, "cores": cores, "system": f"{platform.system()} {platform.release()}",
+            "python": f"{platform.python_implementation()} {platform.python_version()}"}
