@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import textwrap
 from pathlib import Path
 
 from .common import TipmError
@@ -33,6 +34,7 @@ def analyse(out: Path) -> dict:
     cmp = compare(long_resp, sample_resp, fs, band_hz=band_hz,
                   sample_points=int(round(c["sample_length_m"] / c["speed_m_s"] * fs)), seed=c["seed"])
     sums = [json.loads((runs / name / "summary.json").read_text()) for name in names]
+    c["coupling_run"] = sums[0].get("coupling")  # the scheme the runs used ("auto" resolved)
     cost = dict(report.get("cost", {}))
     cost.update({"long_steps": sums[0]["steps"], "tipm_steps": int(sum(s["steps"] for s in sums[1:])),
                  "long_run_wall_s": sums[0]["wall_time_s"],
@@ -136,7 +138,8 @@ def demo_section(report: dict, *, command: str, vtim_command: str, commit: str, 
         f"{c['frequencies']} grid frequencies), {c['family']} fit, {c['correlation']} correlation, "
         f"{c['samples']} samples of {c['sample_length_m']:g} m (+ {c['lead_in_m']:g} m lead-in each), long run "
         f"{c['long_length_m']:.0f} m, dt {c['dt_s']:g} s, {c['speed_m_s'] * 3.6:.0f} km/h, vehicle {c['vehicle']}, "
-        f"{c['coupling']} coupling, all runs on a Dask cluster of {cost.get('workers')} workers (the study engine).",
+        f"{c.get('coupling_run') or c['coupling']} coupling, all runs on a Dask cluster of {cost.get('workers')} "
+        "workers (the study engine).",
         "",
         markdown_table(report).rstrip(),
         "",
@@ -150,7 +153,8 @@ def demo_section(report: dict, *, command: str, vtim_command: str, commit: str, 
     ]
     for name, caption in zip(FIGURES, _CAPTIONS):
         lines += [f"![{caption}]({figures}/{name})", ""]
-    return "\n".join(lines)
+    return "\n".join(line if line.startswith(("|", "!")) or "\n" in line
+                     else textwrap.fill(line, 100, break_on_hyphens=False) for line in lines)
 
 
 def _fraction(value: float) -> str:
