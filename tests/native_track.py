@@ -18,6 +18,7 @@ from fmu_track.parameters import MeshParams, TrackParams, WindowParams
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ROOT / "fmu_track" / "native"
 SOURCES = [NATIVE / "track_model.c", NATIVE / "record.c", NATIVE / "track_contact.c"]
+PARTS = sorted(NATIVE.glob("track_model_*.c"))  # #included by track_model.c, not compiled on their own
 HEADERS = [NATIVE / "track_model.h", NATIVE / "record.h", NATIVE / "track_contact.h", NATIVE / "message.h", ROOT / "fmu_track" / "contact_core.h",
            ROOT / "fmu_track" / "track_core.h", ROOT / "fmu_track" / "interp.h"]
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off"]  # as setup.py builds the kernels
@@ -26,7 +27,7 @@ PARAMETER_CLASSES = (TrackParams, MeshParams, WindowParams)
 
 def compile_library(directory: Path) -> Path:
     """The model as a shared library in ``directory`` (compiled unless one of these sources is there)."""
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in [*SOURCES, *HEADERS]) + " ".join(FLAGS).encode())
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in [*SOURCES, *PARTS, *HEADERS]) + " ".join(FLAGS).encode())
     target = Path(directory) / f"libvtim_track_{digest.hexdigest()[:12]}.so"
     if not target.exists():
         compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
