@@ -302,6 +302,31 @@ def test_vtim_tipm_end_to_end_on_a_tiny_record(tmp_path, tiny_record):
     assert again.returncode == 0, again.stderr
     redone = json.loads((out / "tipm.json").read_text())
     assert redone["comparison"] == report["comparison"] and redone["cost"] == report["cost"]
+    # docs/tipm.md's demo section rewritten from the folder (python -m benchmarks.tipm --report):
+    # only between its markers, with the folder's tables and its figures copied beside the document
+    from orchestrator.tipm import report as tipm_report
+
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"# TIPM\n\nbefore\n\n{tipm_report.DEMO_BEGIN}\nold result\n{tipm_report.DEMO_END}\n\nafter\n")
+    machine = {"cpu": "a CPU", "cores": 2, "system": "Linux", "python": "CPython 3.11"}
+    tipm_report.write_demo_section(doc, out, lambda figures: tipm_report.demo_section(
+        redone, command="python -m benchmarks.tipm --report doc.md", vtim_command="vtim tipm --demo",
+        commit="abc1234", machine=machine, load=((1.0, 2.0, 3.0), (4.0, 5.0, 6.0)), seconds=12.0, figures=figures))
+    text = doc.read_text()
+    assert text.startswith(f"# TIPM\n\nbefore\n\n{tipm_report.DEMO_BEGIN}\n") and "old result" not in text
+    assert text.endswith(f"{tipm_report.DEMO_END}\n\nafter\n")
+    assert tipm_report.markdown_table(redone).strip() in text
+    prose = " ".join(text.split())  # (paragraphs are wrapped)
+    assert "commit abc1234" in prose and "12 s in all" in prose and "1.0, 2.0, 3.0 at the start" in prose
+    assert "2 segments of 20 m" in prose and "2 samples of 20 m" in prose
+    for name in tipm_report.FIGURES:
+        assert f"](figures/tipm/{name})" in text
+        assert (tmp_path / "figures" / "tipm" / name).read_bytes() == (out / name).read_bytes()
+    bare = tmp_path / "bare.md"  # no markers: refused, and left as it was
+    bare.write_text("no markers\n")
+    with pytest.raises(ValueError, match="tipm:demo"):
+        tipm_report.write_demo_section(bare, out, lambda figures: "new")
+    assert bare.read_text() == "no markers\n"
 
 
 @pytest.mark.parametrize("args, message", [
