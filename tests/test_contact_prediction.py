@@ -13,9 +13,12 @@ and the correction matters. Both builds of the FMUs: pythonfmu and native (C, th
 fmu_track/native/track_contact.c). The FMU reads its rail from samples 1 cm apart, linearly interpolated; the
 reference, ``vtim run`` (feedthrough, implicit to the Newton tolerance) runs on exactly those
 samples (40 per wavelength: interpolated linearly, not reconstructed), so the rail is not part of
-the difference. Compared: the forces over 0.3–0.4 s, once the start's transient has died out
-(the abrupt start of the harmonic on a car at rest leaves 17 kN of difference in the first
-20 ms, 0.4 N at 0.2 s).
+the difference. Compared: the forces over 0.3–0.4 s, once the start's transient has died out.
+(That transient is the FMU's: under vehicle-first the forces agree from the first step, but
+under parallel and track-first the first step is 17 kN off, about what predicting the wheels at
+their start positions instead of one step on gives, as x_end = 2x − x_before does with
+x_before set to the start positions; it decays to 0.4 N at 0.2 s and 0.11 N at 0.3 s. Left as
+it is here: a finding for the slave's owner.)
 
 Tolerances, each within 20× of what is achieved:
 * parallel and track-first: 1 N (achieved 0.11 N, margin 9×). The velocity correction by 1/Δt
