@@ -15,7 +15,9 @@ built into a cache of this run). ``targeted`` (the default) runs each fault's ow
 ones that should catch it, then the `vtim validate --quick` cases it names, if any; faults
 without their own tests run the core subset. The first failing test (or validate case) and the
 time until it failed are printed as a table. Run it before each release of the verification
-report; a fault that survives is a gap in the tests.
+report; a fault that survives is a gap in the tests, unless it carries a written reason why it
+cannot change a result (``reason`` beginning with "cannot matter"). Exit status 1 if a gap is
+left, else 0.
 """
 from __future__ import annotations
 
@@ -47,7 +49,10 @@ class Fault:
     new: str
     tests: tuple = ()      # pytest arguments: the tests that should catch it (targeted suite)
     validate: tuple = ()   # `vtim validate --quick` cases to run after the tests, if they pass
-    reason: str = ""       # for a fault the suite cannot see: why it cannot matter, or the gap it shows
+    reason: str = ""       # for a fault the suite cannot see: why it cannot matter (CANNOT_MATTER …), or the gap it shows
+
+
+CANNOT_MATTER = "cannot matter"  # how a reason that the fault cannot change a result begins (the rest are gaps)
 
 
 FAULTS = [
@@ -280,7 +285,7 @@ def run_tests(root: Path, tests: list[str], cache: Path, timeout: float) -> tupl
     proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
                           cwd=root, env=_env(root, cache), capture_output=True, text=True, timeout=timeout)
     elapsed = time.perf_counter() - started
-    failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", proc.stdout, flags=re.M)
+    failed = re.findall(r"^(?:FAILED|ERROR) (.+?)(?: - .*)?$", proc.stdout, flags=re.M)  # (ids may hold spaces)
     last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else proc.stderr.strip()[-200:]
     if not failed and proc.returncode not in (0, 5):  # e.g. a crash at collection
         failed = [f"pytest exit {proc.returncode}: {last}"]
@@ -347,8 +352,10 @@ def main(argv=None) -> int:
     for name, test, seconds in rows:
         print(f"| {name} | `{test}` | {seconds:.1f} s |")
     survived = [r for r in rows if r[1].startswith("SURVIVED")]
-    print(f"\n{len(rows) - len(survived)} of {len(rows)} faults caught" + (f"; survived: {[r[0] for r in survived]}" if survived else ""))
-    return 1 if survived else 0
+    gaps = [r[0] for r in survived if not r[1].startswith(f"SURVIVED: {CANNOT_MATTER}")]
+    print(f"\n{len(rows) - len(survived)} of {len(rows)} faults caught; {len(survived) - len(gaps)} survive with a "
+          f"written reason why they cannot matter" + (f"; gaps in the tests: {gaps}" if gaps else "; no gaps"))
+    return 1 if gaps else 0
 
 
 if __name__ == "__main__":
