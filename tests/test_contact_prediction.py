@@ -15,10 +15,10 @@ reference, ``vtim run`` (feedthrough, implicit to the Newton tolerance) runs on 
 samples (40 per wavelength: interpolated linearly, not reconstructed), so the rail is not part of
 the difference. Compared: the forces over 0.3–0.4 s, once the start's transient has died out.
 (That transient is the FMU's: under vehicle-first the forces agree from the first step, but
-under parallel and track-first the first step is 17 kN off, about what predicting the wheels at
-their start positions instead of one step on gives, as x_end = 2x − x_before does with
-x_before set to the start positions; it decays to 0.4 N at 0.2 s and 0.11 N at 0.3 s. Left as
-it is here: a finding for the slave's owner.)
+under parallel and track-first the first step is 17 kN off: x_end = 2x − x_before, with
+x_before set to the start positions, predicts the wheels where they stood instead of v·Δt on
+(in a copy of the slave whose first step moves them on, 48 N). It decays to 0.4 N at 0.2 s and
+0.11 N at 0.3 s. Left as it is here: a finding for the slave's owner.)
 
 Tolerances, each within 20× of what is achieved:
 * parallel and track-first: 1 N (achieved 0.11 N, margin 9×). The velocity correction by 1/Δt
