@@ -54,6 +54,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
                                         "monolithic; auto: the best scheme the two FMUs support)")
     run.add_argument("--fmus", choices=("python", "native"), help="override run.fmus: build the built-in FMUs "
                      "with pythonfmu (default) or in C, without Python at run time (docs/native-fmus.md)")
+    run.add_argument("--fmi", type=int, choices=(2, 3), help="override run.fmi: the FMI version of the native "
+                     "built-in FMUs (with --fmus native; default 2; FMU files given by path run in their own)")
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="settings",
                      help="override a scenario key, typed as in TOML and checked like the file, e.g. "
                           "--set run.speed_kmh=300 --set track.parameters.pad_stiffness=6e7 (repeatable)")
@@ -112,7 +114,7 @@ def _run(args) -> int:
     every = every or None
     if args.resume:
         given = [name for name, value in (("SCENARIO", args.scenario), ("--out", args.out), ("--distance", args.distance),
-                                          ("--coupling", args.coupling), ("--fmus", args.fmus), ("--max-steps", args.max_steps),
+                                          ("--coupling", args.coupling), ("--fmus", args.fmus), ("--fmi", args.fmi), ("--max-steps", args.max_steps),
                                           ("--set", args.settings or None)) if value is not None]
         if given:
             raise ScenarioError(f"--resume {args.resume} takes the run's own scenario and folder; drop {', '.join(given)}")
@@ -130,6 +132,8 @@ def _run(args) -> int:
         overrides["coupling"] = args.coupling
     if args.fmus is not None:
         overrides["fmus"] = args.fmus
+    if args.fmi is not None:
+        overrides["fmi"] = args.fmi
     if args.max_steps is not None:
         if args.max_steps < 1:
             raise ScenarioError(f"--max-steps {args.max_steps} is not allowed: a whole number >= 1")

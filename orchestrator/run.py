@@ -20,7 +20,7 @@ from .coupling.driver import Coupler, make_in_process_slave, open_pair
 from .coupling.schemes import PREFERRED
 from .errors import HostEnvironmentError, InterfaceError, RunError, ScenarioError, describe_os_error
 from .fmus.build import SHIPPED, content_digest, ensure_built, variable_table
-from .fmus.instance import not_settable, wrong_type
+from .fmus.instance import interface_variables, not_settable, wrong_type
 from .fmus.native_build import NATIVE, ensure_built_native
 from .interrupts import Interrupted, Signals as _Signals
 from .results import checkpoint, lock
@@ -34,13 +34,13 @@ STRETCH = 500
 long (≈ 15–50 ms)."""
 
 
-def resolve_fmu(name: str, options: dict, kind: str = "python") -> Path:
-    """A built-in FMU name (built as ``kind``, ``python`` or ``native``, or taken from the
-    cache) or a path to an FMU file. A built-in FMU without a native build yet (the track)
+def resolve_fmu(name: str, options: dict, kind: str = "python", fmi: int = 2) -> Path:
+    """A built-in FMU name (built as ``kind``, ``python`` or ``native`` for FMI ``fmi``, or taken
+    from the cache) or a path to an FMU file. A built-in FMU without a native build yet (the track)
     runs as pythonfmu, and a warning says so."""
     if name in SHIPPED and kind == "native":
         if name in NATIVE:
-            return ensure_built_native(name, **options)
+            return ensure_built_native(name, fmi, **options)
         warnings.warn(f"FMU {name!r} has no native build yet; it runs as pythonfmu (native: {', '.join(NATIVE)})")
     if name in SHIPPED:
         return ensure_built(name, **options)
@@ -54,13 +54,13 @@ def fmu_parameters(scenario, side: str) -> dict:
     """{name: FMI type} of the parameters of the scenario's vehicle or track FMU (built if needed)."""
     from fmpy import read_model_description
 
-    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus) if side == "vehicle"
-           else resolve_fmu(scenario.track, track_options(scenario), scenario.fmus))
+    fmu = (resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus, scenario.fmi) if side == "vehicle"
+           else resolve_fmu(scenario.track, track_options(scenario), scenario.fmus, scenario.fmi))
     try:
         md = read_model_description(str(fmu), validate=False)
     except Exception as exc:  # fmpy raises bare Exceptions for broken files
         raise InterfaceError(f"{fmu} is not a readable FMU: {exc}") from None
-    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+    return {name: v.type for name, v in interface_variables(md).items() if v.causality == "parameter"}
 
 
 def check_parameters(side: str, given: dict, known: dict) -> None:
@@ -221,8 +221,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         x0 = cores[0].wheelset_x(0.0)
         would = []
     else:
-        vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
-        track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus)
+        vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus, scenario.fmi)
+        track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus, scenario.fmi)
         fmus = {"vehicle": content_digest(vehicle_fmu), "track": content_digest(track_fmu)}
         pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
                          scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,

@@ -20,6 +20,8 @@ from .errors import ScenarioError
 
 FMU_KINDS = ("python", "native")
 """What the built-in FMUs are built as (``run.fmus``): pythonfmu (the default) or native C."""
+FMI_VERSIONS = (2, 3)
+"""The FMI versions of the native built-in FMUs (``run.fmi``); the pythonfmu ones are FMI 2.0."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,7 @@ class Scenario:
     x_start_m: float = 0.0
     coupling: str = AUTO  # or a scheme of orchestrator.coupling.schemes; auto: the best the two FMUs support
     fmus: str = "python"  # the kind of the built-in FMUs: "python" (pythonfmu) or "native" (C, docs/native-fmus.md)
+    fmi: int = 2  # the FMI version of the native built-in FMUs: 2 or 3 (FMU files given by path: their own)
     mode: str = "moving"  # or "fixed-point": the vehicle stands, the irregularity moves (FPE)
     extrapolate: bool = False
     irregularity: dict = field(default_factory=lambda: {"type": "psd", "psd": "china-ballastless", "seed": 1})
@@ -65,6 +68,11 @@ class Scenario:
             raise ScenarioError(f"run.coupling = {_show(self.coupling)} is not allowed: choose one of {', '.join((AUTO, *SCHEMES))}")
         if self.fmus not in FMU_KINDS:
             raise ScenarioError(f"run.fmus = {_show(self.fmus)} is not allowed: choose one of {', '.join(FMU_KINDS)}")
+        if self.fmi not in FMI_VERSIONS or isinstance(self.fmi, bool):
+            raise ScenarioError(f"run.fmi = {_show(self.fmi)} is not allowed: choose 2 or 3")
+        if self.fmi == 3 and self.fmus != "native":
+            raise ScenarioError(f"run.fmi = 3 is not allowed with run.fmus = {_show(self.fmus)}: the pythonfmu FMUs "
+                                f"are FMI 2.0; set run.fmus = \"native\" (FMU files given by path run in their own version)")
         if self.mode not in ("moving", "fixed-point"):
             raise ScenarioError(f"run.mode = {_show(self.mode)} is not allowed: choose moving or fixed-point")
         if not (isinstance(self.output_every, int) and not isinstance(self.output_every, bool) and self.output_every >= 1):
@@ -180,7 +188,7 @@ _SECTIONS = {
     "run": {"speed_kmh": ("speed_m_s", _NON_NEGATIVE), "speed_m_s": ("speed_m_s", _NON_NEGATIVE),
             "distance_m": ("distance_m", _POSITIVE), "duration_s": ("duration_s", _POSITIVE),
             "dt_s": ("dt_s", _POSITIVE), "x_start_m": ("x_start_m", _NUMBER), "coupling": ("coupling", _TEXT),
-            "fmus": ("fmus", _TEXT),
+            "fmus": ("fmus", _TEXT), "fmi": ("fmi", _kind(lambda v: v in FMI_VERSIONS and not isinstance(v, bool), "2 or 3")),
             "extrapolate": ("extrapolate", _BOOL), "mode": ("mode", _TEXT), "max_steps": ("max_steps", _WHOLE)},
     "irregularity": None,
     "output": {"every": ("output_every", _WHOLE), "statistics_from_m": ("statistics_from_m", _NON_NEGATIVE),

@@ -1,6 +1,11 @@
-"""A lean FMI 2.0 co-simulation importer on top of fmpy, for the master's hot loop.
+"""A lean FMI 2.0 and 3.0 co-simulation importer on top of fmpy, for the master's hot loop.
 
-What it adds to :class:`fmpy.fmi2.FMU2Slave`:
+``FmuInstance(path, name)`` opens an FMI 2.0 FMU as an :class:`FmuInstance` (over
+:class:`fmpy.fmi2.FMU2Slave`) and an FMI 3.0 one as an :class:`Fmu3Instance` (over
+:class:`fmpy.fmi3.FMU3Slave`): the master sees the same names either way (see
+:class:`Fmu3Instance` for how INTERFACE.md's scalar names map onto FMI 3.0 arrays).
+
+What it adds to fmpy's slaves:
 
 * every instance logs (``loggingOn``) into a list that errors quote, so an FMU's own
   message ("contact[2].x = 812.0 m is outside the track window …") reaches the user; fmpy's
@@ -18,6 +23,7 @@ What it adds to :class:`fmpy.fmi2.FMU2Slave`:
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -27,6 +33,7 @@ import numpy as np
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE, fmi2Discard, fmi2Fatal, fmi2OK, fmi2Warning)
+from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 
 from ..errors import FmuError
 
@@ -77,9 +84,9 @@ def _open(path: Path):
         except Exception as exc:  # fmpy raises bare Exceptions for broken files
             raise FmuError(f"{path} is not a readable FMU: {exc}") from exc
         if md.coSimulation is None:
-            raise FmuError(f"{path} is not a co-simulation FMU (FMI 2.0 CS is required)")
-        if md.fmiVersion != "2.0":
-            raise FmuError(f"{path} is FMI {md.fmiVersion}; vtim needs FMI 2.0")
+            raise FmuError(f"{path} is not a co-simulation FMU (FMI 2.0 or 3.0 co-simulation is required)")
+        if md.fmiVersion not in ("2.0", "3.0"):
+            raise FmuError(f"{path} is FMI {md.fmiVersion}; vtim needs FMI 2.0 or 3.0")
         folder = tempfile.mkdtemp(prefix="vtim_fmu_")
         try:
             _EXTRACTED[path] = (md, extract(str(path), unzipdir=folder))
@@ -98,7 +105,17 @@ def remove_extracted() -> None:
 
 
 class FmuInstance:
-    """One instantiated co-simulation slave with name-based, vectorised access."""
+    """One instantiated co-simulation slave with name-based, vectorised access (FMI 2.0; an FMI
+    3.0 FMU opens as the subclass :class:`Fmu3Instance`)."""
+
+    _STATE_CALLS = ("getFMUstate", "setFMUstate", "freeFMUstate", "serializeFMUstate", "deSerializeFMUstate")
+    """fmpy's names of the get, set, free, serialise and deserialise state calls."""
+    _FREE_INSTANCE = "fmi2FreeInstance"
+
+    def __new__(cls, path: str | Path, instance_name: str):
+        if cls is FmuInstance and _open(Path(path))[0].fmiVersion == "3.0":
+            cls = Fmu3Instance
+        return super().__new__(cls)
 
     def __init__(self, path: str | Path, instance_name: str):
         self.path = Path(path)
@@ -185,12 +202,7 @@ class FmuInstance:
     def set_value(self, name: str, value) -> None:
         """Set a parameter or input; unknown names, other causalities and values of the wrong
         type are refused as ``<instance>.parameters.<name> = value is not allowed: …``."""
-        var = self.variables.get(name)
-        if var is None or var.causality not in ("parameter", "input"):
-            settable = sorted(v.name for v in self.variables.values() if v.causality == "parameter")
-            what = (f"{self.path.name} has no variable {name!r}" if var is None else
-                    f"{name} is a {var.causality} of {self.path.name}, not a parameter")
-            raise FmuError(not_settable(self.name, name, value, what, settable))
+        var = self._settable(name, value)
         wrong = wrong_type(var.type, value)
         if wrong:
             raise FmuError(f"{self.name}.parameters.{name} = {value!r} is not allowed: {wrong} "
@@ -201,6 +213,16 @@ class FmuInstance:
             setter([var.valueReference], [cast(value)])
         except Exception as exc:
             raise self._fail(f"setting {name} = {value!r}", getattr(exc, "status", None)) from exc
+
+    def _settable(self, name: str, value):
+        """The variable ``name`` if it is a parameter or an input; else the refusal of setting it."""
+        var = self.variables.get(name)
+        if var is None or var.causality not in ("parameter", "input"):
+            settable = sorted(v.name for v in self.variables.values() if v.causality == "parameter")
+            what = (f"{self.path.name} has no variable {name!r}" if var is None else
+                    f"{name} is a {var.causality} of {self.path.name}, not a parameter")
+            raise FmuError(not_settable(self.name, name, value, what, settable))
+        return var
 
     def get_value(self, name: str):
         var = self.variables.get(name)
@@ -303,13 +325,10 @@ class FmuInstance:
         return True
 
     def get_state(self):
-        return self._call("getFMUstate")
+        return self._call(self._STATE_CALLS[0])
 
     def set_state(self, state) -> None:
-        self._call("setFMUstate", state)
-
-    def free_state(self, state) -> None:
-        self._call("freeFMUstate", state)
+        self._call(self._STATE_CALLS[1], state)
 
     @property
     def can_serialize_state(self) -> bool:
@@ -319,13 +338,13 @@ class FmuInstance:
         """The instance's state as bytes (fmi2GetFMUstate + fmi2SerializeFMUstate)."""
         state = self.get_state()
         try:
-            return bytes(self._call("serializeFMUstate", state))
+            return bytes(self._call(self._STATE_CALLS[3], state))
         finally:
             self.free_state(state)
 
     def restore_serialized(self, data: bytes) -> None:
         """Set the state :meth:`serialized_state` returned (fmi2DeSerializeFMUstate + fmi2SetFMUstate)."""
-        state = self._call("deSerializeFMUstate", bytes(data))
+        state = self._call(self._STATE_CALLS[4], bytes(data))
         try:
             self.set_state(state)
         finally:
@@ -345,7 +364,7 @@ class FmuInstance:
             self._fmu.terminate()
         except Exception:
             pass  # an instance in error state cannot terminate; freeing is still required
-        self._fmu.fmi2FreeInstance(self._component)
+        getattr(self._fmu, self._FREE_INSTANCE)(self._component)
         self._component = None
         _BY_ENVIRONMENT.pop(self._environment, None)
 
@@ -354,3 +373,253 @@ class FmuInstance:
 
     def __exit__(self, *exc):
         self.free()
+
+
+# -- FMI 3.0 -------------------------------------------------------------------------------------
+_FMI2_TYPE = {"Float64": "Real", "Float32": "Real", "Boolean": "Boolean", "String": "String",
+              **{f"{u}Int{b}": "Integer" for u in ("", "U") for b in (8, 16, 32, 64)}}
+"""The FMI 2.0 type of an FMI 3.0 type (wrong_type's kinds; what the master and the plausibility
+checks compare)."""
+
+
+@dataclass(frozen=True)
+class Element:
+    """One INTERFACE.md scalar name of an FMI 3.0 FMU: a scalar variable, or element ``index``
+    (row-major) of the array variable ``variable`` (``size`` elements). Carries the attributes
+    the master reads of fmpy's FMI 2.0 ScalarVariable: ``name``, ``type`` (FMI 2.0 names: Real,
+    Integer, Boolean, String), ``causality``, ``variability``, ``unit``, ``start``, ``description``."""
+
+    name: str
+    variable: object  # fmpy's ModelVariable
+    index: int
+    size: int
+
+    @property
+    def valueReference(self) -> int:  # noqa: N802 (fmpy's name)
+        return self.variable.valueReference
+
+    @property
+    def type(self) -> str:
+        return _FMI2_TYPE.get(self.variable.type, self.variable.type)
+
+    @property
+    def causality(self) -> str:
+        return self.variable.causality
+
+    @property
+    def variability(self) -> str:
+        return self.variable.variability
+
+    @property
+    def unit(self):
+        return self.variable.unit
+
+    @property
+    def description(self):
+        return self.variable.description
+
+    @property
+    def start(self):
+        start = self.variable.start
+        if start is None or not self.variable.dimensions:
+            return start
+        values = str(start).split()
+        return values[self.index] if len(values) == self.size else values[0]
+
+
+def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """The INTERFACE.md names of the elements of FMI 3.0 array ``name``, row-major: the first
+    index after the name's first part, the second at its end, both counted from 1 (as fmi3.c
+    groups them): ``wheelset.z`` (4) → ``wheelset[1].z`` …; ``contact.compliance`` (4, 4) →
+    ``contact[1].compliance[1]``, ``contact[1].compliance[2]`` …; a scalar keeps its name."""
+    if not shape:
+        return [name]
+    head, dot, tail = name.partition(".")
+    if len(shape) == 1:
+        return [f"{head}[{i}]{dot}{tail}" for i in range(1, shape[0] + 1)]
+    if len(shape) == 2:
+        return [f"{head}[{i}]{dot}{tail}[{k}]" for i in range(1, shape[0] + 1) for k in range(1, shape[1] + 1)]
+    raise FmuError(f"array variable {name!r} has {len(shape)} dimensions; vtim maps arrays of 1 or 2 onto names")
+
+
+def interface_variables(md) -> dict:
+    """{INTERFACE.md name: variable} of an FMU's model description: fmpy's variables (FMI 2.0), or
+    :class:`Element` s (FMI 3.0: scalars by their names, arrays by :func:`element_names`)."""
+    if md.fmiVersion != "3.0":
+        return {v.name: v for v in md.modelVariables}
+    out = {}
+    for var in md.modelVariables:
+        if var.causality == "independent":
+            continue
+        shape = tuple(getattr(var, "shape", ()) or ())
+        names = element_names(var.name, shape)
+        for index, name in enumerate(names):
+            out[name] = Element(name, var, index, len(names))
+    return out
+
+
+class Fmu3Instance(FmuInstance):
+    """An FMI 3.0 co-simulation slave (fmpy's FMU3Slave) behind :class:`FmuInstance`'s interface.
+
+    The master asks for INTERFACE.md's scalar names; an FMI 3.0 FMU may hold them as arrays
+    (vtim's native FMUs do: ``wheelset.z`` of 4 values, the 4 × 4 ``wheelset.compliance``,
+    docs/native-fmus.md). :func:`interface_variables` names each element: ``wheelset[i].z`` is
+    element i − 1 of ``wheelset.z``, ``contact[j].compliance[k]`` element (j − 1, k − 1) of
+    ``contact.compliance``. A read gets the arrays it touches in one fmi3GetFloat64 and picks its
+    elements; a write sets whole arrays in one fmi3SetFloat64, the elements it does not name at
+    their current values. Names and arrays that coincide (the common case: all of ``wheelset.z``
+    in order) are read and written in place, with no copy."""
+
+    _STATE_CALLS = ("getFMUState", "setFMUState", "freeFMUState", "serializeFMUState", "deserializeFMUState")
+    _FREE_INSTANCE = "fmi3FreeInstance"
+
+    def __init__(self, path: str | Path, instance_name: str):
+        self.path = Path(path)
+        self.name = instance_name
+        md, unzip_dir = _open(self.path)
+        self.model_description = md
+        self.variables = interface_variables(md)
+        self.log: list[LogRecord] = []
+        self._environment = max(_BY_ENVIRONMENT, default=0) + 1
+        _BY_ENVIRONMENT[self._environment] = self
+        self._component = None
+        self._fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=unzip_dir,
+                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        label = instance_name.encode()
+        # (kept on the instance: C holds these pointers while the instance lives)
+        self._fmu.logMessage = fmi3LogMessageCallback(
+            lambda env, status, category, message: self._on_log(env, label, status, category, message))
+        self._fmu.intermediateUpdate = fmi3IntermediateUpdateCallback()
+        resources = (os.path.join(unzip_dir, "resources") + os.path.sep).encode()
+        component = self._fmu.fmi3InstantiateCoSimulation(
+            label, md.instantiationToken.encode(), resources, False, True, False, False, None, 0,
+            ctypes.c_void_p(self._environment), self._fmu.logMessage, self._fmu.intermediateUpdate)
+        if not component:
+            raise self._fail("fmi3InstantiateCoSimulation")
+        self._fmu.component = self._component = component
+        self._c_component = ctypes.c_void_p(self._component)
+        self._get_real, self._set_real = self._bare("fmi3GetFloat64"), self._bare("fmi3SetFloat64")
+        self._do_step = self._bare("fmi3DoStep")
+        self._step_flags = [ctypes.c_bool() for _ in range(3)] + [ctypes.c_double()]
+        self.can_handle_state = bool(md.coSimulation.canGetAndSetFMUstate)
+        self.fatal = False
+
+    # -- variables -----------------------------------------------------------------------------
+    def _element(self, name: str) -> Element:
+        element = self.variables.get(name)
+        if element is None:
+            raise FmuError(f"{self.name} ({self.path.name}) has no variable {name!r}")
+        return element
+
+    _GET = {"Float64": "getFloat64", "Int32": "getInt32", "Boolean": "getBoolean"}
+    _SET = {"Float64": "setFloat64", "Int32": "setInt32", "Boolean": "setBoolean"}
+    _CAST = {"Float64": float, "Int32": int, "Boolean": bool}
+
+    def _array(self, element: Element) -> list:
+        kind = element.variable.type
+        if kind not in self._GET:
+            raise FmuError(f"{self.name} ({self.path.name}): {element.name} is {kind}; vtim reads and sets "
+                           f"{', '.join(self._GET)} variables")
+        return getattr(self._fmu, self._GET[kind])([element.valueReference], element.size)
+
+    def set_value(self, name: str, value) -> None:
+        """As :meth:`FmuInstance.set_value`; an element of an array sets the array with the
+        other elements as they are."""
+        element = self._settable(name, value)
+        wrong = wrong_type(element.type, value)
+        if wrong:
+            raise FmuError(f"{self.name}.parameters.{name} = {value!r} is not allowed: {wrong} "
+                           f"({element.variable.type} in {self.path.name})")
+        kind = element.variable.type
+        try:
+            values = self._array(element)
+            values[element.index] = self._CAST[kind](value)
+            getattr(self._fmu, self._SET[kind])([element.valueReference], values)
+        except FmuError:
+            raise
+        except Exception as exc:
+            raise self._fail(f"setting {name} = {value!r}", getattr(exc, "status", None)) from exc
+
+    def get_value(self, name: str):
+        element = self._element(name)
+        try:
+            return self._array(element)[element.index]
+        except FmuError:
+            raise
+        except Exception as exc:
+            raise self._fail(f"reading {name}", getattr(exc, "status", None)) from exc
+
+    def _layout(self, names: list[str]):
+        """(value references, their element counts, the position of each name in the
+        concatenated arrays) of the Float64 variables that hold ``names``."""
+        refs, offsets, positions = [], {}, []
+        total = 0
+        for name in names:
+            element = self._element(name)
+            if element.variable.type != "Float64":
+                raise FmuError(f"{self.name} ({self.path.name}): {name} is {element.variable.type}, not Float64")
+            vr = element.valueReference
+            if vr not in offsets:
+                offsets[vr] = total
+                refs.append(vr)
+                total += element.size
+            positions.append(offsets[vr] + element.index)
+        return refs, total, np.array(positions, dtype=np.intp)
+
+    def _bound_call(self, function, label: str, names: list[str]):
+        """fmi3GetFloat64 or fmi3SetFloat64 of the arrays that hold ``names``, bound to a buffer:
+        (call, values), ``values`` the named elements (the buffer itself where they are all of
+        it, in order; else a gather after the read, or a read, scatter and write)."""
+        refs, total, positions = self._layout(names)
+        c_refs = (ctypes.c_uint * len(refs))(*refs)
+        buffer = (ctypes.c_double * total)()
+        whole = np.frombuffer(buffer, dtype=np.float64)
+        args = (self._c_component, c_refs, ctypes.c_size_t(len(refs)), buffer, ctypes.c_size_t(total))
+        get, fail = self._get_real, self._fail
+
+        def check(status: int) -> None:
+            if status > fmi2Warning:
+                raise fail(f"{label} of {names[0]}…", status)
+
+        if len(positions) == total and np.array_equal(positions, np.arange(total)):
+            def call() -> None:
+                check(function(*args))
+
+            return call, whole
+        values = np.zeros(len(names))
+        if function is get:
+            def call() -> None:
+                check(get(*args))
+                np.take(whole, positions, out=values)
+        else:
+            def call() -> None:
+                check(get(*args))  # (the elements not named keep their values)
+                whole[positions] = values
+                check(function(*args))
+
+        return call, values
+
+    # -- life cycle ----------------------------------------------------------------------------
+    def initialize(self, start_time: float = 0.0, **parameters) -> None:
+        """Enter initialization mode at ``start_time`` and set ``parameters`` (then set inputs and
+        call :meth:`exit_initialization`)."""
+        self._call("enterInitializationMode", startTime=start_time)
+        self.set(**parameters)
+
+    def do_step(self, t: float, h: float) -> bool:
+        """One communication step (fmi3DoStep); False if the FMU rejected it (fmi3Discard)."""
+        return self.stepper(h)(t)
+
+    def stepper(self, h: float):
+        """As :meth:`FmuInstance.stepper`, over fmi3DoStep (its four outputs prebuilt; the
+        scheme may set an earlier state: noSetFMUStatePriorToCurrentPoint is false)."""
+        start, function = ctypes.c_double(), self._do_step
+        args = (self._c_component, start, ctypes.c_double(h), ctypes.c_bool(False),
+                *(ctypes.byref(flag) for flag in self._step_flags))
+
+        def step(t: float) -> bool:
+            start.value = t
+            status = function(*args)
+            return True if status == fmi2OK else self._stepped(status, t)
+
+        return step

@@ -181,8 +181,8 @@ def run_tipm(record: irr.IrregularityProfile, out: Path, config: TipmConfig = Ti
         # FMUs are built once here: parallel runs would otherwise race to build them into the cache.
         from ..run import resolve_fmu, track_options
 
-        resolve_fmu(base.vehicle, base.vehicle_build, base.fmus)
-        resolve_fmu(base.track, track_options(base), base.fmus)
+        resolve_fmu(base.vehicle, base.vehicle_build, base.fmus, base.fmi)
+        resolve_fmu(base.track, track_options(base), base.fmus, base.fmi)
     except BaseException:
         shutil.rmtree(out, ignore_errors=True)  # bad input leaves nothing behind
         raise
