@@ -330,6 +330,9 @@ class FmuInstance:
     def set_state(self, state) -> None:
         self._call(self._STATE_CALLS[1], state)
 
+    def free_state(self, state) -> None:
+        self._call(self._STATE_CALLS[2], state)
+
     @property
     def can_serialize_state(self) -> bool:
         return bool(self.model_description.coSimulation.canSerializeFMUstate)
