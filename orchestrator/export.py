@@ -313,9 +313,28 @@ def ssd_xml(system: System) -> str:
     return "\n".join(lines)
 
 
+FMI3_REFUSED = {
+    "osp": "libcosim, the OSP engine, loads FMI 1.0 and 2.0 FMUs only (libcosimpy 0.0.6 stops with "
+           "\"Unsupported FMI version\"; FMI 3.0 support is open: open-simulation-platform/libcosim#741)",
+    "ssp": "an SSP 1.0 system has no FMI 3.0 types and no array connectors (both came with SSP 2.0), and the "
+           "FMI 3.0 FMUs hold their per-wheelset quantities as arrays",
+}
+"""Why ``vtim export <format> --fmi 3`` is refused, by format (docs/native-fmus.md, "System files
+and FMI 3.0")."""
+
+
+def check_fmi(scenario: Scenario, fmt: str) -> None:
+    """Refuse a scenario whose built-in FMUs are FMI 3.0 (``run.fmi = 3``) for format ``fmt``,
+    before anything is built or written: :data:`FMI3_REFUSED` says why."""
+    if scenario.fmi != 2:
+        raise ScenarioError(f"export {fmt} of FMI {scenario.fmi}.0 FMUs is not possible: {FMI3_REFUSED[fmt]}; "
+                            f"export them as FMI 2.0 (without --fmi 3)")
+
+
 def export_osp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """``dest``/OspSystemStructure.xml with the FMUs next to it; ``dest`` must not exist yet
     (it is written to a temporary folder first, so a failure leaves nothing behind)."""
+    check_fmi(scenario, "osp")
     dest = Path(dest)
     if dest.exists():
         raise ScenarioError(f"--dest {dest} exists already; choose another folder")
@@ -332,6 +351,7 @@ def export_osp(scenario: Scenario, dest: str | Path, master_order: str = "parall
 
 def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """The SSP 1.0 archive ``dest`` (.ssp): SystemStructure.ssd and resources/*.fmu."""
+    check_fmi(scenario, "ssp")
     dest = Path(dest)
     if dest.suffix != ".ssp":
         raise ScenarioError(f"--dest {dest} is not allowed: an SSP archive's name ends in .ssp")
@@ -362,6 +382,8 @@ def register(subparsers) -> None:
     export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp)")
     export.add_argument("--native", action="store_true", help="the built-in FMUs as native C FMUs, which need no "
                                                               "Python (docs/native-fmus.md; as run.fmus = \"native\")")
+    export.add_argument("--fmi", type=int, choices=(2, 3), help="with --native: the FMI version of the built-in "
+                        "FMUs (default 2; 3 is refused for both formats, and the error says why: docs/native-fmus.md)")
     export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"), default="parallel",
                         help="how the engine steps the FMUs: parallel (libcosim, Ecos, fmucontainer's default) or "
                              "sequential, vehicle or track first (docs/reliability.md)")
@@ -374,6 +396,10 @@ def _export(args) -> int:
     scenario = from_toml(args.scenario) if args.scenario else Scenario()
     if args.native:
         scenario = replace(scenario, fmus="native")
+    if args.fmi is not None:
+        if not args.native and args.fmi != 2:
+            raise ScenarioError(f"--fmi {args.fmi} is not allowed without --native: the pythonfmu FMUs are FMI 2.0")
+        scenario = replace(scenario, fmi=args.fmi)
     written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
     print(written)
     return 0

@@ -193,3 +193,50 @@ def test_bad_fmi_is_refused_in_one_line(tmp_path, args, message):
     done = _vtim("run", *args, "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and message in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("fmt, dest, why", [
+    ("osp", "system", "libcosim, the OSP engine, loads FMI 1.0 and 2.0 FMUs only"),
+    ("ssp", "system.ssp", "an SSP 1.0 system has no FMI 3.0 types and no array connectors"),
+])
+def test_export_of_fmi3_is_refused_with_the_reason(tmp_path, fmt, dest, why):
+    """``vtim export osp|ssp --native --fmi 3``: exit 2, one line that says why, nothing written
+    (the evidence: docs/native-fmus.md and the test below)."""
+    done = _vtim("export", fmt, "--native", "--fmi", "3", "--dest", dest, cwd=tmp_path)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and why in done.stderr, done.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+LIBCOSIM_LOADS = """
+import os, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+log_output_level(CosimLogLevel.ERROR)
+try:
+    CosimExecution.from_osp_config_file(sys.argv[1])
+    print("loaded")
+except Exception as exc:
+    print(exc)
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def test_libcosim_refuses_fmi3_fmus(tmp_path):
+    """The evidence for refusing ``export osp --fmi 3``: libcosim does not load the FMI 3.0 car,
+    and it does load its FMI 2.0 twin from the same system file (once it loads FMI 3.0, this
+    fails: then write OSP systems of FMI 3.0 FMUs)."""
+    pytest.importorskip("libcosimpy")
+    said = {}
+    for fmi in (2, 3):
+        folder = tmp_path / f"fmi{fmi}"
+        folder.mkdir()
+        (folder / "car.fmu").write_bytes(native_build.ensure_built_native("car", fmi).read_bytes())
+        (folder / "OspSystemStructure.xml").write_text(
+            '<?xml version="1.0" encoding="UTF-8"?>\n<OspSystemStructure xmlns="http://opensimulationplatform.com/'
+            'MSMI/OSPSystemStructure" version="0.1"><BaseStepSize>0.0001</BaseStepSize><Algorithm>fixedStep'
+            '</Algorithm><Simulators><Simulator name="vehicle" source="car.fmu"/></Simulators></OspSystemStructure>\n')
+        done = subprocess.run([sys.executable, "-c", LIBCOSIM_LOADS, str(folder / "OspSystemStructure.xml")],
+                              capture_output=True, text=True, timeout=120)
+        said[fmi] = done.stdout.strip()
+    assert said[2] == "loaded" and "Unsupported FMI version" in said[3], said
