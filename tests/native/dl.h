@@ -10,4 +10,17 @@ static const char *dlerror(void) { return "LoadLibraryA failed"; }
 #else
 #include <dlfcn.h>
 #endif
+#include <stdio.h>
+#include <stdlib.h>
+
+/* Function `name` of the loaded library `lib`; a missing one ends the program (status 1). */
+static void *dl_symbol(void *lib, const char *name)
+{
+    void *f = dlsym(lib, name);
+    if (!f) {
+        fprintf(stderr, "%s is missing from the FMU's binary\n", name);
+        exit(1);
+    }
+    return f;
+}
 #endif

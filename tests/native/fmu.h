@@ -35,16 +35,6 @@ static void log_line(fmi2ComponentEnvironment env, fmi2String name, fmi2Status s
     va_end(ap);
 }
 
-static void *fmu_symbol(void *lib, const char *name)
-{
-    void *f = dlsym(lib, name);
-    if (!f) {
-        fprintf(stderr, "%s is missing from the FMU's binary\n", name);
-        exit(1);
-    }
-    return f;
-}
-
 /* dlopen `library`, instantiate it as `name` with logging on, set up the experiment at t = 0
  * and enter initialisation mode. 0, or 1 with the reason on stderr. */
 static int fmu_open(Fmu *f, const char *library, const char *guid, const char *name)
@@ -54,16 +44,16 @@ static int fmu_open(Fmu *f, const char *library, const char *guid, const char *n
         fprintf(stderr, "%s\n", dlerror());
         return 1;
     }
-    fmi2InstantiateTYPE *instantiate = fmu_symbol(lib, "fmi2Instantiate");
-    fmi2SetupExperimentTYPE *setup = fmu_symbol(lib, "fmi2SetupExperiment");
-    f->enter = fmu_symbol(lib, "fmi2EnterInitializationMode");
-    f->leave = fmu_symbol(lib, "fmi2ExitInitializationMode");
-    f->set_real = fmu_symbol(lib, "fmi2SetReal");
-    f->set_boolean = fmu_symbol(lib, "fmi2SetBoolean");
-    f->get_real = fmu_symbol(lib, "fmi2GetReal");
-    f->do_step = fmu_symbol(lib, "fmi2DoStep");
-    f->terminate = fmu_symbol(lib, "fmi2Terminate");
-    f->free_instance = fmu_symbol(lib, "fmi2FreeInstance");
+    fmi2InstantiateTYPE *instantiate = dl_symbol(lib, "fmi2Instantiate");
+    fmi2SetupExperimentTYPE *setup = dl_symbol(lib, "fmi2SetupExperiment");
+    f->enter = dl_symbol(lib, "fmi2EnterInitializationMode");
+    f->leave = dl_symbol(lib, "fmi2ExitInitializationMode");
+    f->set_real = dl_symbol(lib, "fmi2SetReal");
+    f->set_boolean = dl_symbol(lib, "fmi2SetBoolean");
+    f->get_real = dl_symbol(lib, "fmi2GetReal");
+    f->do_step = dl_symbol(lib, "fmi2DoStep");
+    f->terminate = dl_symbol(lib, "fmi2Terminate");
+    f->free_instance = dl_symbol(lib, "fmi2FreeInstance");
     static const fmi2CallbackFunctions callbacks = {log_line, calloc, free, NULL, NULL};
     f->c = instantiate(name, fmi2CoSimulation, guid, "", &callbacks, fmi2False, fmi2True);
     if (!f->c) {

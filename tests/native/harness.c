@@ -5,20 +5,66 @@
  *
  *   harness LIBRARY GUID SCRIPT OUTPUT
  *
- * SCRIPT (text, written by the test):
- *   real VR VALUE         a Real parameter, set before initialisation (any number of lines)
- *   boolean VR 0|1        a Boolean parameter
- *   run DT N K M          then K input value references, M output value references, then N
- *                         lines of K input values: step s is doStep(s DT, DT), then its inputs
- *                         are set (the end-of-step forces of direct feedthrough), then its M
- *                         outputs are read and written to OUTPUT as one line, %.17g each.
- * Exit status 0 on success, 1 on any FMI status other than fmi2OK (the FMU's log on stderr).
+ * SCRIPT: the FMI 2.0 lines of script.h (the loop both harnesses share): `real VR VALUE`,
+ * `boolean VR 0|1`, `run DT N K M`, the value references and the inputs.
+ * Exit status 0 on success, 1 on any FMI status other than fmi2OK (the FMU's log on stderr), 2
+ * for a bad script.
  */
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
 #include "fmu.h"
+#include "script.h"
+
+static int set_real(void *fmu, unsigned vr, const double *values, size_t n)
+{
+    Fmu *f = fmu;
+    CHECK(f->set_real(f->c, &vr, n, values));
+    return 0;
+}
+
+static int set_boolean(void *fmu, unsigned vr, int value)
+{
+    Fmu *f = fmu;
+    fmi2Boolean b = value ? fmi2True : fmi2False;
+    CHECK(f->set_boolean(f->c, &vr, 1, &b));
+    return 0;
+}
+
+static int leave(void *fmu)
+{
+    Fmu *f = fmu;
+    CHECK(f->leave(f->c));
+    return 0;
+}
+
+static int step(void *fmu, double t, double dt)
+{
+    Fmu *f = fmu;
+    CHECK(f->do_step(f->c, t, dt, fmi2True));
+    return 0;
+}
+
+static int set_inputs(void *fmu, const unsigned *vr, size_t k, const double *values, size_t n)
+{
+    (void)n;
+    Fmu *f = fmu;
+    CHECK(f->set_real(f->c, vr, k, values));
+    return 0;
+}
+
+static int get_outputs(void *fmu, const unsigned *vr, size_t m, double *values, size_t n)
+{
+    (void)n;
+    Fmu *f = fmu;
+    CHECK(f->get_real(f->c, vr, m, values));
+    return 0;
+}
+
+static int finish(void *fmu)
+{
+    Fmu *f = fmu;
+    CHECK(f->terminate(f->c));
+    f->free_instance(f->c);
+    return 0;
+}
 
 int main(int argc, char **argv)
 {
@@ -29,56 +75,6 @@ int main(int argc, char **argv)
     Fmu f;
     if (fmu_open(&f, argv[1], argv[2], "harness"))
         return 1;
-    fmi2Component c = f.c;
-    FILE *script = fopen(argv[3], "r"), *out = fopen(argv[4], "w");
-    if (!script || !out) {
-        fprintf(stderr, "harness: cannot open %s or %s\n", argv[3], argv[4]);
-        return 1;
-    }
-    char word[16];
-    unsigned vr;
-    double value, dt = 0.0;
-    int n = 0, k = 0, m = 0;
-    while (fscanf(script, "%15s", word) == 1) {
-        if (strcmp(word, "real") == 0 && fscanf(script, "%u %lf", &vr, &value) == 2) {
-            CHECK(f.set_real(c, &vr, 1, &value));
-        } else if (strcmp(word, "boolean") == 0 && fscanf(script, "%u %lf", &vr, &value) == 2) {
-            fmi2Boolean b = value != 0.0;
-            CHECK(f.set_boolean(c, &vr, 1, &b));
-        } else if (strcmp(word, "run") == 0 && fscanf(script, "%lf %d %d %d", &dt, &n, &k, &m) == 4) {
-            break;
-        } else {
-            fprintf(stderr, "harness: bad script line at %s\n", word);
-            return 2;
-        }
-    }
-    CHECK(f.leave(c));
-    fmi2ValueReference *in_vr = calloc((size_t)k + 1, sizeof *in_vr), *out_vr = calloc((size_t)m + 1, sizeof *out_vr);
-    double *in = calloc((size_t)k + 1, sizeof *in), *values = calloc((size_t)m + 1, sizeof *values);
-    for (int i = 0; i < k; ++i)
-        if (fscanf(script, "%u", &in_vr[i]) != 1)
-            return 2;
-    for (int i = 0; i < m; ++i)
-        if (fscanf(script, "%u", &out_vr[i]) != 1)
-            return 2;
-    for (int s = 0; s < n; ++s) {
-        CHECK(f.do_step(c, s * dt, dt, fmi2True));
-        for (int i = 0; i < k; ++i)
-            if (fscanf(script, "%lf", &in[i]) != 1)
-                return 2;
-        CHECK(f.set_real(c, in_vr, (size_t)k, in));
-        CHECK(f.get_real(c, out_vr, (size_t)m, values));
-        for (int i = 0; i < m; ++i)
-            fprintf(out, i ? " %.17g" : "%.17g", values[i]);
-        fputc('\n', out);
-    }
-    CHECK(f.terminate(c));
-    f.free_instance(c);
-    free(in_vr);
-    free(out_vr);
-    free(in);
-    free(values);
-    fclose(out);
-    fclose(script);
-    return 0;
+    const Driver d = {"harness", 0, &f, set_real, set_boolean, leave, step, set_inputs, get_outputs, finish};
+    return run_script(&d, argv[3], argv[4]);
 }

@@ -16,52 +16,31 @@
  * - messages of status warning and above are always logged, the rest only with loggingOn.
  * No Python.h.
  */
-#include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <string.h>
-
 #include "fmi2Functions.h"
-#include "fmu_state.h"
+#include "fmi_common.h"
 
 #ifndef MODEL_GUID
 #error "MODEL_GUID must be defined by the builder"
 #endif
 
+typedef char fmi2_status_codes_are_the_cores[((int)fmi2OK == STATUS_OK && (int)fmi2Warning == STATUS_WARNING &&
+                                               (int)fmi2Discard == STATUS_DISCARD && (int)fmi2Error == STATUS_ERROR) ? 1 : -1];
+
 typedef struct {
-    char *name;
-    char *resources;
+    Core core; /* first: an Instance is its Core (fmi_common.h) */
     fmi2CallbackFunctions cb;
-    fmi2Boolean logging;
     int n_variables;
     Variable variables[MAX_VARIABLES];
-    Snapshot now;
 } Instance;
 
-static void logf_(Instance *c, fmi2Status status, const char *category, const char *fmt, ...)
+static void emit(const Core *core, int status, const char *category, const char *message)
 {
-    if (!c || !c->cb.logger || (status < fmi2Warning && !c->logging))
-        return;
-    char message[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(message, sizeof message, fmt, ap);
-    va_end(ap);
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", message);
+    const Instance *c = (const Instance *)core;
+    if (c->cb.logger)
+        c->cb.logger(c->cb.componentEnvironment, core->name, (fmi2Status)status, category, "%s", message);
 }
 
-/* The instance, if `allowed` holds its phase; else an error is logged. */
-static Instance *checked(fmi2Component component, const char *function, int allowed)
-{
-    Instance *c = (Instance *)component;
-    if (!c)
-        return NULL;
-    if (!(c->now.phase & allowed)) {
-        logf_(c, fmi2Error, "logStatusError", "%s is not allowed in %s", function, phase_name(c->now.phase));
-        return NULL;
-    }
-    return c;
-}
+#define CHECKED(component, function, allowed) ((Instance *)core_checked((component), (function), (allowed)))
 
 /* ---------------------------------------------------------------------------------------------
  * Common functions
@@ -72,10 +51,10 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, size_t n, const fmi2String categories[])
 {
     (void)n; (void)categories;
-    Instance *c = checked(component, "fmi2SetDebugLogging", ANY_STATE);
+    Instance *c = CHECKED(component, "fmi2SetDebugLogging", ANY_STATE);
     if (!c)
         return fmi2Error;
-    c->logging = loggingOn;
+    c->core.logging = loggingOn;
     return fmi2OK;
 }
 
@@ -85,108 +64,57 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory)
         return NULL; /* (no way to report it: FMI 2.0 requires both) */
-    Instance tmp = {.cb = *functions, .logging = loggingOn, .name = (char *)(name ? name : "?")};
-    if (!name || !*name) {
-        logf_(&tmp, fmi2Error, "logStatusError", "fmi2Instantiate: an instance name is required");
+    Instance tmp = {.core = {.name = (char *)(name ? name : "?"), .logging = loggingOn, .emit = emit,
+                             .allocate = functions->allocateMemory, .release = functions->freeMemory},
+                    .cb = *functions};
+    if (!core_name_given(&tmp.core, "fmi2Instantiate", name))
         return NULL;
-    }
     if (type != fmi2CoSimulation) {
-        logf_(&tmp, fmi2Error, "logStatusError", "fmi2Instantiate: %s is a co-simulation FMU; model exchange is not supported",
-              MODEL_IDENTIFIER);
+        CORE_ERROR(&tmp, "fmi2Instantiate: %s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
         return NULL;
     }
-    if (!guid || strcmp(guid, MODEL_GUID) != 0) {
-        logf_(&tmp, fmi2Error, "logStatusError", "fmi2Instantiate: GUID %s does not match this binary's %s",
-              guid ? guid : "(null)", MODEL_GUID);
+    if (!core_token_matches(&tmp.core, "fmi2Instantiate", "GUID", guid))
         return NULL;
-    }
-    if (!resources)
-        resources = "";
     Instance *c = functions->allocateMemory(1, sizeof(Instance));
-    char *copy = functions->allocateMemory(strlen(name) + 1, 1);
-    char *where = functions->allocateMemory(strlen(resources) + 1, 1);
-    if (!c || !copy || !where) {
-        logf_(&tmp, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
-        if (c) functions->freeMemory(c);
-        if (copy) functions->freeMemory(copy);
-        if (where) functions->freeMemory(where);
+    if (!c) {
+        CORE_ERROR(&tmp, "fmi2Instantiate: out of memory");
         return NULL;
     }
-    strcpy(copy, name);
-    strcpy(where, resources);
-    c->name = copy;
-    c->resources = where;
+    c->core = tmp.core;
     c->cb = *functions;
-    c->logging = loggingOn;
+    if (core_start(&c->core, "fmi2Instantiate", name, "", resources) != 0) {
+        functions->freeMemory(c);
+        return NULL;
+    }
     c->n_variables = model_variables(c->variables);
-    model_defaults(&c->now.data);
-    c->now.phase = STATE_INSTANTIATED;
-    c->now.stale = 1;
     return c;
 }
 
-void fmi2FreeInstance(fmi2Component component)
-{
-    Instance *c = (Instance *)component;
-    if (!c)
-        return;
-    fmi2CallbackFreeMemory release = c->cb.freeMemory;
-    model_free(&c->now.data);
-    release(c->name);
-    release(c->resources);
-    release(c);
-}
+void fmi2FreeInstance(fmi2Component component) { core_free((Core *)component); }
 
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     (void)toleranceDefined; (void)tolerance; (void)startTime; (void)stopTimeDefined; (void)stopTime;
-    return checked(component, "fmi2SetupExperiment", STATE_INSTANTIATED) ? fmi2OK : fmi2Error;
-}
-
-/* `function` moves the instance from a phase in `allowed` to `to`. */
-static fmi2Status move(fmi2Component component, const char *function, int allowed, Phase to)
-{
-    Instance *c = checked(component, function, allowed);
-    if (!c)
-        return fmi2Error;
-    c->now.phase = to;
-    return fmi2OK;
+    return CHECKED(component, "fmi2SetupExperiment", STATE_INSTANTIATED) ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component component)
 {
-    return move(component, "fmi2EnterInitializationMode", STATE_INSTANTIATED, STATE_INITIALIZATION);
+    return core_move(component, "fmi2EnterInitializationMode", STATE_INSTANTIATED, STATE_INITIALIZATION);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
-    Instance *c = checked(component, "fmi2ExitInitializationMode", STATE_INITIALIZATION);
-    if (!c)
-        return fmi2Error;
-    char message[512] = "";
-    if (model_initialize(&c->now.data, c->resources, message, sizeof message) != 0) {
-        logf_(c, fmi2Error, "logStatusError", "invalid parameter: %s", message);
-        return fmi2Error;
-    }
-    c->now.stale = 1;
-    c->now.phase = STATE_STEPPING;
-    return fmi2OK;
+    return core_exit_initialization(component, "fmi2ExitInitializationMode");
 }
 
 fmi2Status fmi2Terminate(fmi2Component component)
 {
-    return move(component, "fmi2Terminate", STATE_STEPPING, STATE_TERMINATED);
+    return core_move(component, "fmi2Terminate", STATE_STEPPING, STATE_TERMINATED);
 }
 
-fmi2Status fmi2Reset(fmi2Component component)
-{
-    Instance *c = checked(component, "fmi2Reset", ANY_STATE);
-    if (!c)
-        return fmi2Error;
-    snapshot_reset(&c->now);
-    return fmi2OK;
-}
+fmi2Status fmi2Reset(fmi2Component component) { return core_reset(component, "fmi2Reset"); }
 
 /* ---------------------------------------------------------------------------------------------
  * Getting and setting values
@@ -196,67 +124,25 @@ static const char *type_name(VariableType t)
     return t == TYPE_REAL ? "Real" : t == TYPE_INTEGER ? "Integer" : t == TYPE_BOOLEAN ? "Boolean" : "String";
 }
 
-/* The variable of `vr` if it is of `type`; else an error is logged. */
-static const Variable *variable(Instance *c, fmi2ValueReference vr, VariableType type, const char *function)
-{
-    if (vr >= (fmi2ValueReference)c->n_variables) {
-        logf_(c, fmi2Error, "logStatusError", "%s: value reference %u is not allowed; this FMU has 0 .. %d",
-              function, vr, c->n_variables - 1);
-        return NULL;
-    }
-    const Variable *v = &c->variables[vr];
-    if (v->type != type) {
-        logf_(c, fmi2Error, "logStatusError", "%s: %s (value reference %u) is a %s variable", function, v->name, vr,
-              type_name(v->type));
-        return NULL;
-    }
-    return v;
-}
-
-/* Whether `v` may be set now; else an error is logged. */
-static int settable(Instance *c, const Variable *v, const char *function)
-{
-    const char *why = NULL;
-    if (v->causality == CAUSALITY_CALCULATED_PARAMETER)
-        why = "it is a calculated parameter";
-    else if (v->causality == CAUSALITY_OUTPUT)
-        why = "it is an output";
-    else if (v->causality == CAUSALITY_PARAMETER && !(c->now.phase & (STATE_INSTANTIATED | STATE_INITIALIZATION)))
-        why = "it is a parameter, settable only before initialisation ends";
-    else if (c->now.phase == STATE_TERMINATED)
-        why = "the FMU is terminated";
-    if (why)
-        logf_(c, fmi2Error, "logStatusError", "%s: %s cannot be set: %s", function, v->name, why);
-    return why == NULL;
-}
-
-static void fresh(Instance *c)
-{
-    if (c->now.stale && c->now.phase != STATE_INSTANTIATED) {
-        model_calculate(&c->now.data);
-        c->now.stale = 0;
-    }
-}
-
-#define SLOT(c, v, T) ((T *)((char *)&(c)->now.data + (v)->offset))
+#define SLOT(c, v, T) ((T *)((char *)&(c)->core.now.data + (v)->offset))
 
 /* The instance if `function` may read (setting 0) or write (setting 1) the n variables `vr` of
  * `type` now, else NULL with the reason logged: all are checked before anything is done. */
 static Instance *access(fmi2Component component, const char *function, const fmi2ValueReference vr[], size_t n,
                         const void *value, VariableType type, int setting)
 {
-    Instance *c = checked(component, function, setting ? SETTABLE_IN : READABLE | STATE_INSTANTIATED);
+    Instance *c = CHECKED(component, function, setting ? SETTABLE_IN : READABLE | STATE_INSTANTIATED);
     if (!c || (n && (!vr || !value)))
         return NULL;
     for (size_t i = 0; i < n; ++i) {
-        const Variable *v = variable(c, vr[i], type, function);
-        if (!v || (setting && !settable(c, v, function)))
+        if (!core_known(&c->core, function, vr[i], c->n_variables))
+            return NULL;
+        const Variable *v = &c->variables[vr[i]];
+        if (!core_typed(&c->core, function, vr[i], v->name, v->type, type, type_name)
+            || (setting && !core_settable(&c->core, function, v->name, v->causality)))
             return NULL;
     }
-    if (setting)
-        c->now.stale = 1;
-    else
-        fresh(c);
+    core_accessed(&c->core, setting);
     return c;
 }
 
@@ -318,12 +204,8 @@ fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 
 fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t n, const fmi2String value[])
 {
-    for (size_t i = 0; component && value && i < n; ++i) /* (checked first: a refused call changes nothing) */
-        if (!value[i] || strlen(value[i]) >= STRING_SIZE) {
-            logf_((Instance *)component, fmi2Error, "logStatusError", "fmi2SetString: value %zu is not allowed: %s; "
-                  "at most %d characters", i, value[i] ? "too long" : "NULL", STRING_SIZE - 1);
-            return fmi2Error;
-        }
+    if (!core_strings_fit((const Core *)component, "fmi2SetString", value, n))
+        return fmi2Error;
     Instance *c = access(component, "fmi2SetString", vr, n, value, TYPE_STRING, 1);
     for (size_t i = 0; c && i < n; ++i)
         strcpy(SLOT(c, &c->variables[vr[i]], char), value[i]);
@@ -333,100 +215,34 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
 /* ---------------------------------------------------------------------------------------------
  * FMU state: a copy of the Snapshot (bit for bit)
  * ------------------------------------------------------------------------------------------- */
-/* A new State of the instance now, or NULL (logged). */
-static State *snapshot(Instance *c, const char *function)
-{
-    State *s = state_of(&c->now, c->cb.allocateMemory);
-    if (!s)
-        logf_(c, fmi2Error, "logStatusError", "%s: out of memory", function);
-    return s;
-}
-
 fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *state)
 {
-    Instance *c = checked(component, "fmi2GetFMUstate", ANY_STATE);
-    if (!c || !state)
-        return fmi2Error;
-    State *s = snapshot(c, "fmi2GetFMUstate");
-    if (!s)
-        return fmi2Error;
-    if (*state)
-        c->cb.freeMemory(*state);
-    *state = s;
-    return fmi2OK;
+    return core_get_state(component, "fmi2GetFMUstate", state);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate state)
 {
-    Instance *c = checked(component, "fmi2SetFMUstate", ANY_STATE);
-    if (!c)
-        return fmi2Error;
-    if (!state) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2SetFMUstate: the state is NULL");
-        return fmi2Error;
-    }
-    char message[512] = "";
-    if (state_restore(&c->now, state, message, sizeof message) != 0) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2SetFMUstate refused: %s", message);
-        return fmi2Error;
-    }
-    return fmi2OK;
+    return core_set_state(component, "fmi2SetFMUstate", state);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *state)
 {
-    Instance *c = checked(component, "fmi2FreeFMUstate", ANY_STATE);
-    if (!c || !state)
-        return fmi2Error;
-    if (*state)
-        c->cb.freeMemory(*state);
-    *state = NULL;
-    return fmi2OK;
+    return core_free_state(component, "fmi2FreeFMUstate", state);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate state, size_t *size)
 {
-    Instance *c = checked(component, "fmi2SerializedFMUstateSize", ANY_STATE);
-    if (!c || !state || !size)
-        return fmi2Error;
-    *size = serial_size(state);
-    return fmi2OK;
+    return core_serialized_size(component, "fmi2SerializedFMUstateSize", state, size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate state, fmi2Byte data[], size_t size)
 {
-    Instance *c = checked(component, "fmi2SerializeFMUstate", ANY_STATE);
-    if (!c || !state || !data)
-        return fmi2Error;
-    const State *s = state;
-    if (size < serial_size(s)) {
-        logf_(c, fmi2Error, "logStatusError", "fmi2SerializeFMUstate: %zu bytes given; %zu are required", size,
-              serial_size(s));
-        return fmi2Error;
-    }
-    state_serialize(s, (unsigned char *)data);
-    return fmi2OK;
+    return core_serialize(component, "fmi2SerializeFMUstate", state, (unsigned char *)data, size);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte data[], size_t size, fmi2FMUstate *state)
 {
-    Instance *c = checked(component, "fmi2DeSerializeFMUstate", ANY_STATE);
-    if (!c || !data || !state)
-        return fmi2Error;
-    int refused;
-    State *s = state_deserialize((const unsigned char *)data, size, c->cb.allocateMemory, &refused);
-    if (!s) {
-        if (refused)
-            logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes are not a serialised state of %s",
-                  size, MODEL_IDENTIFIER);
-        else
-            logf_(c, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: out of memory");
-        return fmi2Error;
-    }
-    if (*state)
-        c->cb.freeMemory(*state);
-    *state = s;
-    return fmi2OK;
+    return core_deserialize(component, "fmi2DeSerializeFMUstate", (const unsigned char *)data, size, state);
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component component, const fmi2ValueReference unknown[], size_t n_unknown,
@@ -435,7 +251,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component component, const fmi2Value
 {
     (void)unknown; (void)n_unknown; (void)known; (void)n_known; (void)dv_known; (void)dv_unknown;
     Instance *c = (Instance *)component;
-    logf_(c, fmi2Error, "logStatusError", "fmi2GetDirectionalDerivative is not supported; read the compliance outputs");
+    CORE_ERROR(c, "fmi2GetDirectionalDerivative is not supported; read the compliance outputs");
     return fmi2Error;
 }
 
@@ -446,7 +262,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component component, const fmi2ValueR
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     (void)vr; (void)n; (void)order; (void)value;
-    logf_((Instance *)component, fmi2Error, "logStatusError", "fmi2SetRealInputDerivatives is not supported "
+    CORE_ERROR(component, "fmi2SetRealInputDerivatives is not supported "
           "(canInterpolateInputs = false)");
     return fmi2Error;
 }
@@ -455,7 +271,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component, const fmi2Value
                                         const fmi2Integer order[], fmi2Real value[])
 {
     (void)vr; (void)n; (void)order; (void)value;
-    logf_((Instance *)component, fmi2Error, "logStatusError", "fmi2GetRealOutputDerivatives is not supported "
+    CORE_ERROR(component, "fmi2GetRealOutputDerivatives is not supported "
           "(maxOutputDerivativeOrder = 0)");
     return fmi2Error;
 }
@@ -463,32 +279,19 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component, const fmi2Value
 fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    Instance *c = checked(component, "fmi2DoStep", STATE_STEPPING);
-    if (!c)
-        return fmi2Error;
-    if (!(h > 0.0 && h < INFINITY) || !isfinite(t)) {
-        logf_(c, fmi2Error, "logStatusError", "doStep at t = %.17g s: step size %.17g s is not allowed; "
-              "it must be finite and > 0 (and t finite)", t, h);
-        return fmi2Discard;
-    }
-    char message[512] = "";
-    if (model_do_step(&c->now.data, t, h, message, sizeof message) != 0) {
-        logf_(c, fmi2Error, "logStatusError", "doStep at t = %.17g s refused: %s", t, message);
-        return fmi2Discard;
-    }
-    c->now.stale = 1;
-    return fmi2OK;
+    Core *c = core_checked(component, "fmi2DoStep", STATE_STEPPING);
+    return c ? (fmi2Status)core_do_step(c, t, h) : fmi2Error;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component component)
 {
-    logf_((Instance *)component, fmi2Error, "logStatusError", "fmi2CancelStep: doStep is synchronous, there is nothing to cancel");
+    CORE_ERROR(component, "fmi2CancelStep: doStep is synchronous, there is nothing to cancel");
     return fmi2Error;
 }
 
 static fmi2Status no_status(fmi2Component component, const char *function)
 {
-    logf_((Instance *)component, fmi2Error, "logStatusError", "%s: doStep is synchronous, there is no status to ask for", function);
+    CORE_ERROR(component, "%s: doStep is synchronous, there is no status to ask for", function);
     return fmi2Discard;
 }
 

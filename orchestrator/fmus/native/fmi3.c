@@ -14,14 +14,10 @@
  * fmi3Discard for a refused step with the state as before, FMU states that are copies of
  * ModelData (and the model's heap part) and round-trip bit for bit. No Python.h.
  */
-#include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi3Functions.h"
-#include "fmu_state.h"
+#include "fmi_common.h"
 
 #ifndef MODEL_GUID
 #error "MODEL_GUID must be defined by the builder"
@@ -149,52 +145,38 @@ static void fmi3_variables(Table *t)
 /* ---------------------------------------------------------------------------------------------
  * The instance
  * ------------------------------------------------------------------------------------------- */
+typedef char fmi3_status_codes_are_the_cores[((int)fmi3OK == STATUS_OK && (int)fmi3Warning == STATUS_WARNING &&
+                                               (int)fmi3Discard == STATUS_DISCARD && (int)fmi3Error == STATUS_ERROR) ? 1 : -1];
+
 typedef struct {
-    char *name;
-    char *resources;
+    Core core; /* first: an Instance is its Core (fmi_common.h) */
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback logger;
-    fmi3Boolean logging;
     Table table;
-    Snapshot now;
 } Instance;
 
-static void logf_(Instance *c, fmi3Status status, const char *category, const char *fmt, ...)
+static void emit(const Core *core, int status, const char *category, const char *message)
 {
-    if (!c || !c->logger || (status < fmi3Warning && !c->logging))
-        return;
-    char message[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(message, sizeof message, fmt, ap);
-    va_end(ap);
-    c->logger(c->environment, status, category, message);
+    const Instance *c = (const Instance *)core;
+    if (c->logger)
+        c->logger(c->environment, (fmi3Status)status, category, message);
 }
 
-#define ERROR(c, ...) logf_((Instance *)(c), fmi3Error, "logStatusError", __VA_ARGS__)
+static void release(void *p) { free(p); }
 
-static Instance *checked(fmi3Instance instance, const char *function, int allowed)
-{
-    Instance *c = (Instance *)instance;
-    if (!c)
-        return NULL;
-    if (!(c->now.phase & allowed)) {
-        ERROR(c, "%s is not allowed in %s", function, phase_name(c->now.phase));
-        return NULL;
-    }
-    return c;
-}
+#define ERROR CORE_ERROR
+#define CHECKED(instance, function, allowed) ((Instance *)core_checked((instance), (function), (allowed)))
+#define LOGGER_ONLY(environment, logger, loggingOn) \
+    {.core = {.emit = emit, .logging = (loggingOn), .allocate = calloc, .release = release}, \
+     .environment = (environment), .logger = (logger)}
 
-/* A URI (file:///a/b/) or a plain path: fmi2.c's models take a file: URI for their resources. */
-static char *resource_uri(const char *path)
+/* What comes before a resource path to make it a URI (file:///a/b/): fmi2.c's models take a
+ * file: URI for their resources. */
+static const char *resource_prefix(const char *path)
 {
-    if (!path)
-        path = "";
-    const int plain = *path && strncmp(path, "file:", 5) != 0;
-    char *uri = malloc(strlen(path) + 9);
-    if (uri)
-        snprintf(uri, strlen(path) + 9, "%s%s", plain ? (path[0] == '/' ? "file://" : "file:///") : "", path);
-    return uri;
+    if (!path || !*path || strncmp(path, "file:", 5) == 0)
+        return "";
+    return path[0] == '/' ? "file://" : "file:///";
 }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
@@ -202,10 +184,10 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t n, const fmi3String categories[])
 {
     (void)n; (void)categories;
-    Instance *c = checked(instance, "fmi3SetDebugLogging", ANY_STATE);
+    Instance *c = CHECKED(instance, "fmi3SetDebugLogging", ANY_STATE);
     if (!c)
         return fmi3Error;
-    c->logging = loggingOn;
+    c->core.logging = loggingOn;
     return fmi3OK;
 }
 
@@ -216,35 +198,26 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          fmi3LogMessageCallback logger, fmi3IntermediateUpdateCallback update)
 {
     (void)visible; (void)earlyReturnAllowed; (void)required; (void)n_required; (void)update;
-    Instance tmp = {.environment = environment, .logger = logger, .logging = loggingOn};
-    if (!name || !*name) {
-        ERROR(&tmp, "fmi3InstantiateCoSimulation: an instance name is required");
+    Instance tmp = LOGGER_ONLY(environment, logger, loggingOn);
+    if (!core_name_given(&tmp.core, "fmi3InstantiateCoSimulation", name))
         return NULL;
-    }
     if (eventModeUsed) {
         ERROR(&tmp, "fmi3InstantiateCoSimulation: %s has no event mode (hasEventMode = false)", MODEL_IDENTIFIER);
         return NULL;
     }
-    if (!token || strcmp(token, MODEL_GUID) != 0) {
-        ERROR(&tmp, "fmi3InstantiateCoSimulation: instantiation token %s does not match this binary's %s",
-              token ? token : "(null)", MODEL_GUID);
+    if (!core_token_matches(&tmp.core, "fmi3InstantiateCoSimulation", "instantiation token", token))
         return NULL;
-    }
     Instance *c = calloc(1, sizeof(Instance));
-    char *copy = malloc(strlen(name) + 1), *where = resource_uri(resources);
-    if (!c || !copy || !where) {
+    if (!c) {
         ERROR(&tmp, "fmi3InstantiateCoSimulation: out of memory");
-        free(c); free(copy); free(where);
         return NULL;
     }
-    strcpy(copy, name);
     *c = tmp;
-    c->name = copy;
-    c->resources = where;
+    if (core_start(&c->core, "fmi3InstantiateCoSimulation", name, resource_prefix(resources), resources) != 0) {
+        free(c);
+        return NULL;
+    }
     fmi3_variables(&c->table);
-    model_defaults(&c->now.data);
-    c->now.phase = STATE_INSTANTIATED;
-    c->now.stale = 1;
     return c;
 }
 
@@ -253,7 +226,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
                                           fmi3InstanceEnvironment environment, fmi3LogMessageCallback logger)
 {
     (void)name; (void)token; (void)resources; (void)visible;
-    Instance tmp = {.environment = environment, .logger = logger, .logging = loggingOn};
+    Instance tmp = LOGGER_ONLY(environment, logger, loggingOn);
     ERROR(&tmp, "%s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
     return NULL;
 }
@@ -265,66 +238,31 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token
                                                fmi3LockPreemptionCallback lock, fmi3UnlockPreemptionCallback unlock)
 {
     (void)name; (void)token; (void)resources; (void)visible; (void)clockUpdate; (void)lock; (void)unlock;
-    Instance tmp = {.environment = environment, .logger = logger, .logging = loggingOn};
+    Instance tmp = LOGGER_ONLY(environment, logger, loggingOn);
     ERROR(&tmp, "%s is a co-simulation FMU; scheduled execution is not supported", MODEL_IDENTIFIER);
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance)
-{
-    Instance *c = (Instance *)instance;
-    if (!c)
-        return;
-    model_free(&c->now.data);
-    free(c->name);
-    free(c->resources);
-    free(c);
-}
-
-static fmi3Status move(fmi3Instance instance, const char *function, int allowed, Phase to)
-{
-    Instance *c = checked(instance, function, allowed);
-    if (!c)
-        return fmi3Error;
-    c->now.phase = to;
-    return fmi3OK;
-}
+void fmi3FreeInstance(fmi3Instance instance) { core_free((Core *)instance); }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     (void)toleranceDefined; (void)tolerance; (void)startTime; (void)stopTimeDefined; (void)stopTime;
-    return move(instance, "fmi3EnterInitializationMode", STATE_INSTANTIATED, STATE_INITIALIZATION);
+    return core_move(instance, "fmi3EnterInitializationMode", STATE_INSTANTIATED, STATE_INITIALIZATION);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    Instance *c = checked(instance, "fmi3ExitInitializationMode", STATE_INITIALIZATION);
-    if (!c)
-        return fmi3Error;
-    char message[512] = "";
-    if (model_initialize(&c->now.data, c->resources, message, sizeof message) != 0) {
-        ERROR(c, "invalid parameter: %s", message);
-        return fmi3Error;
-    }
-    c->now.stale = 1;
-    c->now.phase = STATE_STEPPING;
-    return fmi3OK;
+    return core_exit_initialization(instance, "fmi3ExitInitializationMode");
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    return move(instance, "fmi3Terminate", STATE_STEPPING, STATE_TERMINATED);
+    return core_move(instance, "fmi3Terminate", STATE_STEPPING, STATE_TERMINATED);
 }
 
-fmi3Status fmi3Reset(fmi3Instance instance)
-{
-    Instance *c = checked(instance, "fmi3Reset", ANY_STATE);
-    if (!c)
-        return fmi3Error;
-    snapshot_reset(&c->now);
-    return fmi3OK;
-}
+fmi3Status fmi3Reset(fmi3Instance instance) { return core_reset(instance, "fmi3Reset"); }
 
 /* ---------------------------------------------------------------------------------------------
  * Getting and setting values: each value reference is an array of count_of() values
@@ -334,39 +272,21 @@ static const char *type_name(VariableType t)
     return t == TYPE_REAL ? "Float64" : t == TYPE_INTEGER ? "Int32" : t == TYPE_BOOLEAN ? "Boolean" : "String";
 }
 
-static int settable(Instance *c, const Array *a, const char *function)
-{
-    const char *why = a->causality == CAUSALITY_CALCULATED_PARAMETER ? "it is a calculated parameter"
-                    : a->causality == CAUSALITY_OUTPUT ? "it is an output"
-                    : a->causality == CAUSALITY_PARAMETER && !(c->now.phase & (STATE_INSTANTIATED | STATE_INITIALIZATION))
-                        ? "it is a parameter, settable only before initialisation ends"
-                    : c->now.phase == STATE_TERMINATED ? "the FMU is terminated" : NULL;
-    if (why)
-        ERROR(c, "%s: %s cannot be set: %s", function, a->name, why);
-    return why == NULL;
-}
-
 /* The instance if `function` may read (setting 0) or write (setting 1) the variables `vr` of
  * `type`, holding `n_values` values in all, now; else NULL with the reason logged. */
 static Instance *access(fmi3Instance instance, const char *function, const fmi3ValueReference vr[], size_t n,
                         const void *values, size_t n_values, VariableType type, int setting)
 {
-    Instance *c = checked(instance, function, setting ? SETTABLE_IN : ANY_STATE);
+    Instance *c = CHECKED(instance, function, setting ? SETTABLE_IN : ANY_STATE);
     if (!c || (n && (!vr || !values)))
         return NULL;
     size_t total = 0;
     for (size_t i = 0; i < n; ++i) {
-        if (vr[i] >= (fmi3ValueReference)c->table.n_arrays) {
-            ERROR(c, "%s: value reference %u is not allowed; this FMU has 0 .. %d", function, vr[i],
-                  c->table.n_arrays - 1);
+        if (!core_known(&c->core, function, vr[i], c->table.n_arrays))
             return NULL;
-        }
         const Array *a = &c->table.arrays[vr[i]];
-        if (a->type != type) {
-            ERROR(c, "%s: %s (value reference %u) is a %s variable", function, a->name, vr[i], type_name(a->type));
-            return NULL;
-        }
-        if (setting && !settable(c, a, function))
+        if (!core_typed(&c->core, function, vr[i], a->name, a->type, type, type_name)
+            || (setting && !core_settable(&c->core, function, a->name, a->causality)))
             return NULL;
         total += (size_t)count_of(a);
     }
@@ -374,12 +294,7 @@ static Instance *access(fmi3Instance instance, const char *function, const fmi3V
         ERROR(c, "%s: %zu values given; these %zu variables hold %zu", function, n_values, n, total);
         return NULL;
     }
-    if (setting)
-        c->now.stale = 1;
-    else if (c->now.stale && c->now.phase != STATE_INSTANTIATED) {
-        model_calculate(&c->now.data);
-        c->now.stale = 0;
-    }
+    core_accessed(&c->core, setting);
     return c;
 }
 
@@ -388,7 +303,7 @@ static Instance *access(fmi3Instance instance, const char *function, const fmi3V
     for (size_t i_ = 0, k_ = 0; (c) && i_ < (n); ++i_) {                                              \
         const Array *a_ = &(c)->table.arrays[(vr)[i_]];                                               \
         for (int e_ = 0; e_ < count_of(a_); ++e_, ++k_) {                                             \
-            char *slot = (char *)&(c)->now.data + (c)->table.scalars[(c)->table.element[a_->first + e_]].offset; \
+            char *slot = (char *)&(c)->core.now.data + (c)->table.scalars[(c)->table.element[a_->first + e_]].offset; \
             const size_t k = k_;                                                                      \
             body;                                                                                     \
         }                                                                                             \
@@ -452,12 +367,8 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3String values[],
                          size_t nv)
 {
-    for (size_t i = 0; instance && values && i < nv; ++i) /* (checked first: a refused call changes nothing) */
-        if (!values[i] || strlen(values[i]) >= STRING_SIZE) {
-            ERROR(instance, "fmi3SetString: value %zu is not allowed: %s; at most %d characters", i,
-                  values[i] ? "too long" : "NULL", STRING_SIZE - 1);
-            return fmi3Error;
-        }
+    if (!core_strings_fit((const Core *)instance, "fmi3SetString", values, nv))
+        return fmi3Error;
     Instance *c = access(instance, "fmi3SetString", vr, n, values, nv, TYPE_STRING, 1);
     EACH_VALUE(c, vr, n, slot, strcpy(slot, values[k]))
     return c ? fmi3OK : fmi3Error;
@@ -514,90 +425,34 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
 /* ---------------------------------------------------------------------------------------------
  * FMU state: a copy of the Snapshot and the model's heap part (bit for bit)
  * ------------------------------------------------------------------------------------------- */
-static State *snapshot(Instance *c, const char *function)
-{
-    State *s = state_of(&c->now, calloc);
-    if (!s)
-        ERROR(c, "%s: out of memory", function);
-    return s;
-}
-
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
 {
-    Instance *c = checked(instance, "fmi3GetFMUState", ANY_STATE);
-    State *s = c && state ? snapshot(c, "fmi3GetFMUState") : NULL;
-    if (!s)
-        return fmi3Error;
-    free(*state);
-    *state = s;
-    return fmi3OK;
+    return core_get_state(instance, "fmi3GetFMUState", state);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
 {
-    Instance *c = checked(instance, "fmi3SetFMUState", ANY_STATE);
-    if (!c)
-        return fmi3Error;
-    if (!state) {
-        ERROR(c, "fmi3SetFMUState: the state is NULL");
-        return fmi3Error;
-    }
-    char message[512] = "";
-    if (state_restore(&c->now, state, message, sizeof message) != 0) {
-        ERROR(c, "fmi3SetFMUState refused: %s", message);
-        return fmi3Error;
-    }
-    return fmi3OK;
+    return core_set_state(instance, "fmi3SetFMUState", state);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
 {
-    if (!checked(instance, "fmi3FreeFMUState", ANY_STATE) || !state)
-        return fmi3Error;
-    free(*state);
-    *state = NULL;
-    return fmi3OK;
+    return core_free_state(instance, "fmi3FreeFMUState", state);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState state, size_t *size)
 {
-    if (!checked(instance, "fmi3SerializedFMUStateSize", ANY_STATE) || !state || !size)
-        return fmi3Error;
-    *size = serial_size(state);
-    return fmi3OK;
+    return core_serialized_size(instance, "fmi3SerializedFMUStateSize", state, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3Byte data[], size_t size)
 {
-    Instance *c = checked(instance, "fmi3SerializeFMUState", ANY_STATE);
-    if (!c || !state || !data)
-        return fmi3Error;
-    const State *s = state;
-    if (size < serial_size(s)) {
-        ERROR(c, "fmi3SerializeFMUState: %zu bytes given; %zu are required", size, serial_size(s));
-        return fmi3Error;
-    }
-    state_serialize(s, data);
-    return fmi3OK;
+    return core_serialize(instance, "fmi3SerializeFMUState", state, data, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte data[], size_t size, fmi3FMUState *state)
 {
-    Instance *c = checked(instance, "fmi3DeserializeFMUState", ANY_STATE);
-    if (!c || !data || !state)
-        return fmi3Error;
-    int refused;
-    State *s = state_deserialize(data, size, calloc, &refused);
-    if (!s) {
-        if (refused)
-            ERROR(c, "fmi3DeserializeFMUState: %zu bytes are not a serialised state of %s", size, MODEL_IDENTIFIER);
-        else
-            ERROR(c, "fmi3DeserializeFMUState: out of memory");
-        return fmi3Error;
-    }
-    free(*state);
-    *state = s;
-    return fmi3OK;
+    return core_deserialize(instance, "fmi3DeserializeFMUState", data, size, state);
 }
 
 /* ---------------------------------------------------------------------------------------------
@@ -608,26 +463,15 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
                       fmi3Float64 *lastSuccessfulTime)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    Instance *c = checked(instance, "fmi3DoStep", STATE_STEPPING);
+    Core *c = core_checked(instance, "fmi3DoStep", STATE_STEPPING);
     if (!c)
         return fmi3Error;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    if (lastSuccessfulTime) *lastSuccessfulTime = t;
-    if (!(h > 0.0 && h < INFINITY) || !isfinite(t)) {
-        ERROR(c, "doStep at t = %.17g s: step size %.17g s is not allowed; it must be finite and > 0 (and t finite)",
-              t, h);
-        return fmi3Discard;
-    }
-    char message[512] = "";
-    if (model_do_step(&c->now.data, t, h, message, sizeof message) != 0) {
-        ERROR(c, "doStep at t = %.17g s refused: %s", t, message);
-        return fmi3Discard;
-    }
-    c->now.stale = 1;
-    if (lastSuccessfulTime) *lastSuccessfulTime = t + h;
-    return fmi3OK;
+    const int status = core_do_step(c, t, h);
+    if (lastSuccessfulTime) *lastSuccessfulTime = status == STATUS_OK ? t + h : t;
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
