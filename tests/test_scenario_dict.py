@@ -21,7 +21,7 @@ def varied(tmp_path) -> list[Scenario]:
                  distance_m=250.5, dt_s=2e-4, x_start_m=12.5, coupling="jacobi", extrapolate=True,
                  irregularity={"type": "harmonic", "amplitude_m": 1e-3, "wavelength_m": 20.0, "phase": 0.5},
                  output_every=10, statistics_from_m=30.0, plots=False, wheel_radius_m=0.45,
-                 contact_law="paper-eq14", rail_head_radius_m=0.25, max_steps=20_000, fmus="native"),
+                 contact_law="paper-eq14", rail_head_radius_m=0.25, max_steps=20_000, fmus="native", fmi=3),
         Scenario(vehicle=str(fmu), track="track-contact", speed_m_s=0.0, duration_s=0.5, mode="fixed-point",
                  irregularity={"type": "dip", "depth_m": 2e-3, "length_m": 5.0, "position_m": 10.0},
                  statistics_from_m=0.0),

@@ -504,6 +504,7 @@ class Fmu3Instance(FmuInstance):
         self._get_real, self._set_real = self._bare("fmi3GetFloat64"), self._bare("fmi3SetFloat64")
         self._do_step = self._bare("fmi3DoStep")
         self._step_flags = [ctypes.c_bool() for _ in range(3)] + [ctypes.c_double()]
+        self._steppers: dict[float, object] = {}  # step size -> stepper, for do_step
         self.can_handle_state = bool(md.coSimulation.canGetAndSetFMUstate)
         self.fatal = False
 
@@ -611,7 +612,9 @@ class Fmu3Instance(FmuInstance):
 
     def do_step(self, t: float, h: float) -> bool:
         """One communication step (fmi3DoStep); False if the FMU rejected it (fmi3Discard)."""
-        return self.stepper(h)(t)
+        if h not in self._steppers:
+            self._steppers[h] = self.stepper(h)
+        return self._steppers[h](t)
 
     def stepper(self, h: float):
         """As :meth:`FmuInstance.stepper`, over fmi3DoStep (its four outputs prebuilt; the

@@ -40,7 +40,7 @@ from ..errors import BuildError
 from .build import BASE_UNITS, SHIPPED, _check_options, cache_dir, cached, ensure_built, source_digest
 
 FRAMEWORK = Path(__file__).resolve().parent / "native"
-"""The FMI layer: ``fmi2.c`` over the model interface ``model.h``."""
+"""The FMI layers: ``fmi2.c`` and ``fmi3.c`` over their shared core ``fmi_common.h`` and the model interface ``model.h``."""
 FLAGS = ["-O3", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99", "-fvisibility=default"]
 """setup.py's flags for the kernels (the same arithmetic), and those of a shared library."""
 PLATFORMS = {"linux": ({2: "linux64", 3: "x86_64-linux"}, ".so")}
