@@ -108,8 +108,9 @@ class FmuInstance:
     """One instantiated co-simulation slave with name-based, vectorised access (FMI 2.0; an FMI
     3.0 FMU opens as the subclass :class:`Fmu3Instance`)."""
 
-    _STATE_CALLS = ("getFMUstate", "setFMUstate", "freeFMUstate", "serializeFMUstate", "deSerializeFMUstate")
-    """fmpy's names of the get, set, free, serialise and deserialise state calls."""
+    _STATE_CALLS = {"get": "getFMUstate", "set": "setFMUstate", "free": "freeFMUstate",
+                    "serialize": "serializeFMUstate", "deserialize": "deSerializeFMUstate"}
+    """fmpy's names of the FMU state calls."""
     _FREE_INSTANCE = "fmi2FreeInstance"
 
     def __new__(cls, path: str | Path, instance_name: str):
@@ -325,13 +326,13 @@ class FmuInstance:
         return True
 
     def get_state(self):
-        return self._call(self._STATE_CALLS[0])
+        return self._call(self._STATE_CALLS["get"])
 
     def set_state(self, state) -> None:
-        self._call(self._STATE_CALLS[1], state)
+        self._call(self._STATE_CALLS["set"], state)
 
     def free_state(self, state) -> None:
-        self._call(self._STATE_CALLS[2], state)
+        self._call(self._STATE_CALLS["free"], state)
 
     @property
     def can_serialize_state(self) -> bool:
@@ -341,13 +342,13 @@ class FmuInstance:
         """The instance's state as bytes (fmi2GetFMUstate + fmi2SerializeFMUstate)."""
         state = self.get_state()
         try:
-            return bytes(self._call(self._STATE_CALLS[3], state))
+            return bytes(self._call(self._STATE_CALLS["serialize"], state))
         finally:
             self.free_state(state)
 
     def restore_serialized(self, data: bytes) -> None:
         """Set the state :meth:`serialized_state` returned (fmi2DeSerializeFMUstate + fmi2SetFMUstate)."""
-        state = self._call(self._STATE_CALLS[4], bytes(data))
+        state = self._call(self._STATE_CALLS["deserialize"], bytes(data))
         try:
             self.set_state(state)
         finally:
@@ -473,7 +474,8 @@ class Fmu3Instance(FmuInstance):
     their current values. Names and arrays that coincide (the common case: all of ``wheelset.z``
     in order) are read and written in place, with no copy."""
 
-    _STATE_CALLS = ("getFMUState", "setFMUState", "freeFMUState", "serializeFMUState", "deserializeFMUState")
+    _STATE_CALLS = {"get": "getFMUState", "set": "setFMUState", "free": "freeFMUState",
+                    "serialize": "serializeFMUState", "deserialize": "deserializeFMUState"}
     _FREE_INSTANCE = "fmi3FreeInstance"
 
     def __init__(self, path: str | Path, instance_name: str):
