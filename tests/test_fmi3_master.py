@@ -145,17 +145,22 @@ def test_fmi3_refusals_name_the_variable_and_quote_the_fmu():
 def runs(tmp_path_factory):
     """``vtim run --fmus native`` over 1,000 steps with FMI 2.0 and 3.0: the default scenario
     (``car-2``, ``car-3``), a 3-car train (``train-2``, ``train-3``), and the FMI 3.0 car and track
-    given as files (``files-3``: run as FMUs of their own, not as built-in ones)."""
+    given as files (``files-3``: run as FMUs of their own, not as built-in ones); and 200 steps
+    of rollback coupling, which gets and sets both FMUs' states every step (``rollback-2``,
+    ``rollback-3``)."""
     folder = tmp_path_factory.mktemp("fmi3_runs")
     car, track = native_build.ensure_built_native("car", 3), native_build.ensure_built_native(
         "track", 3, **track_options(Scenario()))
     (folder / "files.toml").write_text(f'[vehicle]\nmodel = "{car}"\n[track]\nfmu = "{track}"\n'
-                                       f'[run]\ndistance_m = {DISTANCE!r}\n')
+                                       f'[run]\ndistance_m = {DISTANCE!r}\n[output]\nplots = false\n')
     out = {}
-    for label, args in (("car-2", []), ("car-3", ["--fmi", "3"]),
-                        ("train-2", ["--set", 'vehicle.model="train"']),
-                        ("train-3", ["--set", 'vehicle.model="train"', "--fmi", "3"])):
-        done = _vtim("run", "--distance", repr(DISTANCE), "--fmus", "native", *args, "--no-progress",
+    train, rollback = ["--set", 'vehicle.model="train"'], ["--coupling", "rollback"]
+    for label, distance, args in (("car-2", DISTANCE, []), ("car-3", DISTANCE, ["--fmi", "3"]),
+                                  ("train-2", DISTANCE, train), ("train-3", DISTANCE, [*train, "--fmi", "3"]),
+                                  ("rollback-2", DISTANCE / 5, rollback),
+                                  ("rollback-3", DISTANCE / 5, [*rollback, "--fmi", "3"])):
+        done = _vtim("run", "--distance", repr(distance), "--fmus", "native", *args, "--set", "output.plots=false",
+                     "--no-progress",
                      "--out", str(folder / label), cwd=folder)
         assert done.returncode == 0, done.stderr
         out[label] = folder / label
@@ -165,12 +170,13 @@ def runs(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("fmi3, fmi2", [("car-3", "car-2"), ("train-3", "train-2"), ("files-3", "car-2")])
-def test_vtim_run_on_fmi3_equals_fmi2(runs, fmi3, fmi2):
+@pytest.mark.parametrize("fmi3, fmi2, steps", [("car-3", "car-2", STEPS), ("train-3", "train-2", STEPS),
+                                               ("files-3", "car-2", STEPS), ("rollback-3", "rollback-2", STEPS // 5)])
+def test_vtim_run_on_fmi3_equals_fmi2(runs, fmi3, fmi2, steps):
     """Every dataset of results.h5 of the FMI 3.0 run is within 1e-12 relative of the FMI 2.0
     run's (achieved: the same bits; the same C model behind both FMI layers)."""
     ours, twin = _datasets(runs[fmi3]), _datasets(runs[fmi2])
-    assert ours.keys() == twin.keys() and len(twin["t"]) == STEPS
+    assert ours.keys() == twin.keys() and len(twin["t"]) == steps
     assert np.ptp(twin["force"]) > 1e3  # (the irregularity drives the forces: the comparison means something)
     for name in twin:
         assert _close(ours[name], twin[name], 1e-12), name
