@@ -1,6 +1,8 @@
 """`vtim run` of the default scenario on the native FMUs as FMI 2.0 and as FMI 3.0 (issue 24), in
 the same benchmark: wall time of the stepping, µs per step, the ratio FMI 3.0 / FMI 2.0, and
-whether the forces are the same bits.
+whether the forces are the same bits; then the cost of each FMI call of a step through vtim's
+importer (orchestrator/fmus/instance.py), FMI 2.0 beside FMI 3.0, on the native car in this
+process (it holds no Python).
 
     python benchmarks/fmi3_run.py [--distance 1000] [--dt 1e-4] [--repeat 2] [--vehicle car]
 
@@ -12,6 +14,9 @@ timed run.
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+import time
 
 import numpy as np
 
@@ -50,5 +55,44 @@ def main() -> None:
           f"(max |dF| {np.max(np.abs(force[3] - force[2])):.3g} N)")
 
 
+def per_call(calls: int = 20000, repeats: int = 5) -> None:
+    """µs per doStep, per write of the four forces and per read of x, z and the 4 × 4 compliance
+    of the native car, FMI 2.0 and FMI 3.0: the fastest of ``repeats`` loops of ``calls``."""
+    from orchestrator.fmus.instance import FmuInstance
+    from orchestrator.fmus.native_build import ensure_built_native
+    from orchestrator.interface import wheelset_names
+
+    cost = {}
+    for fmi in (2, 3):
+        inst = FmuInstance(ensure_built_native("car", fmi), f"car-fmi{fmi}")
+        forces = wheelset_names("wheelset", 4, "force")
+        inst.initialize(speed=350 / 3.6, x_start=0.0)
+        inst.real_setter(forces)([7.0e4] * 4)
+        inst.exit_initialization()
+        step = inst.stepper(1e-4)
+        write, force = inst.real_writer(forces)
+        force[:] = 7.0e4
+        read, _ = inst.real_reader(wheelset_names("wheelset", 4, "x") + wheelset_names("wheelset", 4, "z")
+                                   + [f"wheelset[{i}].compliance[{k}]" for i in range(1, 5) for k in range(1, 5)])
+        cost[fmi] = {}
+        for label, call in (("doStep", lambda k: step(k * 1e-4)), ("set 4 forces", lambda k: write()),
+                            ("get x, z, C (24)", lambda k: read())):
+            best = np.inf
+            for _ in range(repeats):
+                started = time.perf_counter()
+                for k in range(calls):
+                    call(k)
+                best = min(best, (time.perf_counter() - started) / calls * 1e6)
+            cost[fmi][label] = best
+        inst.free()
+    print(f"\nper call through FmuInstance, native car, fastest of {repeats} x {calls:,} calls")
+    print(f"{'call':<18}{'FMI 2.0 [us]':>13}{'FMI 3.0 [us]':>13}{'3.0/2.0':>9}")
+    for label in cost[2]:
+        print(f"{label:<18}{cost[2][label]:>13.2f}{cost[3][label]:>13.2f}{cost[3][label] / cost[2][label]:>9.2f}")
+
+
 if __name__ == "__main__":
     main()
+    per_call()
+    sys.stdout.flush()
+    os._exit(0)  # (fmpy's loaded libraries stay mapped: leave without the interpreter's exit handlers)
