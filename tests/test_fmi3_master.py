@@ -246,3 +246,18 @@ def test_libcosim_refuses_fmi3_fmus(tmp_path):
                               capture_output=True, text=True, timeout=120)
         said[fmi] = done.stdout.strip()
     assert said[2] == "loaded" and "Unsupported FMI version" in said[3], said
+
+
+def test_element_names_follow_the_grouping_of_fmi3_c():
+    """The naming rule, inverse of fmi3.c's grouping: the first index after the first part of the
+    name, the second at its end, from 1, row-major; a scalar keeps its name; a 3-D array is
+    refused by name."""
+    from orchestrator.fmus.instance import element_names
+
+    assert element_names("wheelset.z", (2,)) == ["wheelset[1].z", "wheelset[2].z"]
+    assert element_names("car.M_c", (3,))[2] == "car[3].M_c"
+    assert element_names("contact.compliance", (2, 3)) == [
+        f"contact[{j}].compliance[{k}]" for j in (1, 2) for k in (1, 2, 3)]
+    assert element_names("speed", ()) == ["speed"]
+    with pytest.raises(FmuError, match="array variable 'a.b' has 3 dimensions"):
+        element_names("a.b", (2, 2, 2))
