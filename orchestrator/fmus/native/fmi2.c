@@ -1,7 +1,9 @@
 /* The FMI 2.0 co-simulation layer of vtim's native FMUs: every fmi2 function, once, over the
  * model interface of model.h (the split of the Modelica Reference-FMUs: FMI plumbing here, each
- * model thin). Compiled together with one model.c; MODEL_GUID comes from the builder
- * (orchestrator/fmus/native/build.py), which writes the same GUID into modelDescription.xml.
+ * model thin). What does not depend on the FMI version is in fmi_common.h, shared with fmi3.c;
+ * here are FMI 2.0's signatures, its callbacks and its table of scalar variables. Compiled
+ * together with one model.c; MODEL_GUID comes from the builder
+ * (orchestrator/fmus/native_build.py), which writes the same GUID into modelDescription.xml.
  *
  * What it guarantees, for every model:
  * - the FMI 2.0 state machine (FMI 2.0.4 §4.2.4): a call in the wrong state is refused with

@@ -1,5 +1,6 @@
 /* The FMI 3.0 co-simulation layer of vtim's native FMUs: every fmi3 function, once, over the
- * same model interface (model.h) as the FMI 2.0 layer fmi2.c. Compiled together with one model.c;
+ * same model interface (model.h) and version-neutral core (fmi_common.h) as the FMI 2.0 layer
+ * fmi2.c; here are FMI 3.0's signatures, its callbacks and its arrays. Compiled together with one model.c;
  * MODEL_GUID comes from the builder (orchestrator/fmus/native_build.py), which writes it into
  * modelDescription.xml as the instantiationToken.
  *
