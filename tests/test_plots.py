@@ -67,6 +67,16 @@ def test_psd_marks_the_excitation_band_edge_and_the_fastener_passing(tmp_path):
     assert ax.get_xlim()[1] == pytest.approx(2 * v / 0.65)  # twice the highest mark
 
 
+def test_a_run_shorter_than_the_longest_wave_has_plots_and_says_why_a_psd_is_missing(tmp_path):
+    """1.5 m keep less rail than the default spectrum's longest wave (the irregularity PSD's band
+    is empty): the run completes with every plot, and the panel says why it has no PSD."""
+    scenario = Scenario(distance_m=1.5, coupling="monolithic")
+    run(scenario, tmp_path / "short", progress=False)
+    assert (tmp_path / "short" / "summary.json").exists() and (tmp_path / "short" / "irregularity.png").exists()
+    ax = figures(tmp_path / "short")["irregularity"].axes[-1]
+    assert not ax.get_lines() and "no PSD" in ax.texts[0].get_text()
+
+
 def test_fixed_point_plots_say_the_vehicle_stands(tmp_path):
     scenario = Scenario(duration_s=0.3, mode="fixed-point", coupling="monolithic", statistics_from_m=5.0)
     run(scenario, tmp_path / "fpe", progress=False)

@@ -204,6 +204,12 @@ def _irregularity_psd(ax, r_m: np.ndarray, per_m: float | None, target: dict | N
     n_hi = per_m / 2
     if target is not None:
         n_lo, n_hi = max(n_lo, min(target["n"]) / 2), min(n_hi, 2 * max(target["n"]))
+    if not n_lo < n_hi:  # the record kept is shorter than the target's longest wave: no band left
+        ax.text(0.5, 0.5, f"no PSD: the {length:.3g} m kept are shorter than the target spectrum's "
+                f"longest wave ({1 / n_hi:.3g} m)", ha="center", va="center", transform=ax.transAxes, fontsize=9)
+        ax.set_xlabel("spatial frequency [1/m]")
+        ax.set_ylabel("PSD [m²/(1/m)]")
+        return
     n, psd = _psd_line(r_m, per_m, (n_lo, n_hi))
     ax.loglog(n, psd, lw=0.9, label=f"1/{PSD_FRACTION}-octave smoothed PSD of the {length:.4g} m kept")
     if target is not None:
