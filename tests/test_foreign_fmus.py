@@ -96,12 +96,18 @@ class {name}(Fmi2Slave):
 
 
 def foreign_vehicle(folder: Path, state: bool) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
+    """Build the foreign vehicle with pythonfmu in a fresh interpreter: in this one, after a
+    pythonfmu FMU ran in process, ``import pythonfmu`` can find the copy inside that FMU's
+    resources, which has no binaries, and the FMU would be built without them."""
     name = "ForeignVehicleState" if state else "ForeignVehicleNoState"
     script = folder / f"test_foreign_{name.lower()}.py"
     script.write_text(FOREIGN_VEHICLE.format(load=STATIC_LOAD, name=name))
-    return Path(FmuBuilder.build_FMU(script, dest=folder, canGetAndSetFMUstate=state, canSerializeFMUstate=state))
+    build = ("import sys; from pythonfmu.builder import FmuBuilder; "
+             "print(FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], canGetAndSetFMUstate=sys.argv[3] == '1', "
+             "canSerializeFMUstate=sys.argv[3] == '1'))")
+    done = subprocess.run([sys.executable, "-c", build, str(script), str(folder), "1" if state else "0"],
+                          capture_output=True, text=True, check=True)
+    return Path(done.stdout.strip().splitlines()[-1])
 
 
 def vtim_run(tmp_path: Path, name: str, text: str) -> subprocess.CompletedProcess:
