@@ -1,4 +1,4 @@
-"""System files for other FMI masters (``vtim export osp|ssp``; INTERFACE.md, "System files").
+"""System files for other FMI masters (``vtim export osp|ssp|fmu``; INTERFACE.md, "System files").
 
 A scenario becomes the vehicle FMU + the track-with-contact FMU (the Hertz contact, the rail
 irregularity and the static offset inside; fmu_track/vtim_track_contact_slave.py), connected
@@ -7,7 +7,10 @@ name to name, with the scenario's parameters as start values and its Δt as the 
 * ``OspSystemStructure.xml`` (libcosim / Open Simulation Platform) next to the FMUs;
 * an SSP 1.0 archive: ``SystemStructure.ssd`` (validates against the SSP 1.0 schema; the step
   size is in the OSP ``FixedStepAlgorithm`` annotation, the only place libcosim reads it from)
-  with the FMUs under ``resources/``.
+  with the FMUs under ``resources/``;
+* one FMU, a container made by fmu-manipulation-toolbox (:func:`export_fmu`): the two FMUs
+  inside, linked as in the system files, the start values as the container's, stepped in
+  parallel at the scenario's Δt; its outputs are the two FMUs' outputs by their own names.
 
 The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
 whatever ``[irregularity]`` type the scenario names), sampled every 1 cm (or a tenth of a step's travel) and bundled as
@@ -351,15 +354,112 @@ def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parall
     return dest
 
 
+CONTAINER_OUTPUTS = ("vehicle", "track")  # whose outputs the container exposes: all, by their own names
+
+
+def container_fmu(system: System, folder: Path, name: str) -> Path:
+    """``folder``/``name`` (.fmu): an FMU container (fmu-manipulation-toolbox's ``FMUContainer``)
+    of the system's FMUs (in ``folder``), linked as the system's connections, with its start
+    values as the container's (so a native FMU, whose description keeps its own defaults, runs
+    the scenario), stepped in parallel (the track's ``master_order``) at the system's Δt. Every
+    output of both FMUs is an output of the container under its own name (the vehicle's and
+    the track's output names differ: INTERFACE.md)."""
+    import logging
+
+    from fmu_manipulation_toolbox.container import FMUContainer, FMUContainerError
+
+    logging.getLogger("fmu_manipulation_toolbox").setLevel(logging.ERROR)  # (it logs every port at INFO)
+    # Embedded by the simulator names: the container names its link variables <FMU>.<variable>,
+    # and "vehicle-car" is no legal structured name
+    files = {simulator: f"{simulator}.fmu" for simulator in system.fmus}
+    container = FMUContainer(Path(name).stem, folder)
+    try:
+        for simulator, path in system.fmus.items():
+            container.get_fmu(path.name, files[simulator])
+        for a, va, b, vb in system.connections:
+            container.add_link(files[a], va, files[b], vb)
+        for simulator, values in system.start_values.items():
+            for variable, value in values.items():
+                container.add_start_value(files[simulator], variable, _typed(value)[1])
+        for simulator in CONTAINER_OUTPUTS:
+            for variable, causality in _causalities(system.fmus[simulator]).items():
+                if causality == "output":
+                    container.add_output(files[simulator], variable, variable)
+        container.make_fmu(name, system.dt)
+    except FMUContainerError as exc:
+        raise InterfaceError(f"the FMU container cannot be made: {' '.join(str(exc.reason).split())}") from None
+    _rewrite_member(folder / name, "modelDescription.xml",
+                    lambda data: _container_description(data, system.stop_time))
+    return folder / name
+
+
+def _container_description(description: bytes, stop_time: float) -> bytes:
+    """The container's ``modelDescription.xml`` with the scenario's duration as its default
+    experiment's stop time (s), and without the outputs of ``initial="exact"`` among its
+    ``InitialUnknowns`` (FMI 2.0 §2.2.8 lists only approx and calculated ones there;
+    fmu-manipulation-toolbox 2.0 lists every output, which ``fmpy validate`` refuses)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(description)
+    experiment = root.find("DefaultExperiment")
+    experiment.set("startTime", "0.0")
+    experiment.set("stopTime", repr(stop_time))
+    variables = list(root.find("ModelVariables"))
+    unknowns = root.find("ModelStructure/InitialUnknowns")
+    if unknowns is not None:
+        for unknown in list(unknowns):
+            if variables[int(unknown.get("index")) - 1].get("initial") == "exact":
+                unknowns.remove(unknown)
+        if not len(unknowns):
+            root.find("ModelStructure").remove(unknowns)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _rewrite_member(archive: Path, member: str, change) -> None:
+    """Replace ``member`` of the zip ``archive`` by ``change(its bytes)``."""
+    rewritten = archive.with_name(archive.name + ".rewritten")
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            out.writestr(item, change(data) if item.filename == member else data)
+    os.replace(rewritten, archive)
+
+
+def export_fmu(scenario: Scenario, dest: str | Path) -> Path:
+    """The FMU ``dest`` (.fmu): the scenario's vehicle and the track with contact in one FMU
+    container (:func:`container_fmu`), for tools that take one FMU. Written in a temporary
+    folder and moved into place, so a failure leaves nothing at ``dest``."""
+    dest = Path(dest)
+    if dest.suffix != ".fmu":
+        raise ScenarioError(f"--dest {dest} is not allowed: an FMU's name ends in .fmu")
+    if dest.exists():
+        raise ScenarioError(f"--dest {dest} exists already; choose another file")
+    if not dest.parent.is_dir():
+        raise ScenarioError(f"--dest {dest} is not allowed: folder {dest.parent} does not exist")
+    with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
+        system = build_system(scenario, Path(tmp), "parallel")  # (the container steps its FMUs in parallel)
+        built = container_fmu(system, Path(tmp), "vtim.fmu")
+        staging = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
+        try:
+            shutil.copyfile(built, staging)
+            os.replace(staging, dest)
+        finally:
+            staging.unlink(missing_ok=True)
+    return dest
+
+
 def register(subparsers) -> None:
-    """``vtim export osp|ssp [SCENARIO] --dest ...``."""
+    """``vtim export osp|ssp|fmu [SCENARIO] --dest ...``."""
     export = subparsers.add_parser(
-        "export", help="write an OSP or SSP system file of a scenario for other FMI masters (libcosim, SSP tools)",
+        "export", help="write an OSP or SSP system file, or one FMU container, of a scenario for other FMI tools",
         description="Write the scenario's vehicle FMU and the track FMU with the contact inside, connected name "
-                    "to name, with its parameters as start values and its dt as the fixed step.")
-    export.add_argument("format", choices=("osp", "ssp"), help="osp: folder with OspSystemStructure.xml; ssp: .ssp archive")
+                    "to name, with its parameters as start values and its dt as the fixed step: as an OSP "
+                    "folder, an SSP archive, or one FMU that contains both (fmu-manipulation-toolbox).")
+    export.add_argument("format", choices=("osp", "ssp", "fmu"),
+                        help="osp: folder with OspSystemStructure.xml; ssp: .ssp archive; fmu: one FMU container")
     export.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in default scenario)")
-    export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp)")
+    export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp); "
+                                                      "fmu: FMU file to write (.fmu)")
     export.add_argument("--native", action="store_true", help="the built-in FMUs as native C FMUs, which need no "
                                                               "Python (docs/native-fmus.md; as run.fmus = \"native\")")
     export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"), default="parallel",
@@ -374,7 +474,13 @@ def _export(args) -> int:
     scenario = from_toml(args.scenario) if args.scenario else Scenario()
     if args.native:
         scenario = replace(scenario, fmus="native")
-    written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
+    if args.format == "fmu":
+        if args.master_order != "parallel":
+            raise ScenarioError(f"--master-order {args.master_order} is not allowed with fmu: the container steps "
+                                "its FMUs in parallel")
+        written = export_fmu(scenario, args.dest)
+    else:
+        written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
     print(written)
     return 0
 

@@ -1,0 +1,116 @@
+"""One FMU for tools that take one FMU (``vtim export fmu SCENARIO --dest X.fmu``, issue 28 item 4).
+
+The scenario's vehicle and the track with contact in one FMU container made by
+fmu-manipulation-toolbox, the scenario's parameters as the container's start values. The
+scenario is not the default one (300 km/h, pads of 4e7 N/m), so a container that dropped its
+start values would run another case and miss the reference by far more than the tolerance.
+
+* the container passes ``fmpy validate``, pythonfmu and native alike;
+* under ``fmpy.simulate_fmu`` (nothing set: the container's own start values and step) its
+  forces are those of ``vtim run`` on the same scenario within 0.001 % of the peak force after
+  the first 0.1 s (the issue's bound), for the pythonfmu FMUs inside and for the native ones;
+* bad input: one line ``vtim: error: …``, exit 2, nothing at ``--dest`` and no partial file
+  beside it.
+
+The containers run in a child process that leaves with ``os._exit`` (pythonfmu FMUs can
+abort a normal interpreter exit).
+"""
+import json
+import os
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+SCENARIO = """[run]
+speed_kmh = 300
+duration_s = 0.2
+
+[track]
+parameters = { pad_stiffness = 4.0e7 }
+
+[output]
+plots = false
+"""
+TOLERANCE = 1e-5  # of the peak force, after the first 0.1 s: the issue's 0.001 %
+FORCES = [f"wheelset[{i}].force" for i in range(1, 5)]
+
+_SIMULATE = r"""
+import json, os, sys
+from fmpy import simulate_fmu
+res = simulate_fmu(sys.argv[1], output=json.loads(sys.argv[2]), validate=True)  # its default experiment
+print(json.dumps({name: res[name].tolist() for name in ("time", *json.loads(sys.argv[2]))}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def vtim(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], capture_output=True, text=True,
+                          timeout=900, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory, build):
+    build("car"), build("track")
+    folder = tmp_path_factory.mktemp("container")
+    (folder / "s.toml").write_text(SCENARIO)
+    return folder
+
+
+def reference(folder, kind: str):
+    done = vtim("run", "s.toml", "--fmus", kind, "--out", f"run-{kind}", "--no-progress", cwd=folder)
+    assert done.returncode == 0, done.stderr[-2000:]
+    with h5py.File(folder / f"run-{kind}" / "results.h5", "r") as f:
+        return f["t"][:], f["force"][:]
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_the_container_runs_under_simulate_fmu_like_vtim_run(folder, kind):
+    from fmpy.validation import validate_fmu
+
+    dest = folder / f"system-{kind}.fmu"
+    done = vtim("export", "fmu", "s.toml", "--dest", dest.name, *(["--native"] if kind == "native" else []), cwd=folder)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert validate_fmu(str(dest)) == []
+    ran = subprocess.run([sys.executable, "-c", _SIMULATE, str(dest), json.dumps(FORCES)], capture_output=True,
+                         text=True, timeout=600)
+    assert ran.returncode == 0, ran.stderr[-2000:]
+    result = json.loads(ran.stdout.strip().splitlines()[-1])
+    t_ref, F_ref = reference(folder, kind)
+    # fmpy picks its own communication step (here 2Δt); the container steps its FMUs at the
+    # scenario's Δt inside it, and runs the scenario's duration (its default experiment)
+    t, F = np.array(result["time"])[1:], np.column_stack([result[name] for name in FORCES])[1:]  # (row 0: t = 0)
+    assert t[-1] == pytest.approx(t_ref[-1], abs=1e-9)
+    rows = np.rint(t / (t_ref[1] - t_ref[0])).astype(int) - 1
+    np.testing.assert_allclose(t, t_ref[rows], rtol=0, atol=1e-9)
+    after = t >= 0.1
+    error = float(np.abs(F[after] - F_ref[rows][after]).max() / np.abs(F_ref).max())
+    print(f"\n{kind} container under fmpy.simulate_fmu: max |F - F(vtim run)| after 0.1 s = {100 * error:.5f} % "
+          "of the peak force")
+    assert error <= TOLERANCE  # achieved 0.00040 % (both kinds): margin 2.5x
+
+
+SHORT = "[run]\nduration_s = 0.01\n"
+
+
+@pytest.mark.parametrize("scenario, args, says", [
+    (SHORT, ["--dest", "system.zip"], "an FMU's name ends in .fmu"),
+    (SHORT, ["--dest", "taken.fmu"], "exists already"),
+    (SHORT, ["--dest", "no/such/folder/system.fmu"], "does not exist"),
+    (SHORT, ["--dest", "system.fmu", "--master-order", "vehicle-first"], "steps its FMUs in parallel"),
+    (SHORT + 'coupling = "monolithic"\n', ["--dest", "system.fmu"], "cannot be exported"),
+    ("[track]\nparameters = { rail_E = -1.0 }\n", ["--dest", "system.fmu"], "rail_E"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path, scenario, args, says):
+    (tmp_path / "taken.fmu").write_text("someone's file")
+    (tmp_path / "s.toml").write_text(scenario)
+    before = sorted(os.listdir(tmp_path))
+    done = vtim("export", "fmu", "s.toml", *args, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vtim: error: ") and says in lines[0], lines
+    assert sorted(os.listdir(tmp_path)) == before
+    assert (tmp_path / "taken.fmu").read_text() == "someone's file"
