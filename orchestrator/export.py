@@ -12,11 +12,11 @@ name to name, with the scenario's parameters as start values and its Δt as the 
   inside, linked as in the system files, the start values as the container's, stepped in
   parallel at the scenario's Δt; its outputs are the two FMUs' outputs by their own names.
 
-The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
-whatever ``[irregularity]`` type the scenario names), sampled every 1 cm (or a tenth of a step's travel) and bundled as
-``resources/irregularity.npz`` in the exported track FMU; ``[contact]`` becomes the FMU's
-contact-law parameters, one per field of the law the master builds. So whatever a scenario
-can describe runs there unchanged.
+The track with contact carries the scenario's rail record and contact law
+(:mod:`orchestrator.contact_track`, which ``vtim run`` uses too): the irregularity sampled every
+1 cm (or a tenth of a step's travel) as ``resources/irregularity.npz`` (native:
+``irregularity.bin``), ``[contact]`` as its contact-law parameters. So whatever a scenario can
+describe runs there unchanged.
 
 The start values are written twice, so that every engine applies them: in the system file
 (OSP ``InitialValues``; SSP: one parameter set, named ``scenario``, in each component's
@@ -24,13 +24,12 @@ bindings) and as the exported FMUs' own start values in their ``modelDescription
 (:func:`with_start_values`) and ``resources/start_values.json`` (which vtim's FMUs apply at
 instantiation, fmu_track/start_values.py), for an engine that
 ignores SSP parameter bindings. Parameters are checked as ``vtim run`` checks them
-(:func:`check_parameters`) and the bundled rail is bounded (:func:`sample_spacing`,
-:data:`MAX_SAMPLES`) before anything is written.
+(:func:`check_parameters`) and the bundled rail is bounded
+(:data:`~orchestrator.contact_track.MAX_SAMPLES`) before anything is written.
 """
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import os
 import shutil
@@ -43,19 +42,15 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from fmpy import read_model_description
 
-from fmu_track.contact import Hertz
-
+from .contact_track import (MAX_SAMPLES, SAMPLE_DX_M, RECORD, contact_start_values,  # noqa: F401 (export's names)
+                            contact_track_parameters, irregularity_npz, irregularity_samples, record_bytes, sample_spacing)
 from .errors import InterfaceError, ScenarioError
-from .excitation.records import native_record_bytes
 from .fmus.native_build import NATIVE
-from .scenario import Scenario, make_irregularity
+from .interface import contact_track_signals
+from .scenario import Scenario
 
 TRACK_FMU = "track-contact.fmu"
 START_VALUES = "start_values.json"  # the exported FMUs' start values, exactly (fmu_track/start_values.py)
-# Vehicle outputs the track-with-contact FMU takes as inputs of the same name (INTERFACE.md)
-WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")
-SAMPLE_DX_M = 0.01  # finest grid on which the irregularity is bundled in the track FMU (sample_spacing)
-MAX_SAMPLES = 20_000_000  # rail samples a system file may carry: 320 MB of x and r, 200 km at 1 cm
 
 
 @dataclass(frozen=True)
@@ -113,45 +108,6 @@ def check_parameters(scenario: Scenario, vehicle_fmu: Path, track_fmu: Path) -> 
             raise
         except ValueError as exc:
             raise ScenarioError(f"the scenario's parameters are refused by the models: {' '.join(str(exc).split())}") from None
-
-
-def sample_spacing(scenario: Scenario) -> float:
-    """Spacing of the bundled rail samples (m): 1 cm, or a tenth of what the rail moves under a
-    wheel in one step where that is more (the master reads the rail once per step)."""
-    return max(SAMPLE_DX_M, 0.1 * scenario.speed_m_s * scenario.dt_s)
-
-
-def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The scenario's rail irregularity sampled (x, r in m) every 1 cm over the stretch the run
-    covers, from ``behind_m`` behind x = 0 to 50 m past the end: whatever the irregularity
-    object is (sampled, reconstructed, analytic), its own ``at(x)`` gives the values, and the
-    FMU interpolates linearly between them (exact for a profile on a grid that divides 1 cm's
-    multiples, e.g. the generated 5 cm one; O(1 cm²·r'') otherwise)."""
-    lo = -behind_m
-    hi = scenario.x_start_m + scenario.run_distance + 50.0
-    dx = sample_spacing(scenario)
-    count = int(np.ceil((hi - lo) / dx)) + 1
-    if count > MAX_SAMPLES:
-        raise ScenarioError(f"the rail over the run's {hi - lo:,.0f} m at one sample per {dx * 100:g} cm is {count:,} "
-                            f"samples ({count * 16 / 1e6:,.0f} MB), more than the limit of {MAX_SAMPLES:,} for a "
-                            "system file: export a shorter run (run.distance_m)")
-    irregularity = make_irregularity(scenario, behind_m=behind_m)
-    x = lo + dx * np.arange(count)
-    return x, np.asarray(irregularity.at(x), dtype=float)
-
-
-def contact_start_values(scenario: Scenario) -> dict:
-    """The scenario's ``[contact]`` as the track FMU's parameters: every field of the contact
-    law the master builds for it (so a law's new fields flow through), but the wheel count."""
-    hertz = scenario.hertz() if hasattr(scenario, "hertz") else Hertz(scenario.wheel_radius_m)
-    return {f.name: getattr(hertz, f.name) for f in dataclasses.fields(hertz) if f.name != "wheels"}
-
-
-def irregularity_npz(x: np.ndarray, r: np.ndarray) -> bytes:
-    """The bytes of ``resources/irregularity.npz`` (arrays x, r in m)."""
-    buffer = io.BytesIO()
-    np.savez(buffer, x=x, r=r)
-    return buffer.getvalue()
 
 
 def with_start_values(description: bytes, start_values: dict) -> bytes:
@@ -213,21 +169,16 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))
 
-    connections = []
-    for i in range(1, n + 1):
-        w = f"wheelset[{i}]"
-        names = [f"{w}.{s}" for s in WHEEL_SIGNALS] + [f"{w}.compliance[{k}]" for k in range(1, n + 1)]
-        connections += [("vehicle", name, "track", name) for name in names
-                        if vehicle.get(name) == "output" and track.get(name) == "input"]
-        connections.append(("track", f"{w}.force", "vehicle", f"{w}.force"))
+    connections = [("vehicle", name, "track", name) for name in contact_track_signals(
+        n, lambda name: vehicle.get(name) == "output", lambda name: track.get(name) == "input")]
+    connections += [("track", f"wheelset[{i}].force", "vehicle", f"wheelset[{i}].force") for i in range(1, n + 1)]
     kinds = {(a, va): "output" for a, va, _, _ in connections} | {(b, vb): "input" for _, _, b, vb in connections}
     vehicle_start = {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m, **scenario.vehicle_parameters}
     if "direct_feedthrough" in vehicle:
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
     native_vehicle = scenario.fmus == "native" and scenario.vehicle in NATIVE
     native_track = scenario.fmus == "native" and "track-contact" in NATIVE
-    track_start = {**scenario.track_parameters, **contact_start_values(scenario),
-                   "irregularity_speed": scenario.irregularity_speed,
+    track_start = {**contact_track_parameters(scenario),
                    **({} if native_track else {"master_order": master_order})}  # (the native twin: parallel only)
     # A native FMU's defaults are its binary's own, so its model description keeps them and the
     # system file's start values set the scenario's (docs/native-fmus.md); a pythonfmu FMU also
@@ -235,8 +186,8 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
     _exported_copy(vehicle_src, vehicle_file, {} if native_vehicle else vehicle_start,
                    {} if native_vehicle else {START_VALUES: json.dumps(vehicle_start).encode()})
     _exported_copy(track_src, track_file, {} if native_track else track_start,
-                   {"irregularity.bin": native_record_bytes(x, r)} if native_track else
-                   {"irregularity.npz": irregularity_npz(x, r), START_VALUES: json.dumps(track_start).encode()})
+                   {RECORD["native"]: record_bytes("native", x, r)} if native_track else
+                   {RECORD["python"]: record_bytes("python", x, r), START_VALUES: json.dumps(track_start).encode()})
     return System({"vehicle": vehicle_file, "track": track_file}, {"vehicle": vehicle_start, "track": track_start},
                   connections, kinds, scenario.dt_s, scenario.steps * scenario.dt_s)
 

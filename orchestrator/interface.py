@@ -15,6 +15,22 @@ def wheelset_names(prefix: str, n: int, field_: str) -> list[str]:
 
 
 
+CONTACT_TRACK_SIGNALS = ("x", "z", "vz", "az", "static_load")
+"""Per wheelset, the vehicle outputs the track FMU with contact takes as inputs of the same name
+(INTERFACE.md, "Track FMU with contact"), besides the compliance entries."""
+
+
+def contact_track_signals(n: int, is_output, is_input) -> list[str]:
+    """The names a vehicle FMU of n wheelsets passes to the track FMU with contact, wheelset by
+    wheelset: ``wheelset[i].x``, ``.z``, ``.vz``, ``.az``, ``.static_load`` and ``.compliance[k]``
+    where the vehicle has it as an output (``is_output(name)``) and the track as an input
+    (``is_input(name)``). The track's ``wheelset[i].force`` outputs go back to the vehicle."""
+    return [name for i in range(1, n + 1)
+            for name in [f"wheelset[{i}].{s}" for s in CONTACT_TRACK_SIGNALS]
+            + [f"wheelset[{i}].compliance[{k}]" for k in range(1, n + 1)]
+            if is_output(name) and is_input(name)]
+
+
 def diagonal_names(prefix: str, n: int) -> list[str]:
     """``prefix[i].compliance[i]``: the compliance entries a master requires (INTERFACE.md)."""
     return [f"{prefix}[{i + 1}].compliance[{i + 1}]" for i in range(n)]

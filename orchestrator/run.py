@@ -7,6 +7,7 @@ import os
 import resource
 import shutil
 import signal
+import tempfile
 import time
 import warnings
 from dataclasses import replace
@@ -17,7 +18,7 @@ from tqdm import tqdm
 
 from . import plausibility
 from .coupling.driver import Coupler, make_in_process_slave, open_pair
-from .coupling.schemes import PREFERRED
+from .coupling.schemes import AUTO, PREFERRED, ContactFmu
 from .errors import HostEnvironmentError, InterfaceError, RunError, ScenarioError, describe_os_error
 from .fmus.build import SHIPPED, content_digest, ensure_built, variable_table
 from .fmus.instance import not_settable, wrong_type
@@ -48,6 +49,24 @@ def resolve_fmu(name: str, options: dict, kind: str = "python") -> Path:
     if not path.exists():
         raise ScenarioError(f"FMU {name!r} is neither a built-in FMU ({', '.join(SHIPPED)}) nor an existing file")
     return path
+
+
+def contact_twin(scenario: Scenario, folder: Path):
+    """The built-in track's twin with the contact inside, for :func:`~orchestrator.coupling.driver.open_pair`:
+    ``(n, wheelset x at t = 0)`` → (the track FMU with contact for n wheelsets, built as
+    ``run.fmus`` or taken from the cache; its parameters: the scenario's contact law and
+    irregularity speed, and the scenario's rail as a record written into ``folder``, which the
+    FMU reads at initialisation)."""
+    from .contact_track import RECORD, contact_track_parameters, irregularity_samples, record_bytes
+
+    def make(n: int, x0: np.ndarray) -> tuple[Path, dict]:
+        kind = "native" if scenario.fmus == "native" and "track-contact" in NATIVE else "python"
+        path = resolve_fmu("track-contact", {"n_contacts": n}, scenario.fmus)
+        record = folder / RECORD[kind]
+        record.write_bytes(record_bytes(kind, *irregularity_samples(scenario, behind_m=profile_behind_m(x0))))
+        return path, {**contact_track_parameters(scenario), "irregularity_file": str(record)}
+
+    return make
 
 
 def fmu_parameters(scenario, side: str) -> dict:
@@ -223,10 +242,16 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     else:
         vehicle_fmu = resolve_fmu(scenario.vehicle, scenario.vehicle_build, scenario.fmus)
         track_fmu = resolve_fmu(scenario.track, track_options(scenario), scenario.fmus)
-        fmus = {"vehicle": content_digest(vehicle_fmu), "track": content_digest(track_fmu)}
-        pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
-                         scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,
-                         track_parameters=scenario.track_parameters)
+        with tempfile.TemporaryDirectory(prefix="vtim-rail-") as rail:  # (the contact twin's record, read at its start)
+            pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
+                             scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,
+                             track_parameters=scenario.track_parameters,
+                             contact_twin=contact_twin(scenario, Path(rail)) if scenario.track == "track" else None)
+        fmus = {"vehicle": content_digest(vehicle_fmu), "track": content_digest(pair.track.path)}
+        if scenario.coupling == AUTO and pair.scheme == ContactFmu.name:
+            warnings.warn(f"coupling = 'auto': vehicle FMU {vehicle_fmu.name} has neither compliance outputs nor "
+                          "state support, so it runs against the track FMU with the contact inside, by signal "
+                          f"exchange ({ContactFmu.name}; docs/fmus.md gives its error)")
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
         defaults = (parameter_defaults(pair.vehicle.variables), parameter_defaults(pair.track.variables))
@@ -266,7 +291,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             writer = ResultWriter(folder / "results.h5", coupler.n, {}, statistics_from_s=scenario.statistics_from_s,
                                   resume=resume["writer"])
             first = resume["next_step"]
-        saver = checkpoint.Checkpointer(folder, describe(scenario), checkpoint_s, identity)
+        saver = checkpoint.Checkpointer(folder, describe(scenario), checkpoint_s if coupler.checkpointable else None,
+                                        identity)
     except BaseException:
         if pair:
             pair.free()
@@ -318,13 +344,16 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
     bar.close()
     if done < steps:  # SIGINT or SIGTERM: keep what was done, and a checkpoint to go on from
         name = signal.Signals(_Signals.requested).name
-        saver.save(done, coupler, writer)
+        if coupler.checkpointable:
+            saver.save(done, coupler, writer)
         writer.close(False, note=f"incomplete: interrupted by {name} after step {done} of {steps}")
         if pair:
             pair.free()
+        then = (f"go on with: vtim run --resume {folder}" if coupler.checkpointable else
+                "no checkpoint to go on from (an FMU cannot serialise its state)")
         raise Interrupted(_Signals.requested,
                           f"interrupted ({name}) after step {done} of {steps}: {folder / 'results.h5'} holds "
-                          f"every step up to it, marked incomplete; go on with: vtim run --resume {folder}")
+                          f"every step up to it, marked incomplete; {then}")
     try:
         writer.close(True)
     except OSError as exc:

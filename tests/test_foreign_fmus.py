@@ -6,9 +6,10 @@
   carry a sprung mass on a damped primary suspension: on a perfect rail the mean contact force
   over T is the load minus the momentum change over T, small once the start-up bounce has been
   damped; a wrong static offset or a lagging force would show as a mean off by more); without state
-  support it is refused up front with exit 2 naming state support and the schemes that would
-  run it. Its two wheelsets also show that a 2-wheelset vehicle runs on the default
-  (4-contact) track.
+  support ``auto`` runs it against the track FMU with the contact inside (contact-fmu), with the
+  same mean, and naming rollback is refused up front with exit 2 naming state support and the
+  schemes that would run it. Its two wheelsets also show that a 2-wheelset vehicle runs on the
+  default (4-contact) track.
 * The built-in car on a track built with ``--n-contacts 8``: spare contacts ride with the
   vehicle, unloaded, and the forces equal those on the 4-contact track within 1 N over 100 m.
 * ``model = "train"`` with 8 cars runs from the default start on the default irregularity (the
@@ -136,15 +137,25 @@ def test_foreign_vehicle_with_state_runs_by_rollback_when_no_coupling_is_named(f
     np.testing.assert_allclose(mean, STATIC_LOAD, rtol=1e-3)
 
 
-def test_foreign_vehicle_without_state_is_refused_naming_state_support(foreign, build, tmp_path):
+def test_foreign_vehicle_without_state_runs_by_contact_fmu_and_rollback_is_refused(foreign, build, tmp_path):
+    """No compliance outputs and no state support: ``auto`` falls back to the track FMU with the
+    contact inside (contact-fmu), and the mean force is the static load as by rollback; naming
+    rollback is refused up front, naming state support and the schemes that would run it."""
     build("track")
-    for coupling in ("", '\n[run]\ncoupling = "rollback"\n'):
-        done = vtim_run(tmp_path, f"nostate{len(coupling)}", f'[vehicle]\nmodel = "{foreign["no-state"]}"\n{coupling}')
-        assert done.returncode == 2, done.stderr[-2000:]
-        line = done.stderr.strip()
-        assert len(line.splitlines()) == 1
-        assert "canGetAndSetFMUstate" in line and "jacobi" in line, line
-        assert not (tmp_path / f"nostate{len(coupling)}").exists()
+    done = vtim_run(tmp_path, "auto", f'[vehicle]\nmodel = "{foreign["no-state"]}"\n'
+                                      '[run]\ndistance_m = 50.0\n[irregularity]\ntype = "none"\n')
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads((tmp_path / "auto" / "summary.json").read_text())["coupling"] == "contact-fmu"
+    F = forces(tmp_path / "auto")
+    mean = F[len(F) // 10:].mean(axis=0)
+    print(f"\nforeign vehicle by contact-fmu: mean force / static load - 1 = {mean / STATIC_LOAD - 1}")
+    np.testing.assert_allclose(mean, STATIC_LOAD, rtol=1e-3)
+    done = vtim_run(tmp_path, "rollback", f'[vehicle]\nmodel = "{foreign["no-state"]}"\n[run]\ncoupling = "rollback"\n')
+    assert done.returncode == 2, done.stderr[-2000:]
+    line = done.stderr.strip()
+    assert len(line.splitlines()) == 1
+    assert "canGetAndSetFMUstate" in line and "contact-fmu" in line and "jacobi" in line, line
+    assert not (tmp_path / "rollback").exists()
 
 
 def test_car_on_an_8_contact_track_equals_the_4_contact_track(build, tmp_path):

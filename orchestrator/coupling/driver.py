@@ -15,9 +15,9 @@ from fmu_track.contact import ContactNotConverged, Hertz, contact_step, dense_fr
 
 from ..errors import CouplingError, InterfaceError
 from ..fmus.instance import FmuInstance
-from ..interface import CompliancePattern, diagonal_names, wheelset_names
+from ..interface import CompliancePattern, contact_track_signals, diagonal_names, wheelset_names
 from ..results.record import StepData
-from .schemes import AUTO, REGISTRY, choose_scheme, scheme_class
+from .schemes import AUTO, REGISTRY, causality_of, choose_scheme, scheme_class
 
 
 # -- the FMU pair -------------------------------------------------------------------------------
@@ -80,19 +80,24 @@ def check_interface(vehicle: FmuInstance, track: FmuInstance, need_compliance: b
 
 
 def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_parameters: dict,
-              track_parameters: dict, feedthrough: bool | None = None, scheme: str | None = None) -> FmuPair:
+              track_parameters: dict, feedthrough: bool | None = None, scheme: str | None = None,
+              contact_twin=None) -> FmuPair:
     """Instantiate both FMUs, check the interface for ``scheme`` (``auto``: the best scheme the
     two support, :func:`~orchestrator.coupling.schemes.choose_scheme`; or, without a scheme, what
     ``feedthrough`` needs), and make the static start (MODEL.md §5). ``pair.scheme`` names the
-    scheme checked for."""
+    scheme checked for. ``contact_twin`` (the built-in track's): ``contact_twin(n, wheelset x at
+    t = 0)`` gives (the track FMU with the contact inside for n wheelsets, its parameters beyond
+    ``track_parameters``), which replaces the track for a scheme that couples it (contact-fmu)."""
     vehicle = FmuInstance(vehicle_fmu, "vehicle")
     try:
         track = FmuInstance(track_fmu, "track")
     except Exception:
         vehicle.free()
         raise
+    track.contact_twin = contact_twin
     try:
         n, n_track = check_interface(vehicle, track, need_compliance=False)
+        cls = None
         if scheme is not None:
             if scheme == AUTO:
                 scheme = choose_scheme(vehicle, track)
@@ -108,20 +113,25 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
         feedthrough = bool(feedthrough)
         if vehicle.has("direct_feedthrough"):
             vehicle_parameters = {**vehicle_parameters, "direct_feedthrough": feedthrough}
-        if track.has("direct_feedthrough"):
-            track_parameters = {**track_parameters, "direct_feedthrough": feedthrough}
         vehicle.initialize(speed=speed, x_start=x_start, **vehicle_parameters)
         vehicle.exit_initialization()
         x = vehicle.real_getter(wheelset_names("wheelset", n, "x"))()
         loads = vehicle.real_getter(wheelset_names("wheelset", n, "static_load"))()
         vehicle.real_setter(wheelset_names("wheelset", n, "force"))(loads)
-        track.initialize(**track_parameters)
+        contact = cls is not None and cls.contact_track
+        if contact:
+            track, n_track = _start_contact_track(vehicle, track, n, x, track_parameters)
+        else:
+            if track.has("direct_feedthrough"):
+                track_parameters = {**track_parameters, "direct_feedthrough": feedthrough}
+            track.initialize(**track_parameters)
         pair = FmuPair(vehicle, track, n, n_track, loads, feedthrough,
                        "carbody.az" if vehicle.has("carbody.az") else None)
-        pad = n_track - n  # spare contacts ride with the rearmost wheelset and carry nothing
-        track.real_setter(wheelset_names("contact", n_track, "x"))(pair.contact_x(x))
-        track.real_setter(wheelset_names("contact", n_track, "force"))(np.concatenate([loads, np.zeros(pad)]))
-        track.exit_initialization()
+        if not contact:
+            pad = n_track - n  # spare contacts ride with the rearmost wheelset and carry nothing
+            track.real_setter(wheelset_names("contact", n_track, "x"))(pair.contact_x(x))
+            track.real_setter(wheelset_names("contact", n_track, "force"))(np.concatenate([loads, np.zeros(pad)]))
+            track.exit_initialization()
         if feedthrough:
             pair.patterns = (CompliancePattern.of(vehicle.has, "wheelset", n), CompliancePattern.of(track.has, "contact", n))
         pair.accessors = _accessors(pair)
@@ -131,6 +141,34 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
         vehicle.free()
         track.free()
         raise
+
+
+def _start_contact_track(vehicle: FmuInstance, track: FmuInstance, n: int, x: np.ndarray,
+                         track_parameters: dict) -> tuple[FmuInstance, int]:
+    """(the track FMU with the contact inside, its contacts), in place of ``track`` unless it is
+    one: initialised with ``track_parameters`` and its twin's, and the vehicle's initial outputs
+    as its inputs, so that it starts statically under their static loads."""
+    if not track.has("wheelset[1].force"):
+        path, parameters = track.contact_twin(n, x)
+        track_parameters = {**track_parameters, **parameters}
+        track.free()
+        track = FmuInstance(path, "track")
+    try:
+        n_track = int(track.get_value("n_contacts"))
+        missing = [name for name in wheelset_names("wheelset", n, "force") + wheelset_names("contact", n, "z")
+                   if not track.has(name)]
+        if n_track < n or missing:
+            raise InterfaceError(f"track FMU {track.path.name} is no track with contact for {n} wheelsets: it lacks "
+                                 f"{(missing or [f'wheelset[{n}].force'])[0]} (INTERFACE.md, \"Track FMU with contact\")")
+        track.initialize(**track_parameters)
+        signals = contact_track_signals(n, lambda name: causality_of(vehicle, name) == "output",
+                                        lambda name: causality_of(track, name) == "input")
+        track.real_setter(signals)(vehicle.real_getter(signals)())
+        track.exit_initialization()
+    except Exception:
+        track.free()
+        raise
+    return track, n_track
 
 
 class Reader:
@@ -189,9 +227,10 @@ def _accessors(pair: FmuPair) -> dict:
         "trk_rec": Reader(t, {"z": wheelset_names("contact", n, "z"),
                               **{f: _present(t, wheelset_names("contact", n, f)) for f in ("vz", "az", "slab_z", "csl_z")}}),
         "veh_f": Writer(v, wheelset_names("wheelset", n, "force")),
-        "trk_x": Writer(t, wheelset_names("contact", pair.n_track, "x")),
-        "trk_f": Writer(t, wheelset_names("contact", n, "force")),
-        "trk_fx": Writer(t, wheelset_names("contact", n, "force") + wheelset_names("contact", pair.n_track, "x")),
+        **({} if not t.has("contact[1].x") else {  # (a track with contact takes the wheelsets' outputs instead)
+            "trk_x": Writer(t, wheelset_names("contact", pair.n_track, "x")),
+            "trk_f": Writer(t, wheelset_names("contact", n, "force")),
+            "trk_fx": Writer(t, wheelset_names("contact", n, "force") + wheelset_names("contact", pair.n_track, "x"))}),
     }
 
 
@@ -245,6 +284,11 @@ class Coupler:
     def gap(self, wheel_z, rail_z, r):
         """Hertz compression δ = z_wheel + offset − z_rail − r."""
         return wheel_z + self.offset - rail_z - r
+
+    @property
+    def checkpointable(self) -> bool:
+        """Whether a checkpoint can be written (the scheme's state can be taken)."""
+        return self._scheme.checkpointable
 
     def extrapolated_force(self) -> np.ndarray:
         """The forces extrapolated linearly from the last two steps, at least 0: where the

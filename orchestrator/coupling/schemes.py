@@ -15,6 +15,11 @@ two FMUs support. Adding a scheme is a class here and a line in :data:`REGISTRY`
     For FMUs that can save and restore their state but expose no compliance: each step is
     repeated (restore, set forces, step) until the forces agree, by quasi-Newton with an
     interface compliance estimated once by finite differences.
+``contact-fmu``
+    For a vehicle FMU with neither compliance outputs nor state support: the built-in track
+    FMU with the contact inside (fmu_track/vtim_track_contact_slave.py) in place of the track,
+    the two coupled by plain signal exchange as a parallel fixed-step master (libcosim) couples
+    them. The track FMU predicts the wheel over the step and solves the Hertz contact itself.
 ``jacobi``, ``gauss-seidel``
     Explicit: the force found at t is held over the step (or linearly extrapolated).
 ``monolithic``
@@ -31,7 +36,7 @@ from fmu_track.contact import band_of
 
 from ..errors import CouplingError, InterfaceError
 from ..fmus.instance import FmuInstance
-from ..interface import diagonal_names
+from ..interface import contact_track_signals, diagonal_names, wheelset_names
 
 
 class Scheme:
@@ -42,6 +47,7 @@ class Scheme:
     needs_compliance: ClassVar[bool] = False  # the compliance outputs of INTERFACE.md
     needs_state: ClassVar[bool] = False  # fmi2Get/SetFMUstate
     in_process: ClassVar[bool] = False  # couples the models' cores, not FMUs
+    contact_track: ClassVar[bool] = False  # couples the track FMU with the contact inside (open_pair opens it)
 
     def __init__(self, coupler):
         self.coupler = coupler
@@ -78,6 +84,12 @@ class Scheme:
             data = c.step(k + j, rec)
             if data is not None:
                 sink(data)
+
+    @property
+    def checkpointable(self) -> bool:
+        """Whether :meth:`state` can be taken: both FMUs serialise their state."""
+        pair = self.coupler.pair
+        return all(inst.can_serialize_state for inst in (pair.vehicle, pair.track))
 
     def state(self) -> dict:
         """What :meth:`restore` needs to go on bit for bit after a checkpoint (between steps):
@@ -258,6 +270,64 @@ class Rollback(Scheme):
         return x, r, iteration
 
 
+class ContactFmu(Scheme):
+    """The vehicle FMU and the track FMU with the contact inside, by signal exchange only: both
+    step from the values of the last communication point, then the vehicle's outputs go to the
+    track's inputs of the same name (:func:`~orchestrator.interface.contact_track_signals`) and
+    the track's ``wheelset[i].force`` to the vehicle, as a parallel fixed-step master passes them
+    (the track's ``master_order = "parallel"``). The track predicts the wheel over the step
+    (from z, vz, az; with the vehicle's compliance where it has one) and solves the Hertz
+    contact at the step's end itself (docs/model.md, "Track FMU with contact")."""
+
+    name = "contact-fmu"
+    direct_feedthrough = True  # a vehicle that has the switch gives its outputs for the forces set last, as in export
+    contact_track = True
+
+    @classmethod
+    def lacks(cls, vehicle, track):
+        """Nothing of the vehicle (the interface check asks for what the track with contact
+        takes); of the track: that it is the track with contact or has it as a twin
+        (``contact_twin``, given to :func:`~orchestrator.coupling.driver.open_pair` for the built-in track)."""
+        if track.has("wheelset[1].force") or getattr(track, "contact_twin", None) is not None:
+            return []
+        return [f"track FMU {track.path.name} has no twin with the contact inside (the built-in track has: "
+                'track.fmu = "track")']
+
+    def __init__(self, coupler):
+        super().__init__(coupler)
+        pair = coupler.pair
+        vehicle, track, n = pair.vehicle, pair.track, pair.n
+        self._steps = ((vehicle, vehicle.stepper(coupler.dt)), (track, track.stepper(coupler.dt)))
+        signals = contact_track_signals(n, lambda name: causality_of(vehicle, name) == "output",
+                                        lambda name: causality_of(track, name) == "input")
+        self._read_signals, self._signals = vehicle.real_reader(signals)
+        self._write_signals, self._track_inputs = track.real_writer(signals)
+        self._read_track, self._track_outputs = track.real_reader(
+            wheelset_names("wheelset", n, "force") + wheelset_names("contact", n, "irregularity"))
+        self._wheel_x = [signals.index(name) for name in wheelset_names("wheelset", n, "x")]
+
+    def step(self, t):
+        c = self.coupler
+        n = c.n
+        for inst, step in self._steps:
+            if not step(t):
+                self._rejected(inst)
+        self._read_signals()
+        self._track_inputs[:] = self._signals
+        self._write_signals()
+        self._read_track()
+        force = self._track_outputs[:n].copy()
+        c.pair.accessors["veh_f"](force)
+        c.force_before, c.force = c.force, force
+        return self._signals[self._wheel_x].copy(), self._track_outputs[n:].copy(), 1
+
+
+def causality_of(inst: FmuInstance, name: str) -> str | None:
+    """The causality of FMU variable ``name`` (None: the FMU has no such variable)."""
+    var = inst.variables.get(name)
+    return None if var is None else var.causality
+
+
 class Jacobi(Scheme):
     name = "jacobi"
 
@@ -290,6 +360,7 @@ class GaussSeidel(Scheme):
 class Monolithic(Scheme):
     name = "monolithic"
     in_process = True
+    checkpointable = True  # (the cores' states, :meth:`state`)
 
     @classmethod
     def lacks(cls, vehicle, track):
@@ -402,10 +473,12 @@ class Monolithic(Scheme):
         return wheel_z, rail, car_az, car_z
 
 
-REGISTRY: dict[str, type[Scheme]] = {cls.name: cls for cls in (Feedthrough, Rollback, Jacobi, GaussSeidel, Monolithic)}
+REGISTRY: dict[str, type[Scheme]] = {cls.name: cls for cls in (Feedthrough, Rollback, ContactFmu, Jacobi, GaussSeidel,
+                                                                  Monolithic)}
 SCHEMES = tuple(REGISTRY)
 AUTO = "auto"
 PREFERRED = (Feedthrough, Rollback)  # what "auto" picks, best first: both implicit
+FALLBACK = ContactFmu  # what "auto" picks where neither runs: the track FMU with contact, by signal exchange
 
 
 def scheme_class(name: str) -> type[Scheme]:
@@ -416,10 +489,11 @@ def scheme_class(name: str) -> type[Scheme]:
 
 
 def choose_scheme(vehicle: FmuInstance, track: FmuInstance) -> str:
-    """The best scheme the two FMUs support (feedthrough, then rollback), or an
-    :class:`InterfaceError` naming what each lacks and which schemes would run them."""
+    """The best scheme the two FMUs support (feedthrough, then rollback, then contact-fmu, which
+    couples the track's twin with the contact inside), or an :class:`InterfaceError` naming what
+    each lacks and which schemes would run them."""
     reasons = []
-    for cls in PREFERRED:
+    for cls in PREFERRED + (FALLBACK,):
         missing = cls.lacks(vehicle, track)
         if not missing:
             return cls.name

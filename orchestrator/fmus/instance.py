@@ -195,8 +195,9 @@ class FmuInstance:
         if wrong:
             raise FmuError(f"{self.name}.parameters.{name} = {value!r} is not allowed: {wrong} "
                            f"({var.type} in {self.path.name})")
-        setter = {"Real": self._fmu.setReal, "Integer": self._fmu.setInteger, "Boolean": self._fmu.setBoolean}[var.type]
-        cast = {"Real": float, "Integer": int, "Boolean": bool}[var.type]
+        setter = {"Real": self._fmu.setReal, "Integer": self._fmu.setInteger, "Boolean": self._fmu.setBoolean,
+                  "String": self._fmu.setString}[var.type]
+        cast = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[var.type]
         try:
             setter([var.valueReference], [cast(value)])
         except Exception as exc:
