@@ -50,7 +50,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", help="scenario TOML file (docs/scenario.md)")
     run.add_argument("--out", help="result folder to create (default: runs/<scenario>-<time>)")
     run.add_argument("--distance", type=float, help="override run.distance_m")
-    run.add_argument("--coupling", help="override run.coupling (auto, feedthrough, rollback, jacobi, gauss-seidel, "
+    run.add_argument("--coupling", help="override run.coupling (auto, feedthrough, rollback, contact-fmu, jacobi, gauss-seidel, "
                                         "monolithic; auto: the best scheme the two FMUs support)")
     run.add_argument("--fmus", choices=("python", "native"), help="override run.fmus: build the built-in FMUs "
                      "with pythonfmu (default) or in C, without Python at run time (docs/native-fmus.md)")

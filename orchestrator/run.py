@@ -251,7 +251,7 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
         if scenario.coupling == AUTO and pair.scheme == ContactFmu.name:
             warnings.warn(f"coupling = 'auto': vehicle FMU {vehicle_fmu.name} has neither compliance outputs nor "
                           "state support, so it runs against the track FMU with the contact inside, by signal "
-                          f"exchange ({ContactFmu.name}; docs/fmus.md gives its error)")
+                          f"exchange ({ContactFmu.name}; its error: docs/scenario.md, \"Coupling schemes\")")
         scenario = replace(scenario, coupling=pair.scheme)  # "auto" resolved: summary.json names the scheme
         x0 = pair.accessors["veh_step"]()["x"]
         defaults = (parameter_defaults(pair.vehicle.variables), parameter_defaults(pair.track.variables))
