@@ -340,21 +340,45 @@ def container_fmu(system: System, folder: Path, name: str) -> Path:
     except FMUContainerError as exc:
         raise InterfaceError(f"the FMU container cannot be made: {' '.join(str(exc.reason).split())}") from None
     _rewrite_member(folder / name, "modelDescription.xml",
-                    lambda data: _container_description(data, system.stop_time))
+                    lambda data: _container_description(data, system))
     return folder / name
 
 
-def _container_description(description: bytes, stop_time: float) -> bytes:
+def _container_description(description: bytes, system: System) -> bytes:
     """The container's ``modelDescription.xml`` with the scenario's duration as its default
-    experiment's stop time (s), and without the outputs of ``initial="exact"`` among its
-    ``InitialUnknowns`` (FMI 2.0 §2.2.8 lists only approx and calculated ones there;
-    fmu-manipulation-toolbox 2.0 lists every output, which ``fmpy validate`` refuses)."""
+    experiment's stop time (s), each variable's unit as the embedded FMU has it (the container's
+    outputs by their own names, its link variables as ``<simulator>.<name>``; fmu-manipulation-toolbox
+    2.0 copies no unit) with their ``UnitDefinitions``, and without the outputs of
+    ``initial="exact"`` among its ``InitialUnknowns`` (FMI 2.0 §2.2.8 lists only approx and
+    calculated ones there; the toolbox lists every output, which ``fmpy validate`` refuses)."""
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(description)
     experiment = root.find("DefaultExperiment")
     experiment.set("startTime", "0.0")
-    experiment.set("stopTime", repr(stop_time))
+    experiment.set("stopTime", repr(system.stop_time))
+    units, definitions = {}, {}
+    for simulator, path in system.fmus.items():
+        with zipfile.ZipFile(path) as fmu:
+            embedded = ET.fromstring(fmu.read("modelDescription.xml"))
+        for unit in embedded.iterfind("UnitDefinitions/Unit"):
+            definitions.setdefault(unit.get("name"), unit)
+        for var in embedded.iterfind("ModelVariables/ScalarVariable"):
+            unit = var.find("Real").get("unit") if var.find("Real") is not None else None
+            if unit:
+                units[f"{simulator}.{var.get('name')}"] = unit
+                if var.get("causality") == "output":
+                    units[var.get("name")] = unit
+    used = set()
+    for var in root.iterfind("ModelVariables/ScalarVariable"):
+        real, unit = var.find("Real"), units.get(var.get("name"))
+        if real is not None and unit in definitions:
+            real.set("unit", unit)
+            used.add(unit)
+    if used and root.find("UnitDefinitions") is None:
+        table = ET.Element("UnitDefinitions")
+        table.extend(definitions[unit] for unit in sorted(used))
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, table)
     variables = list(root.find("ModelVariables"))
     unknowns = root.find("ModelStructure/InitialUnknowns")
     if unknowns is not None:

@@ -5,7 +5,8 @@ fmu-manipulation-toolbox, the scenario's parameters as the container's start val
 scenario is not the default one (300 km/h, pads of 4e7 N/m), so a container that dropped its
 start values would run another case and miss the reference by far more than the tolerance.
 
-* the container passes ``fmpy validate``, pythonfmu and native alike;
+* the container passes ``fmpy validate``, pythonfmu and native alike, and its outputs carry the
+  embedded FMUs' units; the native one holds no .py file and no binary that needs libpython;
 * under ``fmpy.simulate_fmu`` (nothing set: the container's own start values and step) its
   forces are those of ``vtim run`` on the same scenario within 0.001 % of the peak force after
   the first 0.1 s (the issue's bound), for the pythonfmu FMUs inside and for the native ones;
@@ -67,6 +68,23 @@ def reference(folder, kind: str):
         return f["t"][:], f["force"][:]
 
 
+def assert_needs_no_python(fmu, folder):
+    """No .py file in the FMU, and no binary in it that needs libpython (``readelf -d``)."""
+    import shutil
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as archive:
+        names = archive.namelist()
+        assert not [name for name in names if name.endswith(".py")]
+        archive.extractall(folder)
+    binaries = [name for name in names if name.endswith(".so")]
+    assert len(binaries) == 3  # the container's and the two FMUs'
+    if shutil.which("readelf"):
+        for name in binaries:
+            needed = subprocess.run(["readelf", "-d", str(folder / name)], capture_output=True, text=True).stdout
+            assert "NEEDED" in needed and "libpython" not in needed, (name, needed)
+
+
 @pytest.mark.parametrize("kind", ["python", "native"])
 def test_the_container_runs_under_simulate_fmu_like_vtim_run(folder, kind):
     from fmpy.validation import validate_fmu
@@ -75,6 +93,12 @@ def test_the_container_runs_under_simulate_fmu_like_vtim_run(folder, kind):
     done = vtim("export", "fmu", "s.toml", "--dest", dest.name, *(["--native"] if kind == "native" else []), cwd=folder)
     assert done.returncode == 0, done.stderr[-2000:]
     assert validate_fmu(str(dest)) == []
+    from fmpy import read_model_description
+
+    units = {v.name: v.unit for v in read_model_description(str(dest)).modelVariables}
+    assert units["wheelset[1].force"] == "N" and units["carbody.az"] == "m/s2"  # the embedded FMUs' units
+    if kind == "native":
+        assert_needs_no_python(dest, folder / "unzipped")
     ran = subprocess.run([sys.executable, "-c", _SIMULATE, str(dest), json.dumps(FORCES)], capture_output=True,
                          text=True, timeout=600)
     assert ran.returncode == 0, ran.stderr[-2000:]
