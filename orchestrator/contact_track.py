@@ -46,7 +46,8 @@ def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarra
     if count > MAX_SAMPLES:
         raise ScenarioError(f"the rail over the run's {hi - lo:,.0f} m at one sample per {dx * 100:g} cm is {count:,} "
                             f"samples ({count * 16 / 1e6:,.0f} MB), more than the limit of {MAX_SAMPLES:,} for a "
-                            "track with contact: run a shorter distance (run.distance_m)")
+                            "system file (the track FMU with contact carries them): export or run a shorter "
+                            "distance (run.distance_m)")
     irregularity = make_irregularity(scenario, behind_m=behind_m)
     x = lo + dx * np.arange(count)
     return x, np.asarray(irregularity.at(x), dtype=float)
