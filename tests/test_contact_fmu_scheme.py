@@ -10,8 +10,10 @@ model coupled by feedthrough (the built-in car) is the reference:
   and its forces are those of the car by feedthrough within 0.05 % of the peak force after the
   first 0.1 s (the issue's bound; the start differs: the track FMU with contact does not move
   the wheels over its first step);
+* the same with the native track with contact (``--fmus native``);
 * results.h5, summary.json and the plots are written as for any scheme: the rail under the
-  wheels and the irregularity are the track FMU's, and the rail the master builds;
+  wheels and the irregularity are the track FMU's, on the rail the master builds; checkpoints
+  (which need the FMUs' states) are not taken, and the run is not hindered by that;
 * a track FMU given as a file has no such twin: ``auto`` is refused, exit 2, naming what each
   scheme lacks.
 
@@ -53,27 +55,31 @@ def stateless_car(tmp_path_factory) -> Path:
                                      canGetAndSetFMUstate=False, canSerializeFMUstate=False))
 
 
-def vtim_run(folder: Path, name: str, text: str) -> subprocess.CompletedProcess:
+def vtim_run(folder: Path, name: str, text: str, *args: str) -> subprocess.CompletedProcess:
     (folder / f"{name}.toml").write_text(text)
     return subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", f"{name}.toml", "--out", name,
-                           "--no-progress"], capture_output=True, text=True, timeout=900, cwd=folder)
+                           "--no-progress", *args], capture_output=True, text=True, timeout=900, cwd=folder)
 
 
 RUN = "[run]\nduration_s = 0.3\n"
 
 
+@pytest.mark.parametrize("fmus", ["python", "native"])  # the track with contact of that kind
 def test_auto_runs_a_stateless_vehicle_without_compliance_against_the_track_with_contact(stateless_car, build,
-                                                                                          tmp_path):
+                                                                                          tmp_path, fmus):
     from fmpy import read_model_description
 
     variables = {v.name for v in read_model_description(str(stateless_car)).modelVariables}
     assert "wheelset[1].force" in variables and not [v for v in variables if "compliance" in v]
     assert not read_model_description(str(stateless_car)).coSimulation.canGetAndSetFMUstate
     build("car"), build("track"), build("track-contact")
-    reference = vtim_run(tmp_path, "feedthrough", RUN + "[output]\nplots = false\n")
+    reference = vtim_run(tmp_path, "feedthrough", RUN + "[output]\nplots = false\n", "--fmus", fmus)
     assert reference.returncode == 0, reference.stderr[-2000:]
-    done = vtim_run(tmp_path, "stateless", f'[vehicle]\nmodel = "{stateless_car}"\n' + RUN)
+    # (checkpoints due all the time: none can be taken of a vehicle that cannot serialise its state)
+    done = vtim_run(tmp_path, "stateless", f'[vehicle]\nmodel = "{stateless_car}"\n' + RUN, "--fmus", fmus,
+                    "--checkpoint-every", "0.001")
     assert done.returncode == 0, done.stderr[-2000:]
+    assert not (tmp_path / "stateless" / "checkpoint.npz").exists()
     said = [line for line in done.stderr.splitlines() if "contact-fmu" in line]
     assert len(said) == 1 and said[0].startswith("vtim: warning: coupling = 'auto'"), done.stderr
     summary = json.loads((tmp_path / "stateless" / "summary.json").read_text())
