@@ -2,8 +2,9 @@
 
 The scenario's vehicle and the track with contact in one FMU container made by
 fmu-manipulation-toolbox, the scenario's parameters as the container's start values. The
-scenario is not the default one (300 km/h, pads of 4e7 N/m), so a container that dropped its
-start values would run another case and miss the reference by far more than the tolerance.
+scenario is not the default one (320 km/h, a car body of 35 t, pads of 5e7 N/m), so a container
+that dropped start values would run another case and miss the reference by far more than the
+tolerance.
 
 * the container passes ``fmpy validate``, pythonfmu and native alike, and its outputs carry the
   embedded FMUs' units; the native one holds no .py file and no binary that needs libpython;
@@ -26,11 +27,14 @@ import numpy as np
 import pytest
 
 SCENARIO = """[run]
-speed_kmh = 300
+speed_kmh = 320
 duration_s = 0.2
 
+[vehicle]
+parameters = { M_c = 35000.0 }
+
 [track]
-parameters = { pad_stiffness = 4.0e7 }
+parameters = { pad_stiffness = 5.0e7 }
 
 [output]
 plots = false
@@ -114,7 +118,7 @@ def test_the_container_runs_under_simulate_fmu_like_vtim_run(folder, kind):
     error = float(np.abs(F[after] - F_ref[rows][after]).max() / np.abs(F_ref).max())
     print(f"\n{kind} container under fmpy.simulate_fmu: max |F - F(vtim run)| after 0.1 s = {100 * error:.5f} % "
           "of the peak force")
-    assert error <= TOLERANCE  # achieved 0.00040 % (both kinds): margin 2.5x
+    assert error <= TOLERANCE  # achieved 0.00053 % (both kinds): margin 1.9x
 
 
 SHORT = "[run]\nduration_s = 0.01\n"
