@@ -26,19 +26,8 @@ import h5py
 import numpy as np
 import pytest
 
-SCENARIO = """[run]
-speed_kmh = 320
-duration_s = 0.2
-
-[vehicle]
-parameters = { M_c = 35000.0 }
-
-[track]
-parameters = { pad_stiffness = 5.0e7 }
-
-[output]
-plots = false
-"""
+SCENARIO = ("[run]\nspeed_kmh = 320\nduration_s = 0.2\n[vehicle]\nparameters = { M_c = 35000.0 }\n"
+            "[track]\nparameters = { pad_stiffness = 5.0e7 }\n[output]\nplots = false\n")
 TOLERANCE = 1e-5  # of the peak force, after the first 0.1 s: the issue's 0.001 %
 FORCES = [f"wheelset[{i}].force" for i in range(1, 5)]
 
