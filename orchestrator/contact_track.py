@@ -33,9 +33,10 @@ def sample_spacing(scenario: Scenario) -> float:
     return max(SAMPLE_DX_M, 0.1 * scenario.speed_m_s * scenario.dt_s)
 
 
-def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The scenario's rail irregularity sampled (x, r in m) every 1 cm over the stretch the run
-    covers, from ``behind_m`` behind x = 0 to 50 m past the end: whatever the irregularity
+def irregularity_samples(scenario: Scenario, behind_m: float, irregularity=None) -> tuple[np.ndarray, np.ndarray]:
+    """The scenario's rail irregularity (or ``irregularity``, one handed to the run) sampled
+    (x, r in m) every 1 cm over the stretch the run covers, from ``behind_m`` behind x = 0 to
+    50 m past the end: whatever the irregularity
     object is (sampled, reconstructed, analytic), its own ``at(x)`` gives the values, and the
     FMU interpolates linearly between them (exact for a profile on a grid that divides 1 cm's
     multiples, e.g. the generated 5 cm one; O(1 cm²·r'') otherwise)."""
@@ -48,7 +49,7 @@ def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarra
                             f"samples ({count * 16 / 1e6:,.0f} MB), more than the limit of {MAX_SAMPLES:,} for a "
                             "system file (the track FMU with contact carries them): export or run a shorter "
                             "distance (run.distance_m)")
-    irregularity = make_irregularity(scenario, behind_m=behind_m)
+    irregularity = irregularity or make_irregularity(scenario, behind_m=behind_m)
     x = lo + dx * np.arange(count)
     return x, np.asarray(irregularity.at(x), dtype=float)
 

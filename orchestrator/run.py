@@ -51,19 +51,20 @@ def resolve_fmu(name: str, options: dict, kind: str = "python") -> Path:
     return path
 
 
-def contact_twin(scenario: Scenario, folder: Path):
+def contact_twin(scenario: Scenario, folder: Path, irregularity=None):
     """The built-in track's twin with the contact inside, for :func:`~orchestrator.coupling.driver.open_pair`:
     ``(n, wheelset x at t = 0)`` → (the track FMU with contact for n wheelsets, built as
     ``run.fmus`` or taken from the cache; its parameters: the scenario's contact law and
-    irregularity speed, and the scenario's rail as a record written into ``folder``, which the
-    FMU reads at initialisation)."""
+    irregularity speed, and the scenario's rail (or ``irregularity``, one handed to the run) as a
+    record written into ``folder``, which the FMU reads at initialisation)."""
     from .contact_track import RECORD, contact_track_parameters, irregularity_samples, record_bytes
 
     def make(n: int, x0: np.ndarray) -> tuple[Path, dict]:
         kind = "native" if scenario.fmus == "native" and "track-contact" in NATIVE else "python"
         path = resolve_fmu("track-contact", {"n_contacts": n}, scenario.fmus)
         record = folder / RECORD[kind]
-        record.write_bytes(record_bytes(kind, *irregularity_samples(scenario, behind_m=profile_behind_m(x0))))
+        x, r = irregularity_samples(scenario, profile_behind_m(x0), irregularity)
+        record.write_bytes(record_bytes(kind, x, r))
         return path, {**contact_track_parameters(scenario), "irregularity_file": str(record)}
 
     return make
@@ -246,7 +247,8 @@ def run(scenario: Scenario, folder: Path, *, progress: bool = True, irregularity
             pair = open_pair(vehicle_fmu, track_fmu, speed=scenario.vehicle_speed, x_start=scenario.x_start_m,
                              scheme=scenario.coupling, vehicle_parameters=scenario.vehicle_parameters,
                              track_parameters=scenario.track_parameters,
-                             contact_twin=contact_twin(scenario, Path(rail)) if scenario.track == "track" else None)
+                             contact_twin=(contact_twin(scenario, Path(rail), irregularity)
+                                           if scenario.track == "track" else None))
         fmus = {"vehicle": content_digest(vehicle_fmu), "track": content_digest(pair.track.path)}
         if scenario.coupling == AUTO and pair.scheme == ContactFmu.name:
             warnings.warn(f"coupling = 'auto': vehicle FMU {vehicle_fmu.name} has neither compliance outputs nor "
