@@ -42,8 +42,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from fmpy import read_model_description
 
-from .contact_track import (MAX_SAMPLES, SAMPLE_DX_M, RECORD, contact_start_values,  # noqa: F401 (export's names)
-                            contact_track_parameters, irregularity_npz, irregularity_samples, record_bytes, sample_spacing)
+from .contact_track import RECORD, contact_track_parameters, irregularity_samples, record_bytes
 from .errors import InterfaceError, ScenarioError
 from .fmus.native_build import NATIVE
 from .interface import contact_track_signals

@@ -177,7 +177,7 @@ def test_export_refuses_what_vtim_run_refuses_with_one_line_and_nothing_written(
 
 def test_the_bundled_rail_is_sampled_at_what_a_step_resolves(tmp_path):
     """1 cm, or a tenth of a step's travel where that is more: the master reads the rail once a step."""
-    from orchestrator.export import SAMPLE_DX_M, sample_spacing
+    from orchestrator.contact_track import SAMPLE_DX_M, sample_spacing
     from orchestrator.scenario import Scenario
 
     assert sample_spacing(Scenario()) == SAMPLE_DX_M  # 350 km/h, 1e-4 s: 9.7 mm a step
