@@ -85,7 +85,9 @@ def test_auto_runs_a_stateless_vehicle_without_compliance_against_the_track_with
     summary = json.loads((tmp_path / "stateless" / "summary.json").read_text())
     assert summary["coupling"] == "contact-fmu"
     assert summary["wheel_rail_force_max_N"] > 1.0e5 and np.isfinite(summary["carbody_acceleration_rms_m_s2"])
-    assert sorted(p.suffix for p in (tmp_path / "stateless").glob("*.png"))  # the plots, as for any scheme
+    plots = {p.stem for p in (tmp_path / "stateless").glob("*.png")}  # as for any scheme, but the slab's (none)
+    assert {"wheel_rail_force", "carbody_acceleration", "rail_displacement", "rail_acceleration",
+            "irregularity"} <= plots and "slab_displacement" not in plots, plots
     with h5py.File(tmp_path / "feedthrough" / "results.h5", "r") as f:
         t, F_ref, r_ref = f["t"][:], f["force"][:], f["irregularity"][:]
     with h5py.File(tmp_path / "stateless" / "results.h5", "r") as f:
