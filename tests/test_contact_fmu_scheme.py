@@ -3,8 +3,8 @@
 by plain signal exchange (orchestrator/coupling/schemes.py, ``ContactFmu``).
 
 The test FMU is the built-in car with its compliance outputs, its ``direct_feedthrough`` switch
-and its state support left out (a pythonfmu build of a subclass, written here), so the same
-model coupled by feedthrough (the built-in car) is the reference:
+and its state support left out (tests/stateless_car.py), so the same model coupled by
+feedthrough (the built-in car) is the reference:
 
 * ``vtim run`` with ``coupling = "auto"`` picks ``contact-fmu``, says so in one warning line,
   and its forces are those of the car by feedthrough within 0.05 % of the peak force after the
@@ -28,31 +28,14 @@ import h5py
 import numpy as np
 import pytest
 
+from stateless_car import build_stateless_car
+
 TOLERANCE = 5e-4  # of the peak force, after the first 0.1 s: the issue's 0.05 %
-STATELESS_CAR = '''
-from fmu_vehicle.vtim_car_slave import VtimCar
-
-
-class StatelessCar(VtimCar):
-    """The built-in car without its compliance outputs, its direct_feedthrough switch and state
-    support (the FMU is built with canGetAndSetFMUstate false)."""
-
-    def register_variable(self, var, nested=True):
-        if ".compliance[" not in var.name and var.name != "direct_feedthrough":
-            super().register_variable(var, nested=nested)
-'''
 
 
 @pytest.fixture(scope="module")
 def stateless_car(tmp_path_factory) -> Path:
-    import fmu_vehicle
-    from pythonfmu.builder import FmuBuilder
-
-    folder = tmp_path_factory.mktemp("stateless")
-    script = folder / "test_stateless_car.py"
-    script.write_text(STATELESS_CAR)
-    return Path(FmuBuilder.build_FMU(script, dest=folder, project_files={Path(fmu_vehicle.__file__).parent},
-                                     canGetAndSetFMUstate=False, canSerializeFMUstate=False))
+    return build_stateless_car(tmp_path_factory.mktemp("stateless"))
 
 
 def vtim_run(folder: Path, name: str, text: str, *args: str) -> subprocess.CompletedProcess:
