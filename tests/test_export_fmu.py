@@ -6,7 +6,8 @@ scenario is not the default one (320 km/h, a car body of 35 t, pads of 5e7 N/m),
 that dropped start values would run another case and miss the reference by far more than the
 tolerance.
 
-* the container passes ``fmpy validate``, pythonfmu and native alike, and its outputs carry the
+* the container passes ``fmpy validate`` and fmu-manipulation-toolbox's FMI checker, pythonfmu
+  and native alike, and its outputs carry the
   embedded FMUs' units; the native one holds no .py file and no binary that needs libpython;
 * under ``fmpy.simulate_fmu`` (nothing set: the container's own start values and step) its
   forces are those of ``vtim run`` on the same scenario within 0.001 % of the peak force after
@@ -19,8 +20,10 @@ abort a normal interpreter exit).
 """
 import json
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -63,7 +66,6 @@ def reference(folder, kind: str):
 
 def assert_needs_no_python(fmu, folder):
     """No .py file in the FMU, and no binary in it that needs libpython (``readelf -d``)."""
-    import shutil
     import zipfile
 
     with zipfile.ZipFile(fmu) as archive:
@@ -90,6 +92,9 @@ def test_the_container_runs_under_simulate_fmu_like_vtim_run(folder, kind):
 
     units = {v.name: v.unit for v in read_model_description(str(dest)).modelVariables}
     assert units["wheelset[1].force"] == "N" and units["carbody.az"] == "m/s2"  # the embedded FMUs' units
+    fmutool = shutil.which("fmutool", path=str(Path(sys.executable).parent)) or shutil.which("fmutool")
+    checked = subprocess.run([fmutool, "-input", str(dest), "-check"], capture_output=True, text=True, timeout=120)
+    assert checked.returncode == 0 and "No semantic error against the FMI-2 standard" in checked.stdout + checked.stderr
     if kind == "native":
         assert_needs_no_python(dest, folder / "unzipped")
     ran = subprocess.run([sys.executable, "-c", _SIMULATE, str(dest), json.dumps(FORCES)], capture_output=True,
