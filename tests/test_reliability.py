@@ -162,7 +162,7 @@ EXPORT_CASES = [
 ]
 
 
-@pytest.mark.parametrize("fmt, dest", [("ssp", "{}.ssp"), ("osp", "{}")])
+@pytest.mark.parametrize("fmt, dest", [("ssp", "{}.ssp"), ("osp", "{}"), ("fmu", "{}.fmu")])
 def test_export_refuses_what_vtim_run_refuses_with_one_line_and_nothing_written(tmp_path, build, fmt, dest):
     build("car"), build("track-contact")
     (tmp_path / "rnd.fmu").write_bytes(os.urandom(5000))
