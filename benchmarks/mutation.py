@@ -171,6 +171,12 @@ FAULTS += [
     Fault("auto coupling: rollback preferred over feedthrough", "orchestrator/coupling/schemes.py",
           "PREFERRED = (Feedthrough, Rollback)", "PREFERRED = (Rollback, Feedthrough)",
           (DIAGNOSTICS, "-k", "auto and compiled")),
+    Fault("contact-fmu: the vehicle gets the force of the step before", "orchestrator/coupling/schemes.py",
+          'c.pair.accessors["veh_f"](force)', 'c.pair.accessors["veh_f"](c.force)',
+          ("tests/test_contact_fmu_scheme.py", "-k", "python")),
+    Fault("export fmu: the container's start values not set", "orchestrator/export.py",
+          "container.add_start_value(files[simulator], variable, _typed(value)[1])", "pass",
+          ("tests/test_export_fmu.py", "-k", "native")),
     # -- checkpoint and resume
     Fault("checkpoint: the force before the last not saved", "orchestrator/results/checkpoint.py",
           '_COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")',
