@@ -7,9 +7,8 @@ and its state support left out (tests/stateless_car.py), so the same model coupl
 feedthrough (the built-in car) is the reference:
 
 * ``vtim run`` with ``coupling = "auto"`` picks ``contact-fmu``, says so in one warning line,
-  and its forces are those of the car by feedthrough within 0.05 % of the peak force after the
-  first 0.1 s (the issue's bound; the start differs: the track FMU with contact does not move
-  the wheels over its first step);
+  and its forces are those of the car by feedthrough within 0.05 % of the peak force at every
+  step (the issue's bound);
 * the same with the native track with contact (``--fmus native``);
 * results.h5, summary.json and the plots are written as for any scheme: the rail under the
   wheels and the irregularity are the track FMU's, on the rail the master builds; checkpoints
@@ -30,7 +29,7 @@ import pytest
 
 from stateless_car import build_stateless_car
 
-TOLERANCE = 5e-4  # of the peak force, after the first 0.1 s: the 0.05 %
+TOLERANCE = 5e-4  # of the peak force: the 0.05 %
 
 
 @pytest.fixture(scope="module")
@@ -77,13 +76,11 @@ def test_auto_runs_a_stateless_vehicle_without_compliance_against_the_track_with
         np.testing.assert_array_equal(f["t"][:], t)
         F, r, rail = f["force"][:], f["irregularity"][:], f["rail_z"][:]
     assert np.all(np.isfinite(rail)) and np.all(rail > 0)  # the rail under the wheels, from the track FMU
-    # its rail: the master's, sampled every 1 cm, under the wheels it predicts (on its first step
-    # still where they stood at t = 0)
-    np.testing.assert_allclose(r[1:], r_ref[1:], rtol=0, atol=1e-9)
-    after = t >= 0.1
-    error = float(np.abs(F[after] - F_ref[after]).max() / np.abs(F_ref).max())
-    print(f"\ncontact-fmu (auto) vs feedthrough, same car: max |dF| after 0.1 s = {100 * error:.4f} % of the peak")
-    assert error <= TOLERANCE  # achieved 0.0078 %: margin 6x
+    np.testing.assert_allclose(r, r_ref, rtol=0, atol=1e-9)  # its rail: the master's, sampled every 1 cm
+    error = np.abs(F - F_ref).max(axis=1) / np.abs(F_ref).max()
+    print(f"\ncontact-fmu (auto) vs feedthrough, same car: max |dF| = {100 * error.max():.4f} % of the peak "
+          f"({100 * error[t >= 0.1].max():.4f} % after the first 0.1 s)")
+    assert error.max() <= TOLERANCE  # achieved 0.0174 % (at the first step): margin 2.9x
 
 
 def test_auto_is_refused_where_the_track_fmu_has_no_twin_with_contact(stateless_car, build, tmp_path):

@@ -120,7 +120,8 @@ def open_pair(vehicle_fmu, track_fmu, *, speed: float, x_start: float, vehicle_p
         vehicle.real_setter(wheelset_names("wheelset", n, "force"))(loads)
         contact = cls is not None and cls.contact_track
         if contact:
-            track, n_track = _start_contact_track(vehicle, track, n, x, track_parameters)
+            track, n_track = _start_contact_track(vehicle, track, n, x,
+                                                  {**track_parameters, "master_order": cls.master_order})
         else:
             if track.has("direct_feedthrough"):
                 track_parameters = {**track_parameters, "direct_feedthrough": feedthrough}

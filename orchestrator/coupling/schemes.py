@@ -18,8 +18,8 @@ two FMUs support. Adding a scheme is a class here and a line in :data:`REGISTRY`
 ``contact-fmu``
     For a vehicle FMU with neither compliance outputs nor state support: the built-in track
     FMU with the contact inside (fmu_track/vtim_track_contact_slave.py) in place of the track,
-    the two coupled by plain signal exchange as a parallel fixed-step master (libcosim) couples
-    them. The track FMU predicts the wheel over the step and solves the Hertz contact itself.
+    the two coupled by plain signal exchange, vehicle first (a Gauss–Seidel master). The track
+    FMU takes the wheels at the step's end and solves the Hertz contact itself.
 ``jacobi``, ``gauss-seidel``
     Explicit: the force found at t is held over the step (or linearly extrapolated).
 ``monolithic``
@@ -271,17 +271,19 @@ class Rollback(Scheme):
 
 
 class ContactFmu(Scheme):
-    """The vehicle FMU and the track FMU with the contact inside, by signal exchange only: both
-    step from the values of the last communication point, then the vehicle's outputs go to the
-    track's inputs of the same name (:func:`~orchestrator.interface.contact_track_signals`) and
-    the track's ``wheelset[i].force`` to the vehicle, as a parallel fixed-step master passes them
-    (the track's ``master_order = "parallel"``). The track predicts the wheel over the step
-    (from z, vz, az; with the vehicle's compliance where it has one) and solves the Hertz
-    contact at the step's end itself (docs/model.md, "Track FMU with contact")."""
+    """The vehicle FMU and the track FMU with the contact inside, by signal exchange only, one
+    doStep each per step, vehicle first (the track's ``master_order = "vehicle-first"``): the
+    vehicle steps with the forces it holds; its outputs, now at the step's end, go to the
+    track's inputs of the same name (:func:`~orchestrator.interface.contact_track_signals`); the
+    track steps, solving the Hertz contact at the step's end with those wheels (docs/model.md,
+    "Track FMU with contact"); its ``wheelset[i].force`` go to the vehicle. Measured against
+    feedthrough, this order is 5 times closer than a parallel master's and has no start
+    transient (docs/scenario.md, "Coupling schemes")."""
 
     name = "contact-fmu"
     direct_feedthrough = True  # a vehicle that has the switch gives its outputs for the forces set last, as in export
     contact_track = True
+    master_order = "vehicle-first"  # the track with contact's parameter: how this scheme steps the two
 
     @classmethod
     def lacks(cls, vehicle, track):
@@ -309,12 +311,14 @@ class ContactFmu(Scheme):
     def step(self, t):
         c = self.coupler
         n = c.n
-        for inst, step in self._steps:
-            if not step(t):
-                self._rejected(inst)
+        (vehicle, step_vehicle), (track, step_track) = self._steps
+        if not step_vehicle(t):
+            self._rejected(vehicle)
         self._read_signals()
         self._track_inputs[:] = self._signals
         self._write_signals()
+        if not step_track(t):
+            self._rejected(track)
         self._read_track()
         force = self._track_outputs[:n].copy()
         c.pair.accessors["veh_f"](force)
