@@ -1,7 +1,8 @@
 """The ``contact-fmu`` scheme (a vehicle FMU with neither compliance outputs nor state support,
 coupled to the track FMU with contact by signal exchange) against the same car coupled by
-feedthrough, in the same benchmark: the largest force difference after the first 0.1 s
-(relative to the peak force), and the wall time of the stepping with its ratio to feedthrough.
+feedthrough, in the same benchmark: the largest force difference (relative to the peak force),
+over the run and after its first 0.1 s, and the wall time of the stepping with its ratio to
+feedthrough.
 
     python benchmarks/contact_fmu.py [--distance 1000] [--fmus python|native]
 
@@ -39,12 +40,12 @@ def main() -> None:
         runs[label] = (summary, forces(folder))
     (ref, F_ref), (got, F) = runs["feedthrough"], runs["contact-fmu"]
     assert got["coupling"] == "contact-fmu", got["coupling"]
-    after = t >= 0.1
-    error = float(np.abs(F[after] - F_ref[after]).max() / np.abs(F_ref).max())
+    error = np.abs(F - F_ref).max(axis=1) / np.abs(F_ref).max()
     print(f"default scenario, {args.distance:g} m, {len(t)} steps, {args.fmus} track")
-    print(f"{'coupling':<14}{'wall [s]':>10}{'/ feedthrough':>15}{'max |dF|/peak after 0.1 s':>28}")
-    print(f"{'feedthrough':<14}{ref['wall_time_s']:>10.2f}{1.0:>15.2f}{0.0:>28.2e}")
-    print(f"{'contact-fmu':<14}{got['wall_time_s']:>10.2f}{got['wall_time_s'] / ref['wall_time_s']:>15.2f}{error:>28.2e}")
+    print(f"{'coupling':<14}{'wall [s]':>10}{'/ feedthrough':>15}{'max |dF|/peak':>15}{'after 0.1 s':>13}")
+    print(f"{'feedthrough':<14}{ref['wall_time_s']:>10.2f}{1.0:>15.2f}{0.0:>15.2e}{0.0:>13.2e}")
+    print(f"{'contact-fmu':<14}{got['wall_time_s']:>10.2f}{got['wall_time_s'] / ref['wall_time_s']:>15.2f}"
+          f"{error.max():>15.2e}{error[t >= 0.1].max():>13.2e}")
 
 
 if __name__ == "__main__":
