@@ -9,8 +9,9 @@ name to name, with the scenario's parameters as start values and its Δt as the 
   size is in the OSP ``FixedStepAlgorithm`` annotation, the only place libcosim reads it from)
   with the FMUs under ``resources/``;
 * one FMU, a container made by fmu-manipulation-toolbox (:func:`export_fmu`): the two FMUs
-  inside, linked as in the system files, the start values as the container's, stepped in
-  parallel at the scenario's Δt; its outputs are the two FMUs' outputs by their own names.
+  inside, linked as in the system files, the start values as the container's, stepped one after
+  the other at the scenario's Δt, the vehicle first; its outputs are the two FMUs' outputs by
+  their own names.
 
 The track with contact carries the scenario's rail record and contact law
 (:mod:`orchestrator.contact_track`, which ``vtim run`` uses too): the irregularity sampled every
@@ -305,15 +306,18 @@ def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parall
 
 
 CONTAINER_OUTPUTS = ("vehicle", "track")  # whose outputs the container exposes: all, by their own names
+CONTAINER_ORDER = "vehicle-first"  # the container steps its FMUs one after the other, the vehicle first
 
 
 def container_fmu(system: System, folder: Path, name: str) -> Path:
     """``folder``/``name`` (.fmu): an FMU container (fmu-manipulation-toolbox's ``FMUContainer``)
     of the system's FMUs (in ``folder``), linked as the system's connections, with its start
     values as the container's (so a native FMU, whose description keeps its own defaults, runs
-    the scenario), stepped in parallel (the track's ``master_order``) at the system's Δt. Every
-    output of both FMUs is an output of the container under its own name (the vehicle's and
-    the track's output names differ: INTERFACE.md)."""
+    the scenario), stepped at the system's Δt one after the other, the vehicle first (its
+    ``sequential`` mode; the track's ``master_order`` says so: it then solves the contact with
+    the wheels at the step's end, as ``vtim run`` does). Every output of both FMUs is an output
+    of the container under its own name (the vehicle's and the track's output names differ:
+    INTERFACE.md)."""
     import logging
 
     from fmu_manipulation_toolbox.container import FMUContainer, FMUContainerError
@@ -331,11 +335,12 @@ def container_fmu(system: System, folder: Path, name: str) -> Path:
         for simulator, values in system.start_values.items():
             for variable, value in values.items():
                 container.add_start_value(files[simulator], variable, _typed(value)[1])
+        container.add_start_value(files["track"], "master_order", CONTAINER_ORDER)  # (the native system leaves it out)
         for simulator in CONTAINER_OUTPUTS:
             for variable, causality in _causalities(system.fmus[simulator]).items():
                 if causality == "output":
                     container.add_output(files[simulator], variable, variable)
-        container.make_fmu(name, system.dt)
+        container.make_fmu(name, system.dt, sequential=True)
     except FMUContainerError as exc:
         raise InterfaceError(f"the FMU container cannot be made: {' '.join(str(exc.reason).split())}") from None
     _rewrite_member(folder / name, "modelDescription.xml",
@@ -411,7 +416,7 @@ def export_fmu(scenario: Scenario, dest: str | Path) -> Path:
     if not dest.parent.is_dir():
         raise ScenarioError(f"--dest {dest} is not allowed: folder {dest.parent} does not exist")
     with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
-        system = build_system(scenario, Path(tmp), "parallel")  # (the container steps its FMUs in parallel)
+        system = build_system(scenario, Path(tmp), CONTAINER_ORDER)
         built = container_fmu(system, Path(tmp), "vtim.fmu")
         staging = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
         try:
@@ -436,9 +441,10 @@ def register(subparsers) -> None:
                                                       "fmu: FMU file to write (.fmu)")
     export.add_argument("--native", action="store_true", help="the built-in FMUs as native C FMUs, which need no "
                                                               "Python (docs/native-fmus.md; as run.fmus = \"native\")")
-    export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"), default="parallel",
-                        help="how the engine steps the FMUs: parallel (libcosim, Ecos, fmucontainer's default) or "
-                             "sequential, vehicle or track first (docs/reliability.md)")
+    export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"),
+                        help="osp, ssp: how the engine steps the FMUs: parallel (the default: libcosim, Ecos, "
+                             "fmucontainer's default) or sequential, vehicle or track first (docs/reliability.md); "
+                             "fmu: the container steps them vehicle first")
     export.set_defaults(handler=_export)
 
 
@@ -449,12 +455,13 @@ def _export(args) -> int:
     if args.native:
         scenario = replace(scenario, fmus="native")
     if args.format == "fmu":
-        if args.master_order != "parallel":
+        if args.master_order not in (None, CONTAINER_ORDER):
             raise ScenarioError(f"--master-order {args.master_order} is not allowed with fmu: the container steps "
-                                "its FMUs in parallel")
+                                f"its FMUs one after the other, {CONTAINER_ORDER}")
         written = export_fmu(scenario, args.dest)
     else:
-        written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
+        written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest,
+                                                                       args.master_order or "parallel")
     print(written)
     return 0
 

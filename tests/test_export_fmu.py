@@ -10,8 +10,10 @@ tolerance.
   and native alike, and its outputs carry the
   embedded FMUs' units; the native one holds no .py file and no binary that needs libpython;
 * under ``fmpy.simulate_fmu`` (nothing set: the container's own start values and step) its
-  forces are those of ``vtim run`` on the same scenario within 0.001 % of the peak force after
-  the first 0.1 s (the issue's bound), for the pythonfmu FMUs inside and for the native ones;
+  forces are those of ``vtim run`` on the same scenario at every step within 2.9e-9 of the peak
+  force (the issue asks for 0.001 % after the first 0.1 s; the container steps the vehicle
+  first and the track with contact is told so, which solves the contact with the wheels at the
+  step's end), for the pythonfmu FMUs inside and for the native ones;
 * bad input: one line ``vtim: error: …``, exit 2, nothing at ``--dest`` and no partial file
   beside it.
 
@@ -31,7 +33,9 @@ import pytest
 
 SCENARIO = ("[run]\nspeed_kmh = 320\nduration_s = 0.2\n[vehicle]\nparameters = { M_c = 35000.0 }\n"
             "[track]\nparameters = { pad_stiffness = 5.0e7 }\n[output]\nplots = false\n")
-TOLERANCE = 1e-5  # of the peak force, after the first 0.1 s: the issue's 0.001 %
+# of the peak force, at every step: 20x what is achieved (issue 29's rule); the issue asks for
+# 1e-5 (0.001 %) after the first 0.1 s
+TOLERANCE = 2.9e-9
 FORCES = [f"wheelset[{i}].force" for i in range(1, 5)]
 
 _SIMULATE = r"""
@@ -108,11 +112,9 @@ def test_the_container_runs_under_simulate_fmu_like_vtim_run(folder, kind):
     assert t[-1] == pytest.approx(t_ref[-1], abs=1e-9)
     rows = np.rint(t / (t_ref[1] - t_ref[0])).astype(int) - 1
     np.testing.assert_allclose(t, t_ref[rows], rtol=0, atol=1e-9)
-    after = t >= 0.1
-    error = float(np.abs(F[after] - F_ref[rows][after]).max() / np.abs(F_ref).max())
-    print(f"\n{kind} container under fmpy.simulate_fmu: max |F - F(vtim run)| after 0.1 s = {100 * error:.5f} % "
-          "of the peak force")
-    assert error <= TOLERANCE  # achieved 0.00053 % (both kinds): margin 1.9x
+    error = float(np.abs(F - F_ref[rows]).max() / np.abs(F_ref).max())
+    print(f"\n{kind} container under fmpy.simulate_fmu: max |F - F(vtim run)| = {error:.3g} of the peak force")
+    assert error <= TOLERANCE  # achieved 1.45e-10 (both kinds)
 
 
 SHORT = "[run]\nduration_s = 0.01\n"
@@ -122,7 +124,7 @@ SHORT = "[run]\nduration_s = 0.01\n"
     (SHORT, ["--dest", "system.zip"], "an FMU's name ends in .fmu"),
     (SHORT, ["--dest", "taken.fmu"], "exists already"),
     (SHORT, ["--dest", "no/such/folder/system.fmu"], "does not exist"),
-    (SHORT, ["--dest", "system.fmu", "--master-order", "vehicle-first"], "steps its FMUs in parallel"),
+    (SHORT, ["--dest", "system.fmu", "--master-order", "track-first"], "one after the other, vehicle-first"),
     (SHORT + 'coupling = "monolithic"\n', ["--dest", "system.fmu"], "cannot be exported"),
     ("[track]\nparameters = { rail_E = -1.0 }\n", ["--dest", "system.fmu"], "rail_E"),
 ])
