@@ -178,8 +178,7 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
     native_vehicle = scenario.fmus == "native" and scenario.vehicle in NATIVE
     native_track = scenario.fmus == "native" and "track-contact" in NATIVE
-    track_start = {**contact_track_parameters(scenario),
-                   **({} if native_track else {"master_order": master_order})}  # (the native twin: parallel only)
+    track_start = {**contact_track_parameters(scenario), "master_order": master_order}  # (the native twin's too)
     # A native FMU's defaults are its binary's own, so its model description keeps them and the
     # system file's start values set the scenario's (docs/native-fmus.md); a pythonfmu FMU also
     # carries them, in its description and in resources/start_values.json.
@@ -335,7 +334,6 @@ def container_fmu(system: System, folder: Path, name: str) -> Path:
         for simulator, values in system.start_values.items():
             for variable, value in values.items():
                 container.add_start_value(files[simulator], variable, _typed(value)[1])
-        container.add_start_value(files["track"], "master_order", CONTAINER_ORDER)  # (the native system leaves it out)
         for simulator in CONTAINER_OUTPUTS:
             for variable, causality in _causalities(system.fmus[simulator]).items():
                 if causality == "output":
