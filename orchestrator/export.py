@@ -1,4 +1,4 @@
-"""System files for other FMI masters (``vtim export osp|ssp``; INTERFACE.md, "System files").
+"""System files for other FMI masters (``vtim export osp|ssp|fmu``; INTERFACE.md, "System files").
 
 A scenario becomes the vehicle FMU + the track-with-contact FMU (the Hertz contact, the rail
 irregularity and the static offset inside; fmu_track/vtim_track_contact_slave.py), connected
@@ -7,13 +7,17 @@ name to name, with the scenario's parameters as start values and its Δt as the 
 * ``OspSystemStructure.xml`` (libcosim / Open Simulation Platform) next to the FMUs;
 * an SSP 1.0 archive: ``SystemStructure.ssd`` (validates against the SSP 1.0 schema; the step
   size is in the OSP ``FixedStepAlgorithm`` annotation, the only place libcosim reads it from)
-  with the FMUs under ``resources/``.
+  with the FMUs under ``resources/``;
+* one FMU, a container made by fmu-manipulation-toolbox (:func:`export_fmu`): the two FMUs
+  inside, linked as in the system files, the start values as the container's, stepped one after
+  the other at the scenario's Δt, the vehicle first; its outputs are the two FMUs' outputs by
+  their own names.
 
-The irregularity is built by the master's own code (:func:`orchestrator.scenario.make_irregularity`,
-whatever ``[irregularity]`` type the scenario names), sampled every 1 cm (or a tenth of a step's travel) and bundled as
-``resources/irregularity.npz`` in the exported track FMU; ``[contact]`` becomes the FMU's
-contact-law parameters, one per field of the law the master builds. So whatever a scenario
-can describe runs there unchanged.
+The track with contact carries the scenario's rail record and contact law
+(:mod:`orchestrator.contact_track`, which ``vtim run`` uses too): the irregularity sampled every
+1 cm (or a tenth of a step's travel) as ``resources/irregularity.npz`` (native:
+``irregularity.bin``), ``[contact]`` as its contact-law parameters. So whatever a scenario can
+describe runs there unchanged.
 
 The start values are written twice, so that every engine applies them: in the system file
 (OSP ``InitialValues``; SSP: one parameter set, named ``scenario``, in each component's
@@ -21,13 +25,12 @@ bindings) and as the exported FMUs' own start values in their ``modelDescription
 (:func:`with_start_values`) and ``resources/start_values.json`` (which vtim's FMUs apply at
 instantiation, fmu_track/start_values.py), for an engine that
 ignores SSP parameter bindings. Parameters are checked as ``vtim run`` checks them
-(:func:`check_parameters`) and the bundled rail is bounded (:func:`sample_spacing`,
-:data:`MAX_SAMPLES`) before anything is written.
+(:func:`check_parameters`) and the bundled rail is bounded
+(:data:`~orchestrator.contact_track.MAX_SAMPLES`) before anything is written.
 """
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import os
 import shutil
@@ -40,19 +43,14 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from fmpy import read_model_description
 
-from fmu_track.contact import Hertz
-
+from .contact_track import RECORD, contact_track_parameters, irregularity_samples, record_bytes
 from .errors import InterfaceError, ScenarioError
-from .excitation.records import native_record_bytes
 from .fmus.native_build import NATIVE
-from .scenario import Scenario, make_irregularity
+from .interface import contact_track_signals
+from .scenario import Scenario
 
 TRACK_FMU = "track-contact.fmu"
 START_VALUES = "start_values.json"  # the exported FMUs' start values, exactly (fmu_track/start_values.py)
-# Vehicle outputs the track-with-contact FMU takes as inputs of the same name (INTERFACE.md)
-WHEEL_SIGNALS = ("x", "z", "vz", "az", "static_load")
-SAMPLE_DX_M = 0.01  # finest grid on which the irregularity is bundled in the track FMU (sample_spacing)
-MAX_SAMPLES = 20_000_000  # rail samples a system file may carry: 320 MB of x and r, 200 km at 1 cm
 
 
 @dataclass(frozen=True)
@@ -110,45 +108,6 @@ def check_parameters(scenario: Scenario, vehicle_fmu: Path, track_fmu: Path) -> 
             raise
         except ValueError as exc:
             raise ScenarioError(f"the scenario's parameters are refused by the models: {' '.join(str(exc).split())}") from None
-
-
-def sample_spacing(scenario: Scenario) -> float:
-    """Spacing of the bundled rail samples (m): 1 cm, or a tenth of what the rail moves under a
-    wheel in one step where that is more (the master reads the rail once per step)."""
-    return max(SAMPLE_DX_M, 0.1 * scenario.speed_m_s * scenario.dt_s)
-
-
-def irregularity_samples(scenario: Scenario, behind_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The scenario's rail irregularity sampled (x, r in m) every 1 cm over the stretch the run
-    covers, from ``behind_m`` behind x = 0 to 50 m past the end: whatever the irregularity
-    object is (sampled, reconstructed, analytic), its own ``at(x)`` gives the values, and the
-    FMU interpolates linearly between them (exact for a profile on a grid that divides 1 cm's
-    multiples, e.g. the generated 5 cm one; O(1 cm²·r'') otherwise)."""
-    lo = -behind_m
-    hi = scenario.x_start_m + scenario.run_distance + 50.0
-    dx = sample_spacing(scenario)
-    count = int(np.ceil((hi - lo) / dx)) + 1
-    if count > MAX_SAMPLES:
-        raise ScenarioError(f"the rail over the run's {hi - lo:,.0f} m at one sample per {dx * 100:g} cm is {count:,} "
-                            f"samples ({count * 16 / 1e6:,.0f} MB), more than the limit of {MAX_SAMPLES:,} for a "
-                            "system file: export a shorter run (run.distance_m)")
-    irregularity = make_irregularity(scenario, behind_m=behind_m)
-    x = lo + dx * np.arange(count)
-    return x, np.asarray(irregularity.at(x), dtype=float)
-
-
-def contact_start_values(scenario: Scenario) -> dict:
-    """The scenario's ``[contact]`` as the track FMU's parameters: every field of the contact
-    law the master builds for it (so a law's new fields flow through), but the wheel count."""
-    hertz = scenario.hertz() if hasattr(scenario, "hertz") else Hertz(scenario.wheel_radius_m)
-    return {f.name: getattr(hertz, f.name) for f in dataclasses.fields(hertz) if f.name != "wheels"}
-
-
-def irregularity_npz(x: np.ndarray, r: np.ndarray) -> bytes:
-    """The bytes of ``resources/irregularity.npz`` (arrays x, r in m)."""
-    buffer = io.BytesIO()
-    np.savez(buffer, x=x, r=r)
-    return buffer.getvalue()
 
 
 def with_start_values(description: bytes, start_values: dict) -> bytes:
@@ -210,30 +169,24 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
     x, r = irregularity_samples(scenario, behind_m=wheelset_span(scenario, vehicle_src))
 
-    connections = []
-    for i in range(1, n + 1):
-        w = f"wheelset[{i}]"
-        names = [f"{w}.{s}" for s in WHEEL_SIGNALS] + [f"{w}.compliance[{k}]" for k in range(1, n + 1)]
-        connections += [("vehicle", name, "track", name) for name in names
-                        if vehicle.get(name) == "output" and track.get(name) == "input"]
-        connections.append(("track", f"{w}.force", "vehicle", f"{w}.force"))
+    connections = [("vehicle", name, "track", name) for name in contact_track_signals(
+        n, lambda name: vehicle.get(name) == "output", lambda name: track.get(name) == "input")]
+    connections += [("track", f"wheelset[{i}].force", "vehicle", f"wheelset[{i}].force") for i in range(1, n + 1)]
     kinds = {(a, va): "output" for a, va, _, _ in connections} | {(b, vb): "input" for _, _, b, vb in connections}
     vehicle_start = {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m, **scenario.vehicle_parameters}
     if "direct_feedthrough" in vehicle:
         vehicle_start["direct_feedthrough"] = True  # outputs for the forces set last (docs/model.md)
     native_vehicle = scenario.fmus == "native" and scenario.vehicle in NATIVE
     native_track = scenario.fmus == "native" and "track-contact" in NATIVE
-    track_start = {**scenario.track_parameters, **contact_start_values(scenario),
-                   "irregularity_speed": scenario.irregularity_speed,
-                   **({} if native_track else {"master_order": master_order})}  # (the native twin: parallel only)
+    track_start = {**contact_track_parameters(scenario), "master_order": master_order}  # (the native twin's too)
     # A native FMU's defaults are its binary's own, so its model description keeps them and the
     # system file's start values set the scenario's (docs/native-fmus.md); a pythonfmu FMU also
     # carries them, in its description and in resources/start_values.json.
     _exported_copy(vehicle_src, vehicle_file, {} if native_vehicle else vehicle_start,
                    {} if native_vehicle else {START_VALUES: json.dumps(vehicle_start).encode()})
     _exported_copy(track_src, track_file, {} if native_track else track_start,
-                   {"irregularity.bin": native_record_bytes(x, r)} if native_track else
-                   {"irregularity.npz": irregularity_npz(x, r), START_VALUES: json.dumps(track_start).encode()})
+                   {RECORD["native"]: record_bytes("native", x, r)} if native_track else
+                   {RECORD["python"]: record_bytes("python", x, r), START_VALUES: json.dumps(track_start).encode()})
     return System({"vehicle": vehicle_file, "track": track_file}, {"vehicle": vehicle_start, "track": track_start},
                   connections, kinds, scenario.dt_s, scenario.steps * scenario.dt_s)
 
@@ -318,6 +271,8 @@ FMI3_REFUSED = {
            "\"Unsupported FMI version\"; FMI 3.0 support is open: open-simulation-platform/libcosim#741)",
     "ssp": "an SSP 1.0 system has no FMI 3.0 types and no array connectors (both came with SSP 2.0), and the "
            "FMI 3.0 FMUs hold their per-wheelset quantities as arrays",
+    "fmu": "the container vtim writes is FMI 2.0 (fmu-manipulation-toolbox 2.0 can make FMI 3.0 containers, but "
+           "vtim does not link FMI 3.0 array variables in one yet)",
 }
 """Why ``vtim export <format> --fmi 3`` is refused, by format (docs/native-fmus.md, "System files
 and FMI 3.0")."""
@@ -371,22 +326,148 @@ def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parall
     return dest
 
 
+CONTAINER_OUTPUTS = ("vehicle", "track")  # whose outputs the container exposes: all, by their own names
+CONTAINER_ORDER = "vehicle-first"  # the container steps its FMUs one after the other, the vehicle first
+
+
+def container_fmu(system: System, folder: Path, name: str) -> Path:
+    """``folder``/``name`` (.fmu): an FMU container (fmu-manipulation-toolbox's ``FMUContainer``)
+    of the system's FMUs (in ``folder``), linked as the system's connections, with its start
+    values as the container's (so a native FMU, whose description keeps its own defaults, runs
+    the scenario), stepped at the system's Δt one after the other, the vehicle first (its
+    ``sequential`` mode; the track's ``master_order`` says so: it then solves the contact with
+    the wheels at the step's end, as ``vtim run`` does). Every output of both FMUs is an output
+    of the container under its own name (the vehicle's and the track's output names differ:
+    INTERFACE.md)."""
+    import logging
+
+    from fmu_manipulation_toolbox.container import FMUContainer, FMUContainerError
+
+    logging.getLogger("fmu_manipulation_toolbox").setLevel(logging.ERROR)  # (it logs every port at INFO)
+    # Embedded by the simulator names: the container names its link variables <FMU>.<variable>,
+    # and "vehicle-car" is no legal structured name
+    files = {simulator: f"{simulator}.fmu" for simulator in system.fmus}
+    container = FMUContainer(Path(name).stem, folder)
+    try:
+        for simulator, path in system.fmus.items():
+            container.get_fmu(path.name, files[simulator])
+        for a, va, b, vb in system.connections:
+            container.add_link(files[a], va, files[b], vb)
+        for simulator, values in system.start_values.items():
+            for variable, value in values.items():
+                container.add_start_value(files[simulator], variable, _typed(value)[1])
+        for simulator in CONTAINER_OUTPUTS:
+            for variable, causality in _causalities(system.fmus[simulator]).items():
+                if causality == "output":
+                    container.add_output(files[simulator], variable, variable)
+        container.make_fmu(name, system.dt, sequential=True)
+    except FMUContainerError as exc:
+        raise InterfaceError(f"the FMU container cannot be made: {' '.join(str(exc.reason).split())}") from None
+    _rewrite_member(folder / name, "modelDescription.xml",
+                    lambda data: _container_description(data, system))
+    return folder / name
+
+
+def _container_description(description: bytes, system: System) -> bytes:
+    """The container's ``modelDescription.xml`` with the scenario's duration as its default
+    experiment's stop time (s), each variable's unit as the embedded FMU has it (the container's
+    outputs by their own names, its link variables as ``<simulator>.<name>``; fmu-manipulation-toolbox
+    2.0 copies no unit) with their ``UnitDefinitions``, and without the outputs of
+    ``initial="exact"`` among its ``InitialUnknowns`` (FMI 2.0 §2.2.8 lists only approx and
+    calculated ones there; the toolbox lists every output, which ``fmpy validate`` refuses)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(description)
+    experiment = root.find("DefaultExperiment")
+    experiment.set("startTime", "0.0")
+    experiment.set("stopTime", repr(system.stop_time))
+    units, definitions = {}, {}
+    for simulator, path in system.fmus.items():
+        with zipfile.ZipFile(path) as fmu:
+            embedded = ET.fromstring(fmu.read("modelDescription.xml"))
+        for unit in embedded.iterfind("UnitDefinitions/Unit"):
+            definitions.setdefault(unit.get("name"), unit)
+        for var in embedded.iterfind("ModelVariables/ScalarVariable"):
+            unit = var.find("Real").get("unit") if var.find("Real") is not None else None
+            if unit:
+                units[f"{simulator}.{var.get('name')}"] = unit
+                if var.get("causality") == "output":
+                    units[var.get("name")] = unit
+    used = set()
+    for var in root.iterfind("ModelVariables/ScalarVariable"):
+        real, unit = var.find("Real"), units.get(var.get("name"))
+        if real is not None and unit in definitions:
+            real.set("unit", unit)
+            used.add(unit)
+    if used and root.find("UnitDefinitions") is None:
+        table = ET.Element("UnitDefinitions")
+        table.extend(definitions[unit] for unit in sorted(used))
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, table)
+    variables = list(root.find("ModelVariables"))
+    unknowns = root.find("ModelStructure/InitialUnknowns")
+    if unknowns is not None:
+        for unknown in list(unknowns):
+            if variables[int(unknown.get("index")) - 1].get("initial") == "exact":
+                unknowns.remove(unknown)
+        if not len(unknowns):
+            root.find("ModelStructure").remove(unknowns)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _rewrite_member(archive: Path, member: str, change) -> None:
+    """Replace ``member`` of the zip ``archive`` by ``change(its bytes)``."""
+    rewritten = archive.with_name(archive.name + ".rewritten")
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            out.writestr(item, change(data) if item.filename == member else data)
+    os.replace(rewritten, archive)
+
+
+def export_fmu(scenario: Scenario, dest: str | Path) -> Path:
+    """The FMU ``dest`` (.fmu): the scenario's vehicle and the track with contact in one FMU
+    container (:func:`container_fmu`), for tools that take one FMU. Written in a temporary
+    folder and moved into place, so a failure leaves nothing at ``dest``."""
+    check_fmi(scenario, "fmu")
+    dest = Path(dest)
+    if dest.suffix != ".fmu":
+        raise ScenarioError(f"--dest {dest} is not allowed: an FMU's name ends in .fmu")
+    if dest.exists():
+        raise ScenarioError(f"--dest {dest} exists already; choose another file")
+    if not dest.parent.is_dir():
+        raise ScenarioError(f"--dest {dest} is not allowed: folder {dest.parent} does not exist")
+    with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
+        system = build_system(scenario, Path(tmp), CONTAINER_ORDER)
+        built = container_fmu(system, Path(tmp), "vtim.fmu")
+        staging = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
+        try:
+            shutil.copyfile(built, staging)
+            os.replace(staging, dest)
+        finally:
+            staging.unlink(missing_ok=True)
+    return dest
+
+
 def register(subparsers) -> None:
-    """``vtim export osp|ssp [SCENARIO] --dest ...``."""
+    """``vtim export osp|ssp|fmu [SCENARIO] --dest ...``."""
     export = subparsers.add_parser(
-        "export", help="write an OSP or SSP system file of a scenario for other FMI masters (libcosim, SSP tools)",
+        "export", help="write an OSP or SSP system file, or one FMU container, of a scenario for other FMI tools",
         description="Write the scenario's vehicle FMU and the track FMU with the contact inside, connected name "
-                    "to name, with its parameters as start values and its dt as the fixed step.")
-    export.add_argument("format", choices=("osp", "ssp"), help="osp: folder with OspSystemStructure.xml; ssp: .ssp archive")
+                    "to name, with its parameters as start values and its dt as the fixed step: as an OSP "
+                    "folder, an SSP archive, or one FMU that contains both (fmu-manipulation-toolbox).")
+    export.add_argument("format", choices=("osp", "ssp", "fmu"),
+                        help="osp: folder with OspSystemStructure.xml; ssp: .ssp archive; fmu: one FMU container")
     export.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in default scenario)")
-    export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp)")
+    export.add_argument("--dest", required=True, help="osp: folder to create; ssp: archive file to write (.ssp); "
+                                                      "fmu: FMU file to write (.fmu)")
     export.add_argument("--native", action="store_true", help="the built-in FMUs as native C FMUs, which need no "
                                                               "Python (docs/native-fmus.md; as run.fmus = \"native\")")
     export.add_argument("--fmi", type=int, choices=(2, 3), help="with --native: the FMI version of the built-in "
-                        "FMUs (default 2; 3 is refused for both formats, and the error says why: docs/native-fmus.md)")
-    export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"), default="parallel",
-                        help="how the engine steps the FMUs: parallel (libcosim, Ecos, fmucontainer's default) or "
-                             "sequential, vehicle or track first (docs/reliability.md)")
+                        "FMUs (default 2; 3 is refused for every format, and the error says why: docs/native-fmus.md)")
+    export.add_argument("--master-order", choices=("parallel", "vehicle-first", "track-first"),
+                        help="osp, ssp: how the engine steps the FMUs: parallel (the default: libcosim, Ecos, "
+                             "fmucontainer's default) or sequential, vehicle or track first (docs/reliability.md); "
+                             "fmu: the container steps them vehicle first")
     export.set_defaults(handler=_export)
 
 
@@ -400,7 +481,14 @@ def _export(args) -> int:
         if not args.native and args.fmi != 2:
             raise ScenarioError(f"--fmi {args.fmi} is not allowed without --native: the pythonfmu FMUs are FMI 2.0")
         scenario = replace(scenario, fmi=args.fmi)
-    written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest, args.master_order)
+    if args.format == "fmu":
+        if args.master_order not in (None, CONTAINER_ORDER):
+            raise ScenarioError(f"--master-order {args.master_order} is not allowed with fmu: the container steps "
+                                f"its FMUs one after the other, {CONTAINER_ORDER}")
+        written = export_fmu(scenario, args.dest)
+    else:
+        written = (export_osp if args.format == "osp" else export_ssp)(scenario, args.dest,
+                                                                       args.master_order or "parallel")
     print(written)
     return 0
 
