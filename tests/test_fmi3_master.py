@@ -204,9 +204,10 @@ def test_bad_fmi_is_refused_in_one_line(tmp_path, args, message):
 @pytest.mark.parametrize("fmt, dest, why", [
     ("osp", "system", "libcosim, the OSP engine, loads FMI 1.0 and 2.0 FMUs only"),
     ("ssp", "system.ssp", "an SSP 1.0 system has no FMI 3.0 types and no array connectors"),
+    ("fmu", "system.fmu", "the container vtim writes is FMI 2.0"),
 ])
 def test_export_of_fmi3_is_refused_with_the_reason(tmp_path, fmt, dest, why):
-    """``vtim export osp|ssp --native --fmi 3``: exit 2, one line that says why, nothing written
+    """``vtim export osp|ssp|fmu --native --fmi 3``: exit 2, one line that says why, nothing written
     (the evidence: docs/native-fmus.md and the test below)."""
     done = _vtim("export", fmt, "--native", "--fmi", "3", "--dest", dest, cwd=tmp_path)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and why in done.stderr, done.stderr
