@@ -15,7 +15,9 @@ built into a cache of this run). ``targeted`` (the default) runs each fault's ow
 ones that should catch it, then the `vtim validate --quick` cases it names, if any; faults
 without their own tests run the core subset. The first failing test (or validate case) and the
 time until it failed are printed as a table. Run it before each release of the verification
-report; a fault that survives is a gap in the tests.
+report; a fault that survives is a gap in the tests, unless it carries a written reason why it
+cannot change a result (``reason`` beginning with "cannot matter"). Exit status 1 if a gap is
+left, else 0.
 """
 from __future__ import annotations
 
@@ -47,7 +49,10 @@ class Fault:
     new: str
     tests: tuple = ()      # pytest arguments: the tests that should catch it (targeted suite)
     validate: tuple = ()   # `vtim validate --quick` cases to run after the tests, if they pass
-    reason: str = ""       # for a fault the suite cannot see: why it cannot matter, or the gap it shows
+    reason: str = ""       # for a fault the suite cannot see: why it cannot matter (CANNOT_MATTER …), or the gap it shows
+
+
+CANNOT_MATTER = "cannot matter"  # how a reason that the fault cannot change a result begins (the rest are gaps)
 
 
 FAULTS = [
@@ -88,9 +93,9 @@ FAULTS = [
           "[-1.0, +lc, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # secondary, rear bogie",
           "[-1.0, +lc / 2, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # secondary, rear bogie"),
     Fault("Table 2: k_s = 0.82 MN/m instead of 0.8", "fmu_vehicle/parameters.py",
-          "k_s: float = 0.8e6", "k_s: float = 0.82e6"),
+          "k_s: float = _p(0.8e6,", "k_s: float = _p(0.82e6,"),
     Fault("Table 1: subgrade damping 93 instead of 90 kN·s/m²", "fmu_track/parameters.py",
-          "subgrade_damping: float = 90e3", "subgrade_damping: float = 93e3"),
+          "subgrade_damping: float = _p(90e3,", "subgrade_damping: float = _p(93e3,"),
 ]
 
 ORIGINAL = len(FAULTS)  # the faults above were written with the core subset; the ones below with their tests
@@ -102,6 +107,7 @@ EXPORT_FULL = "tests/test_export.py::test_exported_systems_connect_every_signal_
 DIAGNOSTICS = "tests/test_master.py::test_summary_diagnostics_are_those_of_the_histories_on_every_coupling_and_kernel_path"
 LIBCOSIM = "tests/test_libcosim.py::test_osp_export_runs_in_libcosim_like_vtim_run"
 RESUME = "tests/test_resume.py"
+PREDICTION = "tests/test_contact_prediction.py"
 FAULTS += [
     # -- C kernels: track, contact, rail lookup, vehicle, monolithic loop
     Fault("C track: history product drops the lower diagonals", "fmu_track/track_core.h",
@@ -117,14 +123,19 @@ FAULTS += [
           "gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];", "gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) + r[i];",
           (K, "-k", "contact_step")),
     Fault("C contact: Newton starts from the last force, not the extrapolated one", "fmu_track/contact_core.h",
-          "const double e = 2.0 * force[i] - force_before[i];", "const double e = force[i];", (K, "-k", "contact_step")),
+          "- r[i];\n        const double e = 2.0 * force[i] - force_before[i];", "- r[i];\n        const double e = force[i];",
+          (K, "-k", "contact_step")),
+    Fault("C contact, banded: Newton starts from the last force, not the extrapolated one", "fmu_track/contact_core.h",
+          "rail_C[i];\n    for (index_t i = 0; i < n; ++i) {\n        const double e = 2.0 * force[i] - force_before[i];",
+          "rail_C[i];\n    for (index_t i = 0; i < n; ++i) {\n        const double e = force[i];",
+          (K, "-k", "banded_compliances")),
     Fault("C rail lookup: interpolation from the wrong node", "fmu_track/interp.h",
           "double value = slope * (x - xp[lo]) + fp[lo];", "double value = slope * (x - xp[lo + 1]) + fp[lo];",
           ("tests/test_irregularity.py::test_block_rail_compiled_lookup_is_numpy_interp_per_component_summed",)),
     Fault("C vehicle: the outputs' time-rate term dropped (wheel positions stand still)", "fmu_vehicle/affine.h",
           "out[i] = acc + (r ? c[i] + s * r[i] : c[i]);", "out[i] = acc + c[i];", (K, "-k", "vehicle_step")),
     Fault("C monolithic loop: vehicle outputs recorded at the step's start time", "orchestrator/coupling/_monolithic.c",
-          "L->Q, Y1, L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate, base);", "L->Q, Y1, L->cst, L->t_vehicle, L->x_rate, base);",
+          "L->cst, L->t_vehicle + L->dt_vehicle, L->x_rate,", "L->cst, L->t_vehicle, L->x_rate,",
           ("tests/test_monolithic_loop.py",),
           reason="cannot matter: the loop records only carbody.az and carbody.z of the vehicle's outputs "
                  "(schemes.py, Monolithic), which have no time-rate term; the positions come from the "
@@ -143,10 +154,10 @@ FAULTS += [
           "fmu_track/vtim_track_contact_slave.py", "wheel_end = z + vz * dt + 0.5 * dt2 * az", "wheel_end = z + vz * dt",
           (LIBCOSIM,)),
     Fault("track FMU with contact: velocity correction 1/Δt instead of 2/Δt", "fmu_track/vtim_track_contact_slave.py",
-          "vz = vz + (2.0 / dt) * change", "vz = vz + (1.0 / dt) * change", (LIBCOSIM,),
-          reason="a gap: under libcosim with the built-in car the correction C_w(F − F_before) is too small "
-                 "to move the forces by 1.4e-4 of the peak; a test with a vehicle whose outputs lag the "
-                 "forces is not written yet"),
+          "vz = vz + (2.0 / dt) * change", "vz = vz + (1.0 / dt) * change", (PREDICTION, "-k", "python and parallel")),
+    Fault("native track with contact: velocity correction 1/Δt instead of 2/Δt", "fmu_track/native/track_contact.c",
+          "vj = vz[j] + (2.0 / dt) * change", "vj = vz[j] + (1.0 / dt) * change",
+          (PREDICTION, "-k", "native and parallel")),
     Fault("track FMU with contact: spare contacts ride with the front wheelset", "fmu_track/vtim_track_contact_slave.py",
           "x_end[n:] = x_end[:n].min()", "x_end[n:] = x_end[:n].max()",
           ("tests/test_export.py::test_spare_contacts_ride_with_the_rear_wheelset_unloaded",)),
@@ -182,9 +193,8 @@ FAULTS += [
           '_COUPLER_FIELDS = ("force", "force_before", "offset", "total_iterations", "t_end")',
           '_COUPLER_FIELDS = ("force", "offset", "total_iterations", "t_end")', (RESUME,)),
     Fault("resume: no throwaway step before the state is restored", "orchestrator/results/checkpoint.py",
-          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state", (RESUME,),
-          reason="a finding: the resumed runs stay bit for bit without the throwaway step, so either it is "
-                 "no longer needed or the resume tests do not reach the case it is for (not decided)"),
+          "    coupler.step(0, record=False)\n    for name, value in state", "    for name, value in state",
+          (RESUME, "-k", "equilibrium")),
     # -- irregularity blocks, reconstruction, statistics
     Fault("rail blocks: every block's noise one sample later (the whole rail moved by dx)",
           "orchestrator/excitation/blocks.py",
@@ -220,8 +230,8 @@ FAULTS += [
           "text = json.dumps(json.loads(json.dumps(scenario, default=repr), parse_float=lambda v: round(float(v), 12)), sort_keys=True)",
           (STUDY_HASH,)),
     Fault("study resume: a failed case counts as complete", "orchestrator/study/engine.py",
-          'if record.get("digest") != digest or record.get("status") != "ok" or',
-          'if record.get("digest") != digest or', ("tests/test_study.py", "-k", "complete")),
+          'or record.get("status") != "ok" or record.get("id") != folder.name):',
+          'or record.get("id") != folder.name):', ("tests/test_study.py", "-k", "complete")),
     Fault("study spec: a { start, stop, num } range one short at the end", "orchestrator/study/spec.py",
           "return [start + (stop - start) * k / (num - 1) for k in range(num)]",
           "return [start + (stop - start) * k / num for k in range(num)]", ("tests/test_study.py", "-k", "expand")),
@@ -229,12 +239,12 @@ FAULTS += [
           '"p05": float(np.percentile(v, 5))', '"p05": float(np.percentile(v, 10))',
           ("tests/test_study.py", "-k", "ensemble_band")),
     Fault("CLI: bad input exits 1 instead of 2", "orchestrator/cli.py",
-          "        print(f\"vtim: error: {' '.join(str(exc).split())}\", file=sys.stderr)\n        return 2",
-          "        print(f\"vtim: error: {' '.join(str(exc).split())}\", file=sys.stderr)\n        return 1",
+          "    if isinstance(exc, ValueError):  # InputError and its family, and the checks of the libraries\n        return 2,",
+          "    if isinstance(exc, ValueError):  # InputError and its family, and the checks of the libraries\n        return 1,",
           ("tests/test_master.py", "-k", "bad_input")),
     Fault("CLI: an interrupted study exits 1 instead of 130", "orchestrator/study/cli.py",
-          "continue with --resume\",\n                  file=sys.stderr)\n            return 130",
-          "continue with --resume\",\n                  file=sys.stderr)\n            return 1",
+          "\"continue with --resume\", file=sys.stderr)\n        return 128 + signum",
+          "\"continue with --resume\", file=sys.stderr)\n        return 1",
           ("tests/test_study.py::test_interrupted_study_resumes_with_only_the_missing_cases",)),
     # -- the whole coupled system (the second method): the contact law's constant
     Fault("Hertz: Zhai's constant 4.75e-8 for 4.57e-8 (two digits swapped)", "fmu_track/contact.py",
@@ -282,7 +292,7 @@ def run_tests(root: Path, tests: list[str], cache: Path, timeout: float) -> tupl
     proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
                           cwd=root, env=_env(root, cache), capture_output=True, text=True, timeout=timeout)
     elapsed = time.perf_counter() - started
-    failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", proc.stdout, flags=re.M)
+    failed = re.findall(r"^(?:FAILED|ERROR) (.+?)(?: - .*)?$", proc.stdout, flags=re.M)  # (ids may hold spaces)
     last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else proc.stderr.strip()[-200:]
     if not failed and proc.returncode not in (0, 5):  # e.g. a crash at collection
         failed = [f"pytest exit {proc.returncode}: {last}"]
@@ -327,7 +337,8 @@ def main(argv=None) -> int:
             text = (ROOT / fault.path).read_text()
             if text.count(fault.old) != 1:
                 raise SystemExit(f"fault {fault.name!r}: {fault.old!r} occurs {text.count(fault.old)} times in {fault.path}")
-        print(f"{len(faults)} faults, each applies once ({len(faults) - len(FAULTS[:ORIGINAL])} new)")
+        new = sum(1 for fault in faults if fault in FAULTS[ORIGINAL:])
+        print(f"{len(faults)} faults, each applies once ({new} of them new)")
         return 0
     with tempfile.TemporaryDirectory(prefix="vtim_mutation_") as tmp:
         tmp = Path(tmp)
@@ -348,8 +359,10 @@ def main(argv=None) -> int:
     for name, test, seconds in rows:
         print(f"| {name} | `{test}` | {seconds:.1f} s |")
     survived = [r for r in rows if r[1].startswith("SURVIVED")]
-    print(f"\n{len(rows) - len(survived)} of {len(rows)} faults caught" + (f"; survived: {[r[0] for r in survived]}" if survived else ""))
-    return 1 if survived else 0
+    gaps = [r[0] for r in survived if not r[1].startswith(f"SURVIVED: {CANNOT_MATTER}")]
+    print(f"\n{len(rows) - len(survived)} of {len(rows)} faults caught; {len(survived) - len(gaps)} survive with a "
+          f"written reason why they cannot matter" + (f"; gaps in the tests: {gaps}" if gaps else "; no gaps"))
+    return 1 if gaps else 0
 
 
 if __name__ == "__main__":
