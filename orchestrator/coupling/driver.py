@@ -148,7 +148,10 @@ class Reader:
 
     def __call__(self) -> dict[str, np.ndarray]:
         self.read()
-        values = self.values.copy()
+        return self.split(self.values.copy())
+
+    def split(self, values: np.ndarray) -> dict[str, np.ndarray]:
+        """``values`` (as :attr:`values` holds them, e.g. a copy kept) as views per block."""
         return {name: values[sl] for name, sl in self._slices.items()}
 
     def fresh(self) -> dict[str, np.ndarray]:
@@ -162,6 +165,7 @@ class Writer:
     fill ``writer.values`` (views of it) and call ``writer.write()``."""
 
     def __init__(self, inst: FmuInstance, names: list[str]):
+        self.names = names
         self.write, self.values = inst.real_writer(names)
 
     def __call__(self, values) -> None:
@@ -276,19 +280,25 @@ class Coupler:
         """The force the explicit schemes hold over a step."""
         return self.extrapolated_force() if self.extrapolate else self.force
 
-    def step(self, k: int, record: bool = True) -> StepData | None:
-        """Advance from t_k = k·Δt to t_{k+1}; return what the results need if ``record``."""
+    def step(self, k: int, record: bool = True, make=None) -> StepData | None:
+        """Advance from t_k = k·Δt to t_{k+1}; return what the results need if ``record``.
+        ``make(t)``: what makes the step instead of the scheme's :meth:`~Scheme.step` (the
+        compiled feedthrough loop finishing a step it began)."""
         t = k * self.dt
         self.t_end = (k + 1) * self.dt
         self.recording = record
         try:
-            x, r, iterations = self._scheme.step(t)
+            x, r, iterations = (make or self._scheme.step)(t)
             self.total_iterations += iterations
             self.steps_done = k + 1
             return self.record(x, r, iterations) if record else None
         except Exception as exc:  # FMU errors, Newton failures: say where the run stopped
-            hint = f"; {NEWTON_HINT}" if isinstance(exc, ContactNotConverged) else ""
-            raise CouplingError(f"step {k + 1} (t = {t + self.dt:.6g} s): {exc}{hint}") from exc
+            raise self.failure(k, exc) from exc
+
+    def failure(self, k: int, exc: Exception) -> CouplingError:
+        """The error of step k + 1 failing with ``exc``: where the run stopped, and why."""
+        hint = f"; {NEWTON_HINT}" if isinstance(exc, ContactNotConverged) else ""
+        return CouplingError(f"step {k + 1} (t = {k * self.dt + self.dt:.6g} s): {exc}{hint}")
 
     def advance(self, k: int, count: int, record, sink) -> None:
         """Steps k … k + count − 1 (from t_k to t_{k+count}); what the results need of those
@@ -297,11 +307,13 @@ class Coupler:
         calls, orchestrator/coupling/monolithic.py)."""
         self._scheme.advance(k, count, np.asarray(record, dtype=bool), sink)
 
-    def record(self, x: np.ndarray, r: np.ndarray, iterations: int, force: np.ndarray | None = None) -> StepData:
+    def record(self, x: np.ndarray, r: np.ndarray, iterations: int, force: np.ndarray | None = None,
+               outputs: tuple | None = None) -> StepData:
         """What the results keep of the step just made (read after the forces were set), or of
-        an earlier one of ``force`` (the scheme's outputs and ``t_end`` set for it)."""
+        an earlier one of ``force`` (the scheme's outputs, or ``outputs`` as
+        :meth:`~Scheme.outputs` gives them, and ``t_end`` set for it)."""
         nan = self._nan
-        wheel_z, rail, car_az, car_z = self._scheme.outputs()
+        wheel_z, rail, car_az, car_z = outputs or self._scheme.outputs()
         return StepData(self.t_end, x, self.force if force is None else force, wheel_z, rail["z"], rail.get("vz", nan),
                         rail.get("az", nan), rail.get("slab_z", nan), rail.get("csl_z", nan), r, car_az, car_z,
                         iterations)

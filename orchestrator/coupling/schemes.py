@@ -95,10 +95,7 @@ class Scheme:
         two recording reads, their arrays views of the readers' buffers (valid until the next
         step; the results writer copies them)."""
         a = self.coupler.pair.accessors
-        veh, rail = a["veh_rec"].fresh(), a["trk_rec"].fresh()
-        car_az = veh["carbody_az"].item() if "carbody_az" in veh else np.nan
-        car_z = veh["carbody_z"].item() if "carbody_z" in veh else np.nan
-        return veh["z"], rail, car_az, car_z
+        return recorded_outputs(a["veh_rec"].fresh(), a["trk_rec"].fresh())
 
     # FMU helpers -----------------------------------------------------------------------------------
     def _do_step(self, inst: FmuInstance, t: float) -> None:
@@ -140,6 +137,13 @@ class Scheme:
         return x, r, c.gap(veh["z"], trk["z"], r)
 
 
+def recorded_outputs(veh: dict, rail: dict) -> tuple[np.ndarray, dict, float, float]:
+    """:meth:`Scheme.outputs` from the blocks of the two recording reads (``veh_rec``, ``trk_rec``)."""
+    car_az = veh["carbody_az"].item() if "carbody_az" in veh else np.nan
+    car_z = veh["carbody_z"].item() if "carbody_z" in veh else np.nan
+    return veh["z"], rail, car_az, car_z
+
+
 class Feedthrough(Scheme):
     name = "feedthrough"
     direct_feedthrough = True
@@ -165,15 +169,39 @@ class Feedthrough(Scheme):
         self._write_fx, self._fx_force, self._fx_x = fx.write, fx.values[:n], fx.values[n:]
         self._contact_x = pair.contact_x
         self._vehicle_forces, self._track_forces = a["veh_f"], a["trk_f"]
+        self._loop = False  # the compiled loop (orchestrator/coupling/fmi_loop.py), made at the first advance
+
+    def start(self):
+        loads, x, rail, wheel = super().start()
+        self.start_x = x.copy()  # the wheelset positions at t = 0 (the compiled loop's positions start from them)
+        return loads, x, rail, wheel
+
+    def advance(self, k, count, record, sink):
+        """The steps in the compiled loop over native FMUs where it runs them (bit for bit as
+        :meth:`step`: orchestrator/coupling/fmi_loop.py; off with VTIM_FMI_LOOP=0), else, and
+        for the steps it leaves, one :meth:`step` each."""
+        if self._loop is False:
+            from .fmi_loop import compiled_loop
+
+            self._loop = compiled_loop(self)
+        done = 0 if self._loop is None else self._loop.advance(k, count, record, sink)
+        if self._loop is not None and not self._loop.usable:
+            self._loop = None
+        if done < count:
+            super().advance(k + done, count - done, record[done:], sink)
 
     def step(self, t):
+        if not self._step_vehicle(t):
+            self._rejected(self.coupler.pair.vehicle)
+        self._read_vehicle()
+        return self.finish(t)
+
+    def finish(self, t):
+        """The rest of :meth:`step` after the vehicle's step and read."""
         # The last step's end forces reach the track with the new positions, in one FMI call
         # (INTERFACE.md: set after that step, before the next); on a recorded step they were
         # also set at once, so that the outputs recorded include them.
         c = self.coupler
-        if not self._step_vehicle(t):
-            self._rejected(c.pair.vehicle)
-        self._read_vehicle()
         x = self._wheel_x.copy()
         self._fx_force[:] = c.force
         self._contact_x(x, out=self._fx_x)

@@ -219,6 +219,12 @@ class FmuInstance:
         bare.restype = ctypes.c_int
         return bare
 
+    def raw_functions(self, *functions: str) -> tuple[int, list[int]]:
+        """The component pointer and the addresses of the FMI 2.0 ``functions`` in the FMU's
+        library, as integers: for a compiled master that calls them directly
+        (orchestrator/coupling/fmi_loop.py)."""
+        return self._component, [ctypes.cast(self._fmu.dll[f], ctypes.c_void_p).value for f in functions]
+
     def real_reader(self, names: list[str]):
         """``(read, values)``: ``read()`` puts the current values of ``names`` into the array
         ``values`` (owned by the reader, overwritten by each read), one fmi2GetReal."""
