@@ -28,8 +28,6 @@ import numpy as np
 
 from fmu_track.contact import _converged
 
-from .schemes import recorded_outputs
-
 try:
     from . import _fmi_loop
 except ImportError:  # built without a C compiler: the scheme steps in Python
@@ -188,8 +186,8 @@ class FmiLoop:
             for row in range(rows):
                 step = j + int(self.record_step[row])
                 c.t_end = (k + step + 1) * c.dt
-                outputs = recorded_outputs(self._veh_rec.split(self.record_vehicle[row]),
-                                           self._trk_rec.split(self.record_track[row]))
+                outputs = self.scheme.outputs_of(self._veh_rec.split(self.record_vehicle[row]),
+                                                 self._trk_rec.split(self.record_track[row]))
                 # (views: the writer copies a row at once, StepData)
                 sink(c.record(X[step], R[step], int(self.record_iterations[row]), self.record_force[row], outputs))
             c.t_end = c.steps_done * c.dt
@@ -201,6 +199,7 @@ class FmiLoop:
                 return j + made + 1
             if s.stop == FAILED:
                 failed_at = k + j + made
+                c.t_end, c.recording = (failed_at + 1) * c.dt, bool(mask[j + made])  # (as Coupler.step sets them)
                 try:
                     self._raise(s.failed_call, s.status, failed_at * c.dt)
                 except Exception as exc:

@@ -95,7 +95,14 @@ class Scheme:
         two recording reads, their arrays views of the readers' buffers (valid until the next
         step; the results writer copies them)."""
         a = self.coupler.pair.accessors
-        return recorded_outputs(a["veh_rec"].fresh(), a["trk_rec"].fresh())
+        return self.outputs_of(a["veh_rec"].fresh(), a["trk_rec"].fresh())
+
+    @staticmethod
+    def outputs_of(veh: dict, rail: dict) -> tuple[np.ndarray, dict, float, float]:
+        """:meth:`outputs` from the blocks of the two recording reads (``veh_rec``, ``trk_rec``)."""
+        car_az = veh["carbody_az"].item() if "carbody_az" in veh else np.nan
+        car_z = veh["carbody_z"].item() if "carbody_z" in veh else np.nan
+        return veh["z"], rail, car_az, car_z
 
     # FMU helpers -----------------------------------------------------------------------------------
     def _do_step(self, inst: FmuInstance, t: float) -> None:
@@ -135,13 +142,6 @@ class Scheme:
         x = veh["x"]
         r = c.r(x)
         return x, r, c.gap(veh["z"], trk["z"], r)
-
-
-def recorded_outputs(veh: dict, rail: dict) -> tuple[np.ndarray, dict, float, float]:
-    """:meth:`Scheme.outputs` from the blocks of the two recording reads (``veh_rec``, ``trk_rec``)."""
-    car_az = veh["carbody_az"].item() if "carbody_az" in veh else np.nan
-    car_z = veh["carbody_z"].item() if "carbody_z" in veh else np.nan
-    return veh["z"], rail, car_az, car_z
 
 
 class Feedthrough(Scheme):
