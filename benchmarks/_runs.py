@@ -22,13 +22,14 @@ def write_scenario(path: Path, sections: dict) -> Path:
 
 
 def vtim_run(sections: dict, workdir: Path, name: str, code: Path | None = None,
-             env: dict | None = None) -> tuple[dict, Path]:
+             env: dict | None = None, prefix: list[str] = ()) -> tuple[dict, Path]:
     """Run ``vtim run`` on a scenario in a child process; return (summary, result folder).
     ``code``: run the vtim in that source tree (e.g. a git worktree of an older commit) instead
-    of the installed one; ``env``: extra environment variables of the child."""
+    of the installed one; ``env``: extra environment variables of the child; ``prefix``: a
+    command the child runs under (valgrind)."""
     scenario = write_scenario(workdir / f"{name}.toml", sections)
     out = workdir / name
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out),
+    proc = subprocess.run([*prefix, sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out),
                            "--no-progress"], capture_output=True, text=True,
                           cwd=code, env=None if code is None and env is None else
                           {**os.environ, **({"PYTHONPATH": str(code)} if code else {}), **(env or {})})

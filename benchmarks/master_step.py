@@ -84,9 +84,10 @@ def _timers(coupler, writer, totals: dict) -> None:
 
 
 def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, profile: bool = False,
-          cars: int = 0) -> dict:
+          cars: int = 0, fmus: str = "python") -> dict:
     """The loop measured in this process; ``cars``: the built-in train of that many cars instead
-    of the car (benchmarks/train_scaling.py), from x = 50 m plus the train's length."""
+    of the car (benchmarks/train_scaling.py), from x = 50 m plus the train's length; ``fmus``:
+    ``native`` for the native FMUs (the compiled feedthrough loop unless VTIM_FMI_LOOP=0)."""
     import numpy as np
 
     import fmu_track.model  # noqa: F401  (the FMUs share these modules: imported before they start)
@@ -111,8 +112,9 @@ def child(coupling: str, steps: int, warmup: int, every: int, breakdown: bool, p
         cores, _ = run_module._monolithic_cores(scenario)
         x0 = cores[0].wheelset_x(0.0)
     else:
-        pair = open_pair(run_module.resolve_fmu(scenario.vehicle, scenario.vehicle_build),
-                         run_module.resolve_fmu("track", run_module.track_options(scenario)),
+        kind = () if fmus == "python" else (fmus,)  # (a baseline's resolve_fmu may not know kinds)
+        pair = open_pair(run_module.resolve_fmu(scenario.vehicle, scenario.vehicle_build, *kind),
+                         run_module.resolve_fmu("track", run_module.track_options(scenario), *kind),
                          speed=scenario.vehicle_speed, x_start=scenario.x_start_m, scheme=coupling,
                          vehicle_parameters={}, track_parameters={})
         x0 = pair.accessors["veh_step"]()["x"]
@@ -201,7 +203,7 @@ def measure(tree: Path, cache: Path | None, coupling: str, args, every: int, bre
     prefix = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"] if valgrind else []
     proc = subprocess.run(prefix + [sys.executable, __file__, "--child", coupling, "--steps", str(steps or args.steps),
                                     "--warmup", str(args.warmup), "--every", str(every),
-                                    "--cars", str(getattr(args, "cars", 0))]
+                                    "--cars", str(getattr(args, "cars", 0)), "--fmus", getattr(args, "fmus", "python")]
                           + (["--breakdown"] if breakdown else []), cwd=tree, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{coupling} in {tree} failed ({proc.returncode}): {proc.stderr.strip()[-800:]}")
@@ -236,6 +238,7 @@ def main() -> None:
     parser.add_argument("--baseline", default="30559ca", help="git commit to run beside this tree")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--cars", type=int, default=0, help=argparse.SUPPRESS)  # (train_scaling.py's trains)
+    parser.add_argument("--fmus", default="python", help=argparse.SUPPRESS)  # (train_scaling.py's native FMUs)
     parser.add_argument("--breakdown", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--profile", action="store_true",
                         help="with --child: print cProfile's top functions of the timed loop to stderr")
@@ -245,7 +248,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.child:
         print(json.dumps(child(args.child, args.steps, args.warmup, args.every[0], args.breakdown, args.profile,
-                               args.cars)))
+                               args.cars, args.fmus)))
         sys.stdout.flush()
         os._exit(0)  # pythonfmu FMUs with numpy can abort at interpreter exit (tests/conftest.py)
     print(f"one coupled step, default scenario (car, Δt = 0.1 ms), {args.steps} steps after {args.warmup} of "

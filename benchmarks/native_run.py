@@ -1,12 +1,16 @@
-"""`vtim run` of the default scenario through the native FMUs (docs/native-fmus.md) beside the
-pythonfmu FMUs and the monolithic reference, in the same benchmark: wall time of the stepping,
-µs per step, the ratio to the pythonfmu run, and the largest force difference of the native
-run from the pythonfmu one (relative to the peak force).
+"""`vtim run` of the default scenario through the native FMUs (docs/native-fmus.md), with the
+compiled feedthrough loop (orchestrator/coupling/fmi_loop.py) and with the Python loop
+(VTIM_FMI_LOOP=0), beside the pythonfmu FMUs and the monolithic reference, in the same benchmark:
+wall time of the stepping, µs per step, the ratio to the pythonfmu run and to monolithic, and the
+largest force difference of each run from the pythonfmu one (relative to the peak force).
 
-    python benchmarks/native_run.py [--distance 10000] [--dt 1e-4]
+    python benchmarks/native_run.py [--distance 10000] [--dt 1e-4] [--instructions 2000]
 
 Each run is its own `vtim run` process (pythonfmu FMUs can abort a normal interpreter exit).
 The issue's target (issue 28): 10 km at dt = 0.1 ms through the native FMUs in under 30 s.
+``--instructions N`` also counts the instructions per step under valgrind (cachegrind): the
+difference of a run of N and of 2 N steps, start-up cancelled. The count does not depend on the
+machine's load, so its ratios hold where the wall times are disturbed.
 """
 from __future__ import annotations
 
@@ -16,31 +20,58 @@ import numpy as np
 
 from _runs import forces, vtim_run, workdir
 
+KINDS = (("pythonfmu", {"fmus": "python", "coupling": "feedthrough"}, {}),
+         ("native, Python loop", {"fmus": "native", "coupling": "feedthrough"}, {"VTIM_FMI_LOOP": "0"}),
+         ("native, compiled loop", {"fmus": "native", "coupling": "feedthrough"}, {"VTIM_FMI_LOOP": "1"}),
+         ("monolithic", {"coupling": "monolithic"}, {}))
+VALGRIND = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"]
+
+
+def instructions_per_step(run: dict, env: dict, steps: int, dt: float, tmp, label: str) -> float:
+    """Instructions per step of `vtim run` (valgrind): runs of ``steps`` and 2 ``steps`` steps,
+    the difference over ``steps``."""
+    counts = []
+    for k, count in enumerate((steps, 2 * steps)):
+        log = tmp / f"{label}-{k}.valgrind"
+        sections = {"run": {"distance_m": count * dt * 350 / 3.6, "dt_s": dt, **run}, "output": {"plots": False}}
+        vtim_run(sections, tmp, f"{label}-{k}".replace(" ", "_").replace(",", ""),
+                 env={**env, "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"},
+                 prefix=[*VALGRIND, f"--log-file={log}"])
+        line = next(line for line in log.read_text().splitlines() if "I   refs" in line or "I refs" in line)
+        counts.append(int(line.split(":")[-1].replace(",", "")))
+    return (counts[1] - counts[0]) / steps
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--distance", type=float, default=1000.0, help="m (default 1000)")
     parser.add_argument("--dt", type=float, default=1e-4, help="s (default 1e-4)")
+    parser.add_argument("--instructions", type=int, default=0, metavar="STEPS",
+                        help="also count instructions per step under valgrind (minutes per kind)")
     args = parser.parse_args()
-    kinds = (("pythonfmu", {"fmus": "python", "coupling": "feedthrough"}),
-             ("native", {"fmus": "native", "coupling": "feedthrough"}),
-             ("monolithic", {"coupling": "monolithic"}))
     rows, force = [], {}
     tmp = workdir()
-    for label, run in kinds:
+    for label, run, env in KINDS:
         sections = {"run": {"distance_m": args.distance, "dt_s": args.dt, **run}, "output": {"plots": False}}
-        summary, folder = vtim_run(sections, tmp, label)
+        summary, folder = vtim_run(sections, tmp, label.replace(" ", "_").replace(",", ""), env=env)
         force[label] = forces(folder)
         rows.append((label, summary["steps"], summary["wall_time_s"]))
-    base = rows[0][2]
+    base, mono = rows[0][2], rows[-1][2]
     peak = float(np.max(np.abs(force["pythonfmu"])))
-    print(f"default scenario, {args.distance:g} m at dt = {args.dt:g} s")
-    print(f"{'FMUs':<12}{'steps':>9}{'wall [s]':>10}{'us/step':>9}{'pythonfmu/this':>16}{'10 km [s]':>11}"
-          f"{'max |dF|/peak vs pythonfmu':>28}")
+    print(f"default scenario, {args.distance:g} m at dt = {args.dt:g} s, every step recorded")
+    print(f"{'FMUs':<23}{'steps':>9}{'wall [s]':>10}{'us/step':>9}{'pythonfmu/this':>16}{'this/mono':>11}"
+          f"{'10 km [s]':>11}{'max |dF|/peak vs pythonfmu':>28}")
     for label, steps, wall in rows:
         error = float(np.max(np.abs(force[label] - force["pythonfmu"]))) / peak
-        print(f"{label:<12}{steps:>9}{wall:>10.2f}{wall / steps * 1e6:>9.1f}{base / wall:>16.2f}"
+        print(f"{label:<23}{steps:>9}{wall:>10.2f}{wall / steps * 1e6:>9.1f}{base / wall:>16.2f}{wall / mono:>11.2f}"
               f"{wall * 10000.0 / args.distance:>11.1f}{error:>28.2e}")
+    if args.instructions:
+        print(f"\ninstructions per step (valgrind, runs of {args.instructions} and {2 * args.instructions} steps)")
+        counts = {label: instructions_per_step(run, env, args.instructions, args.dt, tmp, label)
+                  for label, run, env in KINDS}
+        for label, count in counts.items():
+            print(f"{label:<23}{count:>12,.0f}  pythonfmu/this {counts['pythonfmu'] / count:5.2f}  "
+                  f"this/mono {count / counts['monolithic']:5.2f}", flush=True)
 
 
 if __name__ == "__main__":

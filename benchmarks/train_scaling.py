@@ -1,7 +1,8 @@
 """Cost of whole train sets (issue 25): the built-in train of 1, 2, 4, 8 and 16 cars,
-co-simulated (direct feedthrough through the FMUs) and monolithic, in one run of this script.
-It prints µs per step, µs per wheelset-step and peak RSS, the ratio of each to one car, and
-co-simulation over monolithic.
+co-simulated (direct feedthrough through the FMUs: the pythonfmu FMUs, and the native FMUs in the
+compiled feedthrough loop, orchestrator/coupling/fmi_loop.py) and monolithic, in one run of this
+script. It prints µs per step, µs per wheelset-step and peak RSS, the ratio of each to one car,
+and each co-simulation over monolithic.
 
     python benchmarks/train_scaling.py [--cars 1 2 4 8 16] [--steps 1500] [--warmup 200] [--instructions 200]
 
@@ -24,7 +25,9 @@ from master_step import ROOT, instructions_per_step, measure
 TARGET_SCALING = 16.0  # 16 cars co-simulated at no more than 16 x one car
 TARGET_MONOLITHIC = 1.5  # at 16 cars co-simulation within 1.5 x of monolithic
 EVERY = 10
-MODES = ("feedthrough", "monolithic")
+MODES = {"pythonfmu": ("feedthrough", "python"), "native": ("feedthrough", "native"),
+         "monolithic": ("monolithic", "python")}  # label: (coupling, FMUs)
+CO = ("pythonfmu", "native")
 
 
 def main() -> None:
@@ -45,7 +48,7 @@ def main() -> None:
     head = f"{'cars':>4} {'ws':>3} |"
     for mode in MODES:
         head += f" {mode + ' us/step':>24} {'us/ws-step':>10} {'x 1 car':>7} {'RSS MB':>7} |"
-    print(head + f" {'co/mono':>7}")
+    print(head + "".join(f" {mode + '/mono':>15}" for mode in CO))
     for cars in args.cars:
         line = f"{cars:>4} {4 * cars:>3} |"
         for mode in MODES:
@@ -53,12 +56,14 @@ def main() -> None:
             line += (f" {r['cpu_us_per_step']:>11.0f} ({r['best_us_per_step']:>9.0f}) "
                      f"{r['cpu_us_per_step'] / (4 * cars):>10.1f} {r['cpu_us_per_step'] / base['cpu_us_per_step']:>7.2f} "
                      f"{r['peak_rss_mb']:>7.0f} |")
-        co, mono = results[cars, "feedthrough"], results[cars, "monolithic"]
-        print(line + f" {co['cpu_us_per_step'] / mono['cpu_us_per_step']:>7.2f}")
-    scale = results[last, "feedthrough"]["cpu_us_per_step"] / results[first, "feedthrough"]["cpu_us_per_step"]
-    ratio = results[last, "feedthrough"]["cpu_us_per_step"] / results[last, "monolithic"]["cpu_us_per_step"]
-    print(f"co-simulated, {last} cars / {first} car: {scale:.2f} x (target <= {TARGET_SCALING:g} x for 16 / 1)")
-    print(f"{last} cars, co-simulated / monolithic: {ratio:.2f} (target <= {TARGET_MONOLITHIC:g})")
+        mono = results[cars, "monolithic"]["cpu_us_per_step"]
+        print(line + "".join(f" {results[cars, mode]['cpu_us_per_step'] / mono:>15.2f}" for mode in CO))
+    for mode in CO:
+        scale = results[last, mode]["cpu_us_per_step"] / results[first, mode]["cpu_us_per_step"]
+        ratio = results[last, mode]["cpu_us_per_step"] / results[last, "monolithic"]["cpu_us_per_step"]
+        print(f"co-simulated ({mode} FMUs), {last} cars / {first} car: {scale:.2f} x "
+              f"(target <= {TARGET_SCALING:g} x for 16 / 1)")
+        print(f"{last} cars, co-simulated ({mode} FMUs) / monolithic: {ratio:.2f} (target <= {TARGET_MONOLITHIC:g})")
     for mode in MODES:  # memory: what each wheelset adds, between consecutive sizes
         added = [(results[b, mode]["peak_rss_mb"] - results[a, mode]["peak_rss_mb"]) / (4 * (b - a))
                  for a, b in zip(args.cars, args.cars[1:])]
@@ -68,19 +73,23 @@ def main() -> None:
         print(f"\ninstructions per step (valgrind, {args.instructions} steps beyond 100)")
         counts = {}
         for cars in args.cars:
-            counts[cars] = [instructions_per_step(ROOT, None, mode, _with_cars(args, cars), EVERY) for mode in MODES]
-            co, mono = counts[cars]
-            print(f"{cars:>4} cars: feedthrough {co:>12,.0f} ({co / counts[first][0]:.2f} x 1 car), "
-                  f"monolithic {mono:>12,.0f} ({mono / counts[first][1]:.2f} x), co/mono {co / mono:.2f}", flush=True)
+            counts[cars] = {mode: instructions_per_step(ROOT, None, coupling, _with_cars(args, cars, fmus), EVERY)
+                            for mode, (coupling, fmus) in MODES.items()}
+            mono = counts[cars]["monolithic"]
+            print(f"{cars:>4} cars: " + ", ".join(f"{mode} {count:>12,.0f} ({count / counts[first][mode]:.2f} x 1 car)"
+                                                  for mode, count in counts[cars].items())
+                  + "".join(f", {mode}/mono {counts[cars][mode] / mono:.2f}" for mode in CO), flush=True)
 
 
-def _with_cars(args, cars: int):
-    """master_step's arguments for a child with ``cars`` cars."""
-    return argparse.Namespace(steps=args.steps, warmup=args.warmup, instructions=args.instructions, cars=cars)
+def _with_cars(args, cars: int, fmus: str = "python"):
+    """master_step's arguments for a child with ``cars`` cars on the ``fmus`` kind of FMUs."""
+    return argparse.Namespace(steps=args.steps, warmup=args.warmup, instructions=args.instructions, cars=cars,
+                              fmus=fmus)
 
 
 def run_case(args, cars: int, mode: str) -> dict:
-    return measure(ROOT, None, mode, _with_cars(args, cars), EVERY)
+    coupling, fmus = MODES[mode]
+    return measure(ROOT, None, coupling, _with_cars(args, cars, fmus), EVERY)
 
 
 if __name__ == "__main__":

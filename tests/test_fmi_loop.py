@@ -73,7 +73,8 @@ scenario = Scenario(coupling="feedthrough", fmus="native", distance_m=steps * 1e
 
 def start():
     pair = open_pair(run_module.resolve_fmu(scenario.vehicle, scenario.vehicle_build, "native"),
-                     run_module.resolve_fmu("track", run_module.track_options(scenario), "native"),
+                     run_module.resolve_fmu("track", {"n_contacts": 6} if vehicle == "car-6" else
+                                            run_module.track_options(scenario), "native"),
                      speed=scenario.vehicle_speed, x_start=scenario.x_start_m, scheme="feedthrough",
                      vehicle_parameters={}, track_parameters={})
     x0 = pair.accessors["veh_step"]()["x"]
@@ -146,10 +147,12 @@ def _assert_same(ours: dict, theirs: dict) -> None:
         np.testing.assert_array_equal(ours[name], theirs[name], err_msg=name)
 
 
-@pytest.mark.parametrize("vehicle", ["car", "train"])
+@pytest.mark.parametrize("vehicle", ["car", "train", "car-6"])
 def test_loop_equals_python_through_window_shifts(vehicle, tmp_path):
     """2,000 steps (19 m: the track window shifts) recording every 3rd: every field of every
-    record, the forces, iterations and step count the loop hands back equal the Python loop's."""
+    record, the forces, iterations and step count the loop hands back equal the Python loop's.
+    The car, the 3-car train (banded compliance), and the car on a track of 6 contacts (2 spare
+    ones riding with the rearmost wheelset)."""
     ours, theirs = (_run(tmp_path, vehicle, 2000, "plain", loop) for loop in (True, False))
     assert ours["loop"] == "FmiLoop" and theirs["loop"] == "NoneType"  # (each ran the loop it was meant to)
     assert ours["shifted"] and ours["steps_done"] == 2000
