@@ -267,10 +267,17 @@ static PyObject *py_contact_solve(PyObject *self, PyObject *const *args, Py_ssiz
         return NULL;
     const Py_ssize_t n = a.n;
     const Py_buffer *b = a.b;
-    const int ok = b[1].len == n * n * D && b[2].len == n * D && b[3].len == n * D && b[4].len == n * D &&
-                   b[5].len >= n * (n + 4) * D;
-    const index_t result = ok ? contact_solve_c((index_t)n, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, a.tol,
-                                                a.max_iter, b[4].buf, b[5].buf) : 0;
+    /* the coupling n x n (dense), or n x w with w = 2 b + 1 < n (banded, contact_solve_band_c) */
+    const Py_ssize_t w = n > 0 ? b[1].len / (n * D) : 0, band = w < n ? (w - 1) / 2 : -1;
+    const int ok = n > 0 && w <= n && b[1].len == n * w * D && (band < 0 || w % 2 == 1) && b[2].len == n * D &&
+                   b[3].len == n * D && b[4].len == n * D && b[5].len >= n * (w + 4) * D;
+    index_t result = 0;
+    if (ok && band < 0)
+        result = contact_solve_c((index_t)n, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, a.tol, a.max_iter,
+                                 b[4].buf, b[5].buf);
+    else if (ok)
+        result = contact_solve_band_c((index_t)n, (index_t)band, a.c, b[0].buf, b[1].buf, b[2].buf, b[3].buf, a.tol,
+                                      a.max_iter, b[4].buf, b[5].buf);
     return newton_result("contact_solve", &a, ok, result);
 }
 
@@ -318,7 +325,8 @@ static PyMethodDef methods[] = {
     {"track_response", (PyCFunction)(void (*)(void))py_track_response, METH_FASTCALL,
      "track_response(track, F, out, layers): rail z, vz, az (and slab, CSL z) for end-of-step forces F"},
     {"contact_solve", (PyCFunction)(void (*)(void))py_contact_solve, METH_FASTCALL,
-     "contact_solve(c, gap, coupling, guess, F, tol, max_iter, step, work): Hertz contact Newton from F"},
+     "contact_solve(c, gap, coupling, guess, F, tol, max_iter, step, work): Hertz contact Newton from F (coupling "
+     "n x n, or banded n x (2 b + 1))"},
     {"free_increment", (PyCFunction)(void (*)(void))py_free_increment, METH_FASTCALL,
      "free_increment(stepper, coef, Y, out, load_dofs, load_values, r, subtract): out = K_eff^-1 (B Y + r f) - s"},
     {"advance", (PyCFunction)(void (*)(void))py_advance, METH_FASTCALL,

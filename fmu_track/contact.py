@@ -109,11 +109,13 @@ def contact_kernels() -> str:
     return _choose_kernels() if _kernels is not None else "numpy"
 
 
-def contact_work(n: int) -> tuple[np.ndarray, np.ndarray]:
+def contact_work(n: int, width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Work arrays of the compiled Newton for ``n`` wheelsets (``solve_contact(work=…)``,
-    :func:`contact_step`): a caller that solves every step makes them once (each its own:
-    they are overwritten)."""
-    return np.empty(n), np.empty(n * (2 * n + 5))
+    :func:`contact_step`), for couplings of ``width`` columns (None: n, dense; 2 b + 1:
+    banded): a caller that solves every step makes them once (each its own: they are
+    overwritten)."""
+    w = n if width is None else min(int(width), n)
+    return np.empty(n), np.empty(n * (2 * w + 5))
 
 
 def _converged(iterations: int, step: np.ndarray, max_iter: int) -> int:
@@ -141,13 +143,14 @@ def contact_step(hertz: Hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, forc
     return F, _converged(iterations, step, max_iter)
 
 
-def dense_from_band(coupling: np.ndarray) -> np.ndarray:
+def dense_from_band(coupling: np.ndarray, reach: int | None = None) -> np.ndarray:
     """An n × n coupling from banded storage n × (2b + 1) (row i holds columns i − b … i + b,
-    contact_core.h ``contact_newton_band_c``), or ``coupling`` itself if it is n × n."""
+    contact_core.h ``contact_newton_band_c``), or ``coupling`` itself if it is n × n and
+    ``reach`` (b) is not given (band storage is n × n, not dense, where 2b + 1 = n)."""
     n, w = coupling.shape
-    if w == n:
+    if w == n and reach is None:
         return coupling
-    b = (w - 1) // 2
+    b = (w - 1) // 2 if reach is None else reach
     dense = np.zeros((n, n))
     i = np.arange(n)
     for d in range(-b, b + 1):
@@ -171,11 +174,23 @@ def band_of(dense: np.ndarray, reach: int) -> np.ndarray:
     return band
 
 
+def band_dot(coupling: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``coupling``·x for an n × n coupling or one in banded storage n × (2b + 1)
+    (:func:`band_of`), at O(n b) for the band."""
+    n, w = coupling.shape
+    if w == n:
+        return coupling.dot(x)
+    b = (w - 1) // 2
+    padded = np.concatenate([np.zeros(b), x, np.zeros(b)])  # row i's columns i − b … i + b
+    return (coupling * np.lib.stride_tricks.sliding_window_view(padded, w)).sum(axis=1)
+
+
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
                   start=None, kernels: str | None = None, work=None) -> tuple[np.ndarray, int]:
     """Solve F = Hertz(δ(F)) with δ affine in F: δ(F) = gap_at_guess + coupling·(F − guess).
 
-    ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair).
+    ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair), n × n or
+    banded n × (2b + 1) (:func:`band_of`; the compiled path then solves by band LU, O(n b²)).
     Newton with the exact Jacobian J = I − diag(H'(δ))·coupling, from ``start`` (default: the
     guess); loss of contact (δ ≤ 0) gives F = 0 in the same iteration. Returns (F, Newton
     iterations) once the error left in F is below ``tol`` times the force (2-norm; 1 N is the
@@ -199,6 +214,7 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
                                             np.ascontiguousarray(coupling, dtype=float), guess, F, tol, max_iter,
                                             step, scratch)
         return F, _converged(iterations, step, max_iter)
+    coupling = dense_from_band(coupling)
     force_scale = max(float(F.dot(F)), 1.0)  # (ndarray.dot: half the call cost of @ on arrays this small)
     limit = tol * tol * force_scale
     scale = hertz.coefficient

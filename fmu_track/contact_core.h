@@ -2,7 +2,8 @@
  * included with track_core.h by fmu_track/_kernels.c and orchestrator/coupling/_monolithic.c:
  *
  *   contact_solve:  the Hertz contact Newton of fmu_track/contact.py solve_contact;
- *   contact_step:   a step's gap, coupling and start, then contact_solve (Coupler.contact).
+ *   contact_step:   a step's gap, coupling and start, then contact_solve (Coupler.contact);
+ *   the _band_ twins of both for a banded coupling (absent compliance entries zero).
  */
 #ifndef VTIM_CONTACT_CORE_H
 #define VTIM_CONTACT_CORE_H
@@ -114,19 +115,24 @@ static index_t contact_newton_c(index_t n, double c, const double *offset, const
 /* solve_contact's compiled path (fmu_track/contact.py): F (in: the start, out: the forces)
  * solving F = Hertz(delta(F)), delta(F) = gap + coupling (F - guess), with the force scale
  * max(F.F, 1) of the start and the limit tol^2 of it; contact_newton_c's result. work: n (n + 4). */
+/* What both solves start from: offset = gap - coupling guess (the coupling as coupling_row_times
+ * takes it) and the force scale max(F.F, 1) of the start F. */
+static double contact_solve_start(index_t n, index_t b, index_t rs, index_t off, const double *gap,
+                                  const double *coupling, const double *guess, const double *F, double *offset)
+{
+    double scale = 0.0;
+    for (index_t i = 0; i < n; ++i)
+        scale += F[i] * F[i];
+    for (index_t i = 0; i < n; ++i)
+        offset[i] = gap[i] - coupling_row_times(n, b, rs, off, coupling, guess, i);
+    return scale > 1.0 ? scale : 1.0;
+}
+
 static index_t contact_solve_c(index_t n, double c, const double *gap, const double *coupling, const double *guess,
                                double *F, double tol, index_t max_iter, double *step, double *work)
 {
-    double *offset = work + n * (n + 3), scale = 0.0;
-    for (index_t i = 0; i < n; ++i)
-        scale += F[i] * F[i];
-    scale = scale > 1.0 ? scale : 1.0;
-    for (index_t i = 0; i < n; ++i) {
-        double acc = 0.0;
-        for (index_t k = 0; k < n; ++k)
-            acc += coupling[i * n + k] * guess[k];
-        offset[i] = gap[i] - acc;
-    }
+    double *offset = work + n * (n + 3);
+    const double scale = contact_solve_start(n, n - 1, n, 0, gap, coupling, guess, F, offset);
     return contact_newton_c(n, c, offset, coupling, F, tol * tol * scale, scale, max_iter, step, work);
 }
 
@@ -206,26 +212,35 @@ static index_t contact_newton_band_c(index_t n, index_t b, double c, const doubl
     return -1;
 }
 
+/* contact_solve_c for a banded coupling (n x w, w = 2 b + 1, as contact_newton_band_c): the same
+ * start and tests, the band LU; the track with contact's solve (issue 25). work: n (w + 4). */
+static index_t contact_solve_band_c(index_t n, index_t b, double c, const double *gap, const double *coupling,
+                                    const double *guess, double *F, double tol, index_t max_iter, double *step,
+                                    double *work)
+{
+    const index_t w = 2 * b + 1;
+    double *offset = work + n * (w + 3);
+    const double scale = contact_solve_start(n, b, w - 1, b, gap, coupling, guess, F, offset);
+    return contact_newton_band_c(n, b, c, offset, coupling, F, tol * tol * scale, scale, max_iter, step, work);
+}
+
 /* contact_step_c for banded compliances (wheel_C, rail_C: n x w, w = 2 b + 1, as
- * contact_newton_band_c): the same gap, start and force scale. work: n (2 w + 5). */
+ * contact_newton_band_c): the same gap and start, then contact_solve_band_c. work: n (2 w + 5). */
 static index_t contact_step_band_c(index_t n, index_t b, double c, const double *wheel_z, const double *offset,
                                    const double *rail_z, const double *r, const double *wheel_C, const double *rail_C,
                                    const double *force, const double *force_before, double tol, index_t max_iter,
                                    double *F, double *step, double *work)
 {
     const index_t w = 2 * b + 1;
-    double *offs = work, *coupling = offs + n, *newton = coupling + n * w, scale = 0.0;
-    for (index_t i = 0; i < n * w; ++i)
-        coupling[i] = wheel_C[i] - rail_C[i];
+    double *gap = work, *coupling = gap + n;
     for (index_t i = 0; i < n; ++i) {
+        gap[i] = ((wheel_z[i] + offset[i]) - rail_z[i]) - r[i];
         const double e = 2.0 * force[i] - force_before[i];
         F[i] = (e >= 0.0 || e != e) ? e : 0.0;
-        scale += F[i] * F[i];
     }
-    scale = scale > 1.0 ? scale : 1.0;
-    for (index_t i = 0; i < n; ++i) /* delta(F) = gap + coupling (F - force) = offs + coupling F */
-        offs[i] = (((wheel_z[i] + offset[i]) - rail_z[i]) - r[i]) - coupling_row_times(n, b, w - 1, b, coupling, force, i);
-    return contact_newton_band_c(n, b, c, offs, coupling, F, tol * tol * scale, scale, max_iter, step, newton);
+    for (index_t i = 0; i < n * w; ++i)
+        coupling[i] = wheel_C[i] - rail_C[i];
+    return contact_solve_band_c(n, b, c, gap, coupling, force, F, tol, max_iter, step, coupling + n * w);
 }
 
 #endif

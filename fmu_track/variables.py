@@ -12,8 +12,9 @@ INTERFACE = {
     "n_contacts": ("", "number of contacts the track accepts (build option n_contacts)"),
     "direct_feedthrough": ("", "true: outputs after doStep depend on forces set after it"),
     "window_start": ("m", "track position of the CCM window's rear end"),
-    "compliance_reach": ("", "contact[j].compliance[k] exists for |j - k| <= compliance_reach; an absent entry is "
-                             "zero (build option compliance_reach)"),
+    "compliance_reach": ("", "contact[j].compliance[k] (track) or wheelset[j].compliance[k] (track with contact) "
+                             "exists for |j - k| <= compliance_reach; an absent entry is zero (build option "
+                             "compliance_reach)"),
     "master_order": ("", "how the master steps the two FMUs: parallel, vehicle-first or track-first"),
     "contact[i].x": ("m", "track position of contact i"),
     "contact[i].force": ("N", "contact force on the rails at contact i, per wheelset (two wheels), pressing down"),

@@ -9,8 +9,9 @@ registration); the contact law's parameters, one per field of the master's ``Her
 in the FMU's resources folder; empty: ``resources/irregularity.npz`` when the FMU carries one,
 else a perfect rail), ``irregularity_speed`` (m/s; fixed-point runs: the rail moves under a
 standing vehicle, r(x + v·t)); inputs ``wheelset[i].x``, ``.z``, ``.vz``, ``.static_load`` and,
-optional, ``.az`` and ``.compliance[k]``; outputs ``wheelset[i].force`` and ``contact[i].z``,
-``.vz``, ``.az``, ``.irregularity``.
+optional, ``.az`` and ``.compliance[k]`` for |i − k| ≤ ``compliance_reach`` (a build option, default
+3, as the track's outputs: an absent entry is zero, docs/model.md "Sparse compliance"); outputs
+``wheelset[i].force`` and ``contact[i].z``, ``.vz``, ``.az``, ``.irregularity``.
 
 Static start (MODEL.md §5): in initialisation (or at the first step, if the master sets no
 inputs before) the track is solved statically under the ``static_load`` inputs and the Hertz
@@ -23,7 +24,10 @@ vehicle's outputs at t, computed with the forces it had *before* the ones this F
 with the vehicle's compliance C_w the FMU corrects them to those forces (Newmark: z, vz, az by
 C_w·ΔF times 1, 2/Δt, 4/Δt²). It predicts the wheel at t+Δt as z + vz·Δt + ½az·Δt² + C_w·(F − F_t),
 steps its own track implicitly with the end-of-step forces F solved by Newton on
-F = Hertz(z_wheel(F) + offset − z_rail(F) − r), and outputs F for the vehicle's next step.
+F = Hertz(z_wheel(F) + offset − z_rail(F) − r), and outputs F for the vehicle's next step. Both
+compliances keep the entries |i − k| ≤ ``compliance_reach``; where 2·reach + 1 < n they are kept
+in band storage and the Newton is the band LU of contact_core.h, so a step costs O(n) in the
+wheelsets n.
 """
 import dataclasses
 import math
@@ -34,6 +38,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real, St
 from pythonfmu.enums import Fmi2Status
 
 from fmu_track import contact as contact_law
+from fmu_track.contact import band_dot, band_of, dense_from_band
 from fmu_track.model import SlabTrack
 from fmu_track.vtim_track_slave import VtimTrack, keep_thread_state
 
@@ -88,18 +93,24 @@ class VtimTrackContact(VtimTrack):
                                nested=False)
         for name in WHEEL_INPUTS:
             setattr(self, f"wheel_{name}", np.zeros(n))
-        self.wheel_compliance = np.zeros(n * n)
+        # the vehicle's compliance |i − k| <= reach: band storage n × (2 reach + 1) (entry (i, k) at
+        # i·w + k − i + reach) where that is narrower than n, else dense n × n
+        reach = self.compliance_reach
+        self._width = w = 2 * reach + 1 if 2 * reach + 1 < n else n
+        self.wheel_compliance = np.zeros(n * w)
         self._table = np.zeros(len(TABLE) * n)
         for i in range(n):
-            w = f"wheelset[{i + 1}]"
+            wheelset = f"wheelset[{i + 1}]"
             for name in WHEEL_INPUTS:
-                self._register_input(f"{w}.{name}", f"wheel_{name}", i)
-            for k in range(n):
-                self._register_input(f"{w}.compliance[{k + 1}]", "wheel_compliance", i * n + k)
-            self._register_output(f"{w}.force", i)
+                self._register_input(f"{wheelset}.{name}", f"wheel_{name}", i)
+            for k in range(max(0, i - reach), min(n, i + reach + 1)):
+                self._register_input(f"{wheelset}.compliance[{k + 1}]", "wheel_compliance",
+                                     i * w + k - i + reach if w < n else i * n + k)
+            self._register_output(f"{wheelset}.force", i)
         for b, name in enumerate(TABLE[1:], start=1):
             for i in range(n):
                 self._register_output(f"contact[{i + 1}].{name}", b * n + i)
+        self._register_reach()
         self.hertz = None
         self._started = False
 
@@ -198,7 +209,7 @@ class VtimTrackContact(VtimTrack):
             raise ValueError(f"wheelset[{int(np.flatnonzero(loads <= 0)[0]) + 1}].static_load = 0 before a loaded "
                              "wheelset: connect wheelsets 1..n of the vehicle, spare contacts last")
         x = self._positions()
-        self.model = SlabTrack(x, *self._parts)
+        self.model = SlabTrack(x, *self._parts, reach=self.compliance_reach)
         self.log(f"track stepping kernels: {self.model.kernels}", Fmi2Status.ok)
         self.model.static(loads)
         rail = self.model.contact_response()
@@ -207,7 +218,8 @@ class VtimTrackContact(VtimTrack):
         self.force = loads.copy()
         self.force_before = loads.copy()
         self.x_before = x[:n].copy()
-        self._kernels, self._contact_work = contact_law.contact_kernels(), contact_law.contact_work(n)  # once, not per step
+        self._kernels = contact_law.contact_kernels()  # once, not per step
+        self._contact_work = contact_law.contact_work(n, 2 * self.compliance_reach + 1)
         self._write_table(rail, r)
         self._started = True
 
@@ -247,14 +259,14 @@ class VtimTrackContact(VtimTrack):
         if not math.isfinite(float(inputs.sum()) + float(self.wheel_compliance.sum())):
             raise ValueError("a wheelset[i] input (x, z, vz, az or compliance[k]) is not finite")
         x, z, vz, az = inputs
-        C_w = self.wheel_compliance.reshape(self.n_contacts, self.n_contacts)[:n, :n]
+        C_w = self._wheel_coupling()
         x_end = np.empty(self.n_contacts)
         if self.master_order == "vehicle-first":  # the vehicle stepped first: its outputs are at t + Δt,
             x_end[:n] = x  # for the forces this FMU output last (F_t)
             wheel_end = z
         else:  # parallel, or track-first (which outputs its forces a step late, so the vehicle sees the same):
             # outputs at t, made with the forces before the last ones: corrected
-            change = C_w.dot(self.force[:n] - self.force_before[:n])
+            change = band_dot(C_w, self.force[:n] - self.force_before[:n])
             z = z + change
             vz = vz + (2.0 / dt) * change
             az = az + (4.0 / dt2) * change
@@ -266,7 +278,7 @@ class VtimTrackContact(VtimTrack):
         model.predict(x_end, dt)
         guess = self.force
         gap = wheel_end + self._offset - model.rail_z(guess)[:n] - r[:n]
-        coupling = C_w - model.compliance[:n, :n]
+        coupling = C_w - band_of(model.compliance[:n, :n], self.compliance_reach)
         force_n, _ = contact_law.solve_contact(self.hertz, gap, coupling, guess[:n], kernels=self._kernels,
                                                work=self._contact_work)
         force = np.zeros(self.n_contacts)
@@ -275,6 +287,15 @@ class VtimTrackContact(VtimTrack):
         self.force_before, self.force = self.force, force
         self.x_before = x
         self._write_table(model.contact_response(), r)
+
+    def _wheel_coupling(self) -> np.ndarray:
+        """The vehicle's compliance among the n loaded wheelsets: band storage n × (2 reach + 1)
+        where that is narrower than n (:func:`~fmu_track.contact.band_of`), else n × n."""
+        n, reach, w = self._n, self.compliance_reach, self._width
+        rows = self.wheel_compliance.reshape(self.n_contacts, w)[:n]
+        if w == self.n_contacts:  # dense storage
+            return rows[:, :n]
+        return rows if w < n else dense_from_band(rows, reach)
 
     # -- FMU state (rollback masters) ----------------------------------------------------------
     def _get_fmu_state(self):

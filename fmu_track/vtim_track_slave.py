@@ -88,13 +88,17 @@ class VtimTrack(Fmi2Slave):
             # the banded compliance (docs/model.md "Sparse compliance"): |j − k| <= compliance_reach
             for k in range(max(0, j - self.compliance_reach), min(n, j + self.compliance_reach + 1)):
                 self._register_output(f"{c}.compliance[{k + 1}]", j * n + k)
+        self._register_reach()
+        self.register_variable(Real("window_start", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
+                                    start=0.0, getter=lambda: self.model.x0 if self.model else 0.0), nested=False)
+
+    def _register_reach(self) -> None:
+        """``compliance_reach``, the build option, as a calculated parameter (both track FMUs)."""
         self.register_variable(Integer("compliance_reach", causality=Fmi2Causality.calculatedParameter,
                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
                                        getter=lambda: self.compliance_reach,
-                                       description="contact[j].compliance[k] exists for |j - k| <= compliance_reach; "
+                                       description="compliance[k] exists for |j - k| <= compliance_reach; "
                                                    "an absent entry is zero (a build option)"), nested=False)
-        self.register_variable(Real("window_start", causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
-                                    start=0.0, getter=lambda: self.model.x0 if self.model else 0.0), nested=False)
 
     def _register_parameters(self, n_contacts: int) -> None:
         """``n_contacts`` and every field of TrackParams, MeshParams and WindowParams under its

@@ -197,7 +197,7 @@ def _build(args) -> int:
     reach = {"compliance_reach": args.compliance_reach}
     options = {"track": {"n_contacts": args.n_contacts, **reach}, "train": {"n_cars": args.n_cars, **reach},
                "moving-loads": {"n_loads": args.n_loads}}
-    options["track-contact"] = {"n_contacts": args.n_contacts}
+    options["track-contact"] = options["track"]
     names = args.names or [name for name in (NATIVE if args.native else SHIPPED) if name != "track-contact"]
     builder = build_native_fmu if args.native else build_fmu
     if args.contact:  # vtim build track --contact hertz

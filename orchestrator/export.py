@@ -192,7 +192,8 @@ def _exported_copy(fmu: Path, target: Path, start_values: dict, resources: dict[
 def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel") -> System:
     """Write the two FMUs of ``scenario`` into ``folder`` and describe the system; ``master_order``
     (the track FMU's parameter): how the engine that runs it steps the two FMUs."""
-    from .run import resolve_fmu, wheelset_span
+    from .fmus.build import SHIPPED
+    from .run import resolve_fmu, track_options, wheelset_span
 
     if scenario.coupling == "monolithic":
         raise ScenarioError("coupling = 'monolithic' cannot be exported: a system file couples FMUs")
@@ -204,7 +205,10 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
     n = sum(1 for i in range(1, 10_000) if f"wheelset[{i}].force" in vehicle and vehicle[f"wheelset[{i}].force"] == "input")
     if n == 0:
         raise ScenarioError(f"vehicle FMU {vehicle_src} has no input wheelset[1].force (INTERFACE.md)")
-    track_src = resolve_fmu("track-contact", {"n_contacts": n}, scenario.fmus)
+    # the track's compliance inputs |i - k| <= reach: the train's build option, else the default
+    track_build = {**track_options(scenario), "n_contacts": n}
+    track_src = resolve_fmu("track-contact", track_build, scenario.fmus)
+    reach = track_build.get("compliance_reach", SHIPPED["track-contact"].options["compliance_reach"])
     track = _causalities(track_src)
     check_parameters(scenario, vehicle_src, track_src)
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU
@@ -213,7 +217,8 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
     connections = []
     for i in range(1, n + 1):
         w = f"wheelset[{i}]"
-        names = [f"{w}.{s}" for s in WHEEL_SIGNALS] + [f"{w}.compliance[{k}]" for k in range(1, n + 1)]
+        names = [f"{w}.{s}" for s in WHEEL_SIGNALS] + [f"{w}.compliance[{k}]"
+                                                       for k in range(max(1, i - reach), min(n, i + reach) + 1)]
         connections += [("vehicle", name, "track", name) for name in names
                         if vehicle.get(name) == "output" and track.get(name) == "input"]
         connections.append(("track", f"{w}.force", "vehicle", f"{w}.force"))

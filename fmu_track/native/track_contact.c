@@ -18,11 +18,13 @@ struct track_contact {
     track_model_t *track; /* NULL before the static start */
     char error[512];
     index_t m, n;         /* contacts, loaded wheelsets (the first n) */
+    index_t reach;        /* compliance entries |i - k| <= reach (m - 1: all) */
     double coefficient, speed;
     record_t record;      /* n = 0: a perfect rail */
     double *force, *force_before, *x_before, *offset, *table; /* table: 5 m, the outputs */
     int order; /* ORDER_PARALLEL, ORDER_VEHICLE_FIRST or ORDER_TRACK_FIRST */
-    double *x_end, *wheel, *rail, *coupling, *step, *work, *forces_n;
+    double *x_end, *wheel, *rail, *step, *forces_n;
+    double *coupling, *work; /* the Newton's, sized in the static start: n x w (w = 2 reach + 1 < n), or n x n */
 };
 
 DEFINE_FAIL(contact_fail, track_contact_t)
@@ -83,6 +85,7 @@ track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h,
     }
     c->params = *p;
     c->m = n_contacts;
+    c->reach = n_contacts - 1;
     c->speed = speed;
     int status = n_contacts >= 1 ? 0 : contact_fail(c, "n_contacts = %td is not allowed: must be at least 1", (index_t)n_contacts);
     if (!status && hertz_coefficient(h, &c->coefficient, c->error, sizeof c->error))
@@ -97,8 +100,6 @@ track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h,
             status |= (*arrays[i] = calloc(m, sizeof(double))) == NULL;
         status |= (c->table = calloc(5 * m, sizeof(double))) == NULL;
         status |= (c->rail = calloc(5 * m, sizeof(double))) == NULL;
-        status |= (c->coupling = calloc(m * m, sizeof(double))) == NULL;
-        status |= (c->work = calloc(m * (2 * m + 5), sizeof(double))) == NULL;
         if (status)
             status = contact_fail(c, "out of memory");
     }
@@ -144,6 +145,22 @@ static int irregularity(track_contact_t *c, const double *x, double t, double *r
 /* the output table: forces, the committed rail z, vz, az at the contacts, r */
 void track_contact_set_order(track_contact_t *c, int order) { c->order = order; }
 
+int track_contact_set_reach(track_contact_t *c, ptrdiff_t reach)
+{
+    if (reach < 0)
+        return contact_fail(c, "compliance_reach = %td is not allowed: must be a whole number >= 0", reach);
+    if (c->track)
+        return contact_fail(c, "compliance_reach cannot change after the static start");
+    c->reach = reach < c->m - 1 ? reach : c->m - 1;
+    return 0;
+}
+
+/* The Newton's coupling width for n loaded wheelsets: 2 reach + 1 where narrower than n (band), else n */
+static index_t coupling_width(const track_contact_t *c, index_t n)
+{
+    return 2 * c->reach + 1 < n ? 2 * c->reach + 1 : n;
+}
+
 static void write_table(track_contact_t *c, const double *r)
 {
     const index_t m = c->m;
@@ -178,6 +195,16 @@ int track_contact_start(track_contact_t *c, double t, const double *x, const dou
     track_model_t *track = track_model_create(&c->params, m, c->x_end, c->error, sizeof c->error);
     if (!track)
         return -1;
+    track_model_set_reach(track, c->reach); /* (reach >= 0) */
+    const index_t w = coupling_width(c, n);
+    double *coupling = calloc((size_t)(n * w), sizeof(double)), *work = calloc((size_t)(n * (w + 4)), sizeof(double));
+    if (!coupling || !work) {
+        free(coupling), free(work);
+        track_model_free(track);
+        return contact_fail(c, "out of memory");
+    }
+    free(c->coupling), free(c->work);
+    c->coupling = coupling, c->work = work;
     if (track_model_static(track, static_load)) {
         contact_fail(c, "%s", track_model_error(track));
         track_model_free(track);
@@ -201,14 +228,15 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
 {
     if (!c->track)
         return contact_fail(c, "step at t = %.17g s before the static start", t);
-    const index_t m = c->m, n = c->n;
+    const index_t m = c->m, n = c->n, b = c->reach, w = coupling_width(c, n);
     const double dt2 = dt * dt;
     double sum = 0.0;
     for (index_t j = 0; j < n; ++j)
         sum += ((x[j] + z[j]) + vz[j]) + az[j];
-    if (wheel_compliance)
-        for (index_t j = 0; j < m * m; ++j)
-            sum += wheel_compliance[j];
+    if (wheel_compliance) /* the entries |j - k| <= reach: those the FMU has */
+        for (index_t j = 0; j < m; ++j)
+            for (index_t k = j - b > 0 ? j - b : 0; k < m && k <= j + b; ++k)
+                sum += wheel_compliance[j * m + k];
     if (!isfinite(sum))
         return contact_fail(c, "a wheelset[i] input (x, z, vz, az or compliance[k]) is not finite");
     for (index_t j = 0; j < n; ++j) { /* the vehicle's outputs corrected to the last forces, then its end */
@@ -218,7 +246,7 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
         }
         double change = 0.0;
         if (wheel_compliance)
-            for (index_t k = 0; k < n; ++k)
+            for (index_t k = j - b > 0 ? j - b : 0; k < n && k <= j + b; ++k)
                 change += wheel_compliance[j * m + k] * (c->force[k] - c->force_before[k]);
         const double zj = z[j] + change, vj = vz[j] + (2.0 / dt) * change, aj = az[j] + (4.0 / dt2) * change;
         c->wheel[j] = (zj + vj * dt) + (0.5 * dt2) * aj;
@@ -237,14 +265,18 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
     track_model_response(c->track, c->force, c->rail); /* the rail at the last forces */
     const double *compliance = track_model_compliance(c->track);
     double gap[m > 0 ? m : 1];
-    for (index_t j = 0; j < n; ++j) {
+    for (index_t j = 0; j < n; ++j) { /* the coupling C_wheel - C_rail: band storage (i, k) at i w + k - i + b, or dense */
         gap[j] = ((c->wheel[j] + c->offset[j]) - c->rail[j]) - r_end[j];
-        for (index_t k = 0; k < n; ++k)
-            c->coupling[j * n + k] = (wheel_compliance ? wheel_compliance[j * m + k] : 0.0) - compliance[j * m + k];
+        double *row = w < n ? c->coupling + j * w - j + b : c->coupling + j * n;
+        for (index_t k = j - b > 0 ? j - b : 0; k < n && k <= j + b; ++k)
+            row[k] = (wheel_compliance ? wheel_compliance[j * m + k] : 0.0) - compliance[j * m + k];
     }
     memcpy(c->forces_n, c->force, n * sizeof(double));
-    const index_t iterations = contact_solve_c(n, c->coefficient, gap, c->coupling, c->force, c->forces_n,
-                                               CONTACT_TOL, CONTACT_MAX_ITER, c->step, c->work);
+    const index_t iterations =
+        w < n ? contact_solve_band_c(n, b, c->coefficient, gap, c->coupling, c->force, c->forces_n, CONTACT_TOL,
+                                     CONTACT_MAX_ITER, c->step, c->work)
+              : contact_solve_c(n, c->coefficient, gap, c->coupling, c->force, c->forces_n, CONTACT_TOL,
+                                CONTACT_MAX_ITER, c->step, c->work);
     if (iterations < 0)
         return contact_fail(c, iterations == -2 ? "contact Jacobian is singular"
                                         : "contact Newton did not converge in %d iterations", CONTACT_MAX_ITER);

@@ -8,7 +8,8 @@
  *         track_contact_outputs(c)                   force, rail z, vz, az, irregularity (5 x n_contacts)
  *
  * Inputs are the vehicle's outputs at t (arrays of n_contacts; wheel_compliance n_contacts^2, row-
- * major, NULL for none). Failing calls return -1 with a message in track_contact_error(c). */
+ * major, NULL for none; only its entries |i - k| <= the reach are read). Failing calls return -1
+ * with a message in track_contact_error(c). */
 #ifndef VTIM_TRACK_CONTACT_H
 #define VTIM_TRACK_CONTACT_H
 #include "record.h"
@@ -36,6 +37,11 @@ void track_contact_free(track_contact_t *c);
  * or sequentially, the vehicle or the track first */
 enum { ORDER_PARALLEL, ORDER_VEHICLE_FIRST, ORDER_TRACK_FIRST };
 void track_contact_set_order(track_contact_t *c, int order);
+/* Keep only the compliance entries |i - k| <= reach, of the vehicle and of the track (at most
+ * n_contacts - 1: all, the default), as the twin's compliance_reach; where 2 reach + 1 < n the
+ * contact Newton is the band LU (contact_core.h), O(n reach^2) a step. Before the static start;
+ * -1 with the message set for a reach < 0 or after it. */
+int track_contact_set_reach(track_contact_t *c, ptrdiff_t reach);
 const char *track_contact_error(const track_contact_t *c);
 int track_contact_start(track_contact_t *c, double t, const double *x, const double *z, const double *static_load);
 int track_contact_started(const track_contact_t *c);

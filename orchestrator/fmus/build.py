@@ -47,7 +47,7 @@ NATIVE_DIR = "native"  # in each FMU package: the C of its native FMUs (native_b
 SHIPPED: dict[str, ShippedFmu] = {
     "track": ShippedFmu("fmu_track", "vtim_track_slave.py", {"n_contacts": 4, "compliance_reach": 3}),
     # the track with the Hertz contact inside (vtim build track --contact hertz)
-    "track-contact": ShippedFmu("fmu_track", "vtim_track_contact_slave.py", {"n_contacts": 4}),
+    "track-contact": ShippedFmu("fmu_track", "vtim_track_contact_slave.py", {"n_contacts": 4, "compliance_reach": 3}),
     "car": ShippedFmu("fmu_vehicle", "vtim_car_slave.py", {}),
     "train": ShippedFmu("fmu_vehicle", "vtim_train_slave.py", {"n_cars": 3, "compliance_reach": 3}),
     "moving-loads": ShippedFmu("fmu_vehicle", "vtim_moving_loads_slave.py", {"n_loads": 4}),

@@ -77,7 +77,8 @@ def _package_dir(package: str) -> Path:
 
 NATIVE: dict[str, NativeModel] = {
     "track": NativeModel("fmu_track", "native/track", {"n_contacts": "N_CONTACTS", "compliance_reach": "COMPLIANCE_REACH"}),
-    "track-contact": NativeModel("fmu_track", "native/track_contact", {"n_contacts": "N_CONTACTS"}),
+    "track-contact": NativeModel("fmu_track", "native/track_contact", {"n_contacts": "N_CONTACTS",
+                                                                        "compliance_reach": "COMPLIANCE_REACH"}),
     "car": NativeModel("fmu_vehicle", "native/car", {}),
     "train": NativeModel("fmu_vehicle", "native/train", {"n_cars": "N_CARS", "compliance_reach": "COMPLIANCE_REACH"}),
     "moving-loads": NativeModel("fmu_vehicle", "native/moving_loads", {"n_loads": "N_LOADS"}),

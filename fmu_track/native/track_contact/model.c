@@ -37,7 +37,7 @@ int model_variables(Variable *t)
             snprintf(name, sizeof name, "wheelset[%d].%s", i + 1, INPUTS[q]);
             model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, inputs[q] + i * D);
         }
-        for (int k = 0; k < NC; ++k) {
+        for (int k = i - REACH > 0 ? i - REACH : 0; k < NC && k <= i + REACH; ++k) { /* the band (twin's) */
             snprintf(name, sizeof name, "wheelset[%d].compliance[%d]", i + 1, k + 1);
             model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, compliance) + (i * NC + k) * D);
         }
@@ -49,6 +49,8 @@ int model_variables(Variable *t)
             snprintf(name, sizeof name, "contact[%d].%s", i + 1, RAIL[q]);
             model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + ((q + 1) * NC + i) * D);
         }
+    model_add_variable(t, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER,
+                       offsetof(ModelData, compliance_reach));
     return n;
 }
 
@@ -56,6 +58,7 @@ void model_defaults(ModelData *m)
 {
     memset(m, 0, sizeof *m);
     m->n_contacts = NC;
+    m->compliance_reach = REACH;
     track_params_default(&m->p);
     hertz_t h;
     hertz_default(&h);
@@ -164,8 +167,10 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
     }
     m->model = track_contact_create(&m->p, &h, NC, &record, m->irregularity_speed, error, sizeof error);
     record_free(&record);
-    if (m->model)
+    if (m->model) {
         track_contact_set_order(m->model, master_order(m));
+        track_contact_set_reach(m->model, REACH); /* (REACH >= 0) */
+    }
     if (!m->model || (any_load(m) && track_contact_start(m->model, 0.0, m->x, m->z, m->static_load))) {
         snprintf(message, size, "track-with-contact FMU initialisation failed: %s",
                  m->model ? track_contact_error(m->model) : error);
