@@ -75,6 +75,7 @@ _SIGNATURES = {
     "track_contact_start": (ctypes.c_int, [_P, ctypes.c_double, _D, _D, _D]),
     "track_contact_step": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double, _D, _D, _D, _D, _D]),
     "track_contact_outputs": (_D, [_P]),
+    "track_contact_set_reach": (ctypes.c_int, [_P, _I]),
     "record_read": (ctypes.c_int, [ctypes.c_char_p, ctypes.POINTER(Record), ctypes.c_char_p, ctypes.c_size_t]),
     "record_free": (None, [ctypes.POINTER(Record)]),
     "record_at": (ctypes.c_int, [ctypes.POINTER(Record), ctypes.c_double, _D]),
@@ -260,7 +261,9 @@ class NativeTrackContact(_Handle):
     prefix = "track_contact"
 
     def __init__(self, lib, n_contacts: int, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
-                 hertz: Hertz | None = None, record: Record | None = None, speed: float = 0.0):
+                 hertz: Hertz | None = None, record: Record | None = None, speed: float = 0.0,
+                 reach: int | None = None):
+        """``reach``: the compliance entries used, |i − k| ≤ reach (None: all; the twin's compliance_reach)."""
         self.lib, self.m, self.handle = lib, n_contacts, None
         if hertz is None:
             hertz = Hertz()
@@ -271,6 +274,8 @@ class NativeTrackContact(_Handle):
                                                None if record is None else ctypes.addressof(record), speed, error, 512)
         if not self.handle:
             raise NativeError(error.value.decode())
+        if reach is not None:
+            self._check(lib.track_contact_set_reach(self.handle, reach))
 
     def start(self, t: float, x, z, static_load) -> None:
         m = self.m

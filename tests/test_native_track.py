@@ -304,12 +304,78 @@ def test_track_with_contact_equals_the_pythonfmu_slave(lib, tmp_path):
     assert np.min(runs[:, 0, 0]) < 0.9 * np.min(car.static_loads)  # (the rail's irregularity loads the wheels)
 
 
+def test_banded_track_with_contact_of_an_eight_car_train_equals_the_pythonfmu_slave(lib, tmp_path):
+    """32 contacts (8 cars) with the vehicle's compliance as input, reach 3 (the default: band
+    storage and the band Newton of contact_core.h in both): the native track with contact against
+    the pythonfmu slave, 500 steps at 350 km/h over a window shift on an irregular rail, wheels
+    moving at 20 Hz. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: printed)."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from fmu_vehicle.model import Train
+    from fmu_vehicle.parameters import TrainParams
+    from orchestrator.coupling.driver import make_in_process_slave
+
+    n, reach = 32, 3
+    train = Train(TrainParams(n_cars=8))
+    x0 = train.wheelset_x(0.0) + 250.0
+    xs = np.linspace(-100.0, 400.0, 50001)
+    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)]),
+               fmt="%.17g")
+    record = native_track.read_record(lib, write_native_record(xs, 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs),
+                                                               tmp_path / "rail.bin"))
+    i, k = np.indices((n, n))
+    # a wheelset compliance of the right size (Δt²/(4 M_w) on the diagonal), banded
+    wheel_C = 1.5e-12 * np.where(np.abs(i - k) <= reach, np.exp(-3.0 * np.abs(i - k)), 0.0)
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
+                                         {"n_contacts": n, "compliance_reach": reach})
+    band = [(a, b) for a in range(n) for b in range(n) if abs(a - b) <= reach]
+    assert all((f"wheelset[{a + 1}].compliance[{b + 1}]" in names) == (abs(a - b) <= reach)
+               for a in range(n) for b in range(n))
+    for a, b in band:
+        names[f"wheelset[{a + 1}].compliance[{b + 1}]"].setter(wheel_C[a, b])
+
+    def set_inputs(**values):
+        for name, value in values.items():
+            for j in range(n):
+                names[f"wheelset[{j + 1}].{name}"].setter(float(value[j]))
+
+    def python_outputs():
+        return np.array([[names[f"wheelset[{j + 1}].force"].getter() for j in range(n)]]
+                        + [[names[f"contact[{j + 1}].{q}"].getter() for j in range(n)]
+                           for q in ("z", "vz", "az", "irregularity")])
+
+    set_inputs(x=x0, static_load=train.static_loads)
+    slave.exit_initialization_mode()
+    native = native_track.NativeTrackContact(lib, n, record=record, reach=reach)
+    lib.record_free(record)
+    native.start(0.0, x0, np.zeros(n), train.static_loads)
+    assert np.array_equal(native.outputs(), python_outputs())
+    runs = []
+    omega, phase = 2 * np.pi * 20, np.arange(n)
+    for step in range(500):
+        t = step * DT
+        x, z = x0 + SPEED * t, 1e-4 * np.sin(omega * t + phase)
+        vz, az = 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+        set_inputs(x=x, z=z, vz=vz, az=az)
+        assert slave.do_step(t, DT)
+        native.step(t, DT, x, z, vz, az, wheel_C)
+        runs.append((python_outputs(), native.outputs()))
+    runs = np.array(runs)
+    assert slave.model.shifts >= 1
+    peak = np.max(np.abs(runs[:, 0]), axis=(0, 2))
+    error = np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) / peak
+    print(f"\n32 contacts, reach 3: native - pythonfmu, of the peaks (force, z, vz, az, r): {error}")
+    assert np.all(error <= 1e-12)
+    assert np.min(runs[:, 0, 0]) < 0.9 * np.min(train.static_loads)  # (the rail's irregularity loads the wheels)
+
+
 def test_track_with_contact_refuses_bad_input(lib):
     hertz = native_track.Hertz()
     lib.hertz_default(hertz)
     hertz.wheel_radius = -0.43
     with pytest.raises(NativeError, match=r"^wheel_radius = -0.42999999999999999 is not allowed: must be a finite number > 0"):
         native_track.NativeTrackContact(lib, 4, hertz=hertz)
+    with pytest.raises(NativeError, match=r"^compliance_reach = -1 is not allowed: must be a whole number >= 0"):
+        native_track.NativeTrackContact(lib, 4, reach=-1)
     native = native_track.NativeTrackContact(lib, 4)
     with pytest.raises(NativeError, match=r"before the static start"):
         native.step(0.0, DT, WHEELS, np.zeros(4), np.zeros(4), np.zeros(4))
