@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 
-from fmu_track.contact import Hertz, band_of, contact_step, contact_work, dense_from_band, solve_contact
+from fmu_track.contact import Hertz, band_dot, band_of, contact_step, contact_work, dense_from_band, solve_contact
 from fmu_track.model import SlabTrack
 from fmu_vehicle.model import Car, Train, car_matrices, train_matrices
 from fmu_vehicle.parameters import CarParams, TrainParams
@@ -145,7 +145,18 @@ def test_band_contact_newton_equals_the_dense_one(reach):
         np.testing.assert_allclose(band, dense, rtol=1e-12, atol=1e-6)
         np.testing.assert_allclose(band, numpy_F, rtol=1e-12, atol=1e-6)
         assert (dense == 0).any() == bool(lift)
+        # solve_contact (the track with contact's Newton) takes the band too: compiled (band LU), numpy (dense)
+        coupling = band_of(wheel_C - rail_C, reach)
+        for kernels in ("compiled", "numpy"):
+            solved, _ = solve_contact(hertz, gap, coupling, loads, 1e-12, 50, kernels=kernels,
+                                      work=contact_work(n, 2 * reach + 1))
+            np.testing.assert_allclose(solved, numpy_F, rtol=1e-12, atol=1e-6)
+        x = rng.normal(size=n)
+        np.testing.assert_allclose(band_dot(coupling, x), (wheel_C - rail_C) @ x, rtol=1e-14, atol=1e-26)
     np.testing.assert_array_equal(dense_from_band(band_of(rail_C, reach)), rail_C)
+    # band storage whose width is n (2 reach + 1 = n) is no dense matrix: converted when reach is given
+    small = band_of(rail_C, reach)[:2 * reach + 1]
+    np.testing.assert_array_equal(dense_from_band(small, reach), rail_C[:2 * reach + 1, :2 * reach + 1])
 
 
 def _train_run(tmp_path, name, **changes):
@@ -182,6 +193,74 @@ def test_eight_car_forces_banded_equal_full_and_co_simulation_equals_monolithic(
     assert np.max(np.abs(banded - full)) <= 1e-9 * peak
     assert np.max(np.abs(banded - mono)) <= 1e-8 * peak
     assert np.ptp(banded) > 1e3  # the irregularity moves the forces
+
+
+def _through_the_track_with_contact(reach: int, rail, steps: int = 300) -> np.ndarray:
+    """Forces (steps × 32) of an 8-car coupled train (VtimTrain) through the track with contact
+    (VtimTrackContact), both slaves in process with ``compliance_reach = reach``, stepped as a
+    parallel fixed-step master does (libcosim): both step, then every output goes to the input of
+    the same name that the other has."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from fmu_vehicle.vtim_train_slave import VtimTrain
+    from orchestrator.coupling.driver import make_in_process_slave
+
+    n = 32
+    vehicle, v = make_in_process_slave(VtimTrain, {"coupler_k": 1e7, "coupler_c": 1e6, "direct_feedthrough": True},
+                                       {"n_cars": 8, "compliance_reach": reach})
+    vehicle.exit_initialization_mode()
+    track, t = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(rail)},
+                                     {"n_contacts": n, "compliance_reach": reach})
+    to_track = [name for name, var in t.items() if name.startswith("wheelset[") and name in v
+                and var.causality.name == "input"]
+    forces = [f"wheelset[{i + 1}].force" for i in range(n)]
+    assert len(to_track) == 5 * n + sum(min(n, i + reach + 1) - max(0, i - reach) for i in range(n))
+
+    def exchange():
+        for name in to_track:
+            t[name].setter(v[name].getter())
+        for name in forces:
+            v[name].setter(t[name].getter())
+
+    exchange()
+    track.exit_initialization_mode()
+    out = []
+    for k in range(steps):
+        assert vehicle.do_step(k * DT, DT) is not False and track.do_step(k * DT, DT)
+        exchange()
+        out.append([t[name].getter() for name in forces])
+    return np.array(out)
+
+
+def test_eight_car_forces_through_the_track_with_contact_banded_equal_full(tmp_path):
+    """The track with contact (the FMU for generic masters) with the banded interface (reach 3:
+    7 of 32 compliance inputs a row, the band Newton) against every entry (reach 31, the dense
+    Newton), on a train with stiff couplers (so that the vehicle's entries beyond a car are not
+    zero), 300 steps on an irregular rail: forces within 1e-9 of the peak (achieved: printed,
+    about 6e-14)."""
+    xs = np.linspace(-400.0, 200.0, 60001)
+    rail = tmp_path / "rail.txt"
+    np.savetxt(rail, np.column_stack([xs, 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)]), fmt="%.17g")
+    banded, full = (_through_the_track_with_contact(reach, rail) for reach in (3, 31))
+    peak = np.max(np.abs(full))
+    error = np.max(np.abs(banded - full)) / peak
+    print(f"\n8 cars through the track with contact: banded - full {error:.2g} of the peak force")
+    assert error <= 1e-9
+    assert np.ptp(banded) > 1e4  # the irregularity moves the forces
+
+
+def test_one_car_track_with_contact_keeps_every_compliance_input():
+    """A 4-contact track with contact (reach 3, the default) has all 16 wheelset[i].compliance[k]
+    inputs, as before the banded interface; reach 0 keeps the diagonal only; the FMU says its
+    reach."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from orchestrator.coupling.driver import make_in_process_slave
+
+    for options, expected in (({}, {(i, k) for i in range(4) for k in range(4)}),
+                              ({"compliance_reach": 0}, {(i, i) for i in range(4)})):
+        _, names = make_in_process_slave(VtimTrackContact, {}, {"n_contacts": 4, **options})
+        found = {(i, k) for i in range(4) for k in range(4) if f"wheelset[{i + 1}].compliance[{k + 1}]" in names}
+        assert found == expected
+        assert names["compliance_reach"].getter() == options.get("compliance_reach", 3)
 
 
 def test_master_reads_the_entries_each_fmu_has(build):
