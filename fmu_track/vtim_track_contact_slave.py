@@ -53,8 +53,8 @@ class VtimTrackContact(VtimTrack):
     description = ("Slab track (cyclic calculation method) with Hertz wheel-rail contact, rail irregularity "
                    "and static offset inside, for generic fixed-step FMI masters (Xu, Chen & Zhai 2017)")
 
-    def __init__(self, n_contacts: int = 4, **kwargs):
-        super().__init__(n_contacts=n_contacts, **kwargs)
+    def __init__(self, n_contacts: int = 4, compliance_reach: int = 3, **kwargs):
+        super().__init__(n_contacts=n_contacts, compliance_reach=compliance_reach, **kwargs)  # (pythonfmu bakes both)
 
     def _stales_outputs(self, array, indices):
         return False  # outputs are computed in doStep, not on reads

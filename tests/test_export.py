@@ -311,16 +311,15 @@ def _expected_connections(vehicle: dict, track: dict) -> set:
     return forward | back
 
 
-def _check_system(connections: list, start: dict, fmus: dict, scenario) -> None:
+def _check_system(connections: list, start: dict, fmus: dict, scenario, n: int = 4) -> None:
     vehicle, track = _variables(fmus["vehicle"]), _variables(fmus["track"])
     assert len(connections) == len(set(connections))                      # each once
     assert set(connections) == _expected_connections(vehicle, track)
-    n = sum(1 for name in vehicle if name.endswith(".force") and vehicle[name].causality == "input")
-    assert n == 4
+    assert n == sum(1 for name in vehicle if name.endswith(".force") and vehicle[name].causality == "input")
     inputs = {(b, vb) for _, _, b, vb in connections}
     for i in range(1, n + 1):                                            # nothing a wheelset needs is left open
         for signal in ("x", "z", "vz", "static_load", "az", *(f"compliance[{k}]" for k in range(1, n + 1))):
-            if f"wheelset[{i}].{signal}" in vehicle:
+            if f"wheelset[{i}].{signal}" in vehicle and f"wheelset[{i}].{signal}" in track:
                 assert ("track", f"wheelset[{i}].{signal}") in inputs, (i, signal)
         assert ("vehicle", f"wheelset[{i}].force") in inputs
     # every start value: a parameter of its FMU, with the scenario's value
@@ -352,6 +351,51 @@ def _value(text: str):
         return text
 
 
+OSP = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+
+
+def _osp_system(folder):
+    """(root, {simulator: FMU path}, {simulator: start values}, connections) of folder/OspSystemStructure.xml."""
+    import xml.etree.ElementTree as ET
+
+    ns = {"o": OSP}
+    root = ET.parse(folder / "OspSystemStructure.xml").getroot()
+    fmus, start = {}, {}
+    for sim in root.find("o:Simulators", ns):
+        fmus[sim.get("name")] = folder / sim.get("source")
+        start[sim.get("name")] = {v.get("variable"): _value(v[0].get("value")) for v in sim.find("o:InitialValues", ns)}
+    connections = [tuple(x for v in c.findall("o:Variable", ns) for x in (v.get("simulator"), v.get("name")))
+                   for c in root.find("o:Connections", ns)]
+    return root, fmus, start, connections
+
+
+def test_export_connects_the_track_band_of_a_vehicle_with_full_matrices(build, tmp_path):
+    """A 2-car train FMU with every compliance entry (8 × 8, built with compliance_reach 7), given
+    as a file: the exported track with contact takes the default reach 3, so the system connects
+    the 8 × 8 entries with |i − k| <= 3 and leaves the vehicle's others unconnected; every
+    connection checked against the two FMUs' variables. A built-in train's build option
+    compliance_reach is the track's too."""
+    from orchestrator.scenario import from_toml
+
+    def compliance(pairs):
+        return {f"wheelset[{i}].compliance[{k}]" for i, k in pairs}
+
+    every = {(i, k) for i in range(1, 9) for k in range(1, 9)}
+    for name, vehicle, reach in (("file", f'model = "{build("train", n_cars=2, compliance_reach=7)}"', 3),
+                                 ("built-in", 'model = "train"\nbuild = { n_cars = 2, compliance_reach = 1 }', 1)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(EXPORTED.replace("[vehicle]\n", f"[vehicle]\n{vehicle}\n"))
+        done = vtim("export", "osp", str(path), "--dest", str(tmp_path / name))
+        assert done.returncode == 0, done.stderr
+        _, fmus, start, connections = _osp_system(tmp_path / name)
+        _check_system(connections, start, fmus, from_toml(path), n=8)
+        band = compliance((i, k) for i, k in every if abs(i - k) <= reach)
+        assert {va for _, va, _, _ in connections if ".compliance[" in va} == band
+        offered = {n for n, v in _variables(fmus["vehicle"]).items() if ".compliance[" in n and v.causality == "output"}
+        assert offered == (compliance(every) if name == "file" else band)
+        assert {n for n in _variables(fmus["track"]) if ".compliance[" in n} == band
+
+
 def test_exported_systems_connect_every_signal_and_start_every_value_of_the_scenario(build, tmp_path):
     """The generated files checked in full, not for loading: every connection of the OSP and
     the SSP system against the two FMUs' own variables (name to name, each once, none missing),
@@ -367,16 +411,9 @@ def test_exported_systems_connect_every_signal_and_start_every_value_of_the_scen
     assert vtim("export", "osp", str(path), "--dest", str(tmp_path / "osp")).returncode == 0
     assert vtim("export", "ssp", str(path), "--dest", str(tmp_path / "system.ssp")).returncode == 0
 
-    ns = {"o": "http://opensimulationplatform.com/MSMI/OSPSystemStructure"}
-    root = ET.parse(tmp_path / "osp" / "OspSystemStructure.xml").getroot()
-    fmus, start = {}, {}
-    for sim in root.find("o:Simulators", ns):
-        fmus[sim.get("name")] = tmp_path / "osp" / sim.get("source")
-        start[sim.get("name")] = {v.get("variable"): _value(v[0].get("value")) for v in sim.find("o:InitialValues", ns)}
-    connections = [tuple(x for v in c.findall("o:Variable", ns) for x in (v.get("simulator"), v.get("name")))
-                   for c in root.find("o:Connections", ns)]
+    root, fmus, start, connections = _osp_system(tmp_path / "osp")
     _check_system(connections, start, fmus, scenario)
-    assert float(root.find("o:BaseStepSize", ns).text) == scenario.dt_s
+    assert float(root.find(f"{{{OSP}}}BaseStepSize").text) == scenario.dt_s
 
     with zipfile.ZipFile(tmp_path / "system.ssp") as ssp:
         ssp.extractall(tmp_path / "ssp")
