@@ -394,36 +394,46 @@ def _moving_wheels(k: int, x0: np.ndarray):
     return x0 + SPEED * t, z, 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
 
 
-def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(tmp_path):
+@pytest.mark.parametrize("cars, reach", [(1, 3), (3, 1)])
+def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(cars, reach, tmp_path):
     """The native track-with-contact FMU (FMI layer over track_contact.c, built by the native
     builder) against the pythonfmu slave VtimTrackContact in process, both reading one text
-    record given by ``irregularity_file``: 1,000 steps at 350 km/h, then a state saved, 50 steps,
-    the state restored and the 50 steps again. Forces and rail outputs within 1e-12 of their
-    peaks (achieved: the forces the same bits), and the repeated steps the same bits."""
+    record given by ``irregularity_file``, with the vehicle's compliance as input: one car (4
+    contacts, reach 3: every entry) and 3 cars (12 contacts, reach 1: the band, 34 of 144 entries,
+    and the band Newton). 1,000 steps at 350 km/h, then a state saved, 50 steps, the state
+    restored and the 50 steps again. Forces and rail outputs within 1e-12 of their peaks
+    (achieved: the forces the same bits), and the repeated steps the same bits."""
     from fmu_track.vtim_track_contact_slave import VtimTrackContact
-    from fmu_vehicle import Car
+    from fmu_vehicle.model import Train
+    from fmu_vehicle.parameters import TrainParams
     from orchestrator.coupling.driver import make_in_process_slave
     from orchestrator.fmus.instance import FmuInstance
     from orchestrator.fmus.native_build import ensure_built_native
 
+    n = 4 * cars
     xs = np.linspace(-100.0, 300.0, 40001)
     np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, 1e-3 * np.sin(xs / 3.0)]), fmt="%.17g")
-    car = Car()
-    x0 = car.wheelset_x(0.0)
-    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
-                                         {"n_contacts": 4})
-    fmu = FmuInstance(ensure_built_native("track-contact", n_contacts=4), "native-track-contact")
+    car = Train(TrainParams(n_cars=cars))
+    x0 = car.wheelset_x(0.0) + 25.0 * cars
+    options = {"n_contacts": n, "compliance_reach": reach}
+    band = [f"wheelset[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n) if abs(i - k) <= reach]
+    values = [1.5e-12 * np.exp(-3.0 * abs(i - k)) for i in range(n) for k in range(n) if abs(i - k) <= reach]
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")}, options)
+    fmu = FmuInstance(ensure_built_native("track-contact", **options), "native-track-contact")
+    assert sorted(v.name for v in fmu.model_description.modelVariables if ".compliance[" in v.name) == sorted(band)
     fmu.initialize()
     fmu._fmu.setString([fmu.vr("irregularity_file")], [str(tmp_path / "rail.txt")])
-    inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(4)]
-    outputs = [f"wheelset[{i + 1}].force" for i in range(4)] + [
-        f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(4)]
+    inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(n)]
+    outputs = [f"wheelset[{i + 1}].force" for i in range(n)] + [
+        f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(n)]
     set_inputs, read = fmu.real_setter(inputs), fmu.real_getter(outputs)
-    fmu.real_setter([f"wheelset[{i + 1}].{q}" for q in ("x", "static_load") for i in range(4)])(
-        np.concatenate([x0, car.static_loads]))
-    for i in range(4):
+    fmu.real_setter([f"wheelset[{i + 1}].{q}" for q in ("x", "static_load") for i in range(n)] + band)(
+        np.concatenate([x0, car.static_loads, values]))
+    for i in range(n):
         names[f"wheelset[{i + 1}].x"].setter(x0[i])
         names[f"wheelset[{i + 1}].static_load"].setter(car.static_loads[i])
+    for name, value in zip(band, values):
+        names[name].setter(value)
     slave.exit_initialization_mode()
     fmu.exit_initialization()
 
@@ -435,11 +445,11 @@ def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(tmp_path):
     try:
         runs = []
         for k in range(1000):
-            for name, values in zip(("x", "z", "vz", "az"), _moving_wheels(k, x0)):
-                for i in range(4):
-                    names[f"wheelset[{i + 1}].{name}"].setter(float(values[i]))
+            for name, moving in zip(("x", "z", "vz", "az"), _moving_wheels(k, x0)):
+                for i in range(n):
+                    names[f"wheelset[{i + 1}].{name}"].setter(float(moving[i]))
             assert slave.do_step(k * DT, DT)
-            runs.append((np.array([names[n].getter() for n in outputs]), step_native(k)))
+            runs.append((np.array([names[name].getter() for name in outputs]), step_native(k)))
         runs = np.array(runs)
         peak = np.max(np.abs(runs[:, 0]), axis=0)
         assert np.all(np.abs(runs[:, 1] - runs[:, 0]) <= 1e-12 * np.maximum(peak, 1e-300))
