@@ -325,6 +325,20 @@ def test_train_keeps_its_lead_car_names_beside_the_per_car_ones():
     assert {(i, k) for i, k in band if f"wheelset[{i}].compliance[{k}]" in by_name} == band
 
 
+def test_banded_track_with_contact_inputs_stay_scalars_and_validate():
+    """The track with contact of 3 cars at reach 1: its wheelset[i].compliance[k] inputs, the band
+    (|i - k| <= 1), stay scalars in FMI 3.0 (no rectangle), the per-wheelset inputs one array of
+    12 each, and the description passes fmpy's checks; the FMI 2.0 one has the same band."""
+    fmu3 = native_build.ensure_built_native("track-contact", fmi=3, n_contacts=12, compliance_reach=1)
+    assert validate_fmu(str(fmu3)) == []
+    by_name = {v.name: v for v in read_model_description(str(fmu3)).modelVariables}
+    assert [d.start for d in by_name["wheelset.z"].dimensions] == [12] and "wheelset.compliance" not in by_name
+    band = {(i, k) for i in range(1, 13) for k in range(1, 13) if abs(i - k) <= 1}
+    for fmu in (fmu3, native_build.ensure_built_native("track-contact", n_contacts=12, compliance_reach=1)):
+        names = {v.name for v in read_model_description(str(fmu)).modelVariables}
+        assert {(i, k) for i in range(1, 13) for k in range(1, 13) if f"wheelset[{i}].compliance[{k}]" in names} == band
+
+
 def test_vtim_build_native_fmi3_and_its_bad_input(tmp_path):
     """``vtim build --native --fmi 3`` writes an FMI 3.0 FMU; ``--fmi 3`` without ``--native``
     and ``--fmi 4`` exit 2 with one line, writing nothing."""
