@@ -143,6 +143,20 @@ def contact_step(hertz: Hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, forc
     return F, _converged(iterations, step, max_iter)
 
 
+@functools.lru_cache(maxsize=32)
+def _band_slots(n: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Band storage n × (2b + 1) of an n × n matrix: each slot's column k = i − b … i + b
+    (clipped into 0 … n − 1), its flat index i·n + k, and whether k is inside the matrix."""
+    i, d = np.arange(n)[:, None], np.arange(-b, b + 1)[None, :]
+    inside = (i + d >= 0) & (i + d < n)
+    cols = np.clip(i + d, 0, n - 1)
+    for array in (cols, inside):
+        array.flags.writeable = False
+    flat = i * n + cols
+    flat.flags.writeable = False
+    return cols, flat, inside
+
+
 def dense_from_band(coupling: np.ndarray, reach: int | None = None) -> np.ndarray:
     """An n × n coupling from banded storage n × (2b + 1) (row i holds columns i − b … i + b,
     contact_core.h ``contact_newton_band_c``), or ``coupling`` itself if it is n × n and
@@ -150,39 +164,31 @@ def dense_from_band(coupling: np.ndarray, reach: int | None = None) -> np.ndarra
     n, w = coupling.shape
     if w == n and reach is None:
         return coupling
-    b = (w - 1) // 2 if reach is None else reach
-    dense = np.zeros((n, n))
-    i = np.arange(n)
-    for d in range(-b, b + 1):
-        inside = (i + d >= 0) & (i + d < n)
-        dense[i[inside], i[inside] + d] = coupling[i[inside], d + b]
-    return dense
+    _, flat, inside = _band_slots(n, (w - 1) // 2)
+    dense = np.zeros(n * n)
+    dense[flat[inside]] = coupling[inside]
+    return dense.reshape(n, n)
 
 
 def band_of(dense: np.ndarray, reach: int) -> np.ndarray:
     """The entries |i − k| ≤ ``reach`` of an n × n matrix in banded storage n × (2 reach + 1)
-    (:func:`dense_from_band`'s inverse), or ``dense`` itself where the band is not narrower."""
+    (:func:`dense_from_band`'s inverse; the slots outside the matrix zero), or ``dense``
+    itself where the band is not narrower."""
     n = dense.shape[0]
-    w = 2 * reach + 1
-    if w >= n:
+    if 2 * reach + 1 >= n:
         return dense
-    band = np.zeros((n, w))
-    i = np.arange(n)
-    for d in range(-reach, reach + 1):
-        inside = (i + d >= 0) & (i + d < n)
-        band[i[inside], d + reach] = dense[i[inside], i[inside] + d]
-    return band
+    _, flat, inside = _band_slots(n, reach)
+    return np.where(inside, np.ascontiguousarray(dense).take(flat), 0.0)
 
 
 def band_dot(coupling: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``coupling``·x for an n × n coupling or one in banded storage n × (2b + 1)
-    (:func:`band_of`), at O(n b) for the band."""
+    """``coupling``·x for an n × n coupling or one in banded storage n × (2b + 1) whose slots
+    outside the matrix are zero (:func:`band_of`), at O(n b) for the band."""
     n, w = coupling.shape
     if w == n:
         return coupling.dot(x)
-    b = (w - 1) // 2
-    padded = np.concatenate([np.zeros(b), x, np.zeros(b)])  # row i's columns i − b … i + b
-    return (coupling * np.lib.stride_tricks.sliding_window_view(padded, w)).sum(axis=1)
+    cols, _, _ = _band_slots(n, (w - 1) // 2)
+    return np.einsum("ij,ij->i", coupling, np.asarray(x).take(cols))
 
 
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,

@@ -248,6 +248,42 @@ def test_eight_car_forces_through_the_track_with_contact_banded_equal_full(tmp_p
     assert np.ptp(banded) > 1e4  # the irregularity moves the forces
 
 
+def test_spare_contacts_of_a_banded_track_with_contact_change_no_force():
+    """A 2-car train (8 wheelsets) on a track with contact built for 12 contacts, reach 1 (band
+    storage): the 4 spare contacts carry nothing, and their compliance inputs, even when set (here
+    to 1 m/N), do not reach the loaded wheelsets; the forces equal those of an 8-contact track to
+    1e-12 of the peak over 200 steps with moving wheels."""
+    from fmu_track.vtim_track_contact_slave import VtimTrackContact
+    from orchestrator.coupling.driver import make_in_process_slave
+
+    train = Train(TrainParams(n_cars=2))
+    x0 = train.wheelset_x(0.0) + 50.0
+    runs = []
+    for contacts in (8, 12):
+        slave, names = make_in_process_slave(VtimTrackContact, {}, {"n_contacts": contacts, "compliance_reach": 1})
+        for i in range(8):
+            names[f"wheelset[{i + 1}].x"].setter(x0[i])
+            names[f"wheelset[{i + 1}].static_load"].setter(train.static_loads[i])
+            for k in range(max(0, i - 1), min(8, i + 2)):
+                names[f"wheelset[{i + 1}].compliance[{k + 1}]"].setter(1.5e-12 * np.exp(-3.0 * abs(i - k)))
+        if contacts > 8:
+            names["wheelset[8].compliance[9]"].setter(1.0)  # a spare contact's entry: not the train's
+        slave.exit_initialization_mode()
+        forces = []
+        for step in range(200):
+            t = step * DT
+            for i in range(8):
+                names[f"wheelset[{i + 1}].x"].setter(x0[i] + 97.2 * t)
+                names[f"wheelset[{i + 1}].z"].setter(1e-4 * np.sin(2 * np.pi * 20 * t + i))
+            assert slave.do_step(t, DT)
+            forces.append([names[f"wheelset[{i + 1}].force"].getter() for i in range(contacts)])
+        runs.append(np.array(forces))
+    eight, twelve = runs
+    assert np.all(twelve[:, 8:] == 0.0)
+    assert np.max(np.abs(twelve[:, :8] - eight)) <= 1e-12 * np.max(np.abs(eight))
+    assert np.ptp(eight) > 1e3  # (the wheels' motion moves the forces)
+
+
 def test_one_car_track_with_contact_keeps_every_compliance_input():
     """A 4-contact track with contact (reach 3, the default) has all 16 wheelset[i].compliance[k]
     inputs, as before the banded interface; reach 0 keeps the diagonal only; the FMU says its
