@@ -72,8 +72,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     build.add_argument("--n-cars", type=int, help="train: number of cars (default 3)")
     build.add_argument("--n-loads", type=int, help="moving-loads: number of loads (default 4)")
     build.add_argument("--compliance-reach", type=int,
-                       help="track, train: the compliance outputs exist for |j - k| <= it (default 3; "
-                            "docs/model.md \"Sparse compliance\")")
+                       help="track (also --contact hertz: its compliance inputs), train: the compliance "
+                            "entries exist for |j - k| <= it (default 3; docs/model.md \"Sparse compliance\")")
     build.add_argument("--native", action="store_true",
                        help="build native C FMUs, which need no Python at run time (docs/native-fmus.md); "
                             "default names: every model with a native build")
