@@ -251,86 +251,36 @@ def test_bad_record_is_refused_naming_the_file(lib, tmp_path, damage, problem):
         native_track.read_record(lib, bad)
 
 
-def test_track_with_contact_equals_the_pythonfmu_slave(lib, tmp_path):
+@pytest.mark.parametrize("cars, steps", [(1, 1200), (8, 500)])
+def test_track_with_contact_equals_the_pythonfmu_slave(cars, steps, lib, tmp_path):
     """The native track with contact (track_contact.c: static start with the Hertz offset, the
     wheel predictor, the contact Newton of contact_core.h, the rail irregularity from a record in
     the native format) against the pythonfmu slave VtimTrackContact run in process on the same
-    record (as text): 1,200 steps at 350 km/h over two window shifts, wheels moving at 20 Hz on
-    an irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
-    forces the same bits, the rail within 1e-16)."""
-    from fmu_track.vtim_track_contact_slave import VtimTrackContact
-    from fmu_vehicle import Car
-    from orchestrator.coupling.driver import make_in_process_slave
-
-    xs = np.linspace(-100.0, 400.0, 50001)
-    rs = 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)
-    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, rs]), fmt="%.17g")
-    record = native_track.read_record(lib, write_native_record(xs, rs, tmp_path / "rail.bin"))
-    car = Car()
-    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
-                                         {"n_contacts": 4})
-    x0 = car.wheelset_x(0.0)
-
-    def set_inputs(**values):
-        for name, value in values.items():
-            for i in range(4):
-                names[f"wheelset[{i + 1}].{name}"].setter(float(value[i]))
-
-    def python_outputs():
-        return np.array([[names[f"wheelset[{i + 1}].force"].getter() for i in range(4)]]
-                        + [[names[f"contact[{i + 1}].{q}"].getter() for i in range(4)]
-                           for q in ("z", "vz", "az", "irregularity")])
-
-    set_inputs(x=x0, static_load=car.static_loads)
-    slave.exit_initialization_mode()
-    native = native_track.NativeTrackContact(lib, 4, record=record)
-    lib.record_free(record)  # (the model holds its own copy)
-    native.start(0.0, x0, np.zeros(4), car.static_loads)
-    assert np.array_equal(native.outputs(), python_outputs())
-    runs = []
-    omega, phase = 2 * np.pi * 20, np.arange(4)
-    for k in range(1200):
-        t = k * DT
-        x, z = x0 + SPEED * t, 1e-4 * np.sin(omega * t + phase)
-        vz, az = 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
-        set_inputs(x=x, z=z, vz=vz, az=az)
-        assert slave.do_step(t, DT)
-        native.step(t, DT, x, z, vz, az)
-        runs.append((python_outputs(), native.outputs()))
-    runs = np.array(runs)
-    assert slave.model.shifts == 2
-    peak = np.max(np.abs(runs[:, 0]), axis=(0, 2))
-    assert np.all(np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) <= 1e-12 * peak)
-    assert np.min(runs[:, 0, 0]) < 0.9 * np.min(car.static_loads)  # (the rail's irregularity loads the wheels)
-
-
-def test_banded_track_with_contact_of_an_eight_car_train_equals_the_pythonfmu_slave(lib, tmp_path):
-    """32 contacts (8 cars) with the vehicle's compliance as input, reach 3 (the default: band
-    storage and the band Newton of contact_core.h in both): the native track with contact against
-    the pythonfmu slave, 500 steps at 350 km/h over a window shift on an irregular rail, wheels
-    moving at 20 Hz. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: printed)."""
+    record (as text), with the vehicle's compliance as input (reach 3, the default): one car (4
+    contacts, every entry, the dense Newton; 1,200 steps) and 8 cars (32 contacts, the band and
+    the band Newton; 500 steps). 350 km/h over window shifts, wheels moving at 20 Hz on an
+    irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
+    forces the same bits, the rail within 2e-16)."""
     from fmu_track.vtim_track_contact_slave import VtimTrackContact
     from fmu_vehicle.model import Train
     from fmu_vehicle.parameters import TrainParams
     from orchestrator.coupling.driver import make_in_process_slave
 
-    n, reach = 32, 3
-    train = Train(TrainParams(n_cars=8))
-    x0 = train.wheelset_x(0.0) + 250.0
+    n, reach = 4 * cars, 3
+    train = Train(TrainParams(n_cars=cars))
+    x0 = train.wheelset_x(0.0) + 30.0 * cars
     xs = np.linspace(-100.0, 400.0, 50001)
-    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)]),
-               fmt="%.17g")
-    record = native_track.read_record(lib, write_native_record(xs, 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs),
-                                                               tmp_path / "rail.bin"))
+    rs = 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)
+    np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, rs]), fmt="%.17g")
+    record = native_track.read_record(lib, write_native_record(xs, rs, tmp_path / "rail.bin"))
     i, k = np.indices((n, n))
-    # a wheelset compliance of the right size (Δt²/(4 M_w) on the diagonal), banded
+    # a wheelset compliance of the right size (Δt²/(4 M_w) on the diagonal), within the reach
     wheel_C = 1.5e-12 * np.where(np.abs(i - k) <= reach, np.exp(-3.0 * np.abs(i - k)), 0.0)
     slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
-                                         {"n_contacts": n, "compliance_reach": reach})
-    band = [(a, b) for a in range(n) for b in range(n) if abs(a - b) <= reach]
+                                         {"n_contacts": n})
     assert all((f"wheelset[{a + 1}].compliance[{b + 1}]" in names) == (abs(a - b) <= reach)
                for a in range(n) for b in range(n))
-    for a, b in band:
+    for a, b in zip(*np.nonzero(wheel_C)):
         names[f"wheelset[{a + 1}].compliance[{b + 1}]"].setter(wheel_C[a, b])
 
     def set_inputs(**values):
@@ -346,24 +296,21 @@ def test_banded_track_with_contact_of_an_eight_car_train_equals_the_pythonfmu_sl
     set_inputs(x=x0, static_load=train.static_loads)
     slave.exit_initialization_mode()
     native = native_track.NativeTrackContact(lib, n, record=record, reach=reach)
-    lib.record_free(record)
+    lib.record_free(record)  # (the model holds its own copy)
     native.start(0.0, x0, np.zeros(n), train.static_loads)
     assert np.array_equal(native.outputs(), python_outputs())
     runs = []
-    omega, phase = 2 * np.pi * 20, np.arange(n)
-    for step in range(500):
-        t = step * DT
-        x, z = x0 + SPEED * t, 1e-4 * np.sin(omega * t + phase)
-        vz, az = 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+    for step in range(steps):
+        x, z, vz, az = _moving_wheels(step, x0)
         set_inputs(x=x, z=z, vz=vz, az=az)
-        assert slave.do_step(t, DT)
-        native.step(t, DT, x, z, vz, az, wheel_C)
+        assert slave.do_step(step * DT, DT)
+        native.step(step * DT, DT, x, z, vz, az, wheel_C)
         runs.append((python_outputs(), native.outputs()))
     runs = np.array(runs)
     assert slave.model.shifts >= 1
     peak = np.max(np.abs(runs[:, 0]), axis=(0, 2))
     error = np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) / peak
-    print(f"\n32 contacts, reach 3: native - pythonfmu, of the peaks (force, z, vz, az, r): {error}")
+    print(f"\n{n} contacts: native - pythonfmu, of the peaks (force, z, vz, az, r): {error}")
     assert np.all(error <= 1e-12)
     assert np.min(runs[:, 0, 0]) < 0.9 * np.min(train.static_loads)  # (the rail's irregularity loads the wheels)
 
