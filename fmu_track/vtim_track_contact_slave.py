@@ -295,7 +295,7 @@ class VtimTrackContact(VtimTrack):
         rows = self.wheel_compliance.reshape(self.n_contacts, w)[:n]
         if w == self.n_contacts:  # dense storage
             return rows[:, :n]
-        if w < n == self.n_contacts:  # the band as stored
+        if w < n and n == self.n_contacts:  # the band as stored
             return rows
         # the loaded wheelsets' entries (spare contacts' columns left out), as band or dense
         return band_of(dense_from_band(rows, reach), reach)

@@ -86,13 +86,17 @@ def test_version_and_a_refused_build_option(tmp_path):
 def test_build_compliance_reach_keeps_the_band_of_track_and_train(kind, tmp_path):
     """``vtim build track train --compliance-reach 1``: contact[j].compliance[k] and
     wheelset[i].compliance[k] exist for |j − k| ≤ 1 only (4 contacts: 10 of 16; 12 wheelsets:
-    34 of 144), and compliance_reach says 1; the car refuses the option."""
+    34 of 144), and compliance_reach says 1; so do the track with contact's inputs
+    (``--contact hertz``); the car refuses the option."""
     import re
     import zipfile
 
     done = _vtim("build", *kind, "track", "train", "--compliance-reach", "1", "--dest", str(tmp_path / "fmus"))
     assert done.returncode == 0, done.stderr
-    for name, prefix, n in (("track", "contact", 4), ("train", "wheelset", 12)):
+    done = _vtim("build", *kind, "track", "--contact", "hertz", "--compliance-reach", "1", "--dest",
+                 str(tmp_path / "fmus"))
+    assert done.returncode == 0, done.stderr
+    for name, prefix, n in (("track", "contact", 4), ("train", "wheelset", 12), ("track-contact", "wheelset", 4)):
         xml = zipfile.ZipFile(tmp_path / "fmus" / f"{name}.fmu").read("modelDescription.xml").decode()
         pairs = {(int(j), int(k)) for j, k in re.findall(rf'name="{prefix}\[(\d+)\]\.compliance\[(\d+)\]"', xml)}
         assert pairs == {(j, k) for j in range(1, n + 1) for k in range(1, n + 1) if abs(j - k) <= 1}, name
