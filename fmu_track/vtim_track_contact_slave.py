@@ -26,8 +26,8 @@ C_w·ΔF times 1, 2/Δt, 4/Δt²). It predicts the wheel at t+Δt as z + vz·Δt
 steps its own track implicitly with the end-of-step forces F solved by Newton on
 F = Hertz(z_wheel(F) + offset − z_rail(F) − r), and outputs F for the vehicle's next step. Both
 compliances keep the entries |i − k| ≤ ``compliance_reach``; where 2·reach + 1 < n they are kept
-in band storage and the Newton is the band LU of contact_core.h, so a step costs O(n) in the
-wheelsets n.
+in band storage and the Newton is the band LU of contact_core.h, so the inputs and the Newton
+grow linearly with the wheelsets n.
 """
 import dataclasses
 import math
