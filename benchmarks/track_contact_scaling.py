@@ -162,7 +162,8 @@ def main() -> None:
     if args.warmup + args.steps >= 1000 or 100 + args.instructions >= 1000:
         raise SystemExit("--warmup + --steps and 100 + --instructions must stay below 1000 (the track's periodic "
                          "full step)")
-    reach = {(cars, kind): (3 if kind == "banded" else 4 * cars - 1) for cars in args.cars for kind in ("full", "banded")}
+    reach = {(cars, kind): (3 if kind == "banded" else 4 * cars - 1)
+             for cars in args.cars for kind in ("full", "banded")}
     for native in (False, True) if args.native else (False,):
         name = "native twin (fmpy)" if native else "pythonfmu slave (in process)"
         results = {case: measure(native, case[0], r, args.warmup, args.steps) for case, r in reach.items()}

@@ -265,7 +265,7 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
     track_model_response(c->track, c->force, c->rail); /* the rail at the last forces */
     const double *compliance = track_model_compliance(c->track);
     double gap[m > 0 ? m : 1];
-    for (index_t j = 0; j < n; ++j) { /* the coupling C_wheel - C_rail: band storage (i, k) at i w + k - i + b, or dense */
+    for (index_t j = 0; j < n; ++j) { /* C_wheel - C_rail: band storage, (i, k) at i w + k - i + b, or dense */
         gap[j] = ((c->wheel[j] + c->offset[j]) - c->rail[j]) - r_end[j];
         double *row = w < n ? c->coupling + j * w - j + b : c->coupling + j * n;
         for (index_t k = j - b > 0 ? j - b : 0; k < n && k <= j + b; ++k)
