@@ -109,11 +109,13 @@ def contact_kernels() -> str:
     return _choose_kernels() if _kernels is not None else "numpy"
 
 
-def contact_work(n: int) -> tuple[np.ndarray, np.ndarray]:
+def contact_work(n: int, width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Work arrays of the compiled Newton for ``n`` wheelsets (``solve_contact(work=…)``,
-    :func:`contact_step`): a caller that solves every step makes them once (each its own:
-    they are overwritten)."""
-    return np.empty(n), np.empty(n * (2 * n + 5))
+    :func:`contact_step`), for couplings of ``width`` columns (None: n, dense; 2 b + 1:
+    banded): a caller that solves every step makes them once (each its own: they are
+    overwritten)."""
+    w = n if width is None else min(int(width), n)
+    return np.empty(n), np.empty(n * (2 * w + 5))
 
 
 def _converged(iterations: int, step: np.ndarray, max_iter: int) -> int:
@@ -141,41 +143,60 @@ def contact_step(hertz: Hertz, wheel_z, offset, rail_z, r, wheel_C, rail_C, forc
     return F, _converged(iterations, step, max_iter)
 
 
-def dense_from_band(coupling: np.ndarray) -> np.ndarray:
+@functools.lru_cache(maxsize=32)
+def _band_slots(n: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Band storage n × (2b + 1) of an n × n matrix: each slot's column k = i − b … i + b
+    (clipped into 0 … n − 1), its flat index i·n + k, and whether k is inside the matrix."""
+    i, d = np.arange(n)[:, None], np.arange(-b, b + 1)[None, :]
+    inside = (i + d >= 0) & (i + d < n)
+    cols = np.clip(i + d, 0, n - 1)
+    for array in (cols, inside):
+        array.flags.writeable = False
+    flat = i * n + cols
+    flat.flags.writeable = False
+    return cols, flat, inside
+
+
+def dense_from_band(coupling: np.ndarray, reach: int | None = None) -> np.ndarray:
     """An n × n coupling from banded storage n × (2b + 1) (row i holds columns i − b … i + b,
-    contact_core.h ``contact_newton_band_c``), or ``coupling`` itself if it is n × n."""
+    contact_core.h ``contact_newton_band_c``), or ``coupling`` itself if it is n × n and
+    ``reach`` (b) is not given (band storage is n × n, not dense, where 2b + 1 = n)."""
     n, w = coupling.shape
-    if w == n:
+    if w == n and reach is None:
         return coupling
-    b = (w - 1) // 2
-    dense = np.zeros((n, n))
-    i = np.arange(n)
-    for d in range(-b, b + 1):
-        inside = (i + d >= 0) & (i + d < n)
-        dense[i[inside], i[inside] + d] = coupling[i[inside], d + b]
-    return dense
+    _, flat, inside = _band_slots(n, (w - 1) // 2)
+    dense = np.zeros(n * n)
+    dense[flat[inside]] = coupling[inside]
+    return dense.reshape(n, n)
 
 
 def band_of(dense: np.ndarray, reach: int) -> np.ndarray:
     """The entries |i − k| ≤ ``reach`` of an n × n matrix in banded storage n × (2 reach + 1)
-    (:func:`dense_from_band`'s inverse), or ``dense`` itself where the band is not narrower."""
+    (:func:`dense_from_band`'s inverse; the slots outside the matrix zero), or ``dense``
+    itself where the band is not narrower."""
     n = dense.shape[0]
-    w = 2 * reach + 1
-    if w >= n:
+    if 2 * reach + 1 >= n:
         return dense
-    band = np.zeros((n, w))
-    i = np.arange(n)
-    for d in range(-reach, reach + 1):
-        inside = (i + d >= 0) & (i + d < n)
-        band[i[inside], d + reach] = dense[i[inside], i[inside] + d]
-    return band
+    _, flat, inside = _band_slots(n, reach)
+    return np.where(inside, np.ascontiguousarray(dense).take(flat), 0.0)
+
+
+def band_dot(coupling: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``coupling``·x for an n × n coupling or one in banded storage n × (2b + 1) whose slots
+    outside the matrix are zero (:func:`band_of`), at O(n b) for the band."""
+    n, w = coupling.shape
+    if w == n:
+        return coupling.dot(x)
+    cols, _, _ = _band_slots(n, (w - 1) // 2)
+    return np.einsum("ij,ij->i", coupling, np.asarray(x).take(cols))
 
 
 def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_iter=30,
                   start=None, kernels: str | None = None, work=None) -> tuple[np.ndarray, int]:
     """Solve F = Hertz(δ(F)) with δ affine in F: δ(F) = gap_at_guess + coupling·(F − guess).
 
-    ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair).
+    ``coupling`` = ∂δ/∂F = C_wheel − C_rail (m/N; negative definite for a stable pair), n × n or
+    banded n × (2b + 1) (:func:`band_of`; the compiled path then solves by band LU, O(n b²)).
     Newton with the exact Jacobian J = I − diag(H'(δ))·coupling, from ``start`` (default: the
     guess); loss of contact (δ ≤ 0) gives F = 0 in the same iteration. Returns (F, Newton
     iterations) once the error left in F is below ``tol`` times the force (2-norm; 1 N is the
@@ -199,6 +220,7 @@ def solve_contact(hertz: Hertz, gap_at_guess, coupling, guess, tol=1e-9, max_ite
                                             np.ascontiguousarray(coupling, dtype=float), guess, F, tol, max_iter,
                                             step, scratch)
         return F, _converged(iterations, step, max_iter)
+    coupling = dense_from_band(coupling)
     force_scale = max(float(F.dot(F)), 1.0)  # (ndarray.dot: half the call cost of @ on arrays this small)
     limit = tol * tol * force_scale
     scale = hertz.coefficient

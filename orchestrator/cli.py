@@ -74,8 +74,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     build.add_argument("--n-cars", type=int, help="train: number of cars (default 3)")
     build.add_argument("--n-loads", type=int, help="moving-loads: number of loads (default 4)")
     build.add_argument("--compliance-reach", type=int,
-                       help="track, train: the compliance outputs exist for |j - k| <= it (default 3; "
-                            "docs/model.md \"Sparse compliance\")")
+                       help="track (also --contact hertz: its compliance inputs), train: the compliance "
+                            "entries exist for |j - k| <= it (default 3; docs/model.md \"Sparse compliance\")")
     build.add_argument("--native", action="store_true",
                        help="build native C FMUs, which need no Python at run time (docs/native-fmus.md); "
                             "default names: every model with a native build")
@@ -201,7 +201,7 @@ def _build(args) -> int:
     reach = {"compliance_reach": args.compliance_reach}
     options = {"track": {"n_contacts": args.n_contacts, **reach}, "train": {"n_cars": args.n_cars, **reach},
                "moving-loads": {"n_loads": args.n_loads}}
-    options["track-contact"] = {"n_contacts": args.n_contacts}
+    options["track-contact"] = options["track"]
     names = args.names or [name for name in (NATIVE if args.native else SHIPPED) if name != "track-contact"]
     builder = build_native_fmu if args.native else build_fmu
     if args.contact:  # vtim build track --contact hertz

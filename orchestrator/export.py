@@ -151,7 +151,7 @@ def _exported_copy(fmu: Path, target: Path, start_values: dict, resources: dict[
 def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel") -> System:
     """Write the two FMUs of ``scenario`` into ``folder`` and describe the system; ``master_order``
     (the track FMU's parameter): how the engine that runs it steps the two FMUs."""
-    from .run import resolve_fmu, wheelset_span
+    from .run import resolve_fmu, track_options, wheelset_span
 
     if scenario.coupling == "monolithic":
         raise ScenarioError("coupling = 'monolithic' cannot be exported: a system file couples FMUs")
@@ -163,7 +163,10 @@ def build_system(scenario: Scenario, folder: Path, master_order: str = "parallel
     n = sum(1 for i in range(1, 10_000) if f"wheelset[{i}].force" in vehicle and vehicle[f"wheelset[{i}].force"] == "input")
     if n == 0:
         raise ScenarioError(f"vehicle FMU {vehicle_src} has no input wheelset[1].force (INTERFACE.md)")
-    track_src = resolve_fmu("track-contact", {"n_contacts": n}, scenario.fmus)
+    # the track's compliance inputs |i - k| <= reach (the train's build option, else the default):
+    # only those it has are connected (contact_track_signals)
+    track_build = {**track_options(scenario), "n_contacts": n}
+    track_src = resolve_fmu("track-contact", track_build, scenario.fmus)
     track = _causalities(track_src)
     check_parameters(scenario, vehicle_src, track_src)
     vehicle_file, track_file = folder / f"vehicle-{vehicle_src.name}", folder / TRACK_FMU

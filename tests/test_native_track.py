@@ -251,57 +251,68 @@ def test_bad_record_is_refused_naming_the_file(lib, tmp_path, damage, problem):
         native_track.read_record(lib, bad)
 
 
-def test_track_with_contact_equals_the_pythonfmu_slave(lib, tmp_path):
+@pytest.mark.parametrize("cars, steps", [(1, 1200), (8, 500)])
+def test_track_with_contact_equals_the_pythonfmu_slave(cars, steps, lib, tmp_path):
     """The native track with contact (track_contact.c: static start with the Hertz offset, the
     wheel predictor, the contact Newton of contact_core.h, the rail irregularity from a record in
     the native format) against the pythonfmu slave VtimTrackContact run in process on the same
-    record (as text): 1,200 steps at 350 km/h over two window shifts, wheels moving at 20 Hz on
-    an irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
-    forces the same bits, the rail within 1e-16)."""
+    record (as text), with the vehicle's compliance as input (reach 3, the default): one car (4
+    contacts, every entry, the dense Newton; 1,200 steps) and 8 cars (32 contacts, the band and
+    the band Newton; 500 steps). 350 km/h over window shifts, wheels moving at 20 Hz on an
+    irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
+    forces the same bits, the rail within 2e-16)."""
     from fmu_track.vtim_track_contact_slave import VtimTrackContact
-    from fmu_vehicle import Car
+    from fmu_vehicle.model import Train
+    from fmu_vehicle.parameters import TrainParams
     from orchestrator.coupling.driver import make_in_process_slave
 
+    n, reach = 4 * cars, 3
+    train = Train(TrainParams(n_cars=cars))
+    x0 = train.wheelset_x(0.0) + 30.0 * cars
     xs = np.linspace(-100.0, 400.0, 50001)
     rs = 1e-3 * np.sin(xs / 3.0) + 3e-4 * np.sin(2.1 * xs)
     np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, rs]), fmt="%.17g")
     record = native_track.read_record(lib, write_native_record(xs, rs, tmp_path / "rail.bin"))
-    car = Car()
+    i, k = np.indices((n, n))
+    # a wheelset compliance of the right size (Δt²/(4 M_w) on the diagonal), within the reach
+    wheel_C = 1.5e-12 * np.where(np.abs(i - k) <= reach, np.exp(-3.0 * np.abs(i - k)), 0.0)
     slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
-                                         {"n_contacts": 4})
-    x0 = car.wheelset_x(0.0)
+                                         {"n_contacts": n})
+    assert all((f"wheelset[{a + 1}].compliance[{b + 1}]" in names) == (abs(a - b) <= reach)
+               for a in range(n) for b in range(n))
+    for a, b in zip(*np.nonzero(wheel_C)):
+        names[f"wheelset[{a + 1}].compliance[{b + 1}]"].setter(wheel_C[a, b])
 
     def set_inputs(**values):
         for name, value in values.items():
-            for i in range(4):
-                names[f"wheelset[{i + 1}].{name}"].setter(float(value[i]))
+            for j in range(n):
+                names[f"wheelset[{j + 1}].{name}"].setter(float(value[j]))
 
     def python_outputs():
-        return np.array([[names[f"wheelset[{i + 1}].force"].getter() for i in range(4)]]
-                        + [[names[f"contact[{i + 1}].{q}"].getter() for i in range(4)]
+        return np.array([[names[f"wheelset[{j + 1}].force"].getter() for j in range(n)]]
+                        + [[names[f"contact[{j + 1}].{q}"].getter() for j in range(n)]
                            for q in ("z", "vz", "az", "irregularity")])
 
-    set_inputs(x=x0, static_load=car.static_loads)
+    set_inputs(x=x0, static_load=train.static_loads)
     slave.exit_initialization_mode()
-    native = native_track.NativeTrackContact(lib, 4, record=record)
+    native = native_track.NativeTrackContact(lib, n, record=record, reach=reach)
     lib.record_free(record)  # (the model holds its own copy)
-    native.start(0.0, x0, np.zeros(4), car.static_loads)
+    native.start(0.0, x0, np.zeros(n), train.static_loads)
     assert np.array_equal(native.outputs(), python_outputs())
     runs = []
-    omega, phase = 2 * np.pi * 20, np.arange(4)
-    for k in range(1200):
-        t = k * DT
-        x, z = x0 + SPEED * t, 1e-4 * np.sin(omega * t + phase)
-        vz, az = 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
+    for step in range(steps):
+        x, z, vz, az = _moving_wheels(step, x0)
         set_inputs(x=x, z=z, vz=vz, az=az)
-        assert slave.do_step(t, DT)
-        native.step(t, DT, x, z, vz, az)
+        assert slave.do_step(step * DT, DT)
+        native.step(step * DT, DT, x, z, vz, az, wheel_C)
         runs.append((python_outputs(), native.outputs()))
     runs = np.array(runs)
-    assert slave.model.shifts == 2
+    assert slave.model.shifts >= 1
     peak = np.max(np.abs(runs[:, 0]), axis=(0, 2))
-    assert np.all(np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) <= 1e-12 * peak)
-    assert np.min(runs[:, 0, 0]) < 0.9 * np.min(car.static_loads)  # (the rail's irregularity loads the wheels)
+    error = np.max(np.abs(runs[:, 1] - runs[:, 0]), axis=(0, 2)) / peak
+    print(f"\n{n} contacts: native - pythonfmu, of the peaks (force, z, vz, az, r): {error}")
+    assert np.all(error <= 1e-12)
+    assert np.min(runs[:, 0, 0]) < 0.9 * np.min(train.static_loads)  # (the rail's irregularity loads the wheels)
 
 
 def test_track_with_contact_refuses_bad_input(lib):
@@ -310,6 +321,8 @@ def test_track_with_contact_refuses_bad_input(lib):
     hertz.wheel_radius = -0.43
     with pytest.raises(NativeError, match=r"^wheel_radius = -0.42999999999999999 is not allowed: must be a finite number > 0"):
         native_track.NativeTrackContact(lib, 4, hertz=hertz)
+    with pytest.raises(NativeError, match=r"^compliance_reach = -1 is not allowed: must be a whole number >= 0"):
+        native_track.NativeTrackContact(lib, 4, reach=-1)
     native = native_track.NativeTrackContact(lib, 4)
     with pytest.raises(NativeError, match=r"before the static start"):
         native.step(0.0, DT, WHEELS, np.zeros(4), np.zeros(4), np.zeros(4))
@@ -328,36 +341,46 @@ def _moving_wheels(k: int, x0: np.ndarray):
     return x0 + SPEED * t, z, 1e-4 * omega * np.cos(omega * t + phase), -omega**2 * z
 
 
-def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(tmp_path):
+@pytest.mark.parametrize("cars, reach", [(1, 3), (3, 1)])
+def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(cars, reach, tmp_path):
     """The native track-with-contact FMU (FMI layer over track_contact.c, built by the native
     builder) against the pythonfmu slave VtimTrackContact in process, both reading one text
-    record given by ``irregularity_file``: 1,000 steps at 350 km/h, then a state saved, 50 steps,
-    the state restored and the 50 steps again. Forces and rail outputs within 1e-12 of their
-    peaks (achieved: the forces the same bits), and the repeated steps the same bits."""
+    record given by ``irregularity_file``, with the vehicle's compliance as input: one car (4
+    contacts, reach 3: every entry) and 3 cars (12 contacts, reach 1: the band, 34 of 144 entries,
+    and the band Newton). 1,000 steps at 350 km/h, then a state saved, 50 steps, the state
+    restored and the 50 steps again. Forces and rail outputs within 1e-12 of their peaks
+    (achieved: the forces the same bits), and the repeated steps the same bits."""
     from fmu_track.vtim_track_contact_slave import VtimTrackContact
-    from fmu_vehicle import Car
+    from fmu_vehicle.model import Train
+    from fmu_vehicle.parameters import TrainParams
     from orchestrator.coupling.driver import make_in_process_slave
     from orchestrator.fmus.instance import FmuInstance
     from orchestrator.fmus.native_build import ensure_built_native
 
+    n = 4 * cars
     xs = np.linspace(-100.0, 300.0, 40001)
     np.savetxt(tmp_path / "rail.txt", np.column_stack([xs, 1e-3 * np.sin(xs / 3.0)]), fmt="%.17g")
-    car = Car()
-    x0 = car.wheelset_x(0.0)
-    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
-                                         {"n_contacts": 4})
-    fmu = FmuInstance(ensure_built_native("track-contact", n_contacts=4), "native-track-contact")
+    car = Train(TrainParams(n_cars=cars))
+    x0 = car.wheelset_x(0.0) + 25.0 * cars
+    options = {"n_contacts": n, "compliance_reach": reach}
+    band = [f"wheelset[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n) if abs(i - k) <= reach]
+    values = [1.5e-12 * np.exp(-3.0 * abs(i - k)) for i in range(n) for k in range(n) if abs(i - k) <= reach]
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")}, options)
+    fmu = FmuInstance(ensure_built_native("track-contact", **options), "native-track-contact")
+    assert sorted(v.name for v in fmu.model_description.modelVariables if ".compliance[" in v.name) == sorted(band)
     fmu.initialize()
     fmu._fmu.setString([fmu.vr("irregularity_file")], [str(tmp_path / "rail.txt")])
-    inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(4)]
-    outputs = [f"wheelset[{i + 1}].force" for i in range(4)] + [
-        f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(4)]
+    inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(n)]
+    outputs = [f"wheelset[{i + 1}].force" for i in range(n)] + [
+        f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(n)]
     set_inputs, read = fmu.real_setter(inputs), fmu.real_getter(outputs)
-    fmu.real_setter([f"wheelset[{i + 1}].{q}" for q in ("x", "static_load") for i in range(4)])(
-        np.concatenate([x0, car.static_loads]))
-    for i in range(4):
+    fmu.real_setter([f"wheelset[{i + 1}].{q}" for q in ("x", "static_load") for i in range(n)] + band)(
+        np.concatenate([x0, car.static_loads, values]))
+    for i in range(n):
         names[f"wheelset[{i + 1}].x"].setter(x0[i])
         names[f"wheelset[{i + 1}].static_load"].setter(car.static_loads[i])
+    for name, value in zip(band, values):
+        names[name].setter(value)
     slave.exit_initialization_mode()
     fmu.exit_initialization()
 
@@ -369,11 +392,11 @@ def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(tmp_path):
     try:
         runs = []
         for k in range(1000):
-            for name, values in zip(("x", "z", "vz", "az"), _moving_wheels(k, x0)):
-                for i in range(4):
-                    names[f"wheelset[{i + 1}].{name}"].setter(float(values[i]))
+            for name, moving in zip(("x", "z", "vz", "az"), _moving_wheels(k, x0)):
+                for i in range(n):
+                    names[f"wheelset[{i + 1}].{name}"].setter(float(moving[i]))
             assert slave.do_step(k * DT, DT)
-            runs.append((np.array([names[n].getter() for n in outputs]), step_native(k)))
+            runs.append((np.array([names[name].getter() for name in outputs]), step_native(k)))
         runs = np.array(runs)
         peak = np.max(np.abs(runs[:, 0]), axis=0)
         assert np.all(np.abs(runs[:, 1] - runs[:, 0]) <= 1e-12 * np.maximum(peak, 1e-300))
