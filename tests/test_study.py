@@ -147,7 +147,7 @@ def _another(value):
 
 SAMPLE = {"a number": 1.5, "a number > 0": 1.5, "a number >= 0": 1.5, "a whole number >= 1": 3,
           "true or false": True, "a non-empty string": "car", "a table, e.g. { name = value }": {"k": 1.0},
-          "": 0.25, "a whole number >= 0": 3}
+          "": 0.25, "a whole number >= 0": 3, "2 or 3": 2}
 
 
 def _every_scenario_key():
