@@ -307,14 +307,22 @@ def export_osp(scenario: Scenario, dest: str | Path, master_order: str = "parall
     return dest / "OspSystemStructure.xml"
 
 
+def _new_file(dest: str | Path, suffix: str, whose: str) -> Path:
+    """``dest`` as a Path, refused unless it ends in ``suffix``, does not exist yet and its folder does."""
+    dest = Path(dest)
+    if dest.suffix != suffix:
+        raise ScenarioError(f"--dest {dest} is not allowed: {whose} name ends in {suffix}")
+    if dest.exists():
+        raise ScenarioError(f"--dest {dest} exists already; choose another file")
+    if not dest.parent.is_dir():
+        raise ScenarioError(f"--dest {dest} is not allowed: folder {dest.parent} does not exist")
+    return dest
+
+
 def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parallel") -> Path:
     """The SSP 1.0 archive ``dest`` (.ssp): SystemStructure.ssd and resources/*.fmu."""
     check_fmi(scenario, "ssp")
-    dest = Path(dest)
-    if dest.suffix != ".ssp":
-        raise ScenarioError(f"--dest {dest} is not allowed: an SSP archive's name ends in .ssp")
-    if dest.exists():
-        raise ScenarioError(f"--dest {dest} exists already; choose another file")
+    dest = _new_file(dest, ".ssp", "an SSP archive's")
     with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
         system = build_system(scenario, Path(tmp), master_order)
         partial = Path(tmp) / "system.ssp"
@@ -322,7 +330,6 @@ def export_ssp(scenario: Scenario, dest: str | Path, master_order: str = "parall
             archive.writestr("SystemStructure.ssd", ssd_xml(system))
             for path in system.fmus.values():
                 archive.write(path, f"resources/{path.name}")
-        dest.parent.mkdir(parents=True, exist_ok=True)
         staging = dest.with_name(f".{dest.name}.partial-{os.getpid()}")
         shutil.copyfile(partial, staging)
         os.replace(staging, dest)
@@ -432,13 +439,7 @@ def export_fmu(scenario: Scenario, dest: str | Path) -> Path:
     container (:func:`container_fmu`), for tools that take one FMU. Written in a temporary
     folder and moved into place, so a failure leaves nothing at ``dest``."""
     check_fmi(scenario, "fmu")
-    dest = Path(dest)
-    if dest.suffix != ".fmu":
-        raise ScenarioError(f"--dest {dest} is not allowed: an FMU's name ends in .fmu")
-    if dest.exists():
-        raise ScenarioError(f"--dest {dest} exists already; choose another file")
-    if not dest.parent.is_dir():
-        raise ScenarioError(f"--dest {dest} is not allowed: folder {dest.parent} does not exist")
+    dest = _new_file(dest, ".fmu", "an FMU's")
     with tempfile.TemporaryDirectory(prefix="vtim-export-") as tmp:
         system = build_system(scenario, Path(tmp), CONTAINER_ORDER)
         built = container_fmu(system, Path(tmp), "vtim.fmu")
