@@ -35,6 +35,8 @@ INTERFACE = {
     "wheelset[i].compliance[k]": ("m/N", "change of wheelset[i].z per N of wheelset[k].force over the step (input)"),
     "wheelset[i].force": ("N", "Hertz contact force on wheelset i, per wheelset (two wheels), pushing it up"),
     "irregularity_speed": ("m/s", "speed the irregularity moves under standing wheels (fixed-point excitation)"),
+    "speed": ("m/s", "speed of the vehicle along the track: the wheels are predicted speed x dt ahead at the first "
+                     "step (parallel and track-first masters, which have no earlier position); 0: where they stand"),
     "irregularity_file": ("", "rail irregularity record: .npz or text with columns x (m), r (m)"),
     "wheel_radius": ("m", "wheel radius (Hertz constant)"),
     "law": ("", "Hertz law: zhai or paper-eq14"),

@@ -8,7 +8,8 @@ registration); the contact law's parameters, one per field of the master's ``Her
 ``x`` and ``r``, or two whitespace-separated columns x, r, all in m; relative paths are taken
 in the FMU's resources folder; empty: ``resources/irregularity.npz`` when the FMU carries one,
 else a perfect rail), ``irregularity_speed`` (m/s; fixed-point runs: the rail moves under a
-standing vehicle, r(x + v·t)); inputs ``wheelset[i].x``, ``.z``, ``.vz``, ``.static_load`` and,
+standing vehicle, r(x + v·t)), ``speed`` (m/s, the vehicle's speed along the track: the first
+step's prediction of the wheels' positions, see below); inputs ``wheelset[i].x``, ``.z``, ``.vz``, ``.static_load`` and,
 optional, ``.az`` and ``.compliance[k]`` for |i − k| ≤ ``compliance_reach`` (a build option, default
 3, as the track's outputs: an absent entry is zero, docs/model.md "Sparse compliance"); outputs
 ``wheelset[i].force`` and ``contact[i].z``, ``.vz``, ``.az``, ``.irregularity``.
@@ -23,7 +24,8 @@ A step [t, t+Δt] (docs/model.md, "Track FMU with contact"): a parallel master h
 vehicle's outputs at t, computed with the forces it had *before* the ones this FMU output last;
 with the vehicle's compliance C_w the FMU corrects them to those forces (Newmark: z, vz, az by
 C_w·ΔF times 1, 2/Δt, 4/Δt²). It predicts the wheel at t+Δt as z + vz·Δt + ½az·Δt² + C_w·(F − F_t),
-steps its own track implicitly with the end-of-step forces F solved by Newton on
+(the positions at t+Δt: x + (x − x_before), constant speed; at the first step, which has no
+x_before, x + ``speed``·Δt) steps its own track implicitly with the end-of-step forces F solved by Newton on
 F = Hertz(z_wheel(F) + offset − z_rail(F) − r), and outputs F for the vehicle's next step. Both
 compliances keep the entries |i − k| ≤ ``compliance_reach``; where 2·reach + 1 < n they are kept
 in band storage and the Newton is the band LU of contact_core.h, so the inputs and the Newton
@@ -91,6 +93,12 @@ class VtimTrackContact(VtimTrack):
                                                   "in m); empty: the one bundled in resources, else none",
                                       setter=self._fixed_attribute("irregularity_file", str)),
                                nested=False)
+        self.speed = 0.0
+        self.register_variable(Real("speed", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                    description="m/s, the vehicle's speed along the track: where the wheels "
+                                                "are predicted at the end of the first step (parallel and "
+                                                "track-first masters; 0: where they stand)",
+                                    setter=self._fixed_attribute("speed")), nested=False)
         for name in WHEEL_INPUTS:
             setattr(self, f"wheel_{name}", np.zeros(n))
         # the vehicle's compliance |i − k| <= reach: band storage n × (2 reach + 1) (entry (i, k) at
@@ -128,8 +136,9 @@ class VtimTrackContact(VtimTrack):
             self.hertz = contact_law.Hertz(**{name: type(defaults[name])(value) for name, value in self.contact.items()})
             self._parts = self._parameter_sets()
             self._irregularity = self._read_irregularity()
-            if not (math.isfinite(self.irregularity_speed)):
-                raise ValueError(f"irregularity_speed = {self.irregularity_speed!r} is not allowed: must be finite")
+            for name in ("irregularity_speed", "speed"):
+                if not math.isfinite(getattr(self, name)):
+                    raise ValueError(f"{name} = {getattr(self, name)!r} m/s is not allowed: must be finite")
             problem = self._bad_static_load()
             if problem:
                 raise ValueError(problem)
@@ -218,6 +227,7 @@ class VtimTrackContact(VtimTrack):
         self.force = loads.copy()
         self.force_before = loads.copy()
         self.x_before = x[:n].copy()
+        self._stepped = False  # no step since the static start: no x_before to extrapolate from
         self._kernels = contact_law.contact_kernels()  # once, not per step
         self._contact_work = contact_law.contact_work(n, 2 * self.compliance_reach + 1)
         self._write_table(rail, r)
@@ -270,7 +280,8 @@ class VtimTrackContact(VtimTrack):
             z = z + change
             vz = vz + (2.0 / dt) * change
             az = az + (4.0 / dt2) * change
-            x_end[:n] = 2.0 * x - self.x_before  # constant speed
+            # constant speed: from the last two positions, or at the first step from the parameter
+            x_end[:n] = 2.0 * x - self.x_before if self._stepped else x + self.speed * dt
             wheel_end = z + vz * dt + 0.5 * dt2 * az  # for the forces F_t; + C_w (F − F_t)
         x_end[n:] = x_end[:n].min()
         r = self._r(x_end, t + dt)
@@ -286,6 +297,7 @@ class VtimTrackContact(VtimTrack):
         model.commit(force)
         self.force_before, self.force = self.force, force
         self.x_before = x
+        self._stepped = True
         self._write_table(model.contact_response(), r)
 
     def _wheel_coupling(self) -> np.ndarray:
@@ -308,7 +320,7 @@ class VtimTrackContact(VtimTrack):
         if self._started:
             state.update(model=self.model.get_state(), force=self.force.copy(),
                          force_before=self.force_before.copy(), x_before=self.x_before.copy(),
-                         offset=self._offset.copy(), n=self._n)
+                         offset=self._offset.copy(), n=self._n, stepped=self._stepped)
         return state
 
     def _set_fmu_state(self, state):
@@ -323,3 +335,4 @@ class VtimTrackContact(VtimTrack):
             self.force, self.force_before, self.x_before, self._offset = (
                 np.array(state[k], dtype=float) for k in ("force", "force_before", "x_before", "offset"))
             self._n = int(state["n"])
+            self._stepped = bool(state["stepped"])

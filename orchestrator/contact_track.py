@@ -75,7 +75,8 @@ def contact_start_values(scenario: Scenario) -> dict:
 
 
 def contact_track_parameters(scenario: Scenario) -> dict:
-    """The scenario's parameters of the track with contact: the track's, the contact law's and
-    the irregularity's speed (m/s; fixed-point runs)."""
+    """The scenario's parameters of the track with contact: the track's, the contact law's, the
+    irregularity's speed (m/s; fixed-point runs) and the vehicle's (m/s, the first step's
+    prediction of the wheels; 0 in fixed-point runs, where the wheels stand)."""
     return {**scenario.track_parameters, **contact_start_values(scenario),
-            "irregularity_speed": scenario.irregularity_speed}
+            "irregularity_speed": scenario.irregularity_speed, "speed": scenario.vehicle_speed}

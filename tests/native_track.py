@@ -77,6 +77,7 @@ _SIGNATURES = {
     "track_contact_step": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double, _D, _D, _D, _D, _D]),
     "track_contact_outputs": (_D, [_P]),
     "track_contact_set_reach": (ctypes.c_int, [_P, _I]),
+    "track_contact_set_speed": (ctypes.c_int, [_P, ctypes.c_double]),
     "record_read": (ctypes.c_int, [ctypes.c_char_p, ctypes.POINTER(Record), ctypes.c_char_p, ctypes.c_size_t]),
     "record_free": (None, [ctypes.POINTER(Record)]),
     "record_at": (ctypes.c_int, [ctypes.POINTER(Record), ctypes.c_double, _D]),
@@ -263,8 +264,10 @@ class NativeTrackContact(_Handle):
 
     def __init__(self, lib, n_contacts: int, track=TrackParams(), mesh=MeshParams(), window=WindowParams(),
                  hertz: Hertz | None = None, record: Record | None = None, speed: float = 0.0,
-                 reach: int | None = None):
-        """``reach``: the compliance entries used, |i − k| ≤ reach (None: all; the twin's compliance_reach)."""
+                 reach: int | None = None, wheel_speed: float = 0.0):
+        """``reach``: the compliance entries used, |i − k| ≤ reach (None: all; the twin's compliance_reach);
+        ``speed``: the irregularity's (m/s, the twin's irregularity_speed); ``wheel_speed``: the vehicle's
+        (m/s, the twin's speed, the first step's prediction)."""
         self.lib, self.m, self.handle = lib, n_contacts, None
         if hertz is None:
             hertz = Hertz()
@@ -277,6 +280,7 @@ class NativeTrackContact(_Handle):
             raise NativeError(error.value.decode())
         if reach is not None:
             self._check(lib.track_contact_set_reach(self.handle, reach))
+        self._check(lib.track_contact_set_speed(self.handle, wheel_speed))
 
     def start(self, t: float, x, z, static_load) -> None:
         m = self.m

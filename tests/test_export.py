@@ -326,7 +326,7 @@ def _check_system(connections: list, start: dict, fmus: dict, scenario, n: int =
     expected = {"vehicle": {"speed": scenario.vehicle_speed, "x_start": scenario.x_start_m,
                             **scenario.vehicle_parameters, "direct_feedthrough": True},
                 "track": {**scenario.track_parameters, "wheel_radius": scenario.wheel_radius_m,
-                          "irregularity_speed": scenario.irregularity_speed}}
+                          "irregularity_speed": scenario.irregularity_speed, "speed": scenario.vehicle_speed}}
     for name, values in expected.items():
         for variable, value in values.items():
             assert variable in start[name], (name, variable)

@@ -259,7 +259,7 @@ def test_track_with_contact_equals_the_pythonfmu_slave(cars, steps, lib, tmp_pat
     record (as text), with the vehicle's compliance as input (reach 3, the default): one car (4
     contacts, every entry, the dense Newton; 1,200 steps) and 8 cars (32 contacts, the band and
     the band Newton; 500 steps). 350 km/h over window shifts, wheels moving at 20 Hz on an
-    irregular rail. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
+    irregular rail, the first step predicted from the vehicle's speed. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
     forces the same bits, the rail within 2e-16)."""
     from fmu_track.vtim_track_contact_slave import VtimTrackContact
     from fmu_vehicle.model import Train
@@ -276,8 +276,8 @@ def test_track_with_contact_equals_the_pythonfmu_slave(cars, steps, lib, tmp_pat
     i, k = np.indices((n, n))
     # a wheelset compliance of the right size (Δt²/(4 M_w) on the diagonal), within the reach
     wheel_C = 1.5e-12 * np.where(np.abs(i - k) <= reach, np.exp(-3.0 * np.abs(i - k)), 0.0)
-    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")},
-                                         {"n_contacts": n})
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt"),
+                                                            "speed": SPEED}, {"n_contacts": n})
     assert all((f"wheelset[{a + 1}].compliance[{b + 1}]" in names) == (abs(a - b) <= reach)
                for a in range(n) for b in range(n))
     for a, b in zip(*np.nonzero(wheel_C)):
@@ -295,7 +295,7 @@ def test_track_with_contact_equals_the_pythonfmu_slave(cars, steps, lib, tmp_pat
 
     set_inputs(x=x0, static_load=train.static_loads)
     slave.exit_initialization_mode()
-    native = native_track.NativeTrackContact(lib, n, record=record, reach=reach)
+    native = native_track.NativeTrackContact(lib, n, record=record, reach=reach, wheel_speed=SPEED)
     lib.record_free(record)  # (the model holds its own copy)
     native.start(0.0, x0, np.zeros(n), train.static_loads)
     assert np.array_equal(native.outputs(), python_outputs())
@@ -323,6 +323,8 @@ def test_track_with_contact_refuses_bad_input(lib):
         native_track.NativeTrackContact(lib, 4, hertz=hertz)
     with pytest.raises(NativeError, match=r"^compliance_reach = -1 is not allowed: must be a whole number >= 0"):
         native_track.NativeTrackContact(lib, 4, reach=-1)
+    with pytest.raises(NativeError, match=r"^speed = nan m/s is not allowed: must be finite"):
+        native_track.NativeTrackContact(lib, 4, wheel_speed=float("nan"))
     native = native_track.NativeTrackContact(lib, 4)
     with pytest.raises(NativeError, match=r"before the static start"):
         native.step(0.0, DT, WHEELS, np.zeros(4), np.zeros(4), np.zeros(4))
@@ -365,11 +367,13 @@ def test_native_track_with_contact_fmu_equals_the_pythonfmu_slave(cars, reach, t
     options = {"n_contacts": n, "compliance_reach": reach}
     band = [f"wheelset[{i + 1}].compliance[{k + 1}]" for i in range(n) for k in range(n) if abs(i - k) <= reach]
     values = [1.5e-12 * np.exp(-3.0 * abs(i - k)) for i in range(n) for k in range(n) if abs(i - k) <= reach]
-    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt")}, options)
+    slave, names = make_in_process_slave(VtimTrackContact, {"irregularity_file": str(tmp_path / "rail.txt"),
+                                                            "speed": SPEED}, options)
     fmu = FmuInstance(ensure_built_native("track-contact", **options), "native-track-contact")
     assert sorted(v.name for v in fmu.model_description.modelVariables if ".compliance[" in v.name) == sorted(band)
     fmu.initialize()
     fmu._fmu.setString([fmu.vr("irregularity_file")], [str(tmp_path / "rail.txt")])
+    fmu.real_setter(["speed"])([SPEED])
     inputs = [f"wheelset[{i + 1}].{q}" for q in ("x", "z", "vz", "az") for i in range(n)]
     outputs = [f"wheelset[{i + 1}].force" for i in range(n)] + [
         f"contact[{i + 1}].{q}" for q in ("z", "vz", "az", "irregularity") for i in range(n)]

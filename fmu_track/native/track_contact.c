@@ -19,7 +19,9 @@ struct track_contact {
     char error[512];
     index_t m, n;         /* contacts, loaded wheelsets (the first n) */
     index_t reach;        /* compliance entries |i - k| <= reach (m - 1: all) */
-    double coefficient, speed;
+    double coefficient, speed; /* speed: the irregularity's (m/s, fixed-point runs) */
+    double wheel_speed;        /* the vehicle's (m/s): the first step's prediction of the wheels */
+    int stepped;               /* a step since the static start (else no x_before to extrapolate from) */
     record_t record;      /* n = 0: a perfect rail */
     double *force, *force_before, *x_before, *offset, *table; /* table: 5 m, the outputs */
     int order; /* ORDER_PARALLEL, ORDER_VEHICLE_FIRST or ORDER_TRACK_FIRST */
@@ -91,7 +93,7 @@ track_contact_t *track_contact_create(const track_params_t *p, const hertz_t *h,
     if (!status && hertz_coefficient(h, &c->coefficient, c->error, sizeof c->error))
         status = -1;
     if (!status && !isfinite(speed))
-        status = contact_fail(c, "irregularity_speed = %.17g is not allowed: must be finite", speed);
+        status = contact_fail(c, "irregularity_speed = %.17g m/s is not allowed: must be finite", speed);
     const size_t m = (size_t)(n_contacts > 0 ? n_contacts : 1);
     if (!status) {
         double **arrays[] = {&c->force, &c->force_before, &c->x_before, &c->offset, &c->x_end, &c->wheel, &c->step,
@@ -142,8 +144,15 @@ static int irregularity(track_contact_t *c, const double *x, double t, double *r
     return 0;
 }
 
-/* the output table: forces, the committed rail z, vz, az at the contacts, r */
 void track_contact_set_order(track_contact_t *c, int order) { c->order = order; }
+
+int track_contact_set_speed(track_contact_t *c, double speed)
+{
+    if (!isfinite(speed))
+        return contact_fail(c, "speed = %.17g m/s is not allowed: must be finite", speed);
+    c->wheel_speed = speed;
+    return 0;
+}
 
 int track_contact_set_reach(track_contact_t *c, ptrdiff_t reach)
 {
@@ -161,6 +170,7 @@ static index_t coupling_width(const track_contact_t *c, index_t n)
     return 2 * c->reach + 1 < n ? 2 * c->reach + 1 : n;
 }
 
+/* the output table: forces, the committed rail z, vz, az at the contacts, r */
 static void write_table(track_contact_t *c, const double *r)
 {
     const index_t m = c->m;
@@ -219,6 +229,7 @@ int track_contact_start(track_contact_t *c, double t, const double *x, const dou
     memcpy(c->force, static_load, m * sizeof(double));
     memcpy(c->force_before, static_load, m * sizeof(double));
     memcpy(c->x_before, x, n * sizeof(double));
+    c->stepped = 0;
     write_table(c, r);
     return 0;
 }
@@ -250,7 +261,8 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
                 change += wheel_compliance[j * m + k] * (c->force[k] - c->force_before[k]);
         const double zj = z[j] + change, vj = vz[j] + (2.0 / dt) * change, aj = az[j] + (4.0 / dt2) * change;
         c->wheel[j] = (zj + vj * dt) + (0.5 * dt2) * aj;
-        c->x_end[j] = 2.0 * x[j] - c->x_before[j]; /* constant speed */
+        /* constant speed: from the last two positions, or at the first step from the parameter */
+        c->x_end[j] = c->stepped ? 2.0 * x[j] - c->x_before[j] : x[j] + c->wheel_speed * dt;
     }
     double x_min = c->x_end[0];
     for (index_t j = 0; j < n; ++j)
@@ -287,14 +299,15 @@ int track_contact_step(track_contact_t *c, double t, double dt, const double *x,
         return contact_fail(c, "%s", track_model_error(c->track));
     c->force_before = c->force, c->force = force_new;
     memcpy(c->x_before, x, n * sizeof(double));
+    c->stepped = 1;
     write_table(c, r_end);
     return 0;
 }
 
-/* -- state: [started, n, force (m), force_before (m), x_before (m), offset (m), table (5 m), then
+/* -- state: [started, n, stepped, force (m), force_before (m), x_before (m), offset (m), table (5 m), then
  *            the track's state (track_model.h)] ------------------------------------------------ */
 
-#define CONTACT_HEADER 2
+#define CONTACT_HEADER 3
 
 size_t track_contact_state_size(const track_contact_t *c)
 {
@@ -304,7 +317,7 @@ size_t track_contact_state_size(const track_contact_t *c)
 void track_contact_get_state(const track_contact_t *c, double *s)
 {
     const index_t m = c->m;
-    s[0] = c->track != NULL, s[1] = (double)c->n;
+    s[0] = c->track != NULL, s[1] = (double)c->n, s[2] = c->stepped;
     double *at = s + CONTACT_HEADER;
     const double *parts[4] = {c->force, c->force_before, c->x_before, c->offset};
     for (int p = 0; p < 4; ++p, at += m)
@@ -322,7 +335,7 @@ int track_contact_set_state(track_contact_t *c, const double *s)
                                            : "a state saved before the static start cannot be restored after it");
     if (c->track && track_model_set_state(c->track, s + CONTACT_HEADER + 9 * m))
         return contact_fail(c, "%s", track_model_error(c->track));
-    c->n = (index_t)s[1];
+    c->n = (index_t)s[1], c->stepped = s[2] != 0.0;
     const double *at = s + CONTACT_HEADER;
     double *parts[4] = {c->force, c->force_before, c->x_before, c->offset};
     for (int p = 0; p < 4; ++p, at += m)

@@ -37,6 +37,10 @@ void track_contact_free(track_contact_t *c);
  * or sequentially, the vehicle or the track first */
 enum { ORDER_PARALLEL, ORDER_VEHICLE_FIRST, ORDER_TRACK_FIRST };
 void track_contact_set_order(track_contact_t *c, int order);
+/* The vehicle's speed (m/s, the twin's speed): the first step, which has no earlier position,
+ * predicts the wheels at x + speed dt (later steps: 2 x - x_before). Default 0; -1 with the
+ * message set for a non-finite speed. */
+int track_contact_set_speed(track_contact_t *c, double speed);
 /* Keep only the compliance entries |i - k| <= reach, of the vehicle and of the track (at most
  * n_contacts - 1: all, the default), as the twin's compliance_reach; where 2 reach + 1 < n the
  * contact Newton is the band LU (contact_core.h), O(n reach^2) a step. Before the static start;

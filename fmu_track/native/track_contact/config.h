@@ -27,6 +27,7 @@ typedef struct {
     char master_order[STRING_SIZE];       /* "parallel", "vehicle-first" or "track-first" */
     double irregularity_speed;            /* m/s */
     char irregularity_file[STRING_SIZE];  /* empty: resources/irregularity.bin where bundled, else a perfect rail */
+    double speed;                         /* m/s, the vehicle's: the first step's prediction of the wheels */
     double x[NC], z[NC], vz[NC], az[NC], static_load[NC], compliance[NC * NC]; /* inputs, per wheelset
                                       (compliance: (i, k) at i NC + k, zero outside the reach) */
     double out[N_TABLE * NC];             /* outputs: track_contact_outputs' table */

@@ -32,6 +32,7 @@ int model_variables(Variable *t)
     model_add_variable(t, &n, "master_order", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, master_order));
     model_add_variable(t, &n, "irregularity_speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_speed));
     model_add_variable(t, &n, "irregularity_file", TYPE_STRING, CAUSALITY_PARAMETER, offsetof(ModelData, irregularity_file));
+    model_add_variable(t, &n, "speed", TYPE_REAL, CAUSALITY_PARAMETER, offsetof(ModelData, speed));
     for (int i = 0; i < NC; ++i) {
         for (int q = 0; q < 5; ++q) {
             snprintf(name, sizeof name, "wheelset[%d].%s", i + 1, INPUTS[q]);
@@ -170,6 +171,11 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
     if (m->model) {
         track_contact_set_order(m->model, master_order(m));
         track_contact_set_reach(m->model, REACH); /* (REACH >= 0) */
+    }
+    if (m->model && track_contact_set_speed(m->model, m->speed)) {
+        snprintf(message, size, "track-with-contact FMU initialisation failed: %s", track_contact_error(m->model));
+        model_free(m);
+        return 1;
     }
     if (!m->model || (any_load(m) && track_contact_start(m->model, 0.0, m->x, m->z, m->static_load))) {
         snprintf(message, size, "track-with-contact FMU initialisation failed: %s",
