@@ -3,7 +3,10 @@ run in a child process that leaves with ``os._exit`` (pythonfmu FMUs can abort a
 
 ``order``: ``parallel`` (both FMUs step from the same communication point, then exchange their
 outputs: libcosim's way), ``vehicle-first`` or ``track-first`` (sequential, Gauss-Seidel). For a
-sequential order the track FMU's ``master_order`` is set to it (the native twin has none).
+sequential order the track FMU's ``master_order`` is set to it. The system file's
+``InitialValues`` are set in initialisation, as libcosim does (a native FMU's description keeps
+its binary's defaults: the scenario's values are in the system file only). ``track_parameters``: real
+parameters of the track FMU set before its initialisation ends, over the exported start values.
 """
 from __future__ import annotations
 
@@ -18,10 +21,17 @@ ORDERS = ("parallel", "vehicle-first", "track-first")
 
 _SCRIPT = r"""
 import json, os, sys
+import xml.etree.ElementTree as ET
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 folder, order, steps, dt = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+track_parameters = json.loads(sys.argv[5])
+
+OSP = "{http://opensimulationplatform.com/MSMI/OSPSystemStructure}"
+initial = {simulator.get("source"): [(value.get("variable"), value[0]) for value in simulator.iter(OSP + "InitialValue")]
+           for simulator in ET.parse(os.path.join(folder, "OspSystemStructure.xml")).iter(OSP + "Simulator")}
+
 
 def load(name):
     path = os.path.join(folder, name)
@@ -31,12 +41,25 @@ def load(name):
     fmu.instantiate(loggingOn=True)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    return fmu, {v.name: v for v in md.modelVariables}
+    variables = {v.name: v for v in md.modelVariables}
+    for variable, value in initial[name]:
+        vr, kind, text = [variables[variable].valueReference], value.tag[len(OSP):], value.get("value")
+        if kind == "Real":
+            fmu.setReal(vr, [float(text)])
+        elif kind == "Boolean":
+            fmu.setBoolean(vr, [text == "true"])
+        elif kind == "Integer":
+            fmu.setInteger(vr, [int(text)])
+        else:
+            fmu.setString(vr, [text])
+    return fmu, variables
 
 vehicle, vv = load("vehicle-car.fmu")
 track, tv = load("track-contact.fmu")
 if order != "parallel":
     track.setString([tv["master_order"].valueReference], [order])
+for name, value in track_parameters.items():
+    track.setReal([tv[name].valueReference], [value])
 signals = [n for n, v in vv.items() if v.causality == "output" and n in tv and tv[n].causality == "input"]
 out_v = [vv[n].valueReference for n in signals]
 in_t = [tv[n].valueReference for n in signals]
@@ -70,9 +93,10 @@ os._exit(0)
 """
 
 
-def run_master(osp: Path, order: str, steps: int, dt: float) -> dict:
+def run_master(osp: Path, order: str, steps: int, dt: float, track_parameters: dict | None = None) -> dict:
     """{"t": end of each step (s), "wheelset[i].force": the track's force output after it (N)}."""
-    done = subprocess.run([sys.executable, "-c", _SCRIPT, str(osp), order, str(steps), repr(dt)],
+    done = subprocess.run([sys.executable, "-c", _SCRIPT, str(osp), order, str(steps), repr(dt),
+                           json.dumps(track_parameters or {})],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     return {k: np.array(v) for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}

@@ -13,17 +13,21 @@ and the correction matters. Both builds of the FMUs: pythonfmu and native (C, th
 fmu_track/native/track_contact.c). The FMU reads its rail from samples 1 cm apart, linearly interpolated; the
 reference, ``vtim run`` (feedthrough, implicit to the Newton tolerance) runs on exactly those
 samples (40 per wavelength: interpolated linearly, not reconstructed), so the rail is not part of
-the difference. Compared: the forces over 0.3–0.4 s, once the start's transient has died out.
-(That transient is the FMU's: under vehicle-first the forces agree from the first step, but
-under parallel and track-first the first step is 17 kN off: x_end = 2x − x_before, with
-x_before set to the start positions, predicts the wheels where they stood instead of v·Δt on
-(in a copy of the slave whose first step moves them on, 48 N). It decays to 0.4 N at 0.2 s and
-0.11 N at 0.3 s. Left as it is here: a finding for the slave's owner.)
+the difference. Compared: the forces over the whole run, from the first step.
+
+The start: the track with contact's ``speed`` (m/s, set by ``vtim export`` from the scenario)
+predicts the wheels at the first step, which has no earlier position, v·Δt on (later steps:
+x_end = 2x − x_before). With it the first step is 48 N off under parallel and track-first
+masters (the start transient that remains, as in issue 28e's measurement),
+0.43 N over 0.01–0.1 s and 0.11 N from 0.1 s. With ``speed = 0`` (the FMU's default,
+the old behaviour) the first step is 16.9 kN off: checked, so that the start tolerance can fail.
 
 Tolerances, each within 20× of what is achieved:
-* parallel and track-first: 1 N (achieved 0.11 N, margin 9×). The velocity correction by 1/Δt
-  instead of 2/Δt gives 3.5 N (benchmarks/mutation.py);
-* vehicle-first: 1.5e-7 N (achieved 9.8e-9 N, the contact Newton's tolerance; margin 15×).
+* parallel and track-first: 500 N over the first 10 ms (achieved 48 N, margin 10×), 5 N over
+  0.01–0.1 s (achieved 0.43 N, margin 12×), 1 N from 0.1 s (achieved 0.11 N, margin 9×). The
+  velocity correction by 1/Δt instead of 2/Δt gives 3.5 N (benchmarks/mutation.py);
+* vehicle-first: 1.5e-7 N from the first step (achieved 8.5e-8 N in the first 2 ms, 1e-8 N
+  after, the contact Newton's tolerance; margin 1.8×).
 
 Each FMU run is ~2 s of fmpy stepping in a child process (tests/fmpy_master.py); the native
 build compiles once (~10 s, then cached).
@@ -52,8 +56,9 @@ wavelength_m = {WAVELENGTH}
 plots = false
 """
 DT = 1e-4
-STEADY_FROM_S = 0.3
-TOLERANCE_N = {"parallel": 1.0, "track-first": 1.0, "vehicle-first": 1.5e-7}
+# (from, to in s, max |F - F(vtim run)| in N) over the run, from its first step
+_LAGGING = [(0.0, 0.01, 500.0), (0.01, 0.1, 5.0), (0.1, 1.0, 1.0)]
+TOLERANCE_N = {"parallel": _LAGGING, "track-first": _LAGGING, "vehicle-first": [(0.0, 1.0, 1.5e-7)]}
 
 # the reference: vtim run (feedthrough) on the rail samples the exported track FMU carries
 _REFERENCE = r"""
@@ -105,6 +110,15 @@ def native_osp(case):
     return folder / "osp-native"
 
 
+def aligned(result: dict, order: str, t_ref, F_ref):
+    """(t, F, F_ref) at the same instants: a track-first master's forces at t + Δt come out
+    after the next step."""
+    F = forces(result)
+    if order == "track-first":
+        return t_ref[:-1], F[1:], F_ref[:-1]
+    return t_ref, F, F_ref
+
+
 @pytest.mark.parametrize("kind", ["python", "native"])
 @pytest.mark.parametrize("order", ["parallel", "track-first", "vehicle-first"])
 def test_the_track_fmu_predicts_a_lagging_wheel_like_the_implicit_run(case, order, kind, request):
@@ -112,13 +126,29 @@ def test_the_track_fmu_predicts_a_lagging_wheel_like_the_implicit_run(case, orde
     osp = folder / "osp" if kind == "python" else request.getfixturevalue("native_osp")
     result = run_master(osp, order, len(t_ref), DT)
     np.testing.assert_allclose(result["t"], t_ref, rtol=0, atol=1e-9)
-    F = forces(result)
-    if order == "track-first":  # its forces at t + Δt come out after the next step
-        F, F_ref, t_ref = F[1:], F_ref[:-1], t_ref[:-1]
+    t_ref, F, F_ref = aligned(result, order, t_ref, F_ref)
     assert F_ref.min() > 0.5 * F_ref.max() > 0  # in contact throughout, a force that varies
-    steady = t_ref >= STEADY_FROM_S
-    error = np.abs(F[steady] - F_ref[steady]).max()
-    change = np.abs(np.diff(F_ref[steady], axis=0)).max()
-    print(f"\n{kind}, {order}: max |F - F(vtim run)| over {STEADY_FROM_S}-{t_ref[-1]:.1f} s = {error:.3g} N "
-          f"(forces {F_ref[steady].min() / 1e3:.0f}-{F_ref[steady].max() / 1e3:.0f} kN, up to {change / 1e3:.1f} kN per step)")
-    assert error <= TOLERANCE_N[order]
+    error = np.abs(F - F_ref).max(axis=1)
+    change = np.abs(np.diff(F_ref, axis=0)).max()
+    tolerances = TOLERANCE_N[order]
+    print(f"\n{kind}, {order}: max |F - F(vtim run)| (forces {F_ref.min() / 1e3:.0f}-{F_ref.max() / 1e3:.0f} kN, "
+          f"up to {change / 1e3:.1f} kN per step): first step {error[0]:.3g} N; "
+          + "; ".join(f"{lo}-{hi} s {error[(t_ref >= lo) & (t_ref < hi)].max():.3g} N" for lo, hi, _ in tolerances))
+    for lo, hi, tolerance in tolerances:
+        inside = (t_ref >= lo) & (t_ref < hi)
+        assert inside.any() and error[inside].max() <= tolerance, (lo, hi)
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+@pytest.mark.parametrize("order", ["parallel", "track-first"])
+def test_without_the_speed_the_first_step_puts_the_wheels_where_they_stood(case, order, kind, request):
+    """``speed = 0`` (the track with contact's default, as before the parameter existed): the
+    first step predicts the wheels at the start positions instead of v·Δt on, and its force is
+    kN off (measured 16.9 kN): the start tolerance above does catch a first step that ignores it."""
+    folder, t_ref, F_ref = case
+    osp = folder / "osp" if kind == "python" else request.getfixturevalue("native_osp")
+    result = run_master(osp, order, 20, DT, track_parameters={"speed": 0.0})
+    _, F, F_ref = aligned(result, order, t_ref[:20], F_ref[:20])
+    error = np.abs(F[0] - F_ref[0]).max()
+    print(f"\n{kind}, {order}, speed = 0: first step |F - F(vtim run)| = {error:.3g} N")
+    assert error > 10 * TOLERANCE_N[order][0][2]  # 5 kN: ten times what the start window allows

@@ -132,3 +132,22 @@ def test_track_with_contact_refuses_a_bad_static_load(build, load, when):
         assert logged(inst, message), inst.log
     finally:
         inst.free()
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+@pytest.mark.parametrize("speed", [float("nan"), float("inf")])
+def test_track_with_contact_refuses_a_speed_that_is_not_finite(build, kind, speed):
+    """``speed`` (m/s, the first step's prediction of the wheels) must be finite: refused in
+    initialisation through FMI with a message naming it (pythonfmu: fmi2Fatal, native: fmi2Error)."""
+    from orchestrator.fmus.native_build import ensure_built_native
+
+    inst = FmuInstance(build("track-contact") if kind == "python" else ensure_built_native("track-contact"),
+                       next(_names))
+    try:
+        inst.initialize()
+        inst.set_value("speed", speed)
+        with pytest.raises(FmuError):
+            inst.exit_initialization()
+        assert logged(inst, f"speed = {speed!r} m/s is not allowed: must be finite"), inst.log
+    finally:
+        inst.free()
