@@ -5,11 +5,15 @@ libcosim steps both FMUs in parallel and passes values after the step, with no a
 and no rollback; the track-with-contact FMU solves the Hertz contact inside against its own
 track and a predictor of the wheel (docs/model.md, "Track FMU with contact"). Reference: the
 same scenario by ``vtim run`` (feedthrough, implicit to the Newton tolerance). Tolerances within
-20 times what is achieved (issue 29): the force after the first 0.1 s within 1.4e-4 of the peak
-(achieved 1.0 N of 139 kN = 7e-6, the predictor's error, second order in dt; margin 19×), the
-mean force over all wheelsets within 9e-8 of the static load of vtim run's mean (achieved
-4.6e-9; margin 20×), and that mean within 0.1 % of the static load
-(-0.075 %: the long-wave irregularity on this 90 m stretch, not the coupling, sets it).
+20 times what is achieved (issues 29, 28e): the force from the first step, of the peak 139 kN
+(:data:`WINDOWS`): 2e-3 over the first 1 ms (achieved 22.7 N = 1.6e-4, margin 12×), 1e-4 over
+1–10 ms (achieved 1.4 N = 1.0e-5, margin 10×), 1e-5 from 10 ms on (achieved 0.115 N = 8.3e-7,
+the start transient's tail, margin 12×; 0.04 N from 0.1 s). The track with contact's ``speed``
+moves the first step's wheels v·Δt on; without it the first step is 17 kN off and 1 N remains at
+0.1 s (tests/test_contact_prediction.py). The mean force over all wheelsets after 0.1 s within
+5e-9 of the static load of vtim run's mean (achieved 2.6e-10; margin 19×), and that mean within
+0.1 % of the static load (-0.075 %: the long-wave irregularity on this 90 m stretch, not the
+coupling, sets it).
 
 Each libcosim run takes ~10–20 s (10 000 steps, 1 s at 0.1 ms) in a child process that leaves
 with ``os._exit`` (pythonfmu FMUs can abort a normal interpreter exit).
@@ -29,6 +33,20 @@ pytest.importorskip("libcosimpy")
 DURATION = 1.0
 STEPS = 10_000  # 1 s at the default 0.1 ms
 FORCES = tuple(f"wheelset[{i}].force" for i in range(1, 5))
+# (from, to in s, max |F - F(vtim run)| / peak force) from the first step: the start transient of
+# the track with contact's wheel predictor, then its second-order error
+WINDOWS = ((0.0, 0.001, 2e-3), (0.001, 0.01, 1e-4), (0.01, 10.0, 1e-5))
+
+
+def window_errors(t: np.ndarray, F: np.ndarray, F_ref: np.ndarray) -> list[float]:
+    """max |F - F_ref| / peak |F_ref| over each of :data:`WINDOWS`."""
+    error = np.abs(F - F_ref).max(axis=1) / np.abs(F_ref).max()
+    return [float(error[(t >= lo) & (t < hi)].max()) for lo, hi, _ in WINDOWS]
+
+
+def assert_within_windows(errors: list[float]) -> None:
+    for (lo, hi, tolerance), error in zip(WINDOWS, errors):
+        assert error <= tolerance, (lo, hi, error)
 
 _CHILD = """
 import json, os, sys
@@ -88,14 +106,16 @@ def compare(result: dict, reference, static_load: float, label: str) -> None:
     assert np.all(np.isfinite(F)) and F.min() > 0.5 * static_load  # stable, always in contact
     after = t >= 0.1
     peak = np.abs(F_ref).max()
-    error = np.abs(F[after] - F_ref[after]).max()
+    errors = window_errors(t, F, F_ref)
     mean = F[after].mean()
-    print(f"\n{label}: max |F - F(vtim run)| after 0.1 s = {error:.1f} N = {100 * error / peak:.4f} % of the peak "
-          f"{peak:.0f} N; mean force / static load - 1 = {mean / static_load - 1:+.2e} "
+    print(f"\n{label}: max |F - F(vtim run)| / peak {peak:.0f} N: "
+          + ", ".join(f"{lo}-{min(hi, t[-1]):g} s {e:.2e}" for (lo, hi, _), e in zip(WINDOWS, errors))
+          + f" (after 0.1 s {np.abs(F[after] - F_ref[after]).max():.3g} N); "
+          f"mean force / static load - 1 = {mean / static_load - 1:+.2e} "
           f"(vtim run {F_ref[after].mean() / static_load - 1:+.2e}, difference "
           f"{(mean - F_ref[after].mean()) / static_load:+.1e}); {result['wall_time_s']:.1f} s for {len(t)} steps")
-    assert error <= 1.4e-4 * peak                                   # achieved 7e-6: margin 19×
-    assert abs(mean - F_ref[after].mean()) <= 9e-8 * static_load    # vtim run's mean: achieved 4.6e-9, margin 20×
+    assert_within_windows(errors)
+    assert abs(mean - F_ref[after].mean()) <= 5e-9 * static_load    # vtim run's mean: achieved 2.6e-10, margin 19×
     assert abs(mean / static_load - 1) <= 1e-3
 
 

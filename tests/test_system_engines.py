@@ -6,7 +6,11 @@ ignores SSP parameter bindings still runs the scenario, in the exported FMUs' ow
 descriptions as start values. Reference: ``vtim run`` of the same scenario (feedthrough).
 
 * libcosim with the SSP as exported, and with its parameter bindings removed (an engine that
-  ignores them): both within 0.01 % of the peak force of ``vtim run`` after the first 0.1 s.
+  ignores them), Ecos, fmucontainer and a track-first master: within the issue's 0.01 % of the
+  peak force of ``vtim run`` from 1 ms on, from the first step within test_libcosim's
+  :data:`WINDOWS` (achieved: 1.6e-4 at the first step, the start transient left with the track
+  with contact's ``speed`` set, margin 12×; 1.0e-5 over 1–10 ms, margin 10×; 6.0e-7 after, margin
+  17×). A vehicle-first master: 1.6e-10 from the first step, within 3e-9 (margin 19×).
 * the start values in the FMUs are the scenario's.
 
 libcosim runs in a child process that leaves with ``os._exit``.
@@ -24,7 +28,7 @@ import numpy as np
 import pytest
 
 from fmpy_master import run_master
-from test_libcosim import FORCES, libcosim, vtim
+from test_libcosim import FORCES, WINDOWS, assert_within_windows, libcosim, vtim, window_errors
 
 pytest.importorskip("libcosimpy")
 
@@ -39,7 +43,7 @@ parameters = { pad_stiffness = 4.0e7 }
 plots = false
 """
 STEPS = 2000  # 0.2 s at 0.1 ms
-TOLERANCE = 1e-4  # of the peak force: the issue's 0.01 %
+VEHICLE_FIRST_TOLERANCE = 3e-9  # of the peak force, from the first step (the contact Newton's tolerance)
 
 
 @pytest.fixture(scope="module")
@@ -68,12 +72,15 @@ def without_bindings(ssp: Path, target: Path) -> Path:
     return target
 
 
-def error_of(result: dict, reference) -> float:
+def errors_of(result: dict, reference, label: str) -> list[float]:
+    """max |F - F(vtim run)| / peak over each of :data:`WINDOWS`, printed."""
     t_ref, F_ref = reference
     F = np.column_stack([result[name] for name in FORCES])
     np.testing.assert_allclose(result["t"], t_ref, rtol=0, atol=1e-9)
-    after = t_ref >= 0.1
-    return float(np.abs(F[after] - F_ref[after]).max() / np.abs(F_ref).max())
+    errors = window_errors(t_ref, F, F_ref)
+    print(f"\n{label}: max |F - F(vtim run)| / peak force: "
+          + ", ".join(f"{lo}-{min(hi, t_ref[-1]):g} s {e:.2e}" for (lo, hi, _), e in zip(WINDOWS, errors)))
+    return errors
 
 
 def test_the_exported_fmus_start_from_the_scenario(exported):
@@ -97,10 +104,8 @@ def test_the_exported_fmus_start_from_the_scenario(exported):
 def test_libcosim_runs_the_exported_ssp_within_0_01_percent_of_vtim_run(exported, bindings, tmp_path):
     folder, reference = exported
     ssp = folder / "system.ssp" if bindings else without_bindings(folder / "system.ssp", tmp_path / "bare.ssp")
-    error = error_of(libcosim(ssp, STEPS), reference)
-    print(f"\nlibcosim ({'as exported' if bindings else 'bindings ignored'}): max |F - F(vtim run)| = "
-          f"{100 * error:.5f} % of the peak force")
-    assert error <= TOLERANCE
+    assert_within_windows(errors_of(libcosim(ssp, STEPS), reference,
+                                    f"libcosim ({'as exported' if bindings else 'bindings ignored'})"))
 
 
 # -- sequential (Gauss-Seidel) masters: the track with contact told the master's order ------------------
@@ -113,7 +118,7 @@ def osp(exported):
 
 
 @pytest.mark.parametrize("order", ["vehicle-first", "track-first"])
-def test_a_sequential_master_runs_within_0_05_percent_when_the_track_knows_the_order(exported, osp, order):
+def test_a_sequential_master_runs_like_vtim_run_when_the_track_knows_the_order(exported, osp, order):
     """vehicle-first: the vehicle's outputs are at the end of the step, for the forces the track
     output last, so the track solves the contact exactly (the implicit answer). track-first: the
     track outputs each force a step late, so that the vehicle commits its step with the force at
@@ -123,10 +128,11 @@ def test_a_sequential_master_runs_within_0_05_percent_when_the_track_knows_the_o
     if order == "track-first":  # its forces at t + Δt come out after the next step (the vehicle's are then right)
         result = {key: values[1:] if key != "t" else values[:-1] for key, values in result.items()}
         reference = tuple(values[:-1] for values in reference)
-    error = error_of(result, reference)
-    print(f"\nsequential master, {order}, master_order = {order}: max |F - F(vtim run)| = {100 * error:.5f} % "
-          "of the peak force")
-    assert error <= 5e-4
+    errors = errors_of(result, reference, f"sequential master, {order}, master_order = {order}")
+    if order == "vehicle-first":
+        assert max(errors) <= VEHICLE_FIRST_TOLERANCE
+    else:
+        assert_within_windows(errors)
 
 
 # -- Ecos (ecospy) and fmu-manipulation-toolbox's SSP import: no parameter set named ---------------------
@@ -173,9 +179,7 @@ def test_ecos_runs_the_exported_ssp_within_0_01_percent_with_no_parameter_set_na
     if probe.returncode != 0:
         pytest.skip(f"ecospy cannot be loaded here: {probe.stderr.strip().splitlines()[-1:]}")
     folder, reference = exported
-    error = error_of(child(_ECOS, str(folder / "system.ssp"), str(STEPS), env=env), reference)
-    print(f"\nEcos: max |F - F(vtim run)| = {100 * error:.5f} % of the peak force")
-    assert error <= TOLERANCE
+    assert_within_windows(errors_of(child(_ECOS, str(folder / "system.ssp"), str(STEPS), env=env), reference, "Ecos"))
 
 
 def test_fmu_containers_ssp_import_runs_within_0_01_percent(exported, tmp_path):
@@ -190,6 +194,5 @@ def test_fmu_containers_ssp_import_runs_within_0_01_percent(exported, tmp_path):
     built = subprocess.run(["fmucontainer", "-container", "system.ssp:1e-4", "-fmu-directory", str(tmp_path)],
                            capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert built.returncode == 0 and (tmp_path / "system.fmu").exists(), built.stdout[-2000:] + built.stderr[-2000:]
-    error = error_of(child(_CONTAINER, str(tmp_path / "system.fmu"), str(STEPS)), reference)
-    print(f"\nfmucontainer: max |F - F(vtim run)| = {100 * error:.5f} % of the peak force")
-    assert error <= TOLERANCE
+    assert_within_windows(errors_of(child(_CONTAINER, str(tmp_path / "system.fmu"), str(STEPS)), reference,
+                                    "fmucontainer"))
