@@ -503,8 +503,12 @@ def test_bad_choice_of_kind_is_one_line_and_exit_2(args, message, tmp_path):
 
 def test_exported_native_system_runs_in_ecos_without_python(tmp_path):
     """``ecos simulate`` (the command line of the ecospy wheel, a C++ program) runs the exported
-    native SSP with no Python preloaded: the force of wheelset 1 after the first 0.1 s within
-    0.01 % of the peak of ``vtim run --fmus native`` (achieved here 4.4e-6 of the peak)."""
+    native SSP with no Python preloaded, applying its parameter set ``scenario`` (the native FMUs'
+    own start values are their binaries' defaults: the track with contact's ``speed`` among them
+    is the scenario's only in the set). The force of wheelset 1 from the first step, of the peak
+    of ``vtim run --fmus native``: within 2e-3 over the first 1 ms (achieved 1.6e-4, margin 13×),
+    1e-4 (the issue's 0.01 %) over 1-10 ms (achieved 6.9e-6, margin 15×) and 1e-5 after (achieved
+    7.3e-7, margin 14×; 1.0e-7 after 0.1 s)."""
     spec = importlib.util.find_spec("ecospy")
     if spec is None:
         pytest.skip("ecospy not installed (pip install ecospy tbb)")
@@ -519,7 +523,7 @@ def test_exported_native_system_runs_in_ecos_without_python(tmp_path):
     done = _vtim("export", "ssp", "--native", "--dest", "sys.ssp", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     done = subprocess.run([str(ecos), "simulate", "--path", "sys.ssp", "--stepSize", "0.0001", "--stopTime",
-                           str(steps * DT), "--parameterSet", "track-start-values", "-l", "warn"],
+                           str(steps * DT), "--parameterSet", "scenario", "-l", "warn"],
                           capture_output=True, text=True, cwd=tmp_path, timeout=300,
                           env={"LD_LIBRARY_PATH": str(lib), "PATH": "/usr/bin:/bin"})
     assert done.returncode == 0, done.stdout + done.stderr
@@ -531,6 +535,6 @@ def test_exported_native_system_runs_in_ecos_without_python(tmp_path):
     assert done.returncode == 0, done.stderr
     run = _datasets(tmp_path / "run")
     t, force = run["t"], run["force"][:, 0]
-    late = t > 0.1
-    error = np.max(np.abs(np.interp(t[late], t_e, f_e) - force[late])) / np.max(np.abs(force))
-    assert error < 1e-4
+    error = np.abs(np.interp(t, t_e, f_e) - force) / np.max(np.abs(force))
+    for lo, hi, tolerance in ((0.0, 0.001, 2e-3), (0.001, 0.01, 1e-4), (0.01, 1.0, 1e-5)):
+        assert error[(t >= lo) & (t < hi)].max() <= tolerance, (lo, hi)
