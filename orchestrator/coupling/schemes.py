@@ -305,8 +305,10 @@ class ContactFmu(Scheme):
     track's inputs of the same name (:func:`~orchestrator.interface.contact_track_signals`); the
     track steps, solving the Hertz contact at the step's end with those wheels (docs/model.md,
     "Track FMU with contact"); its ``wheelset[i].force`` go to the vehicle. Measured against
-    feedthrough, this order is 5 times closer than a parallel master's and has no start
-    transient (docs/scenario.md, "Coupling schemes")."""
+    feedthrough, this order was 5 times closer than a parallel master's and has no start
+    transient (docs/scenario.md, "Coupling schemes"). The track gets the scenario's vehicle
+    speed as its ``speed`` all the same (:func:`~orchestrator.contact_track.contact_track_parameters`;
+    it matters only to a parallel or track-first master's first step)."""
 
     name = "contact-fmu"
     direct_feedthrough = True  # a vehicle that has the switch gives its outputs for the forces set last, as in export
