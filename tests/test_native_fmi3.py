@@ -215,6 +215,7 @@ def test_fmi3_car_on_track_with_contact_matches_fmi2_over_1000_steps(tmp_path):
     passed = ["wheelset.x", "wheelset.z", "wheelset.vz", "wheelset.static_load"]
     for car, track in ((car2, track2), (car3, track3)):
         car.set("speed", SPEED)
+        track.set("speed", SPEED)  # (the first step's wheels v·Δt on)
         car.start()
         for n in passed:
             track.set(n, car.get(n))
