@@ -4,6 +4,8 @@
 * doStep before exitInitializationMode and after terminate;
 * a zero, negative or NaN step size (fmi2Discard, the state unchanged: the step can be retried);
 * the track with contact: a ``static_load`` input that is NaN or negative.
+* the track with contact: a ``speed`` that is not finite; a state saved before its first step
+  repeats that step (pythonfmu and native).
 
 pythonfmu 0.7 reports every exception a slave raises as fmi2Fatal (it cannot return
 fmi2Error): the slave logs the reason with status error (3) first, and the tests look for
@@ -149,5 +151,44 @@ def test_track_with_contact_refuses_a_speed_that_is_not_finite(build, kind, spee
         with pytest.raises(FmuError):
             inst.exit_initialization()
         assert logged(inst, f"speed = {speed!r} m/s is not allowed: must be finite"), inst.log
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_track_with_contact_state_saved_before_the_first_step_repeats_it(build, kind):
+    """A state saved after the static start, before the first step, and restored after three
+    steps: the first step is made again from ``speed`` (x + speed·Δt, not from the positions of
+    the later steps), so the three steps repeat bit for bit."""
+    from orchestrator.fmus.native_build import ensure_built_native
+
+    speed = 97.2  # m/s
+    inst = FmuInstance(build("track-contact") if kind == "python" else ensure_built_native("track-contact"),
+                       next(_names))
+    try:
+        inst.initialize()
+        n = int(inst.get_value("n_contacts"))
+        x0 = 100.0 - 2.5 * np.arange(n)
+        inst.set(speed=speed, **{f"wheelset[{j + 1}].x": x0[j] for j in range(n)},
+                 **{f"wheelset[{j + 1}].static_load": 1.1e5 for j in range(n)})
+        inst.exit_initialization()
+        forces = inst.real_getter(wheelset_names("wheelset", n, "force"))
+        positions = inst.real_setter(wheelset_names("wheelset", n, "x"))
+
+        def three_steps():
+            out = []
+            for k in range(3):
+                positions(x0 + speed * k * DT)
+                assert inst.do_step(k * DT, DT)
+                out.append(np.array(forces()))
+            return np.array(out)
+
+        state = inst.get_state()
+        first = three_steps()
+        inst.set_state(state)
+        again = three_steps()
+        inst.free_state(state)
+        assert first.tobytes() == again.tobytes()
+        assert np.all(np.abs(first - 1.1e5) < 0.5e5)  # (carrying the loads: the comparison means something)
     finally:
         inst.free()
