@@ -4,15 +4,16 @@ fmpy): connected name to name with a vehicle FMU, car + track run with no master
 
 Variables: the track parameters of :class:`~fmu_track.vtim_track_slave.VtimTrack` (shared
 registration); the contact law's parameters, one per field of the master's ``Hertz``
-(``wheel_radius`` in m, and whatever else that law has); ``irregularity_file`` (a record r(x): ``.npz`` with arrays
-``x`` and ``r``, or two whitespace-separated columns x, r, all in m; relative paths are taken
-in the FMU's resources folder; empty: ``resources/irregularity.npz`` when the FMU carries one,
-else a perfect rail), ``irregularity_speed`` (m/s; fixed-point runs: the rail moves under a
-standing vehicle, r(x + v·t)), ``speed`` (m/s, the vehicle's speed along the track: the first
-step's prediction of the wheels' positions, see below); inputs ``wheelset[i].x``, ``.z``, ``.vz``, ``.static_load`` and,
-optional, ``.az`` and ``.compliance[k]`` for |i − k| ≤ ``compliance_reach`` (a build option, default
-3, as the track's outputs: an absent entry is zero, docs/model.md "Sparse compliance"); outputs
-``wheelset[i].force`` and ``contact[i].z``, ``.vz``, ``.az``, ``.irregularity``.
+(``wheel_radius`` in m, and whatever else that law has); ``irregularity_file`` (a record r(x):
+``.npz`` with arrays ``x`` and ``r``, or two whitespace-separated columns x, r, all in m; relative
+paths are taken in the FMU's resources folder; empty: ``resources/irregularity.npz`` when the FMU
+carries one, else a perfect rail), ``irregularity_speed`` (m/s; fixed-point runs: the rail moves
+under a standing vehicle, r(x + v·t)), ``speed`` (m/s, the vehicle's speed along the track: the
+first step's prediction of the wheels' positions, see below); inputs ``wheelset[i].x``, ``.z``,
+``.vz``, ``.static_load`` and, optional, ``.az`` and ``.compliance[k]`` for |i − k| ≤
+``compliance_reach`` (a build option, default 3, as the track's outputs: an absent entry is zero,
+docs/model.md "Sparse compliance"); outputs ``wheelset[i].force`` and ``contact[i].z``, ``.vz``,
+``.az``, ``.irregularity``.
 
 Static start (MODEL.md §5): in initialisation (or at the first step, if the master sets no
 inputs before) the track is solved statically under the ``static_load`` inputs and the Hertz
@@ -23,9 +24,9 @@ wheelset and carry nothing, so a track built with more contacts runs any shorter
 A step [t, t+Δt] (docs/model.md, "Track FMU with contact"): a parallel master hands over the
 vehicle's outputs at t, computed with the forces it had *before* the ones this FMU output last;
 with the vehicle's compliance C_w the FMU corrects them to those forces (Newmark: z, vz, az by
-C_w·ΔF times 1, 2/Δt, 4/Δt²). It predicts the wheel at t+Δt as z + vz·Δt + ½az·Δt² + C_w·(F − F_t),
-(the positions at t+Δt: x + (x − x_before), constant speed; at the first step, which has no
-x_before, x + ``speed``·Δt) steps its own track implicitly with the end-of-step forces F solved by Newton on
+C_w·ΔF times 1, 2/Δt, 4/Δt²). It predicts the wheel at t+Δt as z + vz·Δt + ½az·Δt² + C_w·(F − F_t)
+at x + (x − x_before) (constant speed; at the first step, which has no x_before, at
+x + ``speed``·Δt), steps its own track implicitly with the end-of-step forces F solved by Newton on
 F = Hertz(z_wheel(F) + offset − z_rail(F) − r), and outputs F for the vehicle's next step. Both
 compliances keep the entries |i − k| ≤ ``compliance_reach``; where 2·reach + 1 < n they are kept
 in band storage and the Newton is the band LU of contact_core.h, so the inputs and the Newton

@@ -29,7 +29,8 @@ folder, order, steps, dt = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys
 track_parameters = json.loads(sys.argv[5])
 
 OSP = "{http://opensimulationplatform.com/MSMI/OSPSystemStructure}"
-initial = {simulator.get("source"): [(value.get("variable"), value[0]) for value in simulator.iter(OSP + "InitialValue")]
+initial = {simulator.get("source"): [(value.get("variable"), value[0])
+                                     for value in simulator.iter(OSP + "InitialValue")]
            for simulator in ET.parse(os.path.join(folder, "OspSystemStructure.xml")).iter(OSP + "Simulator")}
 
 

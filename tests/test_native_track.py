@@ -259,8 +259,8 @@ def test_track_with_contact_equals_the_pythonfmu_slave(cars, steps, lib, tmp_pat
     record (as text), with the vehicle's compliance as input (reach 3, the default): one car (4
     contacts, every entry, the dense Newton; 1,200 steps) and 8 cars (32 contacts, the band and
     the band Newton; 500 steps). 350 km/h over window shifts, wheels moving at 20 Hz on an
-    irregular rail, the first step predicted from the vehicle's speed. Forces, rail z, vz, az and r within 1e-12 of their peaks (achieved: the
-    forces the same bits, the rail within 2e-16)."""
+    irregular rail, the first step predicted from the vehicle's speed. Forces, rail z, vz, az and r
+    within 1e-12 of their peaks (achieved: the forces the same bits, the rail within 2e-16)."""
     from fmu_track.vtim_track_contact_slave import VtimTrackContact
     from fmu_vehicle.model import Train
     from fmu_vehicle.parameters import TrainParams
