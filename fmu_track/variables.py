@@ -15,7 +15,6 @@ INTERFACE = {
     "compliance_reach": ("", "contact[j].compliance[k] (track) or wheelset[j].compliance[k] (track with contact) "
                              "exists for |j - k| <= compliance_reach; an absent entry is zero (build option "
                              "compliance_reach)"),
-    "master_order": ("", "how the master steps the two FMUs: parallel, vehicle-first or track-first"),
     "contact[i].x": ("m", "track position of contact i"),
     "contact[i].force": ("N", "contact force on the rails at contact i, per wheelset (two wheels), pressing down"),
     "contact[i].z": ("m", "rail displacement under contact i, positive downward, from the unloaded track"),
