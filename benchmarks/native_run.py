@@ -4,13 +4,16 @@ compiled feedthrough loop (orchestrator/coupling/fmi_loop.py) and with the Pytho
 wall time of the stepping, µs per step, the ratio to the pythonfmu run and to monolithic, and the
 largest force difference of each run from the pythonfmu one (relative to the peak force).
 
-    python benchmarks/native_run.py [--distance 10000] [--dt 1e-4] [--instructions 2000]
+    python benchmarks/native_run.py [--distance 10000] [--dt 1e-4] [--instructions 2000] [--baseline DIR]
 
 Each run is its own `vtim run` process (pythonfmu FMUs can abort a normal interpreter exit).
 The issue's target (issue 28): 10 km at dt = 0.1 ms through the native FMUs in under 30 s.
 ``--instructions N`` also counts the instructions per step under valgrind (cachegrind): the
 difference of a run of N and of 2 N steps, start-up cancelled. The count does not depend on the
-machine's load, so its ratios hold where the wall times are disturbed.
+machine's load, so its ratios hold where the wall times are disturbed. ``--baseline DIR`` also
+runs the pythonfmu FMUs and monolithic of the source tree in DIR (a worktree of the commit the
+issue measured, 4449f59: pythonfmu 48 µs/step, monolithic 24 µs/step), first, in the same run:
+how fast this machine is against the issue's, and what the 30 s target is here.
 """
 from __future__ import annotations
 
@@ -18,12 +21,15 @@ import argparse
 
 import numpy as np
 
+from pathlib import Path
+
 from _runs import forces, vtim_run, workdir
 
 KINDS = (("pythonfmu", {"fmus": "python", "coupling": "feedthrough"}, {}),
          ("native, Python loop", {"fmus": "native", "coupling": "feedthrough"}, {"VTIM_FMI_LOOP": "0"}),
          ("native, compiled loop", {"fmus": "native", "coupling": "feedthrough"}, {"VTIM_FMI_LOOP": "1"}),
          ("monolithic", {"coupling": "monolithic"}, {}))
+ISSUE_US_PER_STEP = {"pythonfmu": 48.0, "monolithic": 24.0}  # issue 28, measured at 4449f59 on its machine
 VALGRIND = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"]
 
 
@@ -48,11 +54,17 @@ def main() -> None:
     parser.add_argument("--dt", type=float, default=1e-4, help="s (default 1e-4)")
     parser.add_argument("--instructions", type=int, default=0, metavar="STEPS",
                         help="also count instructions per step under valgrind (minutes per kind)")
+    parser.add_argument("--baseline", type=Path, metavar="DIR",
+                        help="also run pythonfmu and monolithic of the source tree DIR (the issue's commit), first")
     args = parser.parse_args()
-    rows, force = [], {}
+    rows, force, old = [], {}, {}
     tmp = workdir()
     for label, run, env in KINDS:
         sections = {"run": {"distance_m": args.distance, "dt_s": args.dt, **run}, "output": {"plots": False}}
+        if args.baseline and label in ISSUE_US_PER_STEP:
+            keys = {k: v for k, v in sections["run"].items() if k != "fmus"}  # (before run.fmus: pythonfmu only)
+            summary, _ = vtim_run({**sections, "run": keys}, tmp, f"baseline-{label}", code=args.baseline)
+            old[label] = summary["wall_time_s"] / summary["steps"] * 1e6
         summary, folder = vtim_run(sections, tmp, label.replace(" ", "_").replace(",", ""), env=env)
         force[label] = forces(folder)
         rows.append((label, summary["steps"], summary["wall_time_s"]))
@@ -65,6 +77,16 @@ def main() -> None:
         error = float(np.max(np.abs(force[label] - force["pythonfmu"]))) / peak
         print(f"{label:<23}{steps:>9}{wall:>10.2f}{wall / steps * 1e6:>9.1f}{base / wall:>16.2f}{wall / mono:>11.2f}"
               f"{wall * 10000.0 / args.distance:>11.1f}{error:>28.2e}")
+    if old:
+        factor = {label: us / ISSUE_US_PER_STEP[label] for label, us in old.items()}
+        mean = float(np.sqrt(np.prod(list(factor.values()))))
+        compiled = next(wall / steps * 1e6 for label, steps, wall in rows if label == "native, compiled loop")
+        print(f"\nbaseline {args.baseline} here: " + ", ".join(
+            f"{label} {us:.1f} us/step (the issue measured {ISSUE_US_PER_STEP[label]:g}: x {factor[label]:.2f})"
+            for label, us in old.items()))
+        print(f"this machine is {mean:.2f} x slower than the issue's (geometric mean); the native compiled loop "
+              f"there: {compiled / mean:.1f} us/step, {compiled / mean * 1e-6 * 10000.0 / (args.dt * 350 / 3.6):.1f} s "
+              f"per 10 km; the 30 s target here: {30.0 * mean:.0f} s")
     if args.instructions:
         print(f"\ninstructions per step (valgrind, runs of {args.instructions} and {2 * args.instructions} steps)")
         counts = {label: instructions_per_step(run, env, args.instructions, args.dt, tmp, label)
