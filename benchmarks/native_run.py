@@ -4,21 +4,25 @@ compiled feedthrough loop (orchestrator/coupling/fmi_loop.py) and with the Pytho
 wall time of the stepping, µs per step, the ratio to the pythonfmu run and to monolithic, and the
 largest force difference of each run from the pythonfmu one (relative to the peak force).
 
-    python benchmarks/native_run.py [--distance 10000] [--dt 1e-4] [--instructions 2000]
+    python benchmarks/native_run.py [--distance 10000] [--dt 1e-4] [--instructions 2000] [--baseline COMMIT]
 
 Each run is its own `vtim run` process (pythonfmu FMUs can abort a normal interpreter exit).
 The issue's target (issue 28): 10 km at dt = 0.1 ms through the native FMUs in under 30 s.
 ``--instructions N`` also counts the instructions per step under valgrind (cachegrind): the
 difference of a run of N and of 2 N steps, start-up cancelled. The count does not depend on the
-machine's load, so its ratios hold where the wall times are disturbed.
+machine's load, so its ratios hold where the wall times are disturbed. ``--baseline COMMIT`` also
+runs the native FMUs of that commit in the compiled loop (a temporary `git worktree`,
+run_distance.py's baseline_tree) and says whether its forces equal this tree's bit for bit.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 import numpy as np
 
 from _runs import forces, vtim_run, workdir
+from run_distance import baseline_tree
 
 KINDS = (("pythonfmu", {"fmus": "python", "coupling": "feedthrough"}, {}),
          ("native, Python loop", {"fmus": "native", "coupling": "feedthrough"}, {"VTIM_FMI_LOOP": "0"}),
@@ -27,15 +31,14 @@ KINDS = (("pythonfmu", {"fmus": "python", "coupling": "feedthrough"}, {}),
 VALGRIND = ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null"]
 
 
-def instructions_per_step(run: dict, env: dict, steps: int, dt: float, tmp, label: str) -> float:
-    """Instructions per step of `vtim run` (valgrind): runs of ``steps`` and 2 ``steps`` steps,
-    the difference over ``steps``."""
+def instructions_per_step(run: dict, env: dict, steps: int, dt: float, tmp, label: str, code=None) -> float:
+    """Instructions per step of `vtim run` (valgrind) in the tree ``code`` (None: this one): runs
+    of ``steps`` and 2 ``steps`` steps, the difference over ``steps``."""
     counts = []
     for k, count in enumerate((steps, 2 * steps)):
         log = tmp / f"{label}-{k}.valgrind"
         sections = {"run": {"distance_m": count * dt * 350 / 3.6, "dt_s": dt, **run}, "output": {"plots": False}}
-        vtim_run(sections, tmp, f"{label}-{k}".replace(" ", "_").replace(",", ""),
-                 env={**env, "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"},
+        vtim_run(sections, tmp, _name(label, k), code, env={**env, "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"},
                  prefix=[*VALGRIND, f"--log-file={log}"])
         line = next(line for line in log.read_text().splitlines() if "I   refs" in line or "I refs" in line)
         counts.append(int(line.split(":")[-1].replace(",", "")))
@@ -48,12 +51,26 @@ def main() -> None:
     parser.add_argument("--dt", type=float, default=1e-4, help="s (default 1e-4)")
     parser.add_argument("--instructions", type=int, default=0, metavar="STEPS",
                         help="also count instructions per step under valgrind (minutes per kind)")
+    parser.add_argument("--baseline", help="also run the native FMUs of this git commit in the compiled loop")
     args = parser.parse_args()
+    with baseline_tree(args.baseline) if args.baseline else contextlib.nullcontext((None, None)) as (tree, env):
+        kinds = [(label, run, extra, None) for label, run, extra in KINDS]
+        if tree is not None:
+            kinds.insert(3, (f"native@{args.baseline}", KINDS[2][1], {**KINDS[2][2], **env}, tree))
+        report(args, kinds)
+
+
+def _name(label: str, k: int | None = None) -> str:
+    return label.replace(" ", "_").replace(",", "").replace("@", "-") + ("" if k is None else f"-{k}")
+
+
+def report(args, kinds: list) -> None:
+    """Run and print each kind: (label, run section, environment, source tree or None)."""
     rows, force = [], {}
     tmp = workdir()
-    for label, run, env in KINDS:
+    for label, run, env, code in kinds:
         sections = {"run": {"distance_m": args.distance, "dt_s": args.dt, **run}, "output": {"plots": False}}
-        summary, folder = vtim_run(sections, tmp, label.replace(" ", "_").replace(",", ""), env=env)
+        summary, folder = vtim_run(sections, tmp, _name(label), code, env)
         force[label] = forces(folder)
         rows.append((label, summary["steps"], summary["wall_time_s"]))
     base, mono = rows[0][2], rows[-1][2]
@@ -65,10 +82,13 @@ def main() -> None:
         error = float(np.max(np.abs(force[label] - force["pythonfmu"]))) / peak
         print(f"{label:<23}{steps:>9}{wall:>10.2f}{wall / steps * 1e6:>9.1f}{base / wall:>16.2f}{wall / mono:>11.2f}"
               f"{wall * 10000.0 / args.distance:>11.1f}{error:>28.2e}")
+    for label in [label for label, *_ in kinds if "@" in label]:
+        same = np.array_equal(force[label], force["native, compiled loop"])
+        print(f"forces of {label} and of this tree's native compiled loop: {'bit-identical' if same else 'DIFFER'}")
     if args.instructions:
         print(f"\ninstructions per step (valgrind, runs of {args.instructions} and {2 * args.instructions} steps)")
-        counts = {label: instructions_per_step(run, env, args.instructions, args.dt, tmp, label)
-                  for label, run, env in KINDS}
+        counts = {label: instructions_per_step(run, env, args.instructions, args.dt, tmp, label, code)
+                  for label, run, env, code in kinds}
         for label, count in counts.items():
             print(f"{label:<23}{count:>12,.0f}  pythonfmu/this {counts['pythonfmu'] / count:5.2f}  "
                   f"this/mono {count / counts['monolithic']:5.2f}", flush=True)

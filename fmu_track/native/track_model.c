@@ -478,10 +478,15 @@ int track_model_pending(const track_model_t *t) { return (int)t->pending; }
 
 void track_model_response(const track_model_t *t, const double *F, double *out)
 {
+    track_model_response_rows(t, F, 5, out);
+}
+
+void track_model_response_rows(const track_model_t *t, const double *F, int rows, double *out)
+{
     const index_t m = t->m;
     if (t->pending) {
-        track_response_c(&t->core, F, !t->p.rigid_slab, out);
-        if (t->p.rigid_slab)
+        track_response_c(&t->core, F, rows == 5 && !t->p.rigid_slab, out);
+        if (rows == 5 && t->p.rigid_slab)
             memset(out + 3 * m, 0, 2 * m * sizeof(double));
         return;
     }
@@ -492,7 +497,7 @@ void track_model_response(const track_model_t *t, const double *F, double *out)
         double N[4];
         hermite_numpy((t->x[j] - t->x0) * t->core.per_element - (double)t->element[j], t->shape, N);
         const index_t offsets[5][2] = {{4, 0}, {4, n}, {4, 2 * n}, {8, 0}, {12, 0}}; /* (DOF columns, block of Y) */
-        for (int r = 0; r < 5; ++r) {
+        for (int r = 0; r < rows; ++r) {
             const index_t *dofs = row + offsets[r][0];
             const double *y = t->Y + offsets[r][1];
             const double value = (N[0] * y[dofs[0]] + N[2] * y[dofs[2]]) + (N[1] * y[dofs[1]] + N[3] * y[dofs[3]]);

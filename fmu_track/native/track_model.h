@@ -78,6 +78,9 @@ int track_model_pending(const track_model_t *t);
 /* Rail z, vz, az, slab z, CSL z (5 m, rows of m; a rigid slab's last two rows are zero) at the
  * contacts: at the end of the pending step for forces F, else of the committed state (F unused). */
 void track_model_response(const track_model_t *t, const double *F, double *out);
+/* Its first `rows` only (3: the rail's z, vz, az; 5: all), the same bits: the slab and CSL rows of
+ * a pending step cost O(m^2) gain entries, the rail rows O(m reach). */
+void track_model_response_rows(const track_model_t *t, const double *F, int rows, double *out);
 /* dz_j/dF_k (m/N), m x m row-major, of the pending step (zeros if none) */
 const double *track_model_compliance(const track_model_t *t);
 

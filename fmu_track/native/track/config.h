@@ -18,6 +18,7 @@
 #define N_OUT (NC * NC + N_RESPONSES * NC) /* the compliance, then the responses by quantity */
 #define MAX_VARIABLES (64 + 2 * NC + N_OUT)
 #define MODEL_HAS_HEAP
+#define MODEL_HAS_BLOCKS /* the outputs in three blocks, computed at a read of one (model.c) */
 
 typedef struct {
     int n_contacts, compliance_reach;

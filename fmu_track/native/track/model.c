@@ -10,6 +10,22 @@
 #include "../track_model.c"
 #include "../track_fmu.h"
 
+/* The output blocks (model.h MODEL_HAS_BLOCKS): the master reads the rail z and the compliance
+ * band at each step; the slab and CSL rows cost O(NC^2) gain entries (track_model_response_rows). */
+enum { BLOCK_RAIL = 1, BLOCK_LAYERS = 2, BLOCK_COMPLIANCE = 4 };
+
+/* contact[j].compliance[k] exists for k in [band_first(j), band_last(j)] (the twin's band) */
+static int band_first(int j) { return j - REACH > 0 ? j - REACH : 0; }
+static int band_last(int j) { return j + REACH < NC - 1 ? j + REACH : NC - 1; }
+
+/* model_add_variable, calculated in `blocks` */
+static void add(Variable *t, int *n, const char *name, VariableType type, Causality causality, size_t offset,
+                unsigned blocks)
+{
+    model_add_variable(t, n, name, type, causality, offset);
+    t[*n - 1].blocks = blocks;
+}
+
 int model_variables(Variable *t)
 {
     static const char *const RESPONSES[N_RESPONSES] = {"z", "vz", "az", "slab_z", "csl_z"};
@@ -17,24 +33,26 @@ int model_variables(Variable *t)
     int n = 0;
     char name[48];
     add_track_parameters(t, &n, offsetof(ModelData, n_contacts), offsetof(ModelData, p));
-    model_add_variable(t, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough));
+    for (int k = 0; k < n; ++k)
+        t[k].blocks = 0; /* parameters: nothing to calculate */
+    add(t, &n, "direct_feedthrough", TYPE_BOOLEAN, CAUSALITY_PARAMETER, offsetof(ModelData, feedthrough), 0);
     for (int j = 0; j < NC; ++j) {
         snprintf(name, sizeof name, "contact[%d].x", j + 1);
-        model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, x) + j * D);
+        add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, x) + j * D, 0);
         snprintf(name, sizeof name, "contact[%d].force", j + 1);
-        model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + j * D);
+        add(t, &n, name, TYPE_REAL, CAUSALITY_INPUT, offsetof(ModelData, force) + j * D, 0);
         for (int i = 0; i < N_RESPONSES; ++i) {
             snprintf(name, sizeof name, "contact[%d].%s", j + 1, RESPONSES[i]);
-            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (NC * NC + i * NC + j) * D);
+            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (NC * NC + i * NC + j) * D,
+                i < 3 ? BLOCK_RAIL : BLOCK_LAYERS);
         }
-        for (int k = j - REACH > 0 ? j - REACH : 0; k < NC && k <= j + REACH; ++k) { /* the band (twin's) */
+        for (int k = band_first(j); k <= band_last(j); ++k) {
             snprintf(name, sizeof name, "contact[%d].compliance[%d]", j + 1, k + 1);
-            model_add_variable(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D);
+            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D, BLOCK_COMPLIANCE);
         }
     }
-    model_add_variable(t, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER,
-                       offsetof(ModelData, compliance_reach));
-    model_add_variable(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start));
+    add(t, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, compliance_reach), 0);
+    add(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start), BLOCK_RAIL);
     return n;
 }
 
@@ -74,14 +92,24 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
     return 0;
 }
 
-void model_calculate(ModelData *m)
+/* The outputs of `blocks` (and window_start): the rail rows, with the slab and CSL rows for
+ * BLOCK_LAYERS; the compliance band only (the entries that are variables). */
+void model_calculate_blocks(ModelData *m, unsigned blocks)
 {
     if (!m->model)
         return; /* before initialisation: the start values */
-    track_model_response(m->model, m->force, m->out + NC * NC);
-    memcpy(m->out, track_model_compliance(m->model), sizeof(double) * NC * NC);
+    if (blocks & (BLOCK_RAIL | BLOCK_LAYERS))
+        track_model_response_rows(m->model, m->force, blocks & BLOCK_LAYERS ? N_RESPONSES : 3, m->out + NC * NC);
+    if (blocks & BLOCK_COMPLIANCE) {
+        const double *compliance = track_model_compliance(m->model);
+        for (int j = 0; j < NC; ++j)
+            for (int k = band_first(j); k <= band_last(j); ++k)
+                m->out[j * NC + k] = compliance[j * NC + k];
+    }
     m->window_start = track_model_x0(m->model);
 }
+
+void model_calculate(ModelData *m) { model_calculate_blocks(m, MODEL_ALL_BLOCKS); }
 
 /* The inputs that are not finite, by FMI name (vtim_track_slave.py _not_finite); 0 if none. */
 static int not_finite(const ModelData *m, char *message, size_t size)

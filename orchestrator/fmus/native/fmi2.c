@@ -136,6 +136,7 @@ static Instance *access(fmi2Component component, const char *function, const fmi
     Instance *c = CHECKED(component, function, setting ? SETTABLE_IN : READABLE | STATE_INSTANTIATED);
     if (!c || (n && (!vr || !value)))
         return NULL;
+    unsigned blocks = 0;
     for (size_t i = 0; i < n; ++i) {
         if (!core_known(&c->core, function, vr[i], c->n_variables))
             return NULL;
@@ -143,8 +144,9 @@ static Instance *access(fmi2Component component, const char *function, const fmi
         if (!core_typed(&c->core, function, vr[i], v->name, v->type, type, type_name)
             || (setting && !core_settable(&c->core, function, v->name, v->causality)))
             return NULL;
+        blocks |= v->blocks;
     }
-    core_accessed(&c->core, setting);
+    core_accessed(&c->core, setting, blocks);
     return c;
 }
 

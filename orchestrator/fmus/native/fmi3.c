@@ -36,6 +36,7 @@ typedef struct {
     int dims[2];
     int origin[2];      /* the first index of each dimension in the scalar names */
     int first;          /* its elements are scalars element[first .. first + count) */
+    unsigned blocks;    /* the output blocks of its elements (model.h) */
 } Array;
 
 typedef struct {
@@ -114,6 +115,7 @@ static int group(Table *t, int from, const char *base, int n_index, int used[], 
         if (t->element[a.first + at] != -1)
             return 0; /* the same element twice */
         t->element[a.first + at] = s;
+        a.blocks |= t->scalars[s].blocks;
     }
     for (int k = 0; k < members; ++k)
         used[t->element[a.first + k]] = 1;
@@ -135,7 +137,8 @@ static void fmi3_variables(Table *t)
         int n_index = split_name(t->scalars[s].name, base, index);
         if (n_index > 0 && group(t, s, base, n_index, used, &next))
             continue;
-        Array a = {.type = t->scalars[s].type, .causality = t->scalars[s].causality, .first = next};
+        Array a = {.type = t->scalars[s].type, .causality = t->scalars[s].causality, .first = next,
+                   .blocks = t->scalars[s].blocks};
         snprintf(a.name, sizeof a.name, "%s", t->scalars[s].name);
         t->element[next++] = s;
         used[s] = 1;
@@ -282,6 +285,7 @@ static Instance *access(fmi3Instance instance, const char *function, const fmi3V
     if (!c || (n && (!vr || !values)))
         return NULL;
     size_t total = 0;
+    unsigned blocks = 0;
     for (size_t i = 0; i < n; ++i) {
         if (!core_known(&c->core, function, vr[i], c->table.n_arrays))
             return NULL;
@@ -290,12 +294,13 @@ static Instance *access(fmi3Instance instance, const char *function, const fmi3V
             || (setting && !core_settable(&c->core, function, a->name, a->causality)))
             return NULL;
         total += (size_t)count_of(a);
+        blocks |= a->blocks;
     }
     if (total != n_values) {
         ERROR(c, "%s: %zu values given; these %zu variables hold %zu", function, n_values, n, total);
         return NULL;
     }
-    core_accessed(&c->core, setting);
+    core_accessed(&c->core, setting, blocks);
     return c;
 }
 

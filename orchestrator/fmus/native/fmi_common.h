@@ -97,7 +97,7 @@ static int core_start(Core *c, const char *function, const char *name, const cha
     snprintf(c->resources, where, "%s%s", prefix, resources);
     model_defaults(&c->now.data);
     c->now.phase = STATE_INSTANTIATED;
-    c->now.stale = 1;
+    c->now.stale = MODEL_ALL_BLOCKS;
     return 0;
 }
 
@@ -135,7 +135,7 @@ static int core_exit_initialization(void *instance, const char *function)
         CORE_ERROR(c, "invalid parameter: %s", message);
         return STATUS_ERROR;
     }
-    c->now.stale = 1;
+    c->now.stale = MODEL_ALL_BLOCKS;
     c->now.phase = STATE_STEPPING;
     return STATUS_OK;
 }
@@ -163,7 +163,7 @@ static int core_do_step(Core *c, double t, double h)
         CORE_ERROR(c, "doStep at t = %.17g s refused: %s", t, message);
         return STATUS_DISCARD;
     }
-    c->now.stale = 1;
+    c->now.stale = MODEL_ALL_BLOCKS;
     return STATUS_OK;
 }
 
@@ -201,15 +201,15 @@ static int core_settable(const Core *c, const char *function, const char *name, 
     return why == NULL;
 }
 
-/* After the checks of a get (setting 0) or a set (1): a set makes the outputs stale; a get first
- * calculates them if they are (direct feedthrough). */
-static void core_accessed(Core *c, int setting)
+/* After the checks of a get (setting 0) or a set (1): a set makes all outputs stale; a get of
+ * variables in `blocks` first calculates those of them that are (direct feedthrough). */
+static void core_accessed(Core *c, int setting, unsigned blocks)
 {
     if (setting)
-        c->now.stale = 1;
-    else if (c->now.stale && c->now.phase != STATE_INSTANTIATED) {
-        model_calculate(&c->now.data);
-        c->now.stale = 0;
+        c->now.stale = MODEL_ALL_BLOCKS;
+    else if ((c->now.stale & blocks) && c->now.phase != STATE_INSTANTIATED) {
+        model_calculate_blocks(&c->now.data, c->now.stale & blocks);
+        c->now.stale &= ~blocks;
     }
 }
 

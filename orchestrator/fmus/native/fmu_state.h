@@ -21,7 +21,7 @@ static const char *phase_name(Phase p)
 
 typedef struct {
     Phase phase;
-    int stale;       /* an input changed since the outputs were calculated */
+    unsigned stale;  /* the output blocks not calculated since an input changed (model.h) */
     ModelData data;
 } Snapshot;         /* the instance's own part of an FMU state */
 
@@ -43,6 +43,9 @@ static int model_set_state(ModelData *m, const ModelData *saved, const double *s
     return 0;
 }
 #endif
+#ifndef MODEL_HAS_BLOCKS /* one block: every output */
+static void model_calculate_blocks(ModelData *m, unsigned blocks) { (void)blocks; model_calculate(m); }
+#endif
 
 /* The instance as after instantiation: defaults, nothing on the heap (fmi2Reset, fmi3Reset). */
 static void snapshot_reset(Snapshot *now)
@@ -51,7 +54,7 @@ static void snapshot_reset(Snapshot *now)
     memset(now, 0, sizeof *now);
     model_defaults(&now->data);
     now->phase = STATE_INSTANTIATED;
-    now->stale = 1;
+    now->stale = MODEL_ALL_BLOCKS;
 }
 
 /* A new State of `now` from `allocate` (calloc's signature), or NULL. */

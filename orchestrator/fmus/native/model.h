@@ -30,7 +30,10 @@ typedef struct {
     VariableType type;
     Causality causality;
     size_t offset;        /* of its double (Real), int (Integer, Boolean) or char[STRING_SIZE] in ModelData */
+    unsigned blocks;      /* the output blocks a read of it calculates first (bits of model_calculate_blocks) */
 } Variable;
+
+#define MODEL_ALL_BLOCKS (~0u)
 
 /* Append a variable to `table` at *n (for model_variables). */
 static inline void model_add_variable(Variable *table, int *n, const char *name, VariableType type, Causality causality,
@@ -44,6 +47,7 @@ static inline void model_add_variable(Variable *table, int *n, const char *name,
     v->type = type;
     v->causality = causality;
     v->offset = offset;
+    v->blocks = MODEL_ALL_BLOCKS; /* a read calculates every output, unless the model says less */
 }
 
 /* Fill `table` (room for MAX_VARIABLES) with the variables in value-reference order (value
@@ -61,6 +65,15 @@ int model_initialize(ModelData *m, const char *resources, char *message, size_t 
 /* The outputs for the inputs as they are now (called by the FMI layer before outputs are read
  * after an input changed: direct feedthrough). */
 void model_calculate(ModelData *m);
+
+/* A model whose outputs cost much more than a read needs (the track: its slab and CSL at every
+ * contact, while the master reads the rail z and the compliance) groups them into blocks, each a
+ * bit of a variable's `blocks`, and defines MODEL_HAS_BLOCKS in config.h with this: calculate (at
+ * least) the outputs of `blocks`, each as model_calculate does, bit for bit. The FMI layer calls
+ * it at a read with the stale blocks of the variables read; its default calls model_calculate. */
+#ifdef MODEL_HAS_BLOCKS
+void model_calculate_blocks(ModelData *m, unsigned blocks);
+#endif
 
 /* One communication step [t, t + h]. 0 on success, else (nothing changed) a message. */
 int model_do_step(ModelData *m, double t, double h, char *message, size_t size);
