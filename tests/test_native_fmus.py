@@ -450,6 +450,50 @@ def test_native_track_state_round_trips_bit_for_bit(native):
     assert first.tobytes() == again.tobytes()
 
 
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_native_track_reads_of_some_outputs_equal_reads_of_all(fmi):
+    """The native track calculates its outputs in blocks (rail z, vz, az and window_start; slab
+    and CSL z; the compliance band), each at the first read of one of them after a step or a set.
+    One instance reads everything after every change; its twin reads a different part each step,
+    between two sets of the forces: every value it reads is the same bits as the first's."""
+    m = 8
+    fmu, fmu2 = (native_build.ensure_built_native("track", v, n_contacts=m, compliance_reach=2) for v in (fmi, 2))
+    with zipfile.ZipFile(fmu2) as z:  # (the scalars' names, as FmuInstance addresses FMI 3.0 arrays too)
+        names = [v.get("name") for v in ET.fromstring(z.read("modelDescription.xml")).iter("ScalarVariable")]
+    outputs = [name for name in names if name.startswith("contact[") and not name.endswith((".x", ".force"))]
+    outputs.append("window_start")
+    parts = [[n for n in outputs if n.endswith((".z", ".vz", ".az"))], [n for n in outputs if n.endswith("slab_z")],
+             [n for n in outputs if "compliance" in n], [n for n in outputs if n.endswith("csl_z")] + ["window_start"]]
+    assert sum(map(len, parts)) == len(outputs) and len(parts[2]) == m * 5 - 6  # (the band of reach 2)
+    x0 = -2.5 * np.arange(m)
+    xs, fs = [f"contact[{j}].x" for j in range(1, m + 1)], [f"contact[{j}].force" for j in range(1, m + 1)]
+    with FmuInstance(fmu, "all") as full, FmuInstance(fmu, "parts") as part:
+        for inst in (full, part):
+            inst.initialize(**dict(zip(xs, x0.tolist())), **dict.fromkeys(fs, 1.1e5))
+            inst.exit_initialization()
+        write = {inst: inst.real_setter(xs + fs) for inst in (full, part)}
+        force = {inst: inst.real_setter(fs) for inst in (full, part)}
+        read_all = {inst: inst.real_getter(outputs) for inst in (full, part)}
+        read_part = [part.real_getter(p) for p in parts]
+        index = [[outputs.index(n) for n in p] for p in parts]
+        start = full.get_value("window_start")
+        for k in range(80):  # 7.8 m: past a shift of the 6.5 m cycle's window
+            inputs = np.concatenate([x0 + 97.2 * (k + 1) * 1e-3, 1.1e5 * (1 + 0.1 * np.sin(0.3 * k + np.arange(m)))])
+            for inst in (full, part):
+                assert inst.do_step(k * 1e-3, 1e-3)
+                write[inst](inputs)
+            reference = read_all[full]()
+            for q in (k % 4, (k + 1) % 4):  # two parts, then new forces, then everything
+                assert read_part[q]().tobytes() == reference[index[q]].tobytes(), (k, q)
+            new = inputs[m:] * (1 + 0.05 * np.cos(k + np.arange(m)))
+            for inst in (full, part):
+                force[inst](new)
+            assert read_part[k % 4]().tobytes() == read_all[full]()[index[k % 4]].tobytes(), k
+            assert read_all[part]().tobytes() == read_all[full]().tobytes(), k
+            assert np.ptp(reference[index[1]]) > 0 and np.any(reference[index[2]] != 0)  # (a loaded, moving track)
+        assert full.get_value("window_start") > start
+
+
 _LIBCOSIM = """
 import os, sys, json
 import numpy as np
