@@ -494,6 +494,35 @@ def test_native_track_reads_of_some_outputs_equal_reads_of_all(fmi):
         assert full.get_value("window_start") > start
 
 
+_BIG_TRAIN = """
+import os, sys
+from orchestrator.fmus.instance import FmuInstance
+from orchestrator.fmus.native_build import ensure_built_native
+for fmi in (2, 3):
+    with FmuInstance(ensure_built_native("train", fmi, n_cars=16, compliance_reach=3), "train") as inst:
+        inst.initialize()
+        inst.exit_initialization()
+        assert inst.do_step(0.0, 1e-4)
+        print(fmi, inst.get_value("wheelset[64].z"))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def test_native_train_of_16_cars_instantiates_on_an_8_mb_stack():
+    """A 16-car train's instance holds megabytes (its step operators in ModelData): fmi2Instantiate
+    and fmi3InstantiateCoSimulation make it on the heap only. (A copy of it on the stack overflowed
+    the 8 MB default stack: SIGSEGV.)"""
+    import resource
+
+    def stack_8_mb():
+        resource.setrlimit(resource.RLIMIT_STACK, (8 << 20, resource.getrlimit(resource.RLIMIT_STACK)[1]))
+
+    done = subprocess.run([sys.executable, "-c", _BIG_TRAIN], capture_output=True, text=True, preexec_fn=stack_8_mb)
+    assert done.returncode == 0, (done.returncode, done.stderr[-800:])
+    assert [line.split()[0] for line in done.stdout.split("\n") if line] == ["2", "3"]
+
+
 _LIBCOSIM = """
 import os, sys, json
 import numpy as np

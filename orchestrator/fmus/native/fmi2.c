@@ -66,25 +66,26 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory)
         return NULL; /* (no way to report it: FMI 2.0 requires both) */
-    Instance tmp = {.core = {.name = (char *)(name ? name : "?"), .logging = loggingOn, .emit = emit,
-                             .allocate = functions->allocateMemory, .release = functions->freeMemory},
-                    .cb = *functions};
-    if (!core_name_given(&tmp.core, "fmi2Instantiate", name))
-        return NULL;
-    if (type != fmi2CoSimulation) {
-        CORE_ERROR(&tmp, "fmi2Instantiate: %s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
-        return NULL;
-    }
-    if (!core_token_matches(&tmp.core, "fmi2Instantiate", "GUID", guid))
-        return NULL;
-    Instance *c = functions->allocateMemory(1, sizeof(Instance));
+    Instance *c = functions->allocateMemory(1, sizeof(Instance)); /* (never on the stack: a train's is megabytes) */
     if (!c) {
-        CORE_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, name ? name : "?", fmi2Error, "logStatusError",
+                              "fmi2Instantiate: out of memory");
         return NULL;
     }
-    c->core = tmp.core;
+    c->core.name = (char *)(name ? name : "?");
+    c->core.logging = loggingOn;
+    c->core.emit = emit;
+    c->core.allocate = functions->allocateMemory;
+    c->core.release = functions->freeMemory;
     c->cb = *functions;
-    if (core_start(&c->core, "fmi2Instantiate", name, "", resources) != 0) {
+    int refused = !core_name_given(&c->core, "fmi2Instantiate", name);
+    if (!refused && type != fmi2CoSimulation) {
+        CORE_ERROR(c, "fmi2Instantiate: %s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
+        refused = 1;
+    }
+    if (refused || !core_token_matches(&c->core, "fmi2Instantiate", "GUID", guid)
+        || core_start(&c->core, "fmi2Instantiate", name, "", resources) != 0) {
         functions->freeMemory(c);
         return NULL;
     }

@@ -170,9 +170,12 @@ static void release(void *p) { free(p); }
 
 #define ERROR CORE_ERROR
 #define CHECKED(instance, function, allowed) ((Instance *)core_checked((instance), (function), (allowed)))
-#define LOGGER_ONLY(environment, logger, loggingOn) \
-    {.core = {.emit = emit, .logging = (loggingOn), .allocate = calloc, .release = release}, \
-     .environment = (environment), .logger = (logger)}
+/* An error where there is no instance (an Instance can be megabytes: it is never made on the stack). */
+static void refuse(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logger, const char *message)
+{
+    if (logger)
+        logger(environment, fmi3Error, "logStatusError", message);
+}
 
 /* What comes before a resource path to make it a URI (file:///a/b/): fmi2.c's models take a
  * file: URI for their resources. */
@@ -202,22 +205,24 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          fmi3LogMessageCallback logger, fmi3IntermediateUpdateCallback update)
 {
     (void)visible; (void)earlyReturnAllowed; (void)required; (void)n_required; (void)update;
-    Instance tmp = LOGGER_ONLY(environment, logger, loggingOn);
-    if (!core_name_given(&tmp.core, "fmi3InstantiateCoSimulation", name))
-        return NULL;
-    if (eventModeUsed) {
-        ERROR(&tmp, "fmi3InstantiateCoSimulation: %s has no event mode (hasEventMode = false)", MODEL_IDENTIFIER);
-        return NULL;
-    }
-    if (!core_token_matches(&tmp.core, "fmi3InstantiateCoSimulation", "instantiation token", token))
-        return NULL;
     Instance *c = calloc(1, sizeof(Instance));
     if (!c) {
-        ERROR(&tmp, "fmi3InstantiateCoSimulation: out of memory");
+        refuse(environment, logger, "fmi3InstantiateCoSimulation: out of memory");
         return NULL;
     }
-    *c = tmp;
-    if (core_start(&c->core, "fmi3InstantiateCoSimulation", name, resource_prefix(resources), resources) != 0) {
+    c->core.emit = emit;
+    c->core.logging = loggingOn;
+    c->core.allocate = calloc;
+    c->core.release = release;
+    c->environment = environment;
+    c->logger = logger;
+    int refused = !core_name_given(&c->core, "fmi3InstantiateCoSimulation", name);
+    if (!refused && eventModeUsed) {
+        ERROR(c, "fmi3InstantiateCoSimulation: %s has no event mode (hasEventMode = false)", MODEL_IDENTIFIER);
+        refused = 1;
+    }
+    if (refused || !core_token_matches(&c->core, "fmi3InstantiateCoSimulation", "instantiation token", token)
+        || core_start(&c->core, "fmi3InstantiateCoSimulation", name, resource_prefix(resources), resources) != 0) {
         free(c);
         return NULL;
     }
@@ -230,8 +235,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
                                           fmi3InstanceEnvironment environment, fmi3LogMessageCallback logger)
 {
     (void)name; (void)token; (void)resources; (void)visible;
-    Instance tmp = LOGGER_ONLY(environment, logger, loggingOn);
-    ERROR(&tmp, "%s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
+    (void)loggingOn;
+    refuse(environment, logger, MODEL_IDENTIFIER " is a co-simulation FMU; model exchange is not supported");
     return NULL;
 }
 
@@ -242,8 +247,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token
                                                fmi3LockPreemptionCallback lock, fmi3UnlockPreemptionCallback unlock)
 {
     (void)name; (void)token; (void)resources; (void)visible; (void)clockUpdate; (void)lock; (void)unlock;
-    Instance tmp = LOGGER_ONLY(environment, logger, loggingOn);
-    ERROR(&tmp, "%s is a co-simulation FMU; scheduled execution is not supported", MODEL_IDENTIFIER);
+    (void)loggingOn;
+    refuse(environment, logger, MODEL_IDENTIFIER " is a co-simulation FMU; scheduled execution is not supported");
     return NULL;
 }
 

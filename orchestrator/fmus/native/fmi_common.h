@@ -86,11 +86,10 @@ static int core_start(Core *c, const char *function, const char *name, const cha
     c->name = c->allocate(strlen(name) + 1, 1);
     c->resources = c->allocate(where, 1);
     if (!c->name || !c->resources) {
-        Core tmp = *c;
-        tmp.name = (char *)name;
-        CORE_ERROR(&tmp, "%s: out of memory", function);
         if (c->name) c->release(c->name);
         if (c->resources) c->release(c->resources);
+        c->name = (char *)name; /* (for the message; not a copy of c: its ModelData can be megabytes) */
+        CORE_ERROR(c, "%s: out of memory", function);
         return -1;
     }
     strcpy(c->name, name);
