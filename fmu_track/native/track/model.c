@@ -48,10 +48,12 @@ int model_variables(Variable *t)
         }
         for (int k = band_first(j); k <= band_last(j); ++k) {
             snprintf(name, sizeof name, "contact[%d].compliance[%d]", j + 1, k + 1);
-            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D, BLOCK_COMPLIANCE);
+            add(t, &n, name, TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, out) + (j * NC + k) * D,
+                BLOCK_COMPLIANCE);
         }
     }
-    add(t, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, compliance_reach), 0);
+    add(t, &n, "compliance_reach", TYPE_INTEGER, CAUSALITY_CALCULATED_PARAMETER, offsetof(ModelData, compliance_reach),
+        0);
     add(t, &n, "window_start", TYPE_REAL, CAUSALITY_OUTPUT, offsetof(ModelData, window_start), BLOCK_RAIL);
     return n;
 }
