@@ -66,25 +66,26 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory)
         return NULL; /* (no way to report it: FMI 2.0 requires both) */
-    Instance tmp = {.core = {.name = (char *)(name ? name : "?"), .logging = loggingOn, .emit = emit,
-                             .allocate = functions->allocateMemory, .release = functions->freeMemory},
-                    .cb = *functions};
-    if (!core_name_given(&tmp.core, "fmi2Instantiate", name))
-        return NULL;
-    if (type != fmi2CoSimulation) {
-        CORE_ERROR(&tmp, "fmi2Instantiate: %s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
-        return NULL;
-    }
-    if (!core_token_matches(&tmp.core, "fmi2Instantiate", "GUID", guid))
-        return NULL;
-    Instance *c = functions->allocateMemory(1, sizeof(Instance));
+    Instance *c = functions->allocateMemory(1, sizeof(Instance)); /* (never on the stack: a train's is megabytes) */
     if (!c) {
-        CORE_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, name ? name : "?", fmi2Error, "logStatusError",
+                              "fmi2Instantiate: out of memory");
         return NULL;
     }
-    c->core = tmp.core;
+    c->core.name = (char *)(name ? name : "?");
+    c->core.logging = loggingOn;
+    c->core.emit = emit;
+    c->core.allocate = functions->allocateMemory;
+    c->core.release = functions->freeMemory;
     c->cb = *functions;
-    if (core_start(&c->core, "fmi2Instantiate", name, "", resources) != 0) {
+    int refused = !core_name_given(&c->core, "fmi2Instantiate", name);
+    if (!refused && type != fmi2CoSimulation) {
+        CORE_ERROR(c, "fmi2Instantiate: %s is a co-simulation FMU; model exchange is not supported", MODEL_IDENTIFIER);
+        refused = 1;
+    }
+    if (refused || !core_token_matches(&c->core, "fmi2Instantiate", "GUID", guid)
+        || core_start(&c->core, "fmi2Instantiate", name, "", resources) != 0) {
         functions->freeMemory(c);
         return NULL;
     }
@@ -136,6 +137,7 @@ static Instance *access(fmi2Component component, const char *function, const fmi
     Instance *c = CHECKED(component, function, setting ? SETTABLE_IN : READABLE | STATE_INSTANTIATED);
     if (!c || (n && (!vr || !value)))
         return NULL;
+    unsigned blocks = 0;
     for (size_t i = 0; i < n; ++i) {
         if (!core_known(&c->core, function, vr[i], c->n_variables))
             return NULL;
@@ -143,8 +145,9 @@ static Instance *access(fmi2Component component, const char *function, const fmi
         if (!core_typed(&c->core, function, vr[i], v->name, v->type, type, type_name)
             || (setting && !core_settable(&c->core, function, v->name, v->causality)))
             return NULL;
+        blocks |= v->blocks;
     }
-    core_accessed(&c->core, setting);
+    core_accessed(&c->core, setting, blocks);
     return c;
 }
 

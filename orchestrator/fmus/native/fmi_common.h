@@ -86,18 +86,17 @@ static int core_start(Core *c, const char *function, const char *name, const cha
     c->name = c->allocate(strlen(name) + 1, 1);
     c->resources = c->allocate(where, 1);
     if (!c->name || !c->resources) {
-        Core tmp = *c;
-        tmp.name = (char *)name;
-        CORE_ERROR(&tmp, "%s: out of memory", function);
         if (c->name) c->release(c->name);
         if (c->resources) c->release(c->resources);
+        c->name = (char *)name; /* (for the message; not a copy of c: its ModelData can be megabytes) */
+        CORE_ERROR(c, "%s: out of memory", function);
         return -1;
     }
     strcpy(c->name, name);
     snprintf(c->resources, where, "%s%s", prefix, resources);
     model_defaults(&c->now.data);
     c->now.phase = STATE_INSTANTIATED;
-    c->now.stale = 1;
+    c->now.stale = MODEL_ALL_BLOCKS;
     return 0;
 }
 
@@ -135,7 +134,7 @@ static int core_exit_initialization(void *instance, const char *function)
         CORE_ERROR(c, "invalid parameter: %s", message);
         return STATUS_ERROR;
     }
-    c->now.stale = 1;
+    c->now.stale = MODEL_ALL_BLOCKS;
     c->now.phase = STATE_STEPPING;
     return STATUS_OK;
 }
@@ -163,7 +162,7 @@ static int core_do_step(Core *c, double t, double h)
         CORE_ERROR(c, "doStep at t = %.17g s refused: %s", t, message);
         return STATUS_DISCARD;
     }
-    c->now.stale = 1;
+    c->now.stale = MODEL_ALL_BLOCKS;
     return STATUS_OK;
 }
 
@@ -201,15 +200,15 @@ static int core_settable(const Core *c, const char *function, const char *name, 
     return why == NULL;
 }
 
-/* After the checks of a get (setting 0) or a set (1): a set makes the outputs stale; a get first
- * calculates them if they are (direct feedthrough). */
-static void core_accessed(Core *c, int setting)
+/* After the checks of a get (setting 0) or a set (1): a set makes all outputs stale; a get of
+ * variables in `blocks` first calculates those of them that are (direct feedthrough). */
+static void core_accessed(Core *c, int setting, unsigned blocks)
 {
     if (setting)
-        c->now.stale = 1;
-    else if (c->now.stale && c->now.phase != STATE_INSTANTIATED) {
-        model_calculate(&c->now.data);
-        c->now.stale = 0;
+        c->now.stale = MODEL_ALL_BLOCKS;
+    else if ((c->now.stale & blocks) && c->now.phase != STATE_INSTANTIATED) {
+        model_calculate_blocks(&c->now.data, c->now.stale & blocks);
+        c->now.stale &= ~blocks;
     }
 }
 
