@@ -126,7 +126,7 @@ pythonfmu and native C (docs/native-fmus.md; achieved 0 on both).""", case_cosim
          {"distance_m": 30.0, "dt_s": 1e-4, "schemes": ("feedthrough", "native-feedthrough", "rollback")},
          {"distance_m": 300.0, "dt_s": 1e-4, "schemes": ("feedthrough", "native-feedthrough", "rollback")}),
     Case("static-start", "Perfect rail, standing car: the static start is an equilibrium", """
-A standing car on a perfect rail, started from static equilibrium (MODEL.md §5), must keep its static
+A standing car on a perfect rail, started from static equilibrium (docs/model.md, the static start), must keep its static
 wheelset loads: the force stays at P₀ computed by hand from Table 2, to round-off (1e-9), both through
 the FMUs (feedthrough) and monolithic.""", case_static_start, {"force": 1e-9},
          {"duration_s": 1.0, "dt_s": 1e-3, "schemes": ("feedthrough", "monolithic")},
